@@ -105,8 +105,8 @@ using simd::padded;
 /// is scaled back (a = a' M / L^2, phi = phi' M / L) and summed in double. M2P is double in both
 /// modes: its moments M s^k reach 1e100 in cgs.
 template <class T>
-void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src, SofteningKind kind, int order,
-                SofteningLength len, double phi_self) {
+void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src, SofteningKind kind,
+                int order, SofteningLength len, double phi_self) {
   const std::size_t nt = b.tx.size(), nt_pad = padded(nt), ns_pad = padded(src.n);
   constexpr bool scaled = std::is_same_v<T, float>;
   const double ox = scaled ? b.tx[0] : 0.0, oy = scaled ? b.ty[0] : 0.0, oz = scaled ? b.tz[0] : 0.0;
@@ -114,7 +114,8 @@ void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src,
   if constexpr (scaled) {
     double extent = 0, m_max = 0;
     for (std::size_t k = 0; k < src.n; ++k) {
-      extent = std::max({extent, std::fabs(src.x[k] - ox), std::fabs(src.y[k] - oy), std::fabs(src.z[k] - oz)});
+      extent =
+          std::max({extent, std::fabs(src.x[k] - ox), std::fabs(src.y[k] - oy), std::fabs(src.z[k] - oz)});
       m_max = std::max(m_max, std::fabs(src.m[k]));
     }
     for (std::size_t k = 0; k < nt; ++k)
@@ -134,13 +135,14 @@ void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src,
   fill(p.sx, ns_pad, src.x, src.n, ox, L_inv), fill(p.sy, ns_pad, src.y, src.n, oy, L_inv);
   fill(p.sz, ns_pad, src.z, src.n, oz, L_inv), fill(p.sm, ns_pad, src.m, src.n, 0.0, 1 / M);
   for (auto* v : {&p.ax, &p.ay, &p.az, &p.pot}) v->assign(nt_pad, T(0));
-  simd::gravity_p2p(simd::P2PBatch<T>{p.tx.data(), p.ty.data(), p.tz.data(), nt, p.sx.data(), p.sy.data(), p.sz.data(),
-                                       p.sm.data(), ns_pad, kind, len.h * L_inv, len.h_inv * L, p.ax.data(),
-                                       p.ay.data(), p.az.data(), p.pot.data()});
+  simd::gravity_p2p(simd::P2PBatch<T>{p.tx.data(), p.ty.data(), p.tz.data(), nt, p.sx.data(), p.sy.data(),
+                                      p.sz.data(), p.sm.data(), ns_pad, kind, len.h * L_inv, len.h_inv * L,
+                                      p.ax.data(), p.ay.data(), p.az.data(), p.pot.data()});
   const double a_scale = M * L_inv * L_inv, p_scale = M * L_inv;
   b.ax.resize(nt), b.ay.resize(nt), b.az.resize(nt), b.pot.resize(nt);
   for (std::size_t t = 0; t < nt; ++t) {
-    b.ax[t] = a_scale * double(p.ax[t]), b.ay[t] = a_scale * double(p.ay[t]), b.az[t] = a_scale * double(p.az[t]);
+    b.ax[t] = a_scale * double(p.ax[t]), b.ay[t] = a_scale * double(p.ay[t]),
+    b.az[t] = a_scale * double(p.az[t]);
     b.pot[t] = p_scale * double(p.pot[t]) - b.tm[t] * phi_self;
   }
   b.all.assign(b.shared.begin(), b.shared.end());
@@ -155,8 +157,18 @@ void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src,
   copy(q.pot, b.pot);
   // nt, not nt_pad: the kernel works in whole vectors (reading into the padding), so one target
   // costs one vector, not padding() / lanes of them.
-  simd::gravity_m2p(simd::M2PBatch<double>{q.tx.data(), q.ty.data(), q.tz.data(), nt, b.all.data(), b.all.size(),
-                                            order, {0, 0, 0}, q.ax.data(), q.ay.data(), q.az.data(), q.pot.data()});
+  simd::gravity_m2p(simd::M2PBatch<double>{q.tx.data(),
+                                           q.ty.data(),
+                                           q.tz.data(),
+                                           nt,
+                                           b.all.data(),
+                                           b.all.size(),
+                                           order,
+                                           {0, 0, 0},
+                                           q.ax.data(),
+                                           q.ay.data(),
+                                           q.az.data(),
+                                           q.pot.data()});
   std::copy_n(q.ax.begin(), nt, b.ax.begin()), std::copy_n(q.ay.begin(), nt, b.ay.begin());
   std::copy_n(q.az.begin(), nt, b.az.begin()), std::copy_n(q.pot.begin(), nt, b.pot.begin());
 }
@@ -554,11 +566,26 @@ void GravityTree::compute_leaf(const space::Space& space, particles::Particles& 
   if (settings_.solver == Solver::direct)
     direct_leaf(leaf, particles, s);
   else
-    walk_leaf(space, leaf, particles, s);
+    walk_leaf(space, leaf, &particles, s, WalkOutput::particles);
 }
 
-void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles::Particles& particles,
-                            Scratch& s) {
+bool GravityTree::needs_seed(CellIndex leaf) const {
+  if (settings_.solver != Solver::tree || settings_.opening != Opening::adaptive) return false;
+  const TreeNode& ln = cell_nodes_[leaf];
+  for (std::uint32_t k = ln.first; k < ln.first + ln.count; ++k)
+    if (origin_[k].active && !(origin_[k].a_old > 0)) return true;
+  return false;
+}
+
+void GravityTree::seed_leaf(const space::Space& space, CellIndex leaf) {
+  thread_local Scratch s;
+  if (space.cells()[leaf].size() == 0) return;
+  walk_leaf(space, leaf, nullptr, s, WalkOutput::seed);
+}
+
+void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles::Particles* particles,
+                            Scratch& s, WalkOutput output) {
+  const bool seed = output == WalkOutput::seed;
   const auto& cells = space.cells();
   const TreeNode& ln = cell_nodes_[leaf];
   Target tl;
@@ -566,8 +593,9 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
   for (std::uint32_t k = ln.first; k < ln.first + ln.count; ++k)
     if (origin_[k].active) tl.add(x_[k], y_[k], z_[k], origin_[k].a_old), any = true;
   if (!any) return;
-  // No previous acceleration for some active particle (the first step): geometric for the leaf.
-  tl.adaptive = settings_.opening == Opening::adaptive && tl.a_min > 0;
+  // No previous acceleration for some active particle (the first step, unseeded), or the seed
+  // itself: geometric for the leaf.
+  tl.adaptive = !seed && settings_.opening == Opening::adaptive && tl.a_min > 0;
   tl.theta = settings_.opening == Opening::adaptive ? settings_.first_step_theta : settings_.theta;
 
   // Walk 1, space cells, for the whole leaf.
@@ -647,9 +675,18 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
       std::copy_n(m_.data() + f, n, s.sm.data() + j);
       j += n;
     }
-    run_interactions(s, {s.sx.data(), s.sy.data(), s.sz.data(), s.sm.data(), ns}, settings_, settings_.order, len,
-                     phi_self);
-    scatter(particles, s);
+    run_interactions(s, {s.sx.data(), s.sy.data(), s.sz.data(), s.sm.data(), ns}, settings_, settings_.order,
+                     len, phi_self);
+    if (seed) {
+      // Only the particles without a previous |a| take the estimate (the others' are better).
+      for (std::size_t t = 0; t < s.slot.size(); ++t) {
+        double& a_old = origin_[s.slot[t]].a_old;
+        if (!(a_old > 0))
+          a_old = settings_.G * std::sqrt(s.ax[t] * s.ax[t] + s.ay[t] * s.ay[t] + s.az[t] * s.az[t]);
+      }
+    } else {
+      scatter(*particles, s);
+    }
     const std::uint64_t nt = s.slot.size();
     counted.p2p += nt * ns;
     counted.m2p += nt * (s.shared.size() + s.own.size());
@@ -718,6 +755,8 @@ void GravityTree::compute_all(const space::Space& space, particles::Particles& p
       for (int d = 0; d < 3; ++d) store.data<double>(Field::acceleration, d)[i] = 0;
       if (store.has(Field::potential)) store.data<double>(Field::potential)[i] = 0;
     }
+  for (CellIndex l : space.leaves())
+    if (needs_seed(l)) seed_leaf(space, l);
   for (CellIndex l : space.leaves()) compute_leaf(space, particles, l);
 }
 

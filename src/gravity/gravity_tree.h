@@ -41,8 +41,11 @@
 //    as a backstop keeping the estimate meaningful, 2 r_max < d. The estimate (ErrorEstimate) is
 //    m2p_force_error_estimate (the first omitted term, after Dehnen 2014 and Schaller et al. 2024,
 //    MNRAS 530, 2378) plus the Salmon & Warren (1994) bound on the term after it. Where a leaf has
-//    an active particle with no previous acceleration (|a| = 0: the first step), the whole leaf
-//    uses the geometric criterion with theta = first_step_theta (0.5).
+//    an active particle with no previous acceleration (|a| = 0: the first step), seed_leaf()
+//    first estimates |a| with the geometric criterion at theta = first_step_theta (0.5) and the
+//    real walk then uses the adaptive criterion, so the first forces already have the accuracy
+//    asked for (GADGET-2 repeats its first tree force computation for the same reason). Without
+//    the seed (compute_leaf alone) such a leaf uses the geometric criterion.
 //
 // Choices measured (Plummer sphere, N = 3e4, scalar ScalarOps<double> formulas; bench_gravity):
 //  - size = 2 r_max rather than the width: the same cost per accuracy within ~10 % on the Plummer
@@ -180,11 +183,19 @@ class GravityTree {
   /// or direct sum over all particles) to the leaf's active particles. Needs build() of every
   /// top-level cell first. Writes only the leaf's particles.
   void compute_leaf(const space::Space& space, particles::Particles& particles, space::CellIndex leaf);
+  /// True when the adaptive criterion has no previous |a| for some active particle of the leaf
+  /// (after build(): the first step): seed_leaf() should run before compute_leaf().
+  bool needs_seed(space::CellIndex leaf) const;
+  /// Phase 2a, one leaf: the previous |a| of the leaf's active particles that have none, from a
+  /// walk with the geometric criterion (theta = first_step_theta). Writes only the tree's copy of
+  /// the leaf's particles (not the store); needs build() of every top-level cell.
+  void seed_leaf(const space::Space& space, space::CellIndex leaf);
 
   /// One force computation at tick ti as the engine does it, serially (tests, benchmarks):
   /// build() of every top-level cell, the active particles' acceleration and potential zeroed
   /// (the engine's init_forces), compute_leaf() of every leaf. The previous accelerations in the
   /// store are the adaptive criterion's |a_old|.
+  /// With the seed where needs_seed() says so, as the engine does.
   void compute_all(const space::Space& space, particles::Particles& particles, timestep::IntegerTime ti);
 
   /// Multipole of space cell c (after build()).
@@ -220,8 +231,11 @@ class GravityTree {
   const Multipole& multipole_of(Ref r) const {
     return r.sub < 0 ? multipoles_[r.cell] : sub_[r.cell].multipoles[r.sub];
   }
-  void walk_leaf(const space::Space& space, space::CellIndex leaf, particles::Particles& particles,
-                 Scratch& s);
+  /// Where a walk's results go: added to the store's particles, or (seed) their G |a| kept as
+  /// the previous acceleration.
+  enum class WalkOutput { particles, seed };
+  void walk_leaf(const space::Space& space, space::CellIndex leaf, particles::Particles* particles,
+                 Scratch& s, WalkOutput output);
   void direct_leaf(space::CellIndex leaf, particles::Particles& particles, Scratch& s);
   void scatter(particles::Particles& particles, const Scratch& s) const;
   void count(const WalkCounters& c);

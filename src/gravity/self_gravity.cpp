@@ -33,10 +33,20 @@ void SelfGravity::register_task_types(engine::TaskRegistry& registry) {
   force_type_ = registry.register_type(force_name(solver), [this](const engine::Task& t, int) {
     tree_.compute_leaf(*space_, particles_, t.ci);
   });
+  if (seeds()) {
+    seed_type_ = registry.register_type(
+        "grav_seed", [this](const engine::Task& t, int) { tree_.seed_leaf(*space_, t.ci); });
+  }
+}
+
+bool SelfGravity::seeds() const {
+  return tree_.settings().solver == Solver::tree && tree_.settings().opening == Opening::adaptive;
 }
 
 std::vector<std::string> SelfGravity::task_type_names() const {
-  return {build_name(tree_.settings().solver), force_name(tree_.settings().solver)};
+  std::vector<std::string> names = {build_name(tree_.settings().solver), force_name(tree_.settings().solver)};
+  if (seeds()) names.push_back("grav_seed");
+  return names;
 }
 
 void SelfGravity::on_rebuild(const space::Space& space) { tree_.on_rebuild(space); }
@@ -63,6 +73,12 @@ void SelfGravity::add_tasks(engine::StepTasks& step) {
     step.graph.add_dependency(t, step.forces_end[leaf]);
     // Other modules (SPH force tasks) accumulate into the same particles: lock the leaf.
     step.graph.add_write(t, leaf);
+    // The adaptive criterion's first step: |a| estimated by a geometric walk first (writes only
+    // the tree's copy of the leaf, so it needs no lock and nothing but the builds, already run).
+    if (seeds() && tree_.needs_seed(leaf)) {
+      const auto s = step.graph.add_task(seed_type_, leaf, -1, 0, n * 1000.0);
+      step.graph.add_dependency(s, t);
+    }
   }
 }
 

@@ -46,7 +46,9 @@ class SelfGravity final : public engine::PhysicsModule {
   double eta_;
   const space::Space* space_ = nullptr;
   timestep::IntegerTime ti_ = 0;
-  engine::TaskTypeId build_type_ = 0, force_type_ = 0;
+  /// Adaptive opening: the first step's |a| comes from a geometric walk (GravityTree::seed_leaf).
+  bool seeds() const;
+  engine::TaskTypeId build_type_ = 0, force_type_ = 0, seed_type_ = 0;
 };
 
 }  // namespace banyan::gravity

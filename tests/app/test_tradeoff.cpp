@@ -156,6 +156,32 @@ BOOST_AUTO_TEST_CASE(opening_angle_sweep_against_direct_summation) {
   if (matplotlib_available()) BOOST_TEST(fs::exists(dir / "sweep" / "tradeoff.png"), out);
 }
 
+BOOST_AUTO_TEST_CASE(adaptive_tolerance_sweep_is_measured_at_the_first_force_computation) {
+  // The adaptive criterion's first step is seeded by a geometric walk (gravity/gravity_tree.h),
+  // so the first-step acceleration error is the tolerance's own: it falls with the tolerance
+  // (measured p99 on these 1000 particles: 1e-2 -> 3.2e-3, 1e-4 -> 9.7e-5). Asserted: the order
+  // (unseeded, both rows would be the same geometric theta = 0.5 walk, equal errors), and the
+  // tight tolerance's p99 within 10x of the tolerance.
+  const auto dir = scratch_dir("tradeoff_adaptive");
+  int st;
+  const auto out = banyan_cli(
+      "tradeoff " + source_path("inputs/plummer.yml").string() +
+          " -P InitialConditions:n:1000 -P TimeIntegration:time_end:0.1 -P Snapshots:delta_time:0.1"
+          " -P Gravity:opening:adaptive --vary Gravity:max_relative_error=1e-2,1e-4 --threads 2 --output " +
+          (dir / "sweep").string(),
+      st);
+  BOOST_TEST_REQUIRE(st == 0, out);
+  const auto t = read_csv(dir / "sweep" / "tradeoff.csv");
+  BOOST_TEST_REQUIRE(t.rows.size() == 3u);
+  BOOST_TEST_MESSAGE("adaptive sweep: p99 " << t.num(1, "acc_err_p99") << " (1e-2), "
+                                            << t.num(2, "acc_err_p99") << " (1e-4)");
+  for (const char* col : {"acc_err_median", "acc_err_p99", "acc_err_max"}) {
+    BOOST_TEST(t.num(2, col) > 0.0, col);
+    BOOST_TEST(t.num(2, col) < t.num(1, col), col);
+  }
+  BOOST_TEST(t.num(2, "acc_err_p99") < 1e-3);
+}
+
 BOOST_AUTO_TEST_CASE(courant_factor_sweep_against_the_exact_riemann_solution) {
   const auto dir = scratch_dir("tradeoff_sod");
   int st;

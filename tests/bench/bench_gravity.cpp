@@ -17,7 +17,8 @@
 //       the idle thread's spinning) and the interactions per particle. Plot:
 //       plot_gravity_accuracy.py.
 // The adaptive criterion needs the previous step's accelerations: adaptive settings run one
-// untimed step first (the first-step geometric criterion), as the engine would.
+// untimed step first (its geometric seed walk, then the adaptive walk), and the timed steps are
+// later steps, as in a run.
 #include <benchmark/benchmark.h>
 #include <omp.h>
 
@@ -237,7 +238,7 @@ int accuracy_table(const std::string& csv, const std::string& reference_file) {
          "cpu_seconds_1thread,cpu_seconds_2threads,p2p_per_particle,m2p_per_particle\n";
   for (const auto& setting : all_settings()) {
     GravityStep g(Sphere::get(), setting.overrides(), 2);
-    if (setting.opening == "adaptive") g.step();  // the first step: geometric, gives |a_old|
+    if (setting.opening == "adaptive") g.step();  // the first step (seed and walk) gives |a_old|
     const auto two = g.step();
     g.set_threads(1);
     const auto before = g.tree().counters();

@@ -127,11 +127,11 @@ Field3 tree_forces(GravityTree& tree, const space::Space& space, particles::Part
   return read_field(p.collisionless());
 }
 
-/// Forces with the adaptive criterion as at the engine's second step: first the first-step
-/// geometric pass, whose accelerations are the |a_old| of the adaptive one.
+/// Forces with the adaptive criterion as at the engine's second step: the |a_old| are the
+/// accelerations of the first step (itself adaptive after its geometric seed).
 Field3 adaptive_forces(double tolerance, int order, const space::Space& space, particles::Particles& p) {
   GravityTree tree(settings(Opening::adaptive, tolerance, order));
-  tree.compute_all(space, p, 0);  // no a_old yet: geometric, theta = 0.5
+  tree.compute_all(space, p, 0);
   return tree_forces(tree, space, p);
 }
 
@@ -342,6 +342,46 @@ BOOST_AUTO_TEST_CASE(force_accuracy_against_direct_summation) {
     for (std::size_t k = 0; k + 1 < adaptive.size(); ++k)
       BOOST_TEST(adaptive[k + 1].p99 < adaptive[k].p99, testing::sphere_name(kind) << " adaptive step " << k);
   }
+}
+
+BOOST_AUTO_TEST_CASE(adaptive_criterion_holds_from_the_first_force_computation) {
+  // The first step has no previous |a|: each leaf's |a| is first estimated by a geometric walk
+  // (theta = 0.5, the seed), then the adaptive walk runs. Its errors must be those of a later
+  // step (where |a_old| is the previous adaptive force: the estimates differ by the seed's
+  // ~1e-3 error, which moves the tolerance test by as little: measured, the same p99 and max to
+  // the last digit) and, at tolerance 1e-4, below the seed's own (geometric theta 0.5, order 2:
+  // p99 4.0e-4 against 1.4e-4 measured; without the seed the first step's walk is the seed's,
+  // error ratio 1). Plummer sphere of 5000 particles, all active, against the direct sum.
+  const std::size_t n = 5000;
+  auto p = particles_at(testing::sample_sphere(testing::SphereKind::plummer, n, 7));
+  auto space = open_space(p);
+  auto& s = p.collisionless();
+  std::vector<std::size_t> all(n);
+  for (std::size_t i = 0; i < n; ++i) all[i] = i;
+  const std::span<const double> x{s.data<double>(Field::coordinates, 0), n},
+      y{s.data<double>(Field::coordinates, 1), n}, z{s.data<double>(Field::coordinates, 2), n},
+      m{s.data<double>(Field::masses), n};
+  Field3 ref{std::vector<double>(n), std::vector<double>(n), std::vector<double>(n), std::vector<double>(n)};
+  for (std::size_t i = 0; i < n; ++i) {
+    const auto f = direct_field_at<WendlandC2>(x, y, z, m, 0.01, x[i], y[i], z[i], std::ptrdiff_t(i));
+    ref.ax[i] = f.ax, ref.ay[i] = f.ay, ref.az[i] = f.az, ref.pot[i] = f.pot;
+  }
+  GravityTree geometric(settings(Opening::geometric, 0.5, 2));
+  const auto seed_error = relative_errors(tree_forces(geometric, space, p), ref, all);
+  for (auto& store : p.species)  // as at the start of a run: no previous acceleration
+    for (int d = 0; d < 3; ++d) std::fill_n(store.data<double>(Field::acceleration, d), store.size(), 0.0);
+  GravityTree tree(settings(Opening::adaptive, 1e-4, 2));
+  const auto first = relative_errors(tree_forces(tree, space, p), ref, all);
+  const auto first_counts = tree.counters();
+  const auto later = relative_errors(tree_forces(tree, space, p), ref, all);
+  BOOST_TEST_MESSAGE("adaptive 1e-4 order 2, Plummer 5000: first force computation p99 "
+                     << first.p99 << " max " << first.max << ", next p99 " << later.p99 << " max "
+                     << later.max << "; geometric theta 0.5 p99 " << seed_error.p99 << "; first "
+                     << first_counts.targets << " targets (seed and walk)");
+  BOOST_TEST(first.p99 < 0.5 * seed_error.p99);
+  BOOST_TEST(std::fabs(first.p99 - later.p99) < 0.1 * later.p99);
+  // Both walks ran on every particle: the seed's targets are counted with the walk's.
+  BOOST_TEST(first_counts.targets == 2 * n);
 }
 
 // ---------------------------------------------------------------------------------------------
