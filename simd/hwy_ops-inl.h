@@ -55,9 +55,9 @@ struct HwyOps {
     // (HWY_SCALAR's estimate is a bit trick of 2e-3 accuracy: those targets divide.)
     if constexpr (std::is_same_v<T, float>) {
       const V y = hn::ApproximateReciprocalSqrt(a);
-      // y (3 - a y^2) / 2
-      const V ay2 = hn::Mul(hn::Mul(a, y), y);
-      return hn::Mul(hn::Mul(hn::Set(D(), 0.5f), y), hn::Sub(hn::Set(D(), 3.0f), ay2));
+      // (y / 2) (3 - (a y) y): four operations, one of them fused
+      const V three_minus_ay2 = hn::NegMulAdd(hn::Mul(a, y), y, hn::Set(D(), 3.0f));
+      return hn::Mul(hn::Mul(hn::Set(D(), 0.5f), y), three_minus_ay2);
     }
 #endif
     return hn::Div(hn::Set(D(), T(1)), hn::Sqrt(a));
@@ -72,6 +72,8 @@ struct HwyOps {
   static M mask_and(M a, M b) { return hn::And(a, b); }
   static M mask_or(M a, M b) { return hn::Or(a, b); }
   static M mask_not(M a) { return hn::Not(a); }
+  /// true when some lane of m is set (a branch on it only skips work select() would discard)
+  static bool any(M m) { return !hn::AllFalse(D(), m); }
   /// m ? a : b
   static V select(M m, V a, V b) { return hn::IfThenElse(m, a, b); }
   /// m ? 0 : a

@@ -2,7 +2,9 @@
 // gravity P2P and M2P) is an inline template over an `Ops` policy, written once:
 // `ScalarOps<float|double>` serves the scalar reference, the tests and offload/;
 // simd/ provides `HwyOps<D>` with the same member names over Highway vectors.
-// Formulas use no branches on values: masks and select() only.
+// Formulas use no branches on values: masks and select() only. The one exception is any(mask):
+// a branch may skip work whose every lane select() would discard (e.g. the softening polynomial
+// when no pair lies within the support), so the result is the same to the last bit.
 #pragma once
 
 #include <cmath>
@@ -45,6 +47,8 @@ struct ScalarOps {
   static M mask_and(M a, M b) { return a && b; }
   static M mask_or(M a, M b) { return a || b; }
   static M mask_not(M a) { return !a; }
+  /// true when some lane of m is set
+  static bool any(M m) { return m; }
   /// m ? a : b
   static V select(M m, V a, V b) { return m ? a : b; }
   /// m ? a : 0

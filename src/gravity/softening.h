@@ -1,4 +1,4 @@
-// Gravitational softening: potential and force of one softened point mass, as branch-free pair
+// Gravitational softening: potential and force of one softened point mass, as select-based pair
 // formulas over an Ops policy (base/scalar_ops.h), shared by P2P (gravity/p2p.h), simd/ and offload/.
 //
 // Conventions of every gravity formula:
@@ -119,6 +119,7 @@ concept GravityOps = PairOps<Ops> && requires(typename Ops::V a, typename Ops::M
   { Ops::neg(a) } -> std::same_as<typename Ops::V>;
   { Ops::gt(a, a) } -> std::same_as<typename Ops::M>;
   { Ops::if_then_else_zero(m, a) } -> std::same_as<typename Ops::V>;
+  { Ops::any(m) } -> std::same_as<bool>;
 };
 static_assert(GravityOps<ScalarOps<float>> && GravityOps<ScalarOps<double>>);
 
@@ -166,6 +167,11 @@ inline void softened_kernel(CubicSpline, typename Ops::V r2, typename Ops::V h, 
                             typename Ops::V& phi, typename Ops::V& f) {
   using O = Ops;
   const auto [r_inv, r_inv3, u, u2, h_inv3] = detail::compact_scales<O>(r2, h_inv);
+  phi = O::neg(r_inv);
+  f = r_inv3;
+  // Most P2P pairs of a tree walk lie beyond the support: the polynomials only where a lane needs them.
+  const auto inside = O::lt(r2, O::mul(h, h));
+  if (!O::any(inside)) return;
   // Inner segment, u < 1/2 (Horner in u^2 and u).
   const auto phi_in = O::mul(
       h_inv,
@@ -186,9 +192,8 @@ inline void softened_kernel(CubicSpline, typename Ops::V r2, typename Ops::V h, 
                  O::set(64.0 / 3.0));
   const auto f_out = O::neg_mul_add(O::set(1.0 / 15.0), r_inv3, O::mul(h_inv3, f_poly_out));
   const auto inner = O::lt(u, O::set(0.5));
-  const auto inside = O::lt(r2, O::mul(h, h));
-  phi = O::select(inside, O::select(inner, phi_in, phi_out), O::neg(r_inv));
-  f = O::select(inside, O::select(inner, f_in, f_out), r_inv3);
+  phi = O::select(inside, O::select(inner, phi_in, phi_out), phi);
+  f = O::select(inside, O::select(inner, f_in, f_out), f);
 }
 
 /// Wendland C2 kernel of SWIFT, support H = 3 epsilon, u = r/H (Schaller et al. 2024): from the
@@ -201,6 +206,11 @@ inline void softened_kernel(WendlandC2, typename Ops::V r2, typename Ops::V h, t
                             typename Ops::V& phi, typename Ops::V& f) {
   using O = Ops;
   const auto [r_inv, r_inv3, u, u2, h_inv3] = detail::compact_scales<O>(r2, h_inv);
+  phi = O::neg(r_inv);
+  f = r_inv3;
+  // Most P2P pairs of a tree walk lie beyond the support: the polynomials only where a lane needs them.
+  const auto inside = O::lt(r2, O::mul(h, h));
+  if (!O::any(inside)) return;
   const auto phi_k = O::mul(
       h_inv,
       O::mul_add(
@@ -216,9 +226,8 @@ inline void softened_kernel(WendlandC2, typename Ops::V r2, typename Ops::V h, t
                  O::mul_add(u, O::mul_add(u, O::mul_add(O::set(21.0), u, O::set(-90.0)), O::set(140.0)),
                             O::set(-84.0)),
                  O::set(14.0)));
-  const auto inside = O::lt(r2, O::mul(h, h));
-  phi = O::select(inside, phi_k, O::neg(r_inv));
-  f = O::select(inside, f_k, r_inv3);
+  phi = O::select(inside, phi_k, phi);
+  f = O::select(inside, f_k, f);
 }
 
 /// Mass density of a softened unit point mass at radius r (scalar; documentation and tests):

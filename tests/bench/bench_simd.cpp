@@ -24,19 +24,23 @@ constexpr std::size_t kSources = 1024, kTargets = 64;
 template <class T>
 struct Cloud {
   AlignedVector<T> x, y, z, m;
-  explicit Cloud(std::size_t n, unsigned seed) : x(n), y(n), z(n), m(n) {
+  explicit Cloud(std::size_t n, unsigned seed, double half_width = 1) : x(n), y(n), z(n), m(n) {
     std::mt19937 rng(seed);
-    std::uniform_real_distribution<double> u(-1, 1);
+    std::uniform_real_distribution<double> u(-half_width, half_width);
     for (std::size_t k = 0; k < n; ++k)
       x[k] = T(u(rng)), y[k] = T(u(rng)), z[k] = T(u(rng)), m[k] = T(1.0 / n);
   }
 };
 
-/// Gravity P2P, 64 targets x 1024 sources, Wendland C2 softening (mostly outside the support).
+/// Gravity P2P, 64 targets x 1024 sources, Wendland C2 softening of support 0.03: the points
+/// spread over [-1, 1]^3 (pairs beyond the support, as most of a tree walk's P2P pairs; the
+/// kernel skips the softening polynomials) or over [-0.01, 0.01]^3 (`inside`: every pair within
+/// the support, the polynomials everywhere).
 template <class T>
-void p2p(benchmark::State& state, const std::string& target) {
+void p2p(benchmark::State& state, const std::string& target, bool inside = false) {
   simd::select_target(target);
-  const Cloud<T> s(kSources, 1), t(kTargets, 2);
+  const double half = inside ? 0.01 : 1.0;
+  const Cloud<T> s(kSources, 1, half), t(kTargets, 2, half);
   AlignedVector<T> ax(kTargets), ay(kTargets), az(kTargets), pot(kTargets);
   const auto len = gravity::softening_length(gravity::SofteningKind::wendland_c2, 0.01);
   for (auto _ : state) {
@@ -205,6 +209,8 @@ int register_all() {
   for (const auto& t : simd::compiled_targets()) targets.push_back(t);
   for (const auto& t : targets) {
     benchmark::RegisterBenchmark(("p2p_float/" + t).c_str(), [t](benchmark::State& s) { p2p<float>(s, t); });
+    benchmark::RegisterBenchmark(("p2p_float_inside/" + t).c_str(),
+                                 [t](benchmark::State& s) { p2p<float>(s, t, true); });
     benchmark::RegisterBenchmark(("p2p_double/" + t).c_str(),
                                  [t](benchmark::State& s) { p2p<double>(s, t); });
     benchmark::RegisterBenchmark(("m2p2_float/" + t).c_str(),
