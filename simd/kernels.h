@@ -74,16 +74,21 @@ void gravity_m2p(const M2PBatch<double>& b);
 void gravity_m2p(const M2PBatch<float>& b);
 
 // ---------------------------------------------------------------------------------------
-// SPH (double precision)
+// SPH: density in double; force in double or float (Scheduler:sph_precision)
 // ---------------------------------------------------------------------------------------
 
-/// Neighbour candidates j of one cell, packed (shift applied to the positions).
-struct SphNeighbours {
-  const double *x, *y, *z, *vx, *vy, *vz, *m;
+/// Neighbour candidates j of one cell, packed (shift applied to the positions). T = float: the
+/// force loop on dimensionless values (positions relative to an origin near the targets and
+/// every quantity divided by its scale, so nothing over- or underflows whatever the units; the
+/// target's values in the same scales), the sums returned in double.
+template <class T>
+struct SphNeighboursT {
+  const T *x, *y, *z, *vx, *vy, *vz, *m;
   // Force loop only:
-  const double *h_inv, *pressure_term, *rho, *pressure, *sound_speed, *viscosity, *u, *bin;
+  const T *h_inv, *pressure_term, *rho, *pressure, *sound_speed, *viscosity, *u, *bin;
   std::size_t n;  ///< a multiple of padding()
 };
+using SphNeighbours = SphNeighboursT<double>;
 
 /// One target i of the density loop: its position, velocity and 1/h; `self` is i's index in the
 /// neighbour buffer (skipped) or -1.
@@ -110,5 +115,8 @@ struct SphForceResult {
 /// max(H_i, H_j).
 void sph_force(hydro::Kernel kernel, int dim, bool conduction, double beta, double conduction_alpha,
                const SphForceTarget& i, const SphNeighbours& j, SphForceResult& out);
+/// The same in float lanes (i's values rounded to float; v_signal and min_bin as above).
+void sph_force(hydro::Kernel kernel, int dim, bool conduction, double beta, double conduction_alpha,
+               const SphForceTarget& i, const SphNeighboursT<float>& j, SphForceResult& out);
 
 }  // namespace banyan::simd

@@ -1,11 +1,13 @@
-// SPH density and force loops on Highway vectors (double lanes), compiled once per SIMD target
-// (foreach_target.h) and dispatched at run time. Gather form: one target i at a time
-// (broadcast), its neighbour candidates j in the lanes, lane sums at the end. The pair formulas
-// are hydro::density_pair and hydro::force_pair, the scalar reference's own.
+// SPH density (double lanes) and force (double or float lanes) loops on Highway vectors, compiled once per
+// SIMD target (foreach_target.h) and dispatched at run time. Gather form: one target i at a time (broadcast),
+// its neighbour candidates j in the lanes, lane sums at the end. The pair formulas are hydro::density_pair
+// and hydro::force_pair, the scalar reference's own.
 #undef HWY_TARGET_INCLUDE
 #define HWY_TARGET_INCLUDE "simd/sph_kernels.cpp"
 #include <hwy/foreach_target.h>  // IWYU pragma: keep
 #include <hwy/highway.h>
+
+#include <algorithm>
 
 #include "hydro/kernels.h"
 #include "hydro/sph_interactions.h"
@@ -21,11 +23,12 @@ using OD = HwyOps<DD>;
 static_assert(PairOps<OD>);
 
 /// Lanes j0 .. j0+N-1 that are real entries (below n) and not the target itself.
-inline hn::Mask<DD> valid_lanes(DD d, std::size_t j0, std::size_t n, std::ptrdiff_t self) {
+template <class D>
+inline hn::Mask<D> valid_lanes(D d, std::size_t j0, std::size_t n, std::ptrdiff_t self) {
   auto m = hn::FirstN(d, n - j0);
   const std::ptrdiff_t k = self - static_cast<std::ptrdiff_t>(j0);
   if (k >= 0 && k < static_cast<std::ptrdiff_t>(hn::Lanes(d)))
-    m = hn::AndNot(hn::Eq(hn::Iota(d, 0.0), hn::Set(d, static_cast<double>(k))), m);
+    m = hn::AndNot(hn::Eq(hn::Iota(d, 0), hn::Set(d, static_cast<hn::TFromD<D>>(k))), m);
   return m;
 }
 
@@ -63,32 +66,34 @@ void density_any(hydro::Kernel kernel, int dim, const SphDensityTarget& t, const
   hydro::dispatch_kernel(kernel, dim, [&](auto k) { density_loop<decltype(k)>(t, nb, out); });
 }
 
-template <class K, bool Conduction>
-HWY_FLATTEN void force_loop(double beta, double alpha_u, const SphForceTarget& t, const SphNeighbours& nb,
+template <class T, class K, bool Conduction>
+HWY_FLATTEN void force_loop(double beta, double alpha_u, const SphForceTarget& t, const SphNeighboursT<T>& nb,
                             SphForceResult& out) {
-  const DD d;
+  using D = hn::ScalableTag<T>;
+  using O = HwyOps<D>;
+  const D d;
   const std::size_t N = hn::Lanes(d);
-  const auto xi = hn::Set(d, t.x), yi = hn::Set(d, t.y), zi = hn::Set(d, t.z);
-  const auto vxi = hn::Set(d, t.vx), vyi = hn::Set(d, t.vy), vzi = hn::Set(d, t.vz);
-  hydro::ForceParticle<OD> pi;
-  pi.h_inv = hn::Set(d, t.h_inv);
-  pi.pressure_term = hn::Set(d, t.pressure_term);
-  pi.rho = hn::Set(d, t.rho);
-  pi.pressure = hn::Set(d, t.pressure);
-  pi.sound_speed = hn::Set(d, t.sound_speed);
-  pi.viscosity = hn::Set(d, t.viscosity);
-  pi.u = hn::Set(d, t.u);
+  const auto xi = hn::Set(d, T(t.x)), yi = hn::Set(d, T(t.y)), zi = hn::Set(d, T(t.z));
+  const auto vxi = hn::Set(d, T(t.vx)), vyi = hn::Set(d, T(t.vy)), vzi = hn::Set(d, T(t.vz));
+  hydro::ForceParticle<O> pi;
+  pi.h_inv = hn::Set(d, T(t.h_inv));
+  pi.pressure_term = hn::Set(d, T(t.pressure_term));
+  pi.rho = hn::Set(d, T(t.rho));
+  pi.pressure = hn::Set(d, T(t.pressure));
+  pi.sound_speed = hn::Set(d, T(t.sound_speed));
+  pi.viscosity = hn::Set(d, T(t.viscosity));
+  pi.u = hn::Set(d, T(t.u));
   // Pairs within max(H_i, H_j): (H_i h_inv_j)^2 > (r h_inv_j)^2 or r2 < H_i^2, with no division.
   const double Hi = K::support_factor / t.h_inv;
-  const auto Hi2 = hn::Set(d, Hi * Hi), gamma2 = hn::Set(d, K::support_factor * K::support_factor);
+  const auto Hi2 = hn::Set(d, T(Hi * Hi)), gamma2 = hn::Set(d, T(K::support_factor * K::support_factor));
   auto ax = hn::Zero(d), ay = hn::Zero(d), az = hn::Zero(d), du = hn::Zero(d);
-  auto v_sig = hn::Set(d, out.v_signal), min_bin = hn::Set(d, out.min_bin);
+  auto v_sig = hn::Zero(d), min_bin = hn::Set(d, T(out.min_bin));
   for (std::size_t j = 0; j < nb.n; j += N) {
     const auto dx = hn::Sub(xi, hn::Load(d, nb.x + j));
     const auto dy = hn::Sub(yi, hn::Load(d, nb.y + j));
     const auto dz = hn::Sub(zi, hn::Load(d, nb.z + j));
     const auto r2 = hn::MulAdd(dx, dx, hn::MulAdd(dy, dy, hn::Mul(dz, dz)));
-    hydro::ForceParticle<OD> pj;
+    hydro::ForceParticle<O> pj;
     pj.h_inv = hn::Load(d, nb.h_inv + j);
     const auto within_j = hn::Lt(hn::Mul(r2, hn::Mul(pj.h_inv, pj.h_inv)), gamma2);
     const auto mask = hn::And(valid_lanes(d, j, nb.n, t.self), hn::Or(hn::Lt(r2, Hi2), within_j));
@@ -99,7 +104,7 @@ HWY_FLATTEN void force_loop(double beta, double alpha_u, const SphForceTarget& t
     pj.sound_speed = hn::Load(d, nb.sound_speed + j);
     pj.viscosity = hn::Load(d, nb.viscosity + j);
     pj.u = hn::Load(d, nb.u + j);
-    const auto f = hydro::force_pair<K, Conduction, OD>(
+    const auto f = hydro::force_pair<K, Conduction, O>(
         dx, dy, dz, hn::Sub(vxi, hn::Load(d, nb.vx + j)), hn::Sub(vyi, hn::Load(d, nb.vy + j)),
         hn::Sub(vzi, hn::Load(d, nb.vz + j)), r2, pi, pj, beta, alpha_u, mask);
     const auto m = hn::IfThenElseZero(mask, hn::Load(d, nb.m + j));
@@ -111,22 +116,32 @@ HWY_FLATTEN void force_loop(double beta, double alpha_u, const SphForceTarget& t
     v_sig = hn::Max(v_sig, f.v_signal);
     min_bin = hn::IfThenElse(mask, hn::Min(min_bin, hn::Load(d, nb.bin + j)), min_bin);
   }
-  out.ax += hn::GetLane(hn::SumOfLanes(d, ax));
-  out.ay += hn::GetLane(hn::SumOfLanes(d, ay));
-  out.az += hn::GetLane(hn::SumOfLanes(d, az));
-  out.du_dt += hn::GetLane(hn::SumOfLanes(d, du));
-  out.v_signal = hn::GetLane(hn::MaxOfLanes(d, v_sig));
-  out.min_bin = hn::GetLane(hn::MinOfLanes(d, min_bin));
+  out.ax += double(hn::GetLane(hn::SumOfLanes(d, ax)));
+  out.ay += double(hn::GetLane(hn::SumOfLanes(d, ay)));
+  out.az += double(hn::GetLane(hn::SumOfLanes(d, az)));
+  out.du_dt += double(hn::GetLane(hn::SumOfLanes(d, du)));
+  // The incoming maximum stays as it was unless a pair exceeds it (v_signal >= 0 per lane).
+  out.v_signal = std::max(out.v_signal, double(hn::GetLane(hn::MaxOfLanes(d, v_sig))));
+  out.min_bin = double(hn::GetLane(hn::MinOfLanes(d, min_bin)));
 }
 
+template <class T>
 void force_any(hydro::Kernel kernel, int dim, bool conduction, double beta, double alpha_u,
-               const SphForceTarget& t, const SphNeighbours& nb, SphForceResult& out) {
+               const SphForceTarget& t, const SphNeighboursT<T>& nb, SphForceResult& out) {
   hydro::dispatch_kernel(kernel, dim, [&](auto k) {
     if (conduction)
-      force_loop<decltype(k), true>(beta, alpha_u, t, nb, out);
+      force_loop<T, decltype(k), true>(beta, alpha_u, t, nb, out);
     else
-      force_loop<decltype(k), false>(beta, alpha_u, t, nb, out);
+      force_loop<T, decltype(k), false>(beta, alpha_u, t, nb, out);
   });
+}
+void force_double(hydro::Kernel kernel, int dim, bool conduction, double beta, double alpha_u,
+                  const SphForceTarget& t, const SphNeighbours& nb, SphForceResult& out) {
+  force_any(kernel, dim, conduction, beta, alpha_u, t, nb, out);
+}
+void force_float(hydro::Kernel kernel, int dim, bool conduction, double beta, double alpha_u,
+                 const SphForceTarget& t, const SphNeighboursT<float>& nb, SphForceResult& out) {
+  force_any(kernel, dim, conduction, beta, alpha_u, t, nb, out);
 }
 
 }  // namespace HWY_NAMESPACE
@@ -137,7 +152,8 @@ HWY_AFTER_NAMESPACE();
 namespace banyan::simd {
 
 HWY_EXPORT(density_any);
-HWY_EXPORT(force_any);
+HWY_EXPORT(force_double);
+HWY_EXPORT(force_float);
 
 void sph_density(hydro::Kernel kernel, int dim, const SphDensityTarget& i, const SphNeighbours& j,
                  double out[6]) {
@@ -146,7 +162,12 @@ void sph_density(hydro::Kernel kernel, int dim, const SphDensityTarget& i, const
 
 void sph_force(hydro::Kernel kernel, int dim, bool conduction, double beta, double conduction_alpha,
                const SphForceTarget& i, const SphNeighbours& j, SphForceResult& out) {
-  HWY_DYNAMIC_DISPATCH(force_any)(kernel, dim, conduction, beta, conduction_alpha, i, j, out);
+  HWY_DYNAMIC_DISPATCH(force_double)(kernel, dim, conduction, beta, conduction_alpha, i, j, out);
+}
+
+void sph_force(hydro::Kernel kernel, int dim, bool conduction, double beta, double conduction_alpha,
+               const SphForceTarget& i, const SphNeighboursT<float>& j, SphForceResult& out) {
+  HWY_DYNAMIC_DISPATCH(force_float)(kernel, dim, conduction, beta, conduction_alpha, i, j, out);
 }
 
 }  // namespace banyan::simd

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <iostream>
 #include <limits>
 #include <sstream>
@@ -85,7 +86,8 @@ std::string describe_non_finite(const particles::ParticleStore& store, int speci
 }
 
 std::uint64_t task_key(const Task& t) {
-  return (std::uint64_t(t.type) << 48) ^ (std::uint64_t(std::uint32_t(t.ci)) << 24) ^ std::uint64_t(std::uint32_t(t.cj));
+  return (std::uint64_t(t.type) << 48) ^ (std::uint64_t(std::uint32_t(t.ci)) << 24) ^
+         std::uint64_t(std::uint32_t(t.cj));
 }
 
 /// The physics modules `scene` switches on, in the order their tasks are added: SPH, external
@@ -134,9 +136,11 @@ Engine Engine::from_checkpoint(io::Checkpoint checkpoint, RunOptions options,
                                const std::vector<std::string>& overrides) {
   for (const auto& o : overrides)
     if (o.rfind("Restarts:", 0) != 0)
-      throw InputError("-P " + o + ": on --restart only Restarts:* keys may be overridden (the time-line and the "
+      throw InputError("-P " + o +
+                       ": on --restart only Restarts:* keys may be overridden (the time-line and the "
                        "physics are those of the checkpoint)");
-  auto params = scene::Parameters::from_string(checkpoint.parameters_yaml, "checkpoint parameters", overrides);
+  auto params =
+      scene::Parameters::from_string(checkpoint.parameters_yaml, "checkpoint parameters", overrides);
   auto scene = scene::Scene::from(std::move(params));
   return Engine(std::move(scene), std::move(checkpoint.particles), std::move(options), true, checkpoint.state,
                 std::move(checkpoint.space_state));
@@ -172,7 +176,8 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
   settings.periodic = scene_.boundary == scene::Boundary::periodic;
   settings.box = scene_.box_size;
   settings.cell_split_size = static_cast<int>(scene_.params.get_int("Scheduler", "cell_split_size"));
-  for (const auto& m : modules_) settings.kernel_support_factor = std::max(settings.kernel_support_factor, m->kernel_support_factor());
+  for (const auto& m : modules_)
+    settings.kernel_support_factor = std::max(settings.kernel_support_factor, m->kernel_support_factor());
   space_ = space::Space(settings);
   register_task_types();
   scheduler_ = std::make_unique<Scheduler>(options_.threads);
@@ -205,18 +210,23 @@ void Engine::log(const std::string& line, bool to_stdout) {
 
 void Engine::register_task_types() {
   auto cell = [this](const Task& t) -> const space::Cell& { return space_.cells()[t.ci]; };
-  drift_type_ = registry_.register_type("drift", [this, cell](const Task& t, int) { drift_cell(cell(t), drift_dt_); });
-  init_type_ = registry_.register_type("init_forces", [this, cell](const Task& t, int) { init_cell(cell(t)); });
+  drift_type_ =
+      registry_.register_type("drift", [this, cell](const Task& t, int) { drift_cell(cell(t), drift_dt_); });
+  init_type_ =
+      registry_.register_type("init_forces", [this, cell](const Task& t, int) { init_cell(cell(t)); });
   kick2_type_ = registry_.register_type("kick2", [this, cell](const Task& t, int) {
     if (!kick_opening_only_) kick_cell(cell(t), false);
   });
-  timestep_type_ = registry_.register_type("timestep", [this, cell](const Task& t, int) { timestep_cell(cell(t)); });
-  kick1_type_ = registry_.register_type("kick1", [this, cell](const Task& t, int) { kick_cell(cell(t), true); });
+  timestep_type_ =
+      registry_.register_type("timestep", [this, cell](const Task& t, int) { timestep_cell(cell(t)); });
+  kick1_type_ =
+      registry_.register_type("kick1", [this, cell](const Task& t, int) { kick_cell(cell(t), true); });
   global_dt_type_ = registry_.register_type("global_timestep", [this](const Task&, int) {
     // Every particle is active with global time-steps: all take the smallest bin.
     int b = timestep::kMaxTimeBins;
     for (const auto& store : particles_.species)
-      for (std::size_t i = 0; i < store.size(); ++i) b = std::min<int>(b, store.data<std::int8_t>(Field::time_bin)[i]);
+      for (std::size_t i = 0; i < store.size(); ++i)
+        b = std::min<int>(b, store.data<std::int8_t>(Field::time_bin)[i]);
     global_bin_ = b;
     for (auto& store : particles_.species) {
       if (store.empty()) continue;
@@ -354,8 +364,8 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     if (options_.dump_graph && state_.step <= 1 && !first) {
       std::ostringstream dot;
       write_dot(dot, graph_);
-      io::write_text_atomic(options_.output_dir / ("graph_" + std::to_string(state_.step) + "_" + phase + ".dot"),
-                            dot.str());
+      io::write_text_atomic(
+          options_.output_dir / ("graph_" + std::to_string(state_.step) + "_" + phase + ".dot"), dot.str());
     }
     for (std::size_t t = 0; t < graph_.size(); ++t) {
       auto it = last_cost_.find(task_key(graph_.task(TaskId(t))));
@@ -379,7 +389,8 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
   // Phase 1: what must finish before any force (SPH density and smoothing lengths).
   for (int attempt = 0;; ++attempt) {
     graph_.clear();
-    StepTasks pre{graph_, space_, ti, active_leaves, cell_active, none, none, none, none, scene_.time.global_timestep};
+    StepTasks pre{graph_, space_, ti,   active_leaves, cell_active,
+                  none,   none,   none, none,          scene_.time.global_timestep};
     for (auto& m : modules_) m->add_pre_force_tasks(pre);
     if (graph_.empty()) break;
     run_graph("density", "pre-force");
@@ -394,7 +405,8 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
 
   // Phase 2: forces, closing kick, new time-steps, opening kick.
   graph_.clear();
-  std::vector<TaskId> begin(cells.size(), -1), end(cells.size(), -1), tstep(cells.size(), -1), kick1(cells.size(), -1);
+  std::vector<TaskId> begin(cells.size(), -1), end(cells.size(), -1), tstep(cells.size(), -1),
+      kick1(cells.size(), -1);
   const bool more_steps = ti < timestep::kMaxTicks;
   TaskId global = -1;
   if (more_steps && scene_.time.global_timestep && !first) global = graph_.add_task(global_dt_type_);
@@ -418,7 +430,8 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     global = graph_.add_task(global_dt_type_);
     for (auto leaf : active_leaves) graph_.add_dependency(tstep[leaf], global);
   }
-  StepTasks step{graph_, space_, ti, active_leaves, cell_active, begin, end, tstep, kick1, scene_.time.global_timestep};
+  StepTasks step{graph_, space_, ti,    active_leaves, cell_active,
+                 begin,  end,    tstep, kick1,         scene_.time.global_timestep};
   for (auto& m : modules_) m->add_tasks(step);
   run_graph("force", "force");
   timers_.busy_fraction = wall_ns_ > 0 ? double(busy_ns_) / double(wall_ns_) : 0;
@@ -440,37 +453,48 @@ void Engine::drift_to(IntegerTime ti) {
   drift_target_ = ti;
   graph_.clear();
   for (auto leaf : space_.leaves())
-    if (space_.cells()[leaf].size()) graph_.add_task(drift_type_, leaf, -1, 0, double(space_.cells()[leaf].size()));
+    if (space_.cells()[leaf].size())
+      graph_.add_task(drift_type_, leaf, -1, 0, double(space_.cells()[leaf].size()));
   run_tasks("drift", false, true);
   timers_.tasks += graph_.size();
   drift_tick_ = ti;
 }
 
 particles::Particles Engine::predicted_at(IntegerTime ti) const {
+  particles::Particles p = particles_;
+  predict(ti, p);
+  return p;
+}
+
+void Engine::predict(IntegerTime ti, particles::Particles& p) const {
   // At time_end every particle has had its closing kick and no opening one: v is v(t).
   const bool synchronised = ti == timestep::kMaxTicks;
   // Between its kicks a particle carries its mid-step velocity; at time t it moves with
   // v(t) = v_half + a (t - t_mid), t_mid the middle of [ti_begin, ti_end] (the leapfrog's
   // second-order prediction). Outputs at a step boundary are taken after the opening kick.
-  particles::Particles p = particles_;
+  // p holds copies of (some of) the fields of particles_, which gives the times and rates.
   const bool periodic = scene_.boundary == scene::Boundary::periodic;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     auto& store = p.species[s];
+    const auto& from = particles_.species[s];
     if (store.empty()) continue;
-    const auto* begin = store.data<std::int64_t>(Field::ti_begin);
-    const auto* end = store.data<std::int64_t>(Field::ti_end);
+    const auto* begin = from.data<std::int64_t>(Field::ti_begin);
+    const auto* end = from.data<std::int64_t>(Field::ti_end);
+    const bool predict_u = store.has(Field::internal_energy) && from.has(Field::internal_energy_rate);
     for (int d = 0; d < 3; ++d) {
-      double* v = store.data<double>(Field::velocities, d);
-      const double* a = store.data<double>(Field::acceleration, d);
-      for (std::size_t i = 0; i < store.size() && !synchronised; ++i) {
-        const double since_mid = (double(ti - begin[i]) - 0.5 * double(end[i] - begin[i])) * timeline_.time_base();
-        v[i] += a[i] * since_mid;
-        if (d == 0 && store.has(Field::internal_energy_rate)) {
-          double& u = store.data<double>(Field::internal_energy)[i];
-          u = std::max(0.0, u + store.data<double>(Field::internal_energy_rate)[i] * since_mid);
+      if (store.has(Field::velocities) && !synchronised) {
+        double* v = store.data<double>(Field::velocities, d);
+        const double* a = from.data<double>(Field::acceleration, d);
+        double* u = predict_u && d == 0 ? store.data<double>(Field::internal_energy) : nullptr;
+        const double* u_dt = u ? from.data<double>(Field::internal_energy_rate) : nullptr;
+        for (std::size_t i = 0; i < store.size(); ++i) {
+          const double since_mid =
+              (double(ti - begin[i]) - 0.5 * double(end[i] - begin[i])) * timeline_.time_base();
+          v[i] += a[i] * since_mid;
+          if (u) u[i] = std::max(0.0, u[i] + u_dt[i] * since_mid);
         }
       }
-      if (periodic && d < scene_.dimension) {
+      if (periodic && d < scene_.dimension && store.has(Field::coordinates)) {
         double* x = store.data<double>(Field::coordinates, d);
         const double L = scene_.box_size[d];
         for (std::size_t i = 0; i < store.size(); ++i) {
@@ -481,14 +505,32 @@ particles::Particles Engine::predicted_at(IntegerTime ti) const {
       }
     }
   }
-  return p;
 }
 
 GlobalStatistics Engine::statistics_at(IntegerTime ti) const {
-  const auto p = ti == 0 && state_.step == 0 ? particles_ : predicted_at(ti);
-  auto s = compute_statistics(p);
-  for (const auto& m : modules_) s.e_pot += m->potential_energy(p);
-  return s;
+  auto statistics_of = [&](const particles::Particles& p) {
+    auto s = compute_statistics(p);
+    for (const auto& m : modules_) s.e_pot += m->potential_energy(p);
+    return s;
+  };
+  if (ti == 0 && state_.step == 0) return statistics_of(particles_);
+  // What compute_statistics and the modules' potential_energy read, copied into a buffer kept
+  // between rows (a copy of every field, fresh each row, was ~10 % of a Sedov run).
+  constexpr Field kRead[] = {Field::masses, Field::coordinates, Field::velocities, Field::internal_energy,
+                             Field::potential};
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    const auto& from = particles_.species[s];
+    auto& to = statistics_copy_.species[s];
+    std::vector<Field> fields;
+    for (Field f : kRead)
+      if (from.has(f)) fields.push_back(f);
+    if (to.fields() != fields || to.species() != from.species())
+      to = particles::ParticleStore(from.species(), fields);
+    if (to.size() != from.size()) to.resize(from.size());
+    for (Field f : fields) std::memcpy(to.bytes(f).data(), from.bytes(f).data(), from.bytes(f).size());
+  }
+  predict(ti, statistics_copy_);
+  return statistics_of(statistics_copy_);
 }
 
 io::SnapshotInfo Engine::snapshot_info(double t) const {
@@ -510,8 +552,9 @@ void Engine::write_snapshot(IntegerTime ti) {
   std::snprintf(name, sizeof name, "%s_%04d.hdf5", scene_.params.get_string("Snapshots", "basename").c_str(),
                 state_.next_snapshot_index);
   // snapshot_0000 holds the initial velocities exactly (taken before the first half kick).
-  io::write_snapshot(options_.output_dir / name, scene_, ti == 0 && state_.step == 0 ? particles_ : predicted_at(ti),
-                     info, scene_.params.get_bool("Snapshots", "xdmf"));
+  io::write_snapshot(options_.output_dir / name, scene_,
+                     ti == 0 && state_.step == 0 ? particles_ : predicted_at(ti), info,
+                     scene_.params.get_bool("Snapshots", "xdmf"));
   log("snapshot " + std::string(name) + " at t=" + std::to_string(info.time), false);
   ++state_.next_snapshot_index;
   state_.ti_next_snapshot = next_output_tick(timeline_, scene_.params.get_real("Snapshots", "time_first"),
@@ -520,9 +563,8 @@ void Engine::write_snapshot(IntegerTime ti) {
 
 void Engine::write_statistics(IntegerTime ti) {
   const auto s = statistics_at(ti);
-  std::ofstream(options_.output_dir / "statistics.csv", std::ios::app)
-      << statistics_csv_row(state_.step, timeline_.time_of(ti), last_dt_, s, last_updated_,
-                            wall_at_start_ + session_seconds());
+  std::ofstream(options_.output_dir / "statistics.csv", std::ios::app) << statistics_csv_row(
+      state_.step, timeline_.time_of(ti), last_dt_, s, last_updated_, wall_at_start_ + session_seconds());
   state_.ti_next_statistics = next_output_tick(timeline_, scene_.time.time_begin,
                                                scene_.params.get_real("Statistics", "delta_time"), ti);
 }
@@ -537,8 +579,8 @@ void Engine::write_checkpoint() {
   const double wall = wall_at_start_ + session_seconds();
   state_.wall_seconds = wall;
   state_.statistics_bytes = std::filesystem::file_size(options_.output_dir / "statistics.csv");
-  io::write_checkpoint(options_.output_dir / scene_.params.get_string("Restarts", "subdir"), scene_.params.to_yaml(),
-                       state_, particles_, space_.serialize());
+  io::write_checkpoint(options_.output_dir / scene_.params.get_string("Restarts", "subdir"),
+                       scene_.params.to_yaml(), state_, particles_, space_.serialize());
   last_checkpoint_wall_ = wall;
   log("checkpoint written at step " + std::to_string(state_.step) + ", t=" + std::to_string(time()), false);
 }
@@ -707,8 +749,7 @@ void Engine::one_step() {
   ++state_.step;
   long long updated = 0;
   for (const auto& store : particles_.species)
-    for (std::size_t i = 0; i < store.size(); ++i)
-      updated += is_active(store, i, ti_end);
+    for (std::size_t i = 0; i < store.size(); ++i) updated += is_active(store, i, ti_end);
   last_updated_ = updated;
   run_force_graph(ti_end, false);
   check_finite("after the force tasks");
@@ -721,12 +762,13 @@ void Engine::one_step() {
   const double done = frac - session_start_fraction_;
   const double eta = done > 0 ? wall / done * (1 - frac) : NAN;
   char line[400];
-  std::snprintf(line, sizeof line,
-                "step %6lld  t=%.6e  dt=%.3e  updated %8lld/%zu  %.3e s/step  ETA %s  tasks %zu  busy %3.0f%%  "
-                "rebuild %.3f s%s",
-                state_.step, time(), last_dt_, last_updated_, particles_.total(), timers_.step_seconds,
-                format_duration(eta).c_str(), timers_.tasks, 100.0 * timers_.busy_fraction, timers_.rebuild_seconds,
-                timers_.rebuilt ? " (rebuilt)" : "");
+  std::snprintf(
+      line, sizeof line,
+      "step %6lld  t=%.6e  dt=%.3e  updated %8lld/%zu  %.3e s/step  ETA %s  tasks %zu  busy %3.0f%%  "
+      "rebuild %.3f s%s",
+      state_.step, time(), last_dt_, last_updated_, particles_.total(), timers_.step_seconds,
+      format_duration(eta).c_str(), timers_.tasks, 100.0 * timers_.busy_fraction, timers_.rebuild_seconds,
+      timers_.rebuilt ? " (rebuilt)" : "");
   const bool show = wall - last_progress_wall_ >= 1.0 || is_end || state_.step <= 1;
   if (show) last_progress_wall_ = wall;
   log(line, show);
@@ -751,7 +793,8 @@ StopReason Engine::run() {
           "; resume with: banyan run " + options_.scene_file + " --restart " + options_.output_dir.string());
       return stop_requested ? StopReason::stop_file : StopReason::max_run_hours;
     }
-    if (wall_at_start_ + session_seconds() - last_checkpoint_wall_ >= delta_hours * 3600.0) write_checkpoint();
+    if (wall_at_start_ + session_seconds() - last_checkpoint_wall_ >= delta_hours * 3600.0)
+      write_checkpoint();
   }
   write_checkpoint();
   log("done: " + std::to_string(state_.step) + " steps to t=" + std::to_string(time()));

@@ -32,9 +32,9 @@ namespace banyan::engine {
 struct RunOptions {
   std::filesystem::path output_dir = "runs/out";
   int threads = 1;
-  bool quiet = false;        ///< no progress lines on stdout (run.log still gets them)
-  std::string scene_file;    ///< for the "how to resume" line
-  bool dump_graph = false;   ///< write the first step's task graph as Graphviz dot
+  bool quiet = false;       ///< no progress lines on stdout (run.log still gets them)
+  std::string scene_file;   ///< for the "how to resume" line
+  bool dump_graph = false;  ///< write the first step's task graph as Graphviz dot
 };
 
 /// Why run() returned.
@@ -82,8 +82,8 @@ class Engine {
   void set_log_preamble(std::string text) { log_preamble_ = std::move(text); }
 
  private:
-  Engine(scene::Scene scene, particles::Particles particles, RunOptions options, bool resumed, io::RunState state,
-         std::vector<std::byte> space_state = {});
+  Engine(scene::Scene scene, particles::Particles particles, RunOptions options, bool resumed,
+         io::RunState state, std::vector<std::byte> space_state = {});
 
   void register_task_types();
   void start();
@@ -103,7 +103,10 @@ class Engine {
   void write_checkpoint();
   void log(const std::string& line, bool to_stdout = true);
   GlobalStatistics statistics_at(timestep::IntegerTime ti) const;
+  /// A copy of the particles with velocities and internal energies predicted to tick ti.
   particles::Particles predicted_at(timestep::IntegerTime ti) const;
+  /// Predicts p (copies of some of particles_' fields) to tick ti.
+  void predict(timestep::IntegerTime ti, particles::Particles& p) const;
   /// Runs graph_ (phase: "drift", "pre-force", "force", "opening kick" for messages). With
   /// Scheduler:check_finite, the cells of each task are checked right after it ran, and every
   /// value before the session's first graph and after a graph with a task that check does not
@@ -133,6 +136,8 @@ class Engine {
 
   scene::Scene scene_;
   particles::Particles particles_;
+  /// statistics_at()'s copy of the fields it reads, kept between rows.
+  mutable particles::Particles statistics_copy_;
   RunOptions options_;
   space::Space space_;
   std::vector<std::unique_ptr<PhysicsModule>> modules_;
@@ -160,7 +165,7 @@ class Engine {
   timestep::IntegerTime ti_force_ = 0;
   double drift_dt_ = 0;
   bool kick_opening_only_ = false;
-  int global_bin_ = 0;  ///< global time-stepping: the bin every particle takes
+  int global_bin_ = 0;                    ///< global time-stepping: the bin every particle takes
   timestep::IntegerTime drift_tick_ = 0;  ///< tick the positions are drifted to
   std::ofstream run_log_;
   std::string log_preamble_;

@@ -18,8 +18,8 @@ namespace {
 
 /// Raw pointers to the gas fields the loops use (fetched once per task).
 struct Gas {
-  double *x[3], *v[3], *a[3], *m, *h, *u, *u_pred, *u_dt, *rho, *rho_dh, *p, *c, *f, *div_v, *curl[3], *balsara,
-      *v_sig, *alpha;
+  double *x[3], *v[3], *a[3], *m, *h, *u, *u_pred, *u_dt, *rho, *rho_dh, *p, *c, *f, *div_v, *curl[3],
+      *balsara, *v_sig, *alpha;
   std::int8_t *bin, *min_bin;
   std::int64_t *ti_begin, *ti_end;
   std::uint64_t* id;
@@ -85,12 +85,40 @@ struct TargetReach {
     const double p[3] = {x, y, z};
     double d2 = 0;
     for (int d = 0; d < 3; ++d) {
-      const double e = std::max({lo[d] - p[d], 0.0, p[d] - hi[d]});
+      const double e = std::max(std::max(lo[d] - p[d], p[d] - hi[d]), 0.0);
       d2 += e * e;
     }
     return d2;
   }
 };
+
+/// The particles of `cell` (shift applied) that a TargetReach can touch, or all of them.
+void select_candidates(const Gas& g, const space::Cell& cell, const std::array<double, 3>& shift,
+                       double support_factor, const TargetReach* reach, std::vector<std::size_t>& index) {
+  const std::size_t first = cell.first[0], n_cell = cell.count[0];
+  index.clear();
+  if (reach && n_cell) {
+    // The farthest point of the cell's bounding box within reach of the targets: every particle
+    // is (neighbour_support only adds candidates), no test per particle.
+    double far2 = 0;
+    for (int d = 0; d < 3; ++d) {
+      const double e = std::max(
+          std::max(reach->lo[d] - (cell.bbox_lo[d] + shift[d]), cell.bbox_hi[d] + shift[d] - reach->hi[d]),
+          0.0);
+      far2 += e * e;
+    }
+    if (far2 < reach->reach * reach->reach) reach = nullptr;
+  }
+  for (std::size_t j = first; j < first + n_cell; ++j) {
+    if (reach) {
+      const double d2 = reach->distance2(g.x[0][j] + shift[0], g.x[1][j] + shift[1], g.x[2][j] + shift[2]);
+      const double r =
+          reach->neighbour_support ? std::max(reach->reach, support_factor * g.h[j]) : reach->reach;
+      if (!(d2 < r * r)) continue;
+    }
+    index.push_back(j);
+  }
+}
 
 /// One cell's particles packed for the SIMD loops (simd/kernels.h): contiguous, padded with
 /// zeros to simd::padding(), the periodic shift applied; optionally only those a TargetReach
@@ -100,18 +128,9 @@ struct PackedCell {
   AlignedVector<double> x, y, z, vx, vy, vz, m, h_inv, pressure_term, rho, p, c, viscosity, u, bin;
   std::vector<std::size_t> index;  ///< particle index of each packed entry
 
-  void pack(const Gas& g, const space::Cell& cell, const std::array<double, 3>& shift, bool force, double alpha,
-            double support_factor = 0, const TargetReach* reach = nullptr) {
-    const std::size_t first = cell.first[0], n_cell = cell.count[0];
-    index.clear();
-    for (std::size_t j = first; j < first + n_cell; ++j) {
-      if (reach) {
-        const double d2 = reach->distance2(g.x[0][j] + shift[0], g.x[1][j] + shift[1], g.x[2][j] + shift[2]);
-        const double r = reach->neighbour_support ? std::max(reach->reach, support_factor * g.h[j]) : reach->reach;
-        if (!(d2 < r * r)) continue;
-      }
-      index.push_back(j);
-    }
+  void pack(const Gas& g, const space::Cell& cell, const std::array<double, 3>& shift, bool force,
+            double alpha, double support_factor = 0, const TargetReach* reach = nullptr) {
+    select_candidates(g, cell, shift, support_factor, reach, index);
     const std::size_t n = index.size();
     const std::size_t n_pad = simd::padded(n);
     auto copy = [&](AlignedVector<double>& v, const double* from, double add) {
@@ -137,8 +156,22 @@ struct PackedCell {
     }
   }
   simd::SphNeighbours view() const {
-    return {x.data(),  y.data(), z.data(), vx.data(), vy.data(),        vz.data(), m.data(), h_inv.data(),
-            pressure_term.data(), rho.data(), p.data(), c.data(), viscosity.data(), u.data(), bin.data(), size};
+    return {x.data(),
+            y.data(),
+            z.data(),
+            vx.data(),
+            vy.data(),
+            vz.data(),
+            m.data(),
+            h_inv.data(),
+            pressure_term.data(),
+            rho.data(),
+            p.data(),
+            c.data(),
+            viscosity.data(),
+            u.data(),
+            bin.data(),
+            size};
   }
   std::size_t size = 0;
 };
@@ -164,8 +197,9 @@ bool any_active(const Gas& g, const space::Cell& c, timestep::IntegerTime ti) {
 
 /// Density loop on the SIMD back end, gather form: the active particles of `a` over the
 /// neighbours in `b` (shift applied to b), i side only.
-void density_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b, const std::array<double, 3>& shift,
-                         timestep::IntegerTime ti, bool self, Kernel kernel, int dim) {
+void density_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b,
+                         const std::array<double, 3>& shift, timestep::IntegerTime ti, bool self,
+                         Kernel kernel, int dim) {
   if (!any_active(g, a, ti)) return;
   PackedCell& pc = t_packed;
   if (self) {
@@ -179,17 +213,165 @@ void density_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b, con
     if (g.ti_end[i] != ti) continue;
     const std::ptrdiff_t me = self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1;
     double out[6] = {g.rho[i], g.rho_dh[i], g.div_v[i], g.curl[0][i], g.curl[1][i], g.curl[2][i]};
-    simd::sph_density(kernel, dim, {g.x[0][i], g.x[1][i], g.x[2][i], g.v[0][i], g.v[1][i], g.v[2][i], 1.0 / g.h[i], me},
+    simd::sph_density(kernel, dim,
+                      {g.x[0][i], g.x[1][i], g.x[2][i], g.v[0][i], g.v[1][i], g.v[2][i], 1.0 / g.h[i], me},
                       nb, out);
     g.rho[i] = out[0], g.rho_dh[i] = out[1], g.div_v[i] = out[2];
     for (int d = 0; d < 3; ++d) g.curl[d][i] = out[3 + d];
   }
 }
 
+/// The scales that make one force task's values dimensionless for the float loop
+/// (Scheduler:sph_precision mixed): length L (the targets' largest support), velocity V (the
+/// largest sound speed or speed relative to the first target), mass M (the largest mass) and
+/// density M / L^dim. The force formula is homogeneous in them, so the float loop returns
+/// acceleration / (V^2 / L), du/dt / (V^3 / L) and v_signal / V: with every input of order one,
+/// nothing over- or underflows in float whatever the units (cgs densities of 1e-24 g/cm^3 give
+/// pressure terms of 1e36).
+struct ForceScales {
+  std::array<double, 3> origin{}, v_ref{};
+  double L = 1, V = 1, M = 1, R = 1;
+  double pressure_term = 1, pressure = 1, u = 1;  ///< V^2 / R, R V^2, V^2
+
+  bool valid() const {
+    for (double x : {L, V, M, R, pressure_term, pressure, u})
+      if (!(x > 0 && std::isfinite(x))) return false;
+    return true;
+  }
+};
+
+/// One cell's force-loop candidates in float, made dimensionless by a ForceScales, packed
+/// straight from the particles (no double copy first). One per thread.
+struct PackedCellF {
+  AlignedVector<float> x, y, z, vx, vy, vz, m, h_inv, pressure_term, rho, p, c, viscosity, u, bin;
+  std::vector<std::size_t> index;
+  std::size_t size = 0;
+
+  /// Raises v_max and m_max to the candidates' largest speed relative to k.v_ref, sound speed
+  /// and mass.
+  void extremes(const Gas& g, const ForceScales& k, double& v_max, double& m_max) const {
+    for (std::size_t j : index) {
+      const double dv[3] = {g.v[0][j] - k.v_ref[0], g.v[1][j] - k.v_ref[1], g.v[2][j] - k.v_ref[2]};
+      v_max = std::max(v_max, std::max(g.c[j], std::sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])));
+      m_max = std::max(m_max, g.m[j]);
+    }
+  }
+  void pack(const Gas& g, const std::array<double, 3>& shift, double alpha, const ForceScales& k) {
+    const std::size_t n = index.size(), n_pad = simd::padded(n);
+    for (auto* v :
+         {&x, &y, &z, &vx, &vy, &vz, &m, &h_inv, &pressure_term, &rho, &p, &c, &viscosity, &u, &bin})
+      v->resize(n_pad);
+    const double L_inv = 1 / k.L, V_inv = 1 / k.V, M_inv = 1 / k.M, R_inv = 1 / k.R;
+    const double pt_inv = 1 / k.pressure_term, p_inv = 1 / k.pressure, u_inv = 1 / k.u;
+    const double o[3] = {k.origin[0] - shift[0], k.origin[1] - shift[1], k.origin[2] - shift[2]};
+    for (std::size_t q = 0; q < n; ++q) {
+      const std::size_t j = index[q];
+      x[q] = float((g.x[0][j] - o[0]) * L_inv);
+      y[q] = float((g.x[1][j] - o[1]) * L_inv);
+      z[q] = float((g.x[2][j] - o[2]) * L_inv);
+      vx[q] = float((g.v[0][j] - k.v_ref[0]) * V_inv);
+      vy[q] = float((g.v[1][j] - k.v_ref[1]) * V_inv);
+      vz[q] = float((g.v[2][j] - k.v_ref[2]) * V_inv);
+      m[q] = float(g.m[j] * M_inv);
+      h_inv[q] = float(k.L / g.h[j]);
+      pressure_term[q] = float(g.f[j] * g.p[j] / (g.rho[j] * g.rho[j]) * pt_inv);
+      rho[q] = float(g.rho[j] * R_inv);
+      p[q] = float(g.p[j] * p_inv);
+      c[q] = float(g.c[j] * V_inv);
+      viscosity[q] = float((g.alpha ? g.alpha[j] : alpha) * g.balsara[j]);
+      u[q] = float(g.u_pred[j] * u_inv);
+      bin[q] = float(g.bin[j]);
+    }
+    // Padding lanes: zero mass and 1/h, far outside every support.
+    for (auto* v : {&vx, &vy, &vz, &m, &h_inv, &pressure_term, &rho, &p, &c, &viscosity, &u, &bin})
+      std::fill(v->begin() + n, v->end(), 0.0f);
+    for (auto* v : {&x, &y, &z}) std::fill(v->begin() + n, v->end(), 1e30f);
+    size = n;
+  }
+  simd::SphNeighboursT<float> view() const {
+    return {x.data(),
+            y.data(),
+            z.data(),
+            vx.data(),
+            vy.data(),
+            vz.data(),
+            m.data(),
+            h_inv.data(),
+            pressure_term.data(),
+            rho.data(),
+            p.data(),
+            c.data(),
+            viscosity.data(),
+            u.data(),
+            bin.data(),
+            size};
+  }
+};
+
+thread_local PackedCellF t_packed_float;
+
 /// Force loop on the SIMD back end, gather form (i side only, pairs within max(H_i, H_j)).
 void force_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b, const std::array<double, 3>& shift,
                        timestep::IntegerTime ti, bool self, const SphSettings& set) {
   if (!any_active(g, a, ti)) return;
+  if (set.mixed_force) {
+    const double H = kernel_info(set.kernel, set.dimension).support_factor;
+    const TargetReach reach = active_reach(g, a, ti, H, true);
+    PackedCellF& pf = t_packed_float;
+    select_candidates(g, b, shift, H, self ? nullptr : &reach, pf.index);
+    ForceScales k;
+    k.origin = reach.lo;
+    k.L = reach.reach;
+    double v_max = 0, m_max = 0;
+    for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i)
+      if (g.ti_end[i] == ti) {
+        k.v_ref = {g.v[0][i], g.v[1][i], g.v[2][i]};
+        break;
+      }
+    for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i)
+      if (g.ti_end[i] == ti) {
+        const double s = std::hypot(g.v[0][i] - k.v_ref[0], g.v[1][i] - k.v_ref[1], g.v[2][i] - k.v_ref[2]);
+        v_max = std::max({v_max, s, g.c[i]});
+        m_max = std::max(m_max, g.m[i]);
+      }
+    pf.extremes(g, k, v_max, m_max);
+    if (v_max > 0) k.V = v_max;
+    if (m_max > 0) k.M = m_max;
+    k.R = k.M / std::pow(k.L, set.dimension);
+    k.pressure_term = k.V * k.V / k.R, k.pressure = k.R * k.V * k.V, k.u = k.V * k.V;
+    if (k.valid()) {
+      pf.pack(g, shift, set.alpha, k);
+      const simd::SphNeighboursT<float> nb = pf.view();
+      const double L_inv = 1 / k.L, V_inv = 1 / k.V;
+      const double acc_scale = k.V * k.V / k.L, du_scale = acc_scale * k.V;
+      for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) {
+        if (g.ti_end[i] != ti) continue;
+        simd::SphForceTarget t{(g.x[0][i] - k.origin[0]) * L_inv,
+                               (g.x[1][i] - k.origin[1]) * L_inv,
+                               (g.x[2][i] - k.origin[2]) * L_inv,
+                               (g.v[0][i] - k.v_ref[0]) * V_inv,
+                               (g.v[1][i] - k.v_ref[1]) * V_inv,
+                               (g.v[2][i] - k.v_ref[2]) * V_inv,
+                               k.L / g.h[i],
+                               g.f[i] * g.p[i] / (g.rho[i] * g.rho[i]) / k.pressure_term,
+                               g.rho[i] / k.R,
+                               g.p[i] / k.pressure,
+                               g.c[i] * V_inv,
+                               (g.alpha ? g.alpha[i] : set.alpha) * g.balsara[i],
+                               g.u_pred[i] / k.u,
+                               self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1};
+        simd::SphForceResult r{0, 0, 0, 0, g.v_sig[i] * V_inv, double(g.min_bin[i])};
+        simd::sph_force(set.kernel, set.dimension, set.conduction, set.beta, set.conduction_alpha, t, nb, r);
+        g.a[0][i] += r.ax * acc_scale, g.a[1][i] += r.ay * acc_scale, g.a[2][i] += r.az * acc_scale;
+        g.u_dt[i] += r.du_dt * du_scale;
+        g.v_sig[i] = std::max(g.v_sig[i], r.v_signal * k.V);
+        g.min_bin[i] = static_cast<std::int8_t>(r.min_bin);
+      }
+      return;
+    }
+    // Scales not representable (a zero or non-finite value): the double loop below.
+  }
+
   PackedCell& pc = t_packed;
   const double H = kernel_info(set.kernel, set.dimension).support_factor;
   if (self) {
@@ -201,10 +383,13 @@ void force_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b, const
   const simd::SphNeighbours nb = pc.view();
   for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) {
     if (g.ti_end[i] != ti) continue;
-    simd::SphForceTarget t{g.x[0][i], g.x[1][i], g.x[2][i], g.v[0][i], g.v[1][i], g.v[2][i], 1.0 / g.h[i],
-                           g.f[i] * g.p[i] / (g.rho[i] * g.rho[i]), g.rho[i], g.p[i], g.c[i],
-                           (g.alpha ? g.alpha[i] : set.alpha) * g.balsara[i], g.u_pred[i],
-                           self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1};
+    simd::SphForceTarget t{g.x[0][i],    g.x[1][i],
+                           g.x[2][i],    g.v[0][i],
+                           g.v[1][i],    g.v[2][i],
+                           1.0 / g.h[i], g.f[i] * g.p[i] / (g.rho[i] * g.rho[i]),
+                           g.rho[i],     g.p[i],
+                           g.c[i],       (g.alpha ? g.alpha[i] : set.alpha) * g.balsara[i],
+                           g.u_pred[i],  self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1};
     simd::SphForceResult r{0, 0, 0, 0, g.v_sig[i], double(g.min_bin[i])};
     simd::sph_force(set.kernel, set.dimension, set.conduction, set.beta, set.conduction_alpha, t, nb, r);
     g.a[0][i] += r.ax, g.a[1][i] += r.ay, g.a[2][i] += r.az;
@@ -245,6 +430,7 @@ SphSettings SphSettings::from(const scene::Scene& s) {
   o.u_min = p.get_real("SPH", "minimal_internal_energy");
   o.limiter = p.get_bool("SPH", "timestep_limiter") && !s.time.global_timestep;
   o.eos = EquationOfState::from_parameters(p);
+  o.mixed_force = p.get_string("Scheduler", "sph_precision") == "mixed";
   return o;
 }
 
@@ -264,8 +450,8 @@ Sph::Sph(const scene::Scene& scene, particles::Particles& particles, const times
 }
 
 std::vector<std::string> Sph::task_type_names() const {
-  std::vector<std::string> n = {"sph_density_init", "sph_density_self", "sph_density_pair", "sph_ghost",
-                                "sph_force_self",   "sph_force_pair"};
+  std::vector<std::string> n = {"sph_density_init", "sph_density_self", "sph_density_pair",
+                                "sph_ghost",        "sph_force_self",   "sph_force_pair"};
   if (settings_.limiter) {
     n.push_back("sph_limiter_self");
     n.push_back("sph_limiter_pair");
@@ -275,15 +461,20 @@ std::vector<std::string> Sph::task_type_names() const {
 
 void Sph::register_task_types(engine::TaskRegistry& r) {
   auto cell = [this](const engine::Task& t) -> const space::Cell& { return space_->cells()[t.ci]; };
-  t_init_ = r.register_type("sph_density_init", [this, cell](const engine::Task& t, int) { density_init(cell(t)); });
-  t_dself_ = r.register_type("sph_density_self", [this, cell](const engine::Task& t, int) { density_self(cell(t)); });
+  t_init_ = r.register_type("sph_density_init",
+                            [this, cell](const engine::Task& t, int) { density_init(cell(t)); });
+  t_dself_ = r.register_type("sph_density_self",
+                             [this, cell](const engine::Task& t, int) { density_self(cell(t)); });
   t_dpair_ = r.register_type("sph_density_pair",
                              [this](const engine::Task& t, int) { density_pair(density_pairs_[t.payload]); });
   t_ghost_ = r.register_type("sph_ghost", [this](const engine::Task& t, int) { ghost(t.ci); });
-  t_fself_ = r.register_type("sph_force_self", [this, cell](const engine::Task& t, int) { force_self(cell(t)); });
-  t_fpair_ = r.register_type("sph_force_pair", [this](const engine::Task& t, int) { force_pair(force_pairs_[t.payload]); });
+  t_fself_ =
+      r.register_type("sph_force_self", [this, cell](const engine::Task& t, int) { force_self(cell(t)); });
+  t_fpair_ = r.register_type("sph_force_pair",
+                             [this](const engine::Task& t, int) { force_pair(force_pairs_[t.payload]); });
   if (settings_.limiter) {
-    t_lself_ = r.register_type("sph_limiter_self", [this, cell](const engine::Task& t, int) { limiter_self(cell(t)); });
+    t_lself_ = r.register_type("sph_limiter_self",
+                               [this, cell](const engine::Task& t, int) { limiter_self(cell(t)); });
     t_lpair_ = r.register_type("sph_limiter_pair",
                                [this](const engine::Task& t, int) { limiter_pair(force_pairs_[t.payload]); });
   }
@@ -325,7 +516,8 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
   }
   for (std::size_t k = 0; k < density_pairs_.size(); ++k) {
     const auto& p = density_pairs_[k];
-    const auto t = g.add_task(t_dpair_, p.ci, p.cj, k, double(cells[p.ci].count[0]) * double(cells[p.cj].count[0]));
+    const auto t =
+        g.add_task(t_dpair_, p.ci, p.cj, k, double(cells[p.ci].count[0]) * double(cells[p.cj].count[0]));
     for (auto c : {p.ci, p.cj}) {
       if (init[c] < 0) continue;  // not active: nothing of it is written
       g.add_dependency(init[c], t);
@@ -408,11 +600,12 @@ namespace {
 
 /// Adds the density sums of neighbour j to particle i (i-side gather).
 template <class K>
-inline void add_density(Gas& g, std::size_t i, std::size_t j, const std::array<double, 3>& shift, double h_inv) {
+inline void add_density(Gas& g, std::size_t i, std::size_t j, const std::array<double, 3>& shift,
+                        double h_inv) {
   DensitySums<Ops> s{g.rho[i], g.rho_dh[i], g.div_v[i], g.curl[0][i], g.curl[1][i], g.curl[2][i]};
   const auto [dx, dy, dz, r2] = separation(g, i, j, shift);
-  density_pair<K, Ops>(dx, dy, dz, g.v[0][i] - g.v[0][j], g.v[1][i] - g.v[1][j], g.v[2][i] - g.v[2][j], r2, g.m[j],
-                       h_inv, true, s);
+  density_pair<K, Ops>(dx, dy, dz, g.v[0][i] - g.v[0][j], g.v[1][i] - g.v[1][j], g.v[2][i] - g.v[2][j], r2,
+                       g.m[j], h_inv, true, s);
   g.rho[i] = s.rho;
   g.rho_dh[i] = s.rho_dh;
   g.div_v[i] = s.div_v;
@@ -433,7 +626,8 @@ void density_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std
       if (!ai && !aj) continue;
       const auto [dx, dy, dz, r2] = separation(g, i, j, shift);
       if (ai && r2 < Hi2) add_density<K>(g, i, j, shift, hi_inv);
-      if (aj && r2 < H * H * g.h[j] * g.h[j]) add_density<K>(g, j, i, {-shift[0], -shift[1], -shift[2]}, 1.0 / g.h[j]);
+      if (aj && r2 < H * H * g.h[j] * g.h[j])
+        add_density<K>(g, j, i, {-shift[0], -shift[1], -shift[2]}, 1.0 / g.h[j]);
     }
   }
 }
@@ -442,9 +636,11 @@ void density_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std
 
 void Sph::density_self(const space::Cell& c) {
   Gas g(particles_.gas());
-  if (simd::enabled()) return density_gather_simd(g, c, c, {0, 0, 0}, ti_, true, settings_.kernel, settings_.dimension);
-  dispatch_kernel(settings_.kernel, settings_.dimension,
-                  [&](auto k) { density_cells<decltype(k)>(g, c, c, {0, 0, 0}, ti_, true); });
+  if (simd::enabled())
+    return density_gather_simd(g, c, c, {0, 0, 0}, ti_, true, settings_.kernel, settings_.dimension);
+  dispatch_kernel(settings_.kernel, settings_.dimension, [&](auto k) {
+    density_cells<decltype(k)>(g, c, c, {0, 0, 0}, ti_, true);
+  });
 }
 
 void Sph::density_pair(const space::CellPair& p) {
@@ -452,12 +648,14 @@ void Sph::density_pair(const space::CellPair& p) {
   const auto& cells = space_->cells();
   if (simd::enabled()) {
     const std::array<double, 3> back = {-p.shift[0], -p.shift[1], -p.shift[2]};
-    density_gather_simd(g, cells[p.ci], cells[p.cj], p.shift, ti_, false, settings_.kernel, settings_.dimension);
+    density_gather_simd(g, cells[p.ci], cells[p.cj], p.shift, ti_, false, settings_.kernel,
+                        settings_.dimension);
     density_gather_simd(g, cells[p.cj], cells[p.ci], back, ti_, false, settings_.kernel, settings_.dimension);
     return;
   }
-  dispatch_kernel(settings_.kernel, settings_.dimension,
-                  [&](auto k) { density_cells<decltype(k)>(g, cells[p.ci], cells[p.cj], p.shift, ti_, false); });
+  dispatch_kernel(settings_.kernel, settings_.dimension, [&](auto k) {
+    density_cells<decltype(k)>(g, cells[p.ci], cells[p.cj], p.shift, ti_, false);
+  });
 }
 
 void Sph::density_of(std::size_t i, double h, space::CellIndex leaf, double* out) const {
@@ -473,8 +671,8 @@ void Sph::density_of(std::size_t i, double h, space::CellIndex leaf, double* out
         if (j == i && shift[0] == 0 && shift[1] == 0 && shift[2] == 0) continue;
         const auto [dx, dy, dz, r2] = separation(g, i, j, shift);
         if (r2 >= H2) continue;
-        hydro::density_pair<K, Ops>(dx, dy, dz, g.v[0][i] - g.v[0][j], g.v[1][i] - g.v[1][j], g.v[2][i] - g.v[2][j], r2,
-                             g.m[j], h_inv, true, s);
+        hydro::density_pair<K, Ops>(dx, dy, dz, g.v[0][i] - g.v[0][j], g.v[1][i] - g.v[1][j],
+                                    g.v[2][i] - g.v[2][j], r2, g.m[j], h_inv, true, s);
       }
     };
     scan(cells[leaf], {0, 0, 0});
@@ -492,7 +690,8 @@ double Sph::predicted_u(std::size_t i, timestep::IntegerTime ti) const {
   const auto& gas = particles_.gas();
   const auto b = gas.data<std::int64_t>(Field::ti_begin)[i], e = gas.data<std::int64_t>(Field::ti_end)[i];
   const double since_mid = (double(ti - b) - 0.5 * double(e - b)) * timeline_.time_base();
-  const double u = gas.data<double>(Field::internal_energy)[i] + gas.data<double>(Field::internal_energy_rate)[i] * since_mid;
+  const double u = gas.data<double>(Field::internal_energy)[i] +
+                   gas.data<double>(Field::internal_energy_rate)[i] * since_mid;
   return std::max(u, settings_.u_min);
 }
 
@@ -517,7 +716,10 @@ void Sph::ghost(space::CellIndex leaf) {
   pending.clear();
   for (std::size_t i = c.first[0]; i < c.first[0] + c.count[0]; ++i)
     if (g.ti_end[i] == ti_)
-      pending.push_back({i, g.h[i], 0, std::numeric_limits<double>::infinity(),
+      pending.push_back({i,
+                         g.h[i],
+                         0,
+                         std::numeric_limits<double>::infinity(),
                          {g.rho[i], g.rho_dh[i], g.div_v[i], g.curl[0][i], g.curl[1][i], g.curl[2][i]}});
   for (int it = 0; it <= settings_.max_iterations && !pending.empty(); ++it) {
     next.clear();
@@ -563,8 +765,8 @@ void Sph::ghost(space::CellIndex leaf) {
   if (!pending.empty()) {
     const Iterate& p = pending.front();
     std::ostringstream os;
-    os << "smoothing length of gas particle ID " << g.id[p.i] << " did not converge in " << settings_.max_iterations
-       << " iterations (h=" << p.h << ", bracket [" << p.lo << ", " << p.hi
+    os << "smoothing length of gas particle ID " << g.id[p.i] << " did not converge in "
+       << settings_.max_iterations << " iterations (h=" << p.h << ", bracket [" << p.lo << ", " << p.hi
        << "]); raise SPH:max_ghost_iterations or SPH:h_tolerance";
     throw NumericalError(os.str());
   }
@@ -595,7 +797,8 @@ void Sph::densities_at(Iterates& pending, space::CellIndex leaf) const {
       const std::size_t i = p.i;
       const std::ptrdiff_t me = own ? static_cast<std::ptrdiff_t>(i - c.first[0]) : -1;
       simd::sph_density(settings_.kernel, settings_.dimension,
-                        {g.x[0][i], g.x[1][i], g.x[2][i], g.v[0][i], g.v[1][i], g.v[2][i], 1.0 / p.h, me}, nb, p.sums);
+                        {g.x[0][i], g.x[1][i], g.x[2][i], g.v[0][i], g.v[1][i], g.v[2][i], 1.0 / p.h, me}, nb,
+                        p.sums);
     }
   };
   scan(leaf, {0, 0, 0});
@@ -616,7 +819,8 @@ void Sph::finish_density(std::size_t i) {
   g.u_pred[i] = predicted_u(i, ti_);
   g.p[i] = settings_.eos.pressure(rho, g.u_pred[i]);
   g.c[i] = settings_.eos.sound_speed(rho, g.u_pred[i]);
-  const double curl = std::sqrt(g.curl[0][i] * g.curl[0][i] + g.curl[1][i] * g.curl[1][i] + g.curl[2][i] * g.curl[2][i]);
+  const double curl =
+      std::sqrt(g.curl[0][i] * g.curl[0][i] + g.curl[1][i] * g.curl[1][i] + g.curl[2][i] * g.curl[2][i]);
   const double div = std::fabs(g.div_v[i]);
   // Balsara (1995) switch against viscosity in shear flows.
   g.balsara[i] = settings_.balsara ? div / (div + curl + 1e-4 * g.c[i] / g.h[i] + 1e-300) : 1.0;
@@ -631,7 +835,8 @@ void Sph::init_particle(particles::ParticleStore& store, std::size_t i) const {
   if (store.has(Field::viscosity_alpha) && settings_.time_dependent_viscosity) {
     // Once per step, here rather than in the ghost (which a density rerun repeats).
     double* alpha = store.data<double>(Field::viscosity_alpha);
-    const double *h = store.data<double>(Field::smoothing_length), *c = store.data<double>(Field::sound_speed),
+    const double *h = store.data<double>(Field::smoothing_length),
+                 *c = store.data<double>(Field::sound_speed),
                  *div_v = store.data<double>(Field::velocity_divergence);
     const std::int64_t *ti_begin = store.data<std::int64_t>(Field::ti_begin),
                        *ti_end = store.data<std::int64_t>(Field::ti_end);
@@ -642,7 +847,8 @@ void Sph::init_particle(particles::ParticleStore& store, std::size_t i) const {
     const double source = std::max(-div_v[i], 0.0) * settings_.alpha_max;
     const double src_rate = std::max(-div_v[i], 0.0);
     // alpha' = -(alpha - amin)/tau + source - src_rate alpha
-    const double a_new = (alpha[i] + dt * (settings_.alpha_min / tau + source)) / (1 + dt * (1 / tau + src_rate));
+    const double a_new =
+        (alpha[i] + dt * (settings_.alpha_min / tau + source)) / (1 + dt * (1 / tau + src_rate));
     alpha[i] = std::clamp(a_new, settings_.alpha_min, settings_.alpha_max);
   }
 
@@ -679,8 +885,8 @@ void force_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std::
       const double Hmax = std::max(Hi, H * g.h[j]);
       if (r2 >= Hmax * Hmax) continue;
       const auto t = force_pair<K, Conduction, Ops>(dx, dy, dz, g.v[0][i] - g.v[0][j], g.v[1][i] - g.v[1][j],
-                                                     g.v[2][i] - g.v[2][j], r2, pi, particle(j), set.beta,
-                                                     set.conduction_alpha, true);
+                                                    g.v[2][i] - g.v[2][j], r2, pi, particle(j), set.beta,
+                                                    set.conduction_alpha, true);
       if (ai) {
         const double mj = g.m[j];
         g.a[0][i] -= mj * t.acc * dx;
@@ -739,7 +945,8 @@ double Sph::max_timestep(const particles::ParticleStore& store, std::size_t i) c
   const double v_sig = store.data<double>(Field::signal_velocity)[i];
   // CFL condition in SWIFT's form: dt = 2 gamma_K C h / v_sig (gamma_K = H/h).
   // (v_sig = 0: no limit; a NaN v_sig gives a NaN step, which stops the run naming the particle.)
-  double dt = v_sig == 0 ? std::numeric_limits<double>::infinity() : 2 * info_.support_factor * settings_.cfl * h / v_sig;
+  double dt = v_sig == 0 ? std::numeric_limits<double>::infinity()
+                         : 2 * info_.support_factor * settings_.cfl * h / v_sig;
   if (settings_.limiter) {
     // Saitoh & Makino (2009): no neighbour's step more than 4 times shorter.
     const int b = store.data<std::int8_t>(Field::min_neighbour_bin)[i];
@@ -806,7 +1013,8 @@ void limiter_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std
   // particle of the other cell would give it (wake_up's own test, over the cells: O(n) before
   // the O(n^2) pair loop; a particle woken earlier keeps its bin but no longer qualifies).
   const WakeRange ra = wake_range(g, a, ti), rb = self ? ra : wake_range(g, b, ti);
-  if (rb.inactive_max_end <= wake_end(ra.active_min_bin, ti) && ra.inactive_max_end <= wake_end(rb.active_min_bin, ti))
+  if (rb.inactive_max_end <= wake_end(ra.active_min_bin, ti) &&
+      ra.inactive_max_end <= wake_end(rb.active_min_bin, ti))
     return;
   // Active: its step ends now (the limiter runs after the new time bins are set and before
   // the opening kick moves ti_end on). Only the pairs of an active particle and an inactive one
@@ -824,7 +1032,8 @@ void limiter_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std
       if (g.ti_end[i] == ti) {
         act.push_back(i);
       } else if (g.ti_end[i] > limit) {
-        const double d2 = other.distance2(g.x[0][i] + to_other[0], g.x[1][i] + to_other[1], g.x[2][i] + to_other[2]);
+        const double d2 =
+            other.distance2(g.x[0][i] + to_other[0], g.x[1][i] + to_other[1], g.x[2][i] + to_other[2]);
         const double r = std::max(other.reach, H * g.h[i]);
         if (d2 < r * r) wak.push_back(i);
       }
@@ -854,7 +1063,8 @@ void limiter_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std
 
 void Sph::limiter_self(const space::Cell& c) {
   Gas g(particles_.gas());
-  limiter_cells(g, c, c, {0, 0, 0}, ti_, true, info_.support_factor, [&](std::size_t j, int b) { wake_up(j, b); });
+  limiter_cells(g, c, c, {0, 0, 0}, ti_, true, info_.support_factor,
+                [&](std::size_t j, int b) { wake_up(j, b); });
 }
 
 void Sph::limiter_pair(const space::CellPair& p) {
@@ -879,8 +1089,7 @@ void Sph::drift_cell(const space::Cell& c, double dt, timestep::IntegerTime ti) 
     g.h[i] = std::clamp(g.h[i] * std::exp(w), settings_.h_min, settings_.h_max);
     if (g.rho[i] > 0) g.rho[i] *= std::exp(-dim * w);
     const double since_mid = (double(ti - g.ti_begin[i]) - 0.5 * double(g.ti_end[i] - g.ti_begin[i])) * tb;
-    for (int d = 0; d < 3; ++d)
-      g.v[d][i] = gas.data<double>(Field::velocities, d)[i] + g.a[d][i] * since_mid;
+    for (int d = 0; d < 3; ++d) g.v[d][i] = gas.data<double>(Field::velocities, d)[i] + g.a[d][i] * since_mid;
     g.u_pred[i] = std::max(g.u[i] + g.u_dt[i] * since_mid, settings_.u_min);
     if (g.rho[i] > 0) {
       g.p[i] = settings_.eos.pressure(g.rho[i], g.u_pred[i]);

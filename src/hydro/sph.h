@@ -31,6 +31,8 @@ struct SphSettings {
   double u_min = 0;
   bool limiter = true;
   EquationOfState eos;
+  /// Scheduler:sph_precision mixed: the SIMD force loop in float on dimensionless values.
+  bool mixed_force = false;
 
   static SphSettings from(const scene::Scene& scene);
 };

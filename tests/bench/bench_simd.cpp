@@ -131,6 +131,24 @@ struct SphData {
   }
 };
 
+/// The same values in float (Scheduler:sph_precision mixed: already of order one here).
+struct SphDataF {
+  AlignedVector<float> x, y, z, vx, vy, vz, m, h_inv, pt, rho, p, c, visc, u, bin;
+  explicit SphDataF(const SphData& g) {
+    auto cp = [](AlignedVector<float>& to, const AlignedVector<double>& from) {
+      to.resize(from.size());
+      for (std::size_t k = 0; k < from.size(); ++k) to[k] = float(from[k]);
+    };
+    cp(x, g.x), cp(y, g.y), cp(z, g.z), cp(vx, g.vx), cp(vy, g.vy), cp(vz, g.vz), cp(m, g.m);
+    cp(h_inv, g.h_inv), cp(pt, g.pt), cp(rho, g.rho), cp(p, g.p), cp(c, g.c), cp(visc, g.visc), cp(u, g.u);
+    cp(bin, g.bin);
+  }
+  simd::SphNeighboursT<float> view() const {
+    return {x.data(),  y.data(),   z.data(), vx.data(), vy.data(),   vz.data(), m.data(),   h_inv.data(),
+            pt.data(), rho.data(), p.data(), c.data(),  visc.data(), u.data(),  bin.data(), SphData::n};
+  }
+};
+
 using K = hydro::KernelFunctions<hydro::Kernel::wendland_c2, 3>;
 
 void sph_density(benchmark::State& state, const std::string& target) {
@@ -166,9 +184,10 @@ void sph_density(benchmark::State& state, const std::string& target) {
   simd::select_target("auto");
 }
 
-void sph_force(benchmark::State& state, const std::string& target) {
+void sph_force(benchmark::State& state, const std::string& target, bool in_float = false) {
   simd::select_target(target);
   const SphData g;
+  const SphDataF gf(g);
   using O = ScalarOps<double>;
   double sink = 0;
   for (auto _ : state) {
@@ -192,7 +211,10 @@ void sph_force(benchmark::State& state, const std::string& target) {
                                      g.vz[i], g.h_inv[i], g.pt[i], g.rho[i],         g.p[i],
                                      g.c[i],  g.visc[i],  g.u[i],  std::ptrdiff_t(i)};
         simd::SphForceResult r{0, 0, 0, 0, 0, 99};
-        simd::sph_force(hydro::Kernel::wendland_c2, 3, false, 3.0, 1.0, t, g.view(), r);
+        if (in_float)
+          simd::sph_force(hydro::Kernel::wendland_c2, 3, false, 3.0, 1.0, t, gf.view(), r);
+        else
+          simd::sph_force(hydro::Kernel::wendland_c2, 3, false, 3.0, 1.0, t, g.view(), r);
         sink += r.ax + r.du_dt + r.v_signal;
       }
     }
@@ -222,6 +244,9 @@ int register_all() {
     benchmark::RegisterBenchmark(("sph_density/" + t).c_str(),
                                  [t](benchmark::State& s) { sph_density(s, t); });
     benchmark::RegisterBenchmark(("sph_force/" + t).c_str(), [t](benchmark::State& s) { sph_force(s, t); });
+    if (t != "scalar")
+      benchmark::RegisterBenchmark(("sph_force_float/" + t).c_str(),
+                                   [t](benchmark::State& s) { sph_force(s, t, true); });
   }
   return 0;
 }

@@ -34,17 +34,19 @@ struct Dimensionless {
   long long steps = 0;
 };
 
-}  // namespace
-
-BOOST_AUTO_TEST_CASE(evrard_collapse_in_code_units_and_in_cgs) {
+/// The comparison of the two unit systems with the SPH force loop in `sph_precision`; positions,
+/// velocities and energies must agree to `bound` (relative).
+void compare_unit_systems(const std::string& sph_precision, double bound) {
   const double M = 2e33, R = 1e17, G = scene::cgs::newton_G;
   const double T = std::sqrt(R * R * R / (G * M)), V = R / T;
+  const std::string scheduler = "Scheduler:\n  sph_precision: " + sph_precision + "\n";
+  const std::string tag = "_" + sph_precision;
 
-  auto code = testing::scene_of(evrard_yaml(1, 1, "PhysicalConstants:\n  G: 1\n"));
-  auto cgs =
-      testing::scene_of(evrard_yaml(R, T,
-                                    "InternalUnitSystem:\n  UnitMass_in_cgs: 1\n  UnitLength_in_cgs: 1\n"
-                                    "  UnitVelocity_in_cgs: 1\n"));
+  auto code = testing::scene_of(evrard_yaml(1, 1, scheduler + "PhysicalConstants:\n  G: 1\n"));
+  auto cgs = testing::scene_of(
+      evrard_yaml(R, T,
+                  scheduler + "InternalUnitSystem:\n  UnitMass_in_cgs: 1\n  UnitLength_in_cgs: 1\n"
+                              "  UnitVelocity_in_cgs: 1\n"));
   BOOST_TEST(cgs.constants.G == G, boost::test_tools::tolerance(1e-15));  // derived, not given
   auto p_code = ics::load_initial_conditions(code);
   // The same particles in cgs: x R, v V, m M, h R, u V^2.
@@ -82,10 +84,10 @@ BOOST_AUTO_TEST_CASE(evrard_collapse_in_code_units_and_in_cgs) {
     out.steps = e.step();
     return out;
   };
-  auto e_code = testing::run_engine(code, std::move(p_code), "units_code");
-  auto e_cgs = testing::run_engine(cgs, std::move(p_cgs), "units_cgs");
-  const auto a = dimensionless(*e_code, "units_code", 1, 1, 1, 1),
-             b = dimensionless(*e_cgs, "units_cgs", M, R, T, G);
+  auto e_code = testing::run_engine(code, std::move(p_code), "units_code" + tag);
+  auto e_cgs = testing::run_engine(cgs, std::move(p_cgs), "units_cgs" + tag);
+  const auto a = dimensionless(*e_code, "units_code" + tag, 1, 1, 1, 1),
+             b = dimensionless(*e_cgs, "units_cgs" + tag, M, R, T, G);
 
   BOOST_TEST(testing::first_non_finite(e_cgs->particles()).empty(),
              testing::first_non_finite(e_cgs->particles()));
@@ -96,32 +98,51 @@ BOOST_AUTO_TEST_CASE(evrard_collapse_in_code_units_and_in_cgs) {
       dv = std::max(dv, std::fabs(a.v[k][d] - b.v[k][d]));
       vmax = std::max(vmax, std::fabs(a.v[k][d]));
     }
-  BOOST_TEST_MESSAGE("Evrard code units vs cgs: steps "
-                     << a.steps << " / " << b.steps << "; e_kin " << a.e_kin << " / " << b.e_kin << ", e_int "
-                     << a.e_int << " / " << b.e_int << ", e_pot " << a.e_pot << " / " << b.e_pot
-                     << "; largest |dx|/R " << dx << ", |dv|/(R/T) " << dv << " (|v| up to " << vmax << ")");
+  BOOST_TEST_MESSAGE("Evrard code units vs cgs, SPH force loop in "
+                     << sph_precision << ": steps " << a.steps << " / " << b.steps << "; e_kin " << a.e_kin
+                     << " / " << b.e_kin << ", e_int " << a.e_int << " / " << b.e_int << ", e_pot " << a.e_pot
+                     << " / " << b.e_pot << "; largest |dx|/R " << dx << ", |dv|/(R/T) " << dv
+                     << " (|v| up to " << vmax << ")");
   // The time-line is dimensionless (ticks of time_end / 2^56) and every time-step is a ratio
   // h / v_sig or sqrt(eps / a) that scales with T: the same bins, so the same steps.
   BOOST_TEST(a.steps == b.steps);
-  // Every operation is the code-unit one times a power of the scale factors, which rounding
-  // perturbs by ~1e-16 relative; 32 steps of the collapse (sums over ~60 neighbours and the
-  // tree's nodes) leave ~1e-14 (measured: positions 6e-15 of R, velocities 2e-15 of R/T). A
-  // branch flipped by rounding (an opening criterion, a time bin, the stop of the
-  // smoothing-length iteration at h_tolerance = 1e-4) would show as 1e-8 .. 1e-3, a unit
-  // dependence or an underflow as O(1): the bound 1e-11 catches both with three decades of room.
-  BOOST_TEST(dx < 1e-11);
-  BOOST_TEST(dv < 1e-11 * vmax);
-  BOOST_TEST(b.e_kin == a.e_kin, boost::test_tools::tolerance(1e-11));
-  BOOST_TEST(b.e_int == a.e_int, boost::test_tools::tolerance(1e-11));
-  BOOST_TEST(b.e_pot == a.e_pot, boost::test_tools::tolerance(1e-11));
+  BOOST_TEST(dx < bound);
+  BOOST_TEST(dv < bound * vmax);
+  BOOST_TEST(b.e_kin == a.e_kin, boost::test_tools::tolerance(bound));
+  BOOST_TEST(b.e_int == a.e_int, boost::test_tools::tolerance(bound));
+  BOOST_TEST(b.e_pot == a.e_pot, boost::test_tools::tolerance(bound));
 
   // The snapshot of the cgs run (in GADGET's units: 1e10 Msun, kpc, km/s) holds finite values.
   const auto f =
-      io::H5File::open(testing::run_dir("units_cgs") / "snapshot_0001.hdf5").open_group("PartType0");
+      io::H5File::open(testing::run_dir("units_cgs" + tag) / "snapshot_0001.hdf5").open_group("PartType0");
   for (const char* name : {"Coordinates", "Velocities", "Masses", "Density", "InternalEnergy",
                            "SmoothingLength", "Acceleration", "Potential", "Pressure"}) {
     bool finite = true;
     for (double x : f.open_dataset(name).read_all<double>()) finite = finite && std::isfinite(x);
     BOOST_TEST(finite, name);
   }
+}
+
+}  // namespace
+
+BOOST_AUTO_TEST_CASE(evrard_collapse_in_code_units_and_in_cgs) {
+  // Every operation is the code-unit one times a power of the scale factors, which rounding
+  // perturbs by ~1e-16 relative; 32 steps of the collapse (sums over ~60 neighbours and the
+  // tree's nodes) leave ~1e-14 (measured: positions 6e-15 of R, velocities 2e-15 of R/T). A
+  // branch flipped by rounding (an opening criterion, a time bin, the stop of the
+  // smoothing-length iteration at h_tolerance = 1e-4) would show as 1e-8 .. 1e-3, a unit
+  // dependence or an underflow as O(1): the bound 1e-11 catches both with three decades of room.
+  compare_unit_systems("double", 1e-11);
+}
+
+BOOST_AUTO_TEST_CASE(evrard_in_cgs_with_the_float_force_loop) {
+  // The float force loop works on values divided by scales taken from the particles (lengths
+  // by the support, velocities by the signal speed, masses, densities, pressures by theirs):
+  // in cgs the pressure terms P / rho^2 reach 1e51 and h^-4 1e-68, out of float's range, yet
+  // the dimensionless values are the code-unit ones up to the rounding of the scales (1e-16),
+  // so the float inputs are the same floats but where that rounding crosses a float's half-ulp:
+  // ~1e-7 relative on a value, grown over 32 steps (measured: none crossed, positions agree to
+  // 7e-15 of R). A unit dependence or an overflow would be O(1) (or NaN); 1e-6 allows a few
+  // crossings.
+  compare_unit_systems("mixed", 1e-6);
 }

@@ -103,3 +103,49 @@ BOOST_AUTO_TEST_CASE(evrard_is_the_same_with_scalar_and_simd) {
   BOOST_TEST(std::fabs(es.e_kin - ev.e_kin) < 1e-4 * e_scale);
   BOOST_TEST(std::fabs(es.e_int - ev.e_int) < 1e-4 * e_scale);
 }
+
+BOOST_AUTO_TEST_CASE(sod_is_the_same_with_the_float_force_loop) {
+  // Scheduler:sph_precision mixed: the force loop in float on dimensionless values. Sod 1D,
+  // n = 400 to t = 0.2, against the double loop: the density fields differ by less than 1e-3
+  // of the scheme's L1 error (0.0064), the L1 errors agree to 1e-3 of themselves, the step
+  // counts to 1 % (a time-step is a power of two below CFL h / v_signal: a signal speed moved by
+  // 1e-7 puts a particle sitting at a bin's edge into the next one; measured 548 / 550). Momentum: the gather form conserves it only to the rounding of each
+  // particle's sum, which float raises from 1e-16 to ~1e-7 per force; over ~550 steps of
+  // random-signed errors the total stays below 1e-5 of sum m |v| (measured below).
+  auto with = [&](const char* precision) {
+    return testing::run_scene(
+        "inputs/sod_1d.yml", {"InitialConditions:n:400", std::string("Scheduler:sph_precision:") + precision},
+        std::string("sod_sph_precision_") + precision);
+  };
+  auto dbl = with("double");
+  auto mixed = with("mixed");
+  testing::ExactRiemann exact({1.0, 0, 1.0}, {0.125, 0, 0.1}, 1.4);
+  auto l1 = [&](const engine::Engine& e) {
+    const auto& g = e.particles().gas();
+    double sum = 0;
+    std::size_t n = 0;
+    for (std::size_t i = 0; i < g.size(); ++i) {
+      const double x = g.data<double>(Field::coordinates, 0)[i];
+      if (x < 0.6 || x > 1.45) continue;
+      sum += std::fabs(g.data<double>(Field::density)[i] - exact.sample((x - 1.0) / 0.2).rho);
+      ++n;
+    }
+    return sum / double(n);
+  };
+  const double e_double = l1(*dbl), e_mixed = l1(*mixed);
+  const double diff = mean_difference(by_id(dbl->particles().gas(), Field::density),
+                                      by_id(mixed->particles().gas(), Field::density));
+  const auto s = engine::compute_statistics(mixed->particles());
+  double m_v = 0;
+  const auto& g = mixed->particles().gas();
+  for (std::size_t i = 0; i < g.size(); ++i)
+    m_v += g.data<double>(Field::masses)[i] * std::fabs(g.data<double>(Field::velocities, 0)[i]);
+  BOOST_TEST_MESSAGE("Sod, float force loop: L1 double "
+                     << e_double << ", mixed " << e_mixed << "; mean |rho_mixed - rho_double| " << diff
+                     << "; steps " << dbl->step() << " / " << mixed->step() << "; |P| / sum m|v| "
+                     << std::fabs(s.momentum[0]) / m_v);
+  BOOST_TEST(std::abs(dbl->step() - mixed->step()) <= 0.01 * double(dbl->step()));
+  BOOST_TEST(diff < 1e-3 * e_double);
+  BOOST_TEST(std::fabs(e_mixed - e_double) < 1e-3 * e_double);
+  BOOST_TEST(std::fabs(s.momentum[0]) < 1e-5 * m_v);
+}

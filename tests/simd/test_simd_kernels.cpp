@@ -359,6 +359,110 @@ BOOST_AUTO_TEST_CASE(sph_density_and_force_match_scalar_on_every_target) {
   }
 }
 
+BOOST_AUTO_TEST_CASE(sph_force_in_float_matches_scalar_on_every_target) {
+  // Scheduler:sph_precision mixed: the force loop in float lanes on values of order one (the
+  // engine makes them dimensionless; the cloud here already is). The reference is the scalar
+  // formula in double on the same inputs rounded to float, so what is compared is the float
+  // arithmetic alone, within C (n + kappa) u_float S as above (the rounding of the inputs is
+  // the engine's, measured end to end in tests/simd/test_simd_end_to_end.cpp), plus, for pairs
+  // within 16 u_float of the support radius H (r^2 / H^2 within 32 u_float of 1; particle 3
+  // sits there), the size of their terms at the inner edge of that zone: in float, 1 - r/H is
+  // there only known to a few u_float, so the loop may count the pair or not and evaluate its
+  // term anywhere in the zone (the kernels' derivatives vanish at H and rise inwards: small, not
+  // zero).
+  using O = ScalarOps<double>;
+  const double u = unit_roundoff<float>();
+  auto to_float = [](std::vector<double>& v) {
+    for (double& x : v) x = double(float(x));
+  };
+  for (int dim = 1; dim <= 3; ++dim) {
+    for (const auto& [kernel, name] : hydro::kKernelNames) {
+      Gas g = make_gas(61, dim, 17 + dim);
+      hydro::dispatch_kernel(kernel, dim, [&](auto kf) {
+        using K = decltype(kf);
+        g.x[3] = g.x[0] + K::support_factor * g.h[0], g.y[3] = g.y[0], g.z[3] = g.z[0];
+        for (auto* v :
+             {&g.x, &g.y, &g.z, &g.vx, &g.vy, &g.vz, &g.m, &g.h, &g.rho, &g.p, &g.c, &g.f, &g.visc, &g.u})
+          to_float(*v);
+        const Packed p = pack(g);
+        const std::size_t n = g.m.size(), n_pad = padded(n);
+        // The float copy: every entry of the double pack rounded (h_inv and the pressure term
+        // too, and the reference takes those rounded values).
+        std::vector<AlignedVector<float>> f(15, AlignedVector<float>(n_pad, 0.0f));
+        const AlignedVector<double>* from[15] = {&p.x,  &p.y,   &p.z, &p.vx, &p.vy,   &p.vz, &p.m,  &p.h_inv,
+                                                 &p.pt, &p.rho, &p.p, &p.c,  &p.visc, &p.u,  &p.bin};
+        for (int a = 0; a < 15; ++a)
+          for (std::size_t k = 0; k < n_pad; ++k) f[a][k] = float((*from[a])[k]);
+        const simd::SphNeighboursT<float> view{f[0].data(),  f[1].data(),  f[2].data(),  f[3].data(),
+                                               f[4].data(),  f[5].data(),  f[6].data(),  f[7].data(),
+                                               f[8].data(),  f[9].data(),  f[10].data(), f[11].data(),
+                                               f[12].data(), f[13].data(), f[14].data(), n};
+        auto rounded = [&](int a, std::size_t k) { return double(f[a][k]); };
+        for_each_target([&](const std::string&) {
+          for (std::size_t i = 0; i < 8; ++i) {
+            for (bool cond : {false, true}) {
+              BOOST_TEST_CONTEXT("dim " << dim << " kernel " << name << " target " << i << " conduction "
+                                        << cond) {
+                const simd::SphForceTarget t{g.x[i],        g.y[i],
+                                             g.z[i],        g.vx[i],
+                                             g.vy[i],       g.vz[i],
+                                             rounded(7, i), rounded(8, i),
+                                             g.rho[i],      g.p[i],
+                                             g.c[i],        g.visc[i],
+                                             g.u[i],        static_cast<std::ptrdiff_t>(i)};
+                simd::SphForceResult r{0, 0, 0, 0, g.c[i], 99};
+                simd::sph_force(kernel, dim, cond, 3.0, 1.0, t, view, r);
+                hydro::ForceParticle<O> pi{rounded(7, i), rounded(8, i), g.rho[i], g.p[i],
+                                           g.c[i],        g.visc[i],     g.u[i]};
+                double ax = 0, du = 0, vsig = g.c[i], min_bin = 99, abs_ax = 0, abs_du = 0;
+                double edge_ax = 0, edge_du = 0;
+                std::size_t nf = 0;
+                for (std::size_t j = 0; j < n; ++j) {
+                  const double dx = g.x[i] - g.x[j], dy = g.y[i] - g.y[j], dz = g.z[i] - g.z[j];
+                  const double r2 = dx * dx + dy * dy + dz * dz;
+                  const double Hmax = K::support_factor / std::min(rounded(7, i), rounded(7, j));
+                  if (j == i || !(r2 < Hmax * Hmax)) continue;
+                  const bool at_edge = r2 > (1 - 32 * u) * Hmax * Hmax;
+                  hydro::ForceParticle<O> pj{rounded(7, j), rounded(8, j), g.rho[j], g.p[j],
+                                             g.c[j],        g.visc[j],     g.u[j]};
+                  const auto fp =
+                      cond ? hydro::force_pair<K, true, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
+                                                           g.vz[i] - g.vz[j], r2, pi, pj, 3.0, 1.0, true)
+                           : hydro::force_pair<K, false, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
+                                                            g.vz[i] - g.vz[j], r2, pi, pj, 3.0, 1.0, true);
+                  ax -= g.m[j] * fp.acc * dx, abs_ax += std::fabs(g.m[j] * fp.acc * dx);
+                  du += g.m[j] * fp.du_i_unit, abs_du += std::fabs(g.m[j] * fp.du_i_unit);
+                  if (at_edge) {
+                    const double shrink = (1 - 16 * u) * Hmax / std::sqrt(r2);
+                    const double ex = dx * shrink, ey = dy * shrink, ez = dz * shrink;
+                    const double er2 = ex * ex + ey * ey + ez * ez;
+                    const auto fe =
+                        cond
+                            ? hydro::force_pair<K, true, O>(ex, ey, ez, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
+                                                            g.vz[i] - g.vz[j], er2, pi, pj, 3.0, 1.0, true)
+                            : hydro::force_pair<K, false, O>(ex, ey, ez, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
+                                                             g.vz[i] - g.vz[j], er2, pi, pj, 3.0, 1.0, true);
+                    edge_ax += std::fabs(g.m[j] * fe.acc * ex), edge_du += std::fabs(g.m[j] * fe.du_i_unit);
+                  }
+                  vsig = std::max(vsig, fp.v_signal);
+                  min_bin = std::min(min_bin, g.bin[j]);
+                  ++nf;
+                }
+                const double fb = kUlpsPerTerm * (double(nf) + kKappaSph) * u;
+                BOOST_TEST(std::isfinite(r.ax));
+                BOOST_TEST(std::fabs(r.ax - ax) <= fb * abs_ax + edge_ax + 1e-300);
+                BOOST_TEST(std::fabs(r.du_dt - du) <= fb * abs_du + edge_du + 1e-300);
+                BOOST_TEST(std::fabs(r.v_signal - vsig) <= 4 * u * vsig);
+                BOOST_TEST(r.min_bin == min_bin);
+              }
+            }
+          }
+        });
+      });
+    }
+  }
+}
+
 BOOST_AUTO_TEST_CASE(unknown_target_is_refused_with_the_choices) {
   try {
     simd::select_target("AVX9000");
