@@ -90,6 +90,19 @@ struct SphNeighboursT {
 };
 using SphNeighbours = SphNeighboursT<double>;
 
+/// The candidate filter of the gather loops: particles first .. first + n - 1 of the arrays,
+/// shifted, that lie within max(reach, support_factor h_j) of the targets' box [lo, hi]
+/// (support_factor 0: within reach).
+struct SphCandidateQuery {
+  const double *x, *y, *z, *h;
+  std::size_t first, n;
+  double shift[3], lo[3], hi[3], reach, support_factor;
+};
+/// Writes the indices of the particles that pass, in order, to out (room for n + padding()
+/// entries: whole vectors are stored) and returns their count. Exactly the scalar test
+/// d2 < r^2 of the same doubles, so the same particles in the same order.
+std::size_t sph_candidates(const SphCandidateQuery& q, std::uint64_t* out);
+
 /// One target i of the density loop: its position, velocity and 1/h; `self` is i's index in the
 /// neighbour buffer (skipped) or -1.
 struct SphDensityTarget {

@@ -8,6 +8,7 @@
 #include <hwy/highway.h>
 
 #include <algorithm>
+#include <cmath>
 
 #include "hydro/kernels.h"
 #include "hydro/sph_interactions.h"
@@ -125,6 +126,42 @@ HWY_FLATTEN void force_loop(double beta, double alpha_u, const SphForceTarget& t
   out.min_bin = double(hn::GetLane(hn::MinOfLanes(d, min_bin)));
 }
 
+std::size_t candidates(const SphCandidateQuery& q, std::uint64_t* out) {
+  const DD d;
+  const hn::RebindToUnsigned<DD> du;
+  const std::size_t N = hn::Lanes(d);
+  const auto zero = hn::Zero(d);
+  auto excess = [&](auto x, int k) {  // distance beyond the box along axis k, >= 0
+    const auto xs = hn::Add(x, hn::Set(d, q.shift[k]));
+    return hn::Max(hn::Max(hn::Sub(hn::Set(d, q.lo[k]), xs), hn::Sub(xs, hn::Set(d, q.hi[k]))), zero);
+  };
+  const auto reach = hn::Set(d, q.reach), factor = hn::Set(d, q.support_factor);
+  std::size_t count = 0, k = 0;
+  for (; k + N <= q.n; k += N) {
+    const std::size_t j = q.first + k;
+    const auto ex = excess(hn::LoadU(d, q.x + j), 0), ey = excess(hn::LoadU(d, q.y + j), 1),
+               ez = excess(hn::LoadU(d, q.z + j), 2);
+    // No fused multiply-add: the scalar filter's roundings exactly (same particles).
+    const auto d2 = hn::Add(hn::Add(hn::Mul(ex, ex), hn::Mul(ey, ey)), hn::Mul(ez, ez));
+    const auto r = hn::Max(reach, hn::Mul(factor, hn::LoadU(d, q.h + j)));
+    const auto pass = hn::Lt(d2, hn::Mul(r, r));
+    count += hn::CompressStore(hn::Iota(du, j), hn::RebindMask(du, pass), du, out + count);
+  }
+  for (; k < q.n; ++k) {  // the tail, in the same arithmetic
+    const std::size_t j = q.first + k;
+    const double p[3] = {q.x[j], q.y[j], q.z[j]};
+    double e[3];
+    for (int a = 0; a < 3; ++a) {
+      const double xs = p[a] + q.shift[a];
+      e[a] = std::max(std::max(q.lo[a] - xs, xs - q.hi[a]), 0.0);
+    }
+    const double d2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2];
+    const double r = std::max(q.reach, q.support_factor * q.h[j]);
+    if (d2 < r * r) out[count++] = j;
+  }
+  return count;
+}
+
 template <class T>
 void force_any(hydro::Kernel kernel, int dim, bool conduction, double beta, double alpha_u,
                const SphForceTarget& t, const SphNeighboursT<T>& nb, SphForceResult& out) {
@@ -152,12 +189,17 @@ HWY_AFTER_NAMESPACE();
 namespace banyan::simd {
 
 HWY_EXPORT(density_any);
+HWY_EXPORT(candidates);
 HWY_EXPORT(force_double);
 HWY_EXPORT(force_float);
 
 void sph_density(hydro::Kernel kernel, int dim, const SphDensityTarget& i, const SphNeighbours& j,
                  double out[6]) {
   HWY_DYNAMIC_DISPATCH(density_any)(kernel, dim, i, j, out);
+}
+
+std::size_t sph_candidates(const SphCandidateQuery& q, std::uint64_t* out) {
+  return HWY_DYNAMIC_DISPATCH(candidates)(q, out);
 }
 
 void sph_force(hydro::Kernel kernel, int dim, bool conduction, double beta, double conduction_alpha,

@@ -109,6 +109,24 @@ void select_candidates(const Gas& g, const space::Cell& cell, const std::array<d
     }
     if (far2 < reach->reach * reach->reach) reach = nullptr;
   }
+  if (reach && simd::enabled()) {
+    thread_local std::vector<std::uint64_t> passed;
+    passed.resize(n_cell + simd::padding());
+    const simd::SphCandidateQuery q{g.x[0],
+                                    g.x[1],
+                                    g.x[2],
+                                    g.h,
+                                    first,
+                                    n_cell,
+                                    {shift[0], shift[1], shift[2]},
+                                    {reach->lo[0], reach->lo[1], reach->lo[2]},
+                                    {reach->hi[0], reach->hi[1], reach->hi[2]},
+                                    reach->reach,
+                                    reach->neighbour_support ? support_factor : 0.0};
+    const std::size_t n = simd::sph_candidates(q, passed.data());
+    index.assign(passed.begin(), passed.begin() + n);
+    return;
+  }
   for (std::size_t j = first; j < first + n_cell; ++j) {
     if (reach) {
       const double d2 = reach->distance2(g.x[0][j] + shift[0], g.x[1][j] + shift[1], g.x[2][j] + shift[2]);
