@@ -74,11 +74,11 @@ void gravity_m2p(const M2PBatch<double>& b);
 void gravity_m2p(const M2PBatch<float>& b);
 
 // ---------------------------------------------------------------------------------------
-// SPH: density in double; force in double or float (Scheduler:sph_precision)
+// SPH: density and force in double or float (Scheduler:sph_precision)
 // ---------------------------------------------------------------------------------------
 
 /// Neighbour candidates j of one cell, packed (shift applied to the positions). T = float: the
-/// force loop on dimensionless values (positions relative to an origin near the targets and
+/// loops on dimensionless values (positions relative to an origin near the targets and
 /// every quantity divided by its scale, so nothing over- or underflows whatever the units; the
 /// target's values in the same scales), the sums returned in double.
 template <class T>
@@ -112,6 +112,9 @@ struct SphDensityTarget {
 /// Density sums of i over the neighbours (hydro::density_pair), without i's own term:
 /// out = {rho, drho/dh, sum for div v, curl x, y, z}, accumulated (+=).
 void sph_density(hydro::Kernel kernel, int dim, const SphDensityTarget& i, const SphNeighbours& j,
+                 double out[6]);
+/// The same in float lanes (positions, velocities and masses only are read of j).
+void sph_density(hydro::Kernel kernel, int dim, const SphDensityTarget& i, const SphNeighboursT<float>& j,
                  double out[6]);
 
 /// One target i of the force loop (hydro::ForceParticle fields plus position and velocity).

@@ -33,16 +33,18 @@ inline hn::Mask<D> valid_lanes(D d, std::size_t j0, std::size_t n, std::ptrdiff_
   return m;
 }
 
-template <class K>
-HWY_FLATTEN void density_loop(const SphDensityTarget& t, const SphNeighbours& nb, double out[6]) {
-  const DD d;
+template <class T, class K>
+HWY_FLATTEN void density_loop(const SphDensityTarget& t, const SphNeighboursT<T>& nb, double out[6]) {
+  using D = hn::ScalableTag<T>;
+  using O = HwyOps<D>;
+  const D d;
   const std::size_t N = hn::Lanes(d);
-  const auto xi = hn::Set(d, t.x), yi = hn::Set(d, t.y), zi = hn::Set(d, t.z);
-  const auto vxi = hn::Set(d, t.vx), vyi = hn::Set(d, t.vy), vzi = hn::Set(d, t.vz);
-  const auto h_inv = hn::Set(d, t.h_inv);
+  const auto xi = hn::Set(d, T(t.x)), yi = hn::Set(d, T(t.y)), zi = hn::Set(d, T(t.z));
+  const auto vxi = hn::Set(d, T(t.vx)), vyi = hn::Set(d, T(t.vy)), vzi = hn::Set(d, T(t.vz));
+  const auto h_inv = hn::Set(d, T(t.h_inv));
   const double H = K::support_factor / t.h_inv;
-  const auto H2 = hn::Set(d, H * H);
-  auto s = hydro::DensitySums<OD>::zero();
+  const auto H2 = hn::Set(d, T(H * H));
+  auto s = hydro::DensitySums<O>::zero();
   for (std::size_t j = 0; j < nb.n; j += N) {
     const auto dx = hn::Sub(xi, hn::Load(d, nb.x + j));
     const auto dy = hn::Sub(yi, hn::Load(d, nb.y + j));
@@ -50,21 +52,30 @@ HWY_FLATTEN void density_loop(const SphDensityTarget& t, const SphNeighbours& nb
     const auto r2 = hn::MulAdd(dx, dx, hn::MulAdd(dy, dy, hn::Mul(dz, dz)));
     const auto mask = hn::And(valid_lanes(d, j, nb.n, t.self), hn::Lt(r2, H2));
     if (hn::AllFalse(d, mask)) continue;
-    hydro::density_pair<K, OD>(dx, dy, dz, hn::Sub(vxi, hn::Load(d, nb.vx + j)),
-                               hn::Sub(vyi, hn::Load(d, nb.vy + j)), hn::Sub(vzi, hn::Load(d, nb.vz + j)), r2,
-                               hn::Load(d, nb.m + j), h_inv, mask, s);
+    hydro::density_pair<K, O>(dx, dy, dz, hn::Sub(vxi, hn::Load(d, nb.vx + j)),
+                              hn::Sub(vyi, hn::Load(d, nb.vy + j)), hn::Sub(vzi, hn::Load(d, nb.vz + j)), r2,
+                              hn::Load(d, nb.m + j), h_inv, mask, s);
   }
-  out[0] += hn::GetLane(hn::SumOfLanes(d, s.rho));
-  out[1] += hn::GetLane(hn::SumOfLanes(d, s.rho_dh));
-  out[2] += hn::GetLane(hn::SumOfLanes(d, s.div_v));
-  out[3] += hn::GetLane(hn::SumOfLanes(d, s.curl_x));
-  out[4] += hn::GetLane(hn::SumOfLanes(d, s.curl_y));
-  out[5] += hn::GetLane(hn::SumOfLanes(d, s.curl_z));
+  out[0] += double(hn::GetLane(hn::SumOfLanes(d, s.rho)));
+  out[1] += double(hn::GetLane(hn::SumOfLanes(d, s.rho_dh)));
+  out[2] += double(hn::GetLane(hn::SumOfLanes(d, s.div_v)));
+  out[3] += double(hn::GetLane(hn::SumOfLanes(d, s.curl_x)));
+  out[4] += double(hn::GetLane(hn::SumOfLanes(d, s.curl_y)));
+  out[5] += double(hn::GetLane(hn::SumOfLanes(d, s.curl_z)));
 }
 
-void density_any(hydro::Kernel kernel, int dim, const SphDensityTarget& t, const SphNeighbours& nb,
+template <class T>
+void density_any(hydro::Kernel kernel, int dim, const SphDensityTarget& t, const SphNeighboursT<T>& nb,
                  double out[6]) {
-  hydro::dispatch_kernel(kernel, dim, [&](auto k) { density_loop<decltype(k)>(t, nb, out); });
+  hydro::dispatch_kernel(kernel, dim, [&](auto k) { density_loop<T, decltype(k)>(t, nb, out); });
+}
+void density_double(hydro::Kernel kernel, int dim, const SphDensityTarget& t, const SphNeighbours& nb,
+                    double out[6]) {
+  density_any(kernel, dim, t, nb, out);
+}
+void density_float(hydro::Kernel kernel, int dim, const SphDensityTarget& t, const SphNeighboursT<float>& nb,
+                   double out[6]) {
+  density_any(kernel, dim, t, nb, out);
 }
 
 template <class T, class K, bool Conduction>
@@ -188,14 +199,20 @@ HWY_AFTER_NAMESPACE();
 #if HWY_ONCE
 namespace banyan::simd {
 
-HWY_EXPORT(density_any);
+HWY_EXPORT(density_double);
+HWY_EXPORT(density_float);
 HWY_EXPORT(candidates);
 HWY_EXPORT(force_double);
 HWY_EXPORT(force_float);
 
 void sph_density(hydro::Kernel kernel, int dim, const SphDensityTarget& i, const SphNeighbours& j,
                  double out[6]) {
-  HWY_DYNAMIC_DISPATCH(density_any)(kernel, dim, i, j, out);
+  HWY_DYNAMIC_DISPATCH(density_double)(kernel, dim, i, j, out);
+}
+
+void sph_density(hydro::Kernel kernel, int dim, const SphDensityTarget& i, const SphNeighboursT<float>& j,
+                 double out[6]) {
+  HWY_DYNAMIC_DISPATCH(density_float)(kernel, dim, i, j, out);
 }
 
 std::size_t sph_candidates(const SphCandidateQuery& q, std::uint64_t* out) {

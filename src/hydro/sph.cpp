@@ -213,32 +213,6 @@ bool any_active(const Gas& g, const space::Cell& c, timestep::IntegerTime ti) {
   return false;
 }
 
-/// Density loop on the SIMD back end, gather form: the active particles of `a` over the
-/// neighbours in `b` (shift applied to b), i side only.
-void density_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b,
-                         const std::array<double, 3>& shift, timestep::IntegerTime ti, bool self,
-                         Kernel kernel, int dim) {
-  if (!any_active(g, a, ti)) return;
-  PackedCell& pc = t_packed;
-  if (self) {
-    pc.pack(g, b, shift, false, 0);
-  } else {
-    const TargetReach reach = active_reach(g, a, ti, kernel_info(kernel, dim).support_factor, false);
-    pc.pack(g, b, shift, false, 0, 0, &reach);
-  }
-  const simd::SphNeighbours nb = pc.view();
-  for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) {
-    if (g.ti_end[i] != ti) continue;
-    const std::ptrdiff_t me = self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1;
-    double out[6] = {g.rho[i], g.rho_dh[i], g.div_v[i], g.curl[0][i], g.curl[1][i], g.curl[2][i]};
-    simd::sph_density(kernel, dim,
-                      {g.x[0][i], g.x[1][i], g.x[2][i], g.v[0][i], g.v[1][i], g.v[2][i], 1.0 / g.h[i], me},
-                      nb, out);
-    g.rho[i] = out[0], g.rho_dh[i] = out[1], g.div_v[i] = out[2];
-    for (int d = 0; d < 3; ++d) g.curl[d][i] = out[3 + d];
-  }
-}
-
 /// The scales that make one force task's values dimensionless for the float loop
 /// (Scheduler:sph_precision mixed): length L (the targets' largest support), velocity V (the
 /// largest sound speed or speed relative to the first target), mass M (the largest mass) and
@@ -274,6 +248,26 @@ struct PackedCellF {
       m_max = std::max(m_max, g.m[j]);
     }
   }
+  /// The density loop's values only (positions, velocities, masses).
+  void pack_density(const Gas& g, const std::array<double, 3>& shift, const ForceScales& k) {
+    const std::size_t n = index.size(), n_pad = simd::padded(n);
+    for (auto* v : {&x, &y, &z, &vx, &vy, &vz, &m}) v->resize(n_pad);
+    const double L_inv = 1 / k.L, V_inv = 1 / k.V, M_inv = 1 / k.M;
+    const double o[3] = {k.origin[0] - shift[0], k.origin[1] - shift[1], k.origin[2] - shift[2]};
+    for (std::size_t q = 0; q < n; ++q) {
+      const std::size_t j = index[q];
+      x[q] = float((g.x[0][j] - o[0]) * L_inv);
+      y[q] = float((g.x[1][j] - o[1]) * L_inv);
+      z[q] = float((g.x[2][j] - o[2]) * L_inv);
+      vx[q] = float((g.v[0][j] - k.v_ref[0]) * V_inv);
+      vy[q] = float((g.v[1][j] - k.v_ref[1]) * V_inv);
+      vz[q] = float((g.v[2][j] - k.v_ref[2]) * V_inv);
+      m[q] = float(g.m[j] * M_inv);
+    }
+    for (auto* v : {&vx, &vy, &vz, &m}) std::fill(v->begin() + n, v->end(), 0.0f);
+    for (auto* v : {&x, &y, &z}) std::fill(v->begin() + n, v->end(), 1e15f);
+    size = n;
+  }
   void pack(const Gas& g, const std::array<double, 3>& shift, double alpha, const ForceScales& k) {
     const std::size_t n = index.size(), n_pad = simd::padded(n);
     for (auto* v :
@@ -300,11 +294,15 @@ struct PackedCellF {
       u[q] = float(g.u_pred[j] * u_inv);
       bin[q] = float(g.bin[j]);
     }
-    // Padding lanes: zero mass and 1/h, far outside every support.
+    // Padding lanes: zero mass and 1/h, far outside every support (1e15: r^2 stays finite in float).
     for (auto* v : {&vx, &vy, &vz, &m, &h_inv, &pressure_term, &rho, &p, &c, &viscosity, &u, &bin})
       std::fill(v->begin() + n, v->end(), 0.0f);
-    for (auto* v : {&x, &y, &z}) std::fill(v->begin() + n, v->end(), 1e30f);
+    for (auto* v : {&x, &y, &z}) std::fill(v->begin() + n, v->end(), 1e15f);
     size = n;
+  }
+  simd::SphNeighboursT<float> density_view() const {
+    return {x.data(), y.data(), z.data(), vx.data(), vy.data(), vz.data(), m.data(), nullptr,
+            nullptr,  nullptr,  nullptr,  nullptr,   nullptr,   nullptr,   nullptr,  size};
   }
   simd::SphNeighboursT<float> view() const {
     return {x.data(),
@@ -328,11 +326,107 @@ struct PackedCellF {
 
 thread_local PackedCellF t_packed_float;
 
+/// Completes the scales of a float task whose origin and L are set: v_ref the first target's
+/// velocity; V the largest speed relative to it (and, with `sound_speed`, the largest sound
+/// speed) and M the largest mass among the targets and the packed candidates; the rest derived.
+void finish_scales(const Gas& g, const std::vector<std::size_t>& targets, const PackedCellF& candidates,
+                   bool sound_speed, int dim, ForceScales& k) {
+  if (!targets.empty()) k.v_ref = {g.v[0][targets[0]], g.v[1][targets[0]], g.v[2][targets[0]]};
+  double v2_max = 0, m_max = 0;  // squares: no square root per particle
+  auto take = [&](std::size_t j) {
+    const double dv[3] = {g.v[0][j] - k.v_ref[0], g.v[1][j] - k.v_ref[1], g.v[2][j] - k.v_ref[2]};
+    v2_max = std::max(v2_max, dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]);
+    if (sound_speed) v2_max = std::max(v2_max, g.c[j] * g.c[j]);
+    m_max = std::max(m_max, g.m[j]);
+  };
+  for (std::size_t i : targets) take(i);
+  for (std::size_t j : candidates.index) take(j);
+  const double v_max = std::sqrt(v2_max);
+  k.V = v_max > 0 ? v_max : 1;
+  k.M = m_max > 0 ? m_max : 1;
+  k.R = k.M / std::pow(k.L, dim);
+  k.pressure_term = k.V * k.V / k.R, k.pressure = k.R * k.V * k.V, k.u = k.V * k.V;
+}
+
+thread_local std::vector<std::size_t> t_targets;
+
+/// The active particles of cell c, into t_targets.
+const std::vector<std::size_t>& active_targets(const Gas& g, const space::Cell& c, timestep::IntegerTime ti) {
+  t_targets.clear();
+  for (std::size_t i = c.first[0]; i < c.first[0] + c.count[0]; ++i)
+    if (g.ti_end[i] == ti) t_targets.push_back(i);
+  return t_targets;
+}
+
+/// Density sums of target i over the float-packed candidates, scaled back and added to out
+/// (rho, drho/dh, the div v and curl v sums: M/L^dim, M/L^(dim+1), M V/L^(dim+1)).
+void add_float_density(const Gas& g, std::size_t i, double h, std::ptrdiff_t self, const ForceScales& k,
+                       const PackedCellF& pf, Kernel kernel, int dim, double out[6]) {
+  const double L_inv = 1 / k.L, V_inv = 1 / k.V;
+  double sums[6] = {0, 0, 0, 0, 0, 0};
+  simd::sph_density(kernel, dim,
+                    {(g.x[0][i] - k.origin[0]) * L_inv, (g.x[1][i] - k.origin[1]) * L_inv,
+                     (g.x[2][i] - k.origin[2]) * L_inv, (g.v[0][i] - k.v_ref[0]) * V_inv,
+                     (g.v[1][i] - k.v_ref[1]) * V_inv, (g.v[2][i] - k.v_ref[2]) * V_inv, k.L / h, self},
+                    pf.density_view(), sums);
+  const double rho_scale = k.R, dh_scale = k.R * L_inv, v_scale = k.R * k.V * L_inv;
+  out[0] += sums[0] * rho_scale;
+  out[1] += sums[1] * dh_scale;
+  for (int q = 2; q < 6; ++q) out[q] += sums[q] * v_scale;
+}
+
+/// Density loop on the SIMD back end, gather form: the active particles of `a` over the
+/// neighbours in `b` (shift applied to b), i side only.
+void density_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b,
+                         const std::array<double, 3>& shift, timestep::IntegerTime ti, bool self,
+                         Kernel kernel, int dim, bool mixed) {
+  if (!any_active(g, a, ti)) return;
+  if (mixed) {
+    const TargetReach reach = active_reach(g, a, ti, kernel_info(kernel, dim).support_factor, false);
+    PackedCellF& pf = t_packed_float;
+    select_candidates(g, b, shift, 0, self ? nullptr : &reach, pf.index);
+    ForceScales k;
+    k.origin = reach.lo;
+    k.L = reach.reach;
+    const auto& targets = active_targets(g, a, ti);
+    finish_scales(g, targets, pf, false, dim, k);
+    if (k.valid()) {
+      pf.pack_density(g, shift, k);
+      for (std::size_t i : targets) {
+        double out[6] = {g.rho[i], g.rho_dh[i], g.div_v[i], g.curl[0][i], g.curl[1][i], g.curl[2][i]};
+        add_float_density(g, i, g.h[i], self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1, k, pf,
+                          kernel, dim, out);
+        g.rho[i] = out[0], g.rho_dh[i] = out[1], g.div_v[i] = out[2];
+        for (int d = 0; d < 3; ++d) g.curl[d][i] = out[3 + d];
+      }
+      return;
+    }
+  }
+  PackedCell& pc = t_packed;
+  if (self) {
+    pc.pack(g, b, shift, false, 0);
+  } else {
+    const TargetReach reach = active_reach(g, a, ti, kernel_info(kernel, dim).support_factor, false);
+    pc.pack(g, b, shift, false, 0, 0, &reach);
+  }
+  const simd::SphNeighbours nb = pc.view();
+  for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) {
+    if (g.ti_end[i] != ti) continue;
+    const std::ptrdiff_t me = self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1;
+    double out[6] = {g.rho[i], g.rho_dh[i], g.div_v[i], g.curl[0][i], g.curl[1][i], g.curl[2][i]};
+    simd::sph_density(kernel, dim,
+                      {g.x[0][i], g.x[1][i], g.x[2][i], g.v[0][i], g.v[1][i], g.v[2][i], 1.0 / g.h[i], me},
+                      nb, out);
+    g.rho[i] = out[0], g.rho_dh[i] = out[1], g.div_v[i] = out[2];
+    for (int d = 0; d < 3; ++d) g.curl[d][i] = out[3 + d];
+  }
+}
+
 /// Force loop on the SIMD back end, gather form (i side only, pairs within max(H_i, H_j)).
 void force_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b, const std::array<double, 3>& shift,
                        timestep::IntegerTime ti, bool self, const SphSettings& set) {
   if (!any_active(g, a, ti)) return;
-  if (set.mixed_force) {
+  if (set.mixed_precision) {
     const double H = kernel_info(set.kernel, set.dimension).support_factor;
     const TargetReach reach = active_reach(g, a, ti, H, true);
     PackedCellF& pf = t_packed_float;
@@ -340,23 +434,7 @@ void force_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b, const
     ForceScales k;
     k.origin = reach.lo;
     k.L = reach.reach;
-    double v_max = 0, m_max = 0;
-    for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i)
-      if (g.ti_end[i] == ti) {
-        k.v_ref = {g.v[0][i], g.v[1][i], g.v[2][i]};
-        break;
-      }
-    for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i)
-      if (g.ti_end[i] == ti) {
-        const double s = std::hypot(g.v[0][i] - k.v_ref[0], g.v[1][i] - k.v_ref[1], g.v[2][i] - k.v_ref[2]);
-        v_max = std::max({v_max, s, g.c[i]});
-        m_max = std::max(m_max, g.m[i]);
-      }
-    pf.extremes(g, k, v_max, m_max);
-    if (v_max > 0) k.V = v_max;
-    if (m_max > 0) k.M = m_max;
-    k.R = k.M / std::pow(k.L, set.dimension);
-    k.pressure_term = k.V * k.V / k.R, k.pressure = k.R * k.V * k.V, k.u = k.V * k.V;
+    finish_scales(g, active_targets(g, a, ti), pf, true, set.dimension, k);
     if (k.valid()) {
       pf.pack(g, shift, set.alpha, k);
       const simd::SphNeighboursT<float> nb = pf.view();
@@ -448,7 +526,7 @@ SphSettings SphSettings::from(const scene::Scene& s) {
   o.u_min = p.get_real("SPH", "minimal_internal_energy");
   o.limiter = p.get_bool("SPH", "timestep_limiter") && !s.time.global_timestep;
   o.eos = EquationOfState::from_parameters(p);
-  o.mixed_force = p.get_string("Scheduler", "sph_precision") == "mixed";
+  o.mixed_precision = p.get_string("Scheduler", "sph_precision") == "mixed";
   return o;
 }
 
@@ -655,7 +733,8 @@ void density_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std
 void Sph::density_self(const space::Cell& c) {
   Gas g(particles_.gas());
   if (simd::enabled())
-    return density_gather_simd(g, c, c, {0, 0, 0}, ti_, true, settings_.kernel, settings_.dimension);
+    return density_gather_simd(g, c, c, {0, 0, 0}, ti_, true, settings_.kernel, settings_.dimension,
+                               settings_.mixed_precision);
   dispatch_kernel(settings_.kernel, settings_.dimension, [&](auto k) {
     density_cells<decltype(k)>(g, c, c, {0, 0, 0}, ti_, true);
   });
@@ -667,8 +746,9 @@ void Sph::density_pair(const space::CellPair& p) {
   if (simd::enabled()) {
     const std::array<double, 3> back = {-p.shift[0], -p.shift[1], -p.shift[2]};
     density_gather_simd(g, cells[p.ci], cells[p.cj], p.shift, ti_, false, settings_.kernel,
-                        settings_.dimension);
-    density_gather_simd(g, cells[p.cj], cells[p.ci], back, ti_, false, settings_.kernel, settings_.dimension);
+                        settings_.dimension, settings_.mixed_precision);
+    density_gather_simd(g, cells[p.cj], cells[p.ci], back, ti_, false, settings_.kernel, settings_.dimension,
+                        settings_.mixed_precision);
     return;
   }
   dispatch_kernel(settings_.kernel, settings_.dimension, [&](auto k) {
@@ -803,6 +883,35 @@ void Sph::densities_at(Iterates& pending, space::CellIndex leaf) const {
   PackedCell& pc = t_packed;
   TargetReach reach;
   for (const auto& p : pending) reach.add(g.x, p.i, info_.support_factor * p.h);
+  if (settings_.mixed_precision) {
+    // Float loops on values made dimensionless per scanned cell (see add_float_density).
+    std::vector<std::size_t>& targets = t_targets;
+    targets.clear();
+    for (const auto& p : pending) targets.push_back(p.i);
+    PackedCellF& pf = t_packed_float;
+    bool all_valid = true;
+    auto scan_float = [&](space::CellIndex cell, const std::array<double, 3>& shift) {
+      const space::Cell& c = cells[cell];
+      const bool own = cell == leaf && shift[0] == 0 && shift[1] == 0 && shift[2] == 0;
+      select_candidates(g, c, shift, 0, own ? nullptr : &reach, pf.index);
+      ForceScales k;
+      k.origin = reach.lo;
+      k.L = reach.reach;
+      finish_scales(g, targets, pf, false, settings_.dimension, k);
+      if (!k.valid()) return all_valid = false;
+      pf.pack_density(g, shift, k);
+      for (auto& p : pending)
+        add_float_density(g, p.i, p.h, own ? static_cast<std::ptrdiff_t>(p.i - c.first[0]) : -1, k, pf,
+                          settings_.kernel, settings_.dimension, p.sums);
+      return true;
+    };
+    if (scan_float(leaf, {0, 0, 0}))
+      for (const auto& n : neighbours_[leaf])
+        if (!scan_float(n.cell, n.shift)) break;
+    if (all_valid) return;
+    for (auto& p : pending)  // scales not representable: the double loops below, from zero
+      for (double& v : p.sums) v = 0;
+  }
   auto scan = [&](space::CellIndex cell, const std::array<double, 3>& shift) {
     const space::Cell& c = cells[cell];
     const bool own = cell == leaf && shift[0] == 0 && shift[1] == 0 && shift[2] == 0;

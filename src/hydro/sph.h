@@ -31,8 +31,8 @@ struct SphSettings {
   double u_min = 0;
   bool limiter = true;
   EquationOfState eos;
-  /// Scheduler:sph_precision mixed: the SIMD force loop in float on dimensionless values.
-  bool mixed_force = false;
+  /// Scheduler:sph_precision mixed: the SIMD density and force loops in float on dimensionless values.
+  bool mixed_precision = false;
 
   static SphSettings from(const scene::Scene& scene);
 };

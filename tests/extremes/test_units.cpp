@@ -34,7 +34,7 @@ struct Dimensionless {
   long long steps = 0;
 };
 
-/// The comparison of the two unit systems with the SPH force loop in `sph_precision`; positions,
+/// The comparison of the two unit systems with the SPH loops in `sph_precision`; positions,
 /// velocities and energies must agree to `bound` (relative).
 void compare_unit_systems(const std::string& sph_precision, double bound) {
   const double M = 2e33, R = 1e17, G = scene::cgs::newton_G;
@@ -135,9 +135,10 @@ BOOST_AUTO_TEST_CASE(evrard_collapse_in_code_units_and_in_cgs) {
   compare_unit_systems("double", 1e-11);
 }
 
-BOOST_AUTO_TEST_CASE(evrard_in_cgs_with_the_float_force_loop) {
-  // The float force loop works on values divided by scales taken from the particles (lengths
-  // by the support, velocities by the signal speed, masses, densities, pressures by theirs):
+BOOST_AUTO_TEST_CASE(evrard_in_cgs_with_the_float_sph_loops) {
+  // The float density and force loops work on values divided by scales taken from the
+  // particles (lengths by the support, velocities by the signal speed, masses, densities,
+  // pressures by theirs):
   // in cgs the pressure terms P / rho^2 reach 1e51 and h^-4 1e-68, out of float's range, yet
   // the dimensionless values are the code-unit ones up to the rounding of the scales (1e-16),
   // so the float inputs are the same floats but where that rounding crosses a float's half-ulp:

@@ -104,14 +104,15 @@ BOOST_AUTO_TEST_CASE(evrard_is_the_same_with_scalar_and_simd) {
   BOOST_TEST(std::fabs(es.e_int - ev.e_int) < 1e-4 * e_scale);
 }
 
-BOOST_AUTO_TEST_CASE(sod_is_the_same_with_the_float_force_loop) {
-  // Scheduler:sph_precision mixed: the force loop in float on dimensionless values. Sod 1D,
-  // n = 400 to t = 0.2, against the double loop: the density fields differ by less than 1e-3
-  // of the scheme's L1 error (0.0064), the L1 errors agree to 1e-3 of themselves, the step
-  // counts to 1 % (a time-step is a power of two below CFL h / v_signal: a signal speed moved by
-  // 1e-7 puts a particle sitting at a bin's edge into the next one; measured 548 / 550). Momentum: the gather form conserves it only to the rounding of each
-  // particle's sum, which float raises from 1e-16 to ~1e-7 per force; over ~550 steps of
-  // random-signed errors the total stays below 1e-5 of sum m |v| (measured below).
+BOOST_AUTO_TEST_CASE(sod_is_the_same_with_the_float_sph_loops) {
+  // Scheduler:sph_precision mixed: the density and force loops in float on dimensionless
+  // values. Sod 1D, n = 400 to t = 0.2, against the double loops: the density fields differ by
+  // less than 1e-3 of the scheme's L1 error (0.0064; measured 3e-6 = 5e-4 of it), the L1 errors
+  // agree to 1e-3 of themselves, the step counts to 1 % (a time-step is a power of two below
+  // CFL h / v_signal: a signal speed moved by 1e-7 puts a particle sitting at a bin's edge into
+  // the next one; measured 548 / 549). Momentum: the gather form conserves it only to the
+  // rounding of each particle's sum, which float raises from 1e-16 to ~1e-7 per force; over
+  // ~550 steps of random-signed errors the total stays below 1e-5 of sum m |v| (measured 2e-7).
   auto with = [&](const char* precision) {
     return testing::run_scene(
         "inputs/sod_1d.yml", {"InitialConditions:n:400", std::string("Scheduler:sph_precision:") + precision},
@@ -140,7 +141,7 @@ BOOST_AUTO_TEST_CASE(sod_is_the_same_with_the_float_force_loop) {
   const auto& g = mixed->particles().gas();
   for (std::size_t i = 0; i < g.size(); ++i)
     m_v += g.data<double>(Field::masses)[i] * std::fabs(g.data<double>(Field::velocities, 0)[i]);
-  BOOST_TEST_MESSAGE("Sod, float force loop: L1 double "
+  BOOST_TEST_MESSAGE("Sod, float SPH loops: L1 double "
                      << e_double << ", mixed " << e_mixed << "; mean |rho_mixed - rho_double| " << diff
                      << "; steps " << dbl->step() << " / " << mixed->step() << "; |P| / sum m|v| "
                      << std::fabs(s.momentum[0]) / m_v);

@@ -463,6 +463,83 @@ BOOST_AUTO_TEST_CASE(sph_force_in_float_matches_scalar_on_every_target) {
   }
 }
 
+BOOST_AUTO_TEST_CASE(sph_density_in_float_matches_scalar_on_every_target) {
+  // The density loop in float lanes (Scheduler:sph_precision mixed), against the scalar formula
+  // in double on the same float-rounded inputs, with the bound of the float force test above
+  // (pairs within 16 u_float of the support counted at the inner edge of that zone).
+  using O = ScalarOps<double>;
+  const double u = unit_roundoff<float>();
+  for (int dim = 1; dim <= 3; ++dim) {
+    for (const auto& [kernel, name] : hydro::kKernelNames) {
+      Gas g = make_gas(61, dim, 29 + dim);
+      hydro::dispatch_kernel(kernel, dim, [&](auto kf) {
+        using K = decltype(kf);
+        g.x[3] = g.x[0] + K::support_factor * g.h[0], g.y[3] = g.y[0], g.z[3] = g.z[0];
+        for (auto* v : {&g.x, &g.y, &g.z, &g.vx, &g.vy, &g.vz, &g.m, &g.h})
+          for (double& x : *v) x = double(float(x));
+        const std::size_t n = g.m.size(), n_pad = padded(n);
+        std::vector<AlignedVector<float>> f(7, AlignedVector<float>(n_pad, 0.0f));
+        const std::vector<double>* from[7] = {&g.x, &g.y, &g.z, &g.vx, &g.vy, &g.vz, &g.m};
+        for (int a = 0; a < 7; ++a)
+          for (std::size_t k = 0; k < n; ++k) f[a][k] = float((*from[a])[k]);
+        const simd::SphNeighboursT<float> view{f[0].data(), f[1].data(), f[2].data(), f[3].data(),
+                                               f[4].data(), f[5].data(), f[6].data(), nullptr,
+                                               nullptr,     nullptr,     nullptr,     nullptr,
+                                               nullptr,     nullptr,     nullptr,     n};
+        for_each_target([&](const std::string&) {
+          for (std::size_t i = 0; i < 8; ++i) {
+            BOOST_TEST_CONTEXT("dim " << dim << " kernel " << name << " target " << i) {
+              const double h_inv = double(float(1 / g.h[i]));
+              double out[6] = {0, 0, 0, 0, 0, 0};
+              simd::sph_density(
+                  kernel, dim,
+                  {g.x[i], g.y[i], g.z[i], g.vx[i], g.vy[i], g.vz[i], h_inv, static_cast<std::ptrdiff_t>(i)},
+                  view, out);
+              auto s = hydro::DensitySums<O>::zero();
+              double abs_s[3] = {0, 0, 0}, edge[3] = {0, 0, 0};
+              const double H2 = K::support_factor * K::support_factor / (h_inv * h_inv);
+              std::size_t terms = 0;
+              for (std::size_t j = 0; j < n; ++j) {
+                const double dx = g.x[i] - g.x[j], dy = g.y[i] - g.y[j], dz = g.z[i] - g.z[j];
+                const double r2 = dx * dx + dy * dy + dz * dz;
+                if (j == i || !(r2 < H2)) continue;
+                auto t = hydro::DensitySums<O>::zero();
+                hydro::density_pair<K, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j], g.vz[i] - g.vz[j],
+                                          r2, g.m[j], h_inv, true, t);
+                s.rho += t.rho, s.rho_dh += t.rho_dh, s.div_v += t.div_v;
+                // The div v term's own condition: dv.dx cancels between its three products, so
+                // its size is taken as |g| sum_k |dv_k dx_k| (the same term with every product
+                // made positive: dv_k given the sign of dx_k).
+                auto t_abs = hydro::DensitySums<O>::zero();
+                auto aligned = [](double dv, double dx) { return std::copysign(std::fabs(dv), dx); };
+                hydro::density_pair<K, O>(dx, dy, dz, aligned(g.vx[i] - g.vx[j], dx),
+                                          aligned(g.vy[i] - g.vy[j], dy), aligned(g.vz[i] - g.vz[j], dz), r2,
+                                          g.m[j], h_inv, true, t_abs);
+                abs_s[0] += std::fabs(t.rho), abs_s[1] += std::fabs(t.rho_dh),
+                    abs_s[2] += std::fabs(t_abs.div_v);
+                if (r2 > (1 - 32 * u) * H2) {
+                  const double shrink = (1 - 16 * u) * std::sqrt(H2 / r2);
+                  const double ex = dx * shrink, ey = dy * shrink, ez = dz * shrink;
+                  auto e = hydro::DensitySums<O>::zero();
+                  hydro::density_pair<K, O>(ex, ey, ez, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
+                                            g.vz[i] - g.vz[j], ex * ex + ey * ey + ez * ez, g.m[j], h_inv,
+                                            true, e);
+                  edge[0] += std::fabs(e.rho), edge[1] += std::fabs(e.rho_dh), edge[2] += std::fabs(e.div_v);
+                }
+                ++terms;
+              }
+              const double bound = kUlpsPerTerm * (double(terms) + kKappaSph) * u;
+              BOOST_TEST(std::fabs(out[0] - s.rho) <= bound * abs_s[0] + edge[0] + 1e-300);
+              BOOST_TEST(std::fabs(out[1] - s.rho_dh) <= bound * abs_s[1] + edge[1] + 1e-300);
+              BOOST_TEST(std::fabs(out[2] - s.div_v) <= bound * abs_s[2] + edge[2] + 1e-300);
+            }
+          }
+        });
+      });
+    }
+  }
+}
+
 BOOST_AUTO_TEST_CASE(unknown_target_is_refused_with_the_choices) {
   try {
     simd::select_target("AVX9000");
