@@ -138,14 +138,44 @@ void select_candidates(const Gas& g, const space::Cell& cell, const std::array<d
   }
 }
 
+/// The packed arrays of the SIMD loops in T (double, or float for Scheduler:sph_precision
+/// mixed) and their views (simd/kernels.h).
+template <class T>
+struct PackedArrays {
+  AlignedVector<T> x, y, z, vx, vy, vz, m, h_inv, pressure_term, rho, p, c, viscosity, u, bin;
+  std::vector<std::size_t> index;  ///< particle index of each packed entry
+  std::size_t size = 0;
+
+  simd::SphNeighboursT<T> view() const {
+    return {x.data(),
+            y.data(),
+            z.data(),
+            vx.data(),
+            vy.data(),
+            vz.data(),
+            m.data(),
+            h_inv.data(),
+            pressure_term.data(),
+            rho.data(),
+            p.data(),
+            c.data(),
+            viscosity.data(),
+            u.data(),
+            bin.data(),
+            size};
+  }
+  /// The density loop reads positions, velocities and masses only.
+  simd::SphNeighboursT<T> density_view() const {
+    return {x.data(), y.data(), z.data(), vx.data(), vy.data(), vz.data(), m.data(), nullptr,
+            nullptr,  nullptr,  nullptr,  nullptr,   nullptr,   nullptr,   nullptr,  size};
+  }
+};
+
 /// One cell's particles packed for the SIMD loops (simd/kernels.h): contiguous, padded with
 /// zeros to simd::padding(), the periodic shift applied; optionally only those a TargetReach
 /// can touch (the pair loops are not sorted: this cuts the candidates of corner and edge
 /// neighbours to the strip that matters). One per thread.
-struct PackedCell {
-  AlignedVector<double> x, y, z, vx, vy, vz, m, h_inv, pressure_term, rho, p, c, viscosity, u, bin;
-  std::vector<std::size_t> index;  ///< particle index of each packed entry
-
+struct PackedCell : PackedArrays<double> {
   void pack(const Gas& g, const space::Cell& cell, const std::array<double, 3>& shift, bool force,
             double alpha, double support_factor = 0, const TargetReach* reach = nullptr) {
     select_candidates(g, cell, shift, support_factor, reach, index);
@@ -173,25 +203,6 @@ struct PackedCell {
       bin[k] = g.bin[j];
     }
   }
-  simd::SphNeighbours view() const {
-    return {x.data(),
-            y.data(),
-            z.data(),
-            vx.data(),
-            vy.data(),
-            vz.data(),
-            m.data(),
-            h_inv.data(),
-            pressure_term.data(),
-            rho.data(),
-            p.data(),
-            c.data(),
-            viscosity.data(),
-            u.data(),
-            bin.data(),
-            size};
-  }
-  std::size_t size = 0;
 };
 
 /// TargetReach of the active particles of cell c (support radius H = support_factor h).
@@ -234,11 +245,7 @@ struct ForceScales {
 
 /// One cell's force-loop candidates in float, made dimensionless by a ForceScales, packed
 /// straight from the particles (no double copy first). One per thread.
-struct PackedCellF {
-  AlignedVector<float> x, y, z, vx, vy, vz, m, h_inv, pressure_term, rho, p, c, viscosity, u, bin;
-  std::vector<std::size_t> index;
-  std::size_t size = 0;
-
+struct PackedCellF : PackedArrays<float> {
   /// Raises v_max and m_max to the candidates' largest speed relative to k.v_ref, sound speed
   /// and mass.
   void extremes(const Gas& g, const ForceScales& k, double& v_max, double& m_max) const {
@@ -299,28 +306,6 @@ struct PackedCellF {
       std::fill(v->begin() + n, v->end(), 0.0f);
     for (auto* v : {&x, &y, &z}) std::fill(v->begin() + n, v->end(), 1e15f);
     size = n;
-  }
-  simd::SphNeighboursT<float> density_view() const {
-    return {x.data(), y.data(), z.data(), vx.data(), vy.data(), vz.data(), m.data(), nullptr,
-            nullptr,  nullptr,  nullptr,  nullptr,   nullptr,   nullptr,   nullptr,  size};
-  }
-  simd::SphNeighboursT<float> view() const {
-    return {x.data(),
-            y.data(),
-            z.data(),
-            vx.data(),
-            vy.data(),
-            vz.data(),
-            m.data(),
-            h_inv.data(),
-            pressure_term.data(),
-            rho.data(),
-            p.data(),
-            c.data(),
-            viscosity.data(),
-            u.data(),
-            bin.data(),
-            size};
   }
 };
 

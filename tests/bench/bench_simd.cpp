@@ -151,9 +151,10 @@ struct SphDataF {
 
 using K = hydro::KernelFunctions<hydro::Kernel::wendland_c2, 3>;
 
-void sph_density(benchmark::State& state, const std::string& target) {
+void sph_density(benchmark::State& state, const std::string& target, bool in_float = false) {
   simd::select_target(target);
   const SphData g;
+  const SphDataF gf(g);
   using O = ScalarOps<double>;
   double sink = 0;
   for (auto _ : state) {
@@ -171,9 +172,12 @@ void sph_density(benchmark::State& state, const std::string& target) {
         sink += s.rho;
       } else {
         double out[6] = {0, 0, 0, 0, 0, 0};
-        simd::sph_density(hydro::Kernel::wendland_c2, 3,
-                          {g.x[i], g.y[i], g.z[i], g.vx[i], g.vy[i], g.vz[i], g.h_inv[i], std::ptrdiff_t(i)},
-                          g.view(), out);
+        const simd::SphDensityTarget t{g.x[i],  g.y[i],  g.z[i],     g.vx[i],
+                                       g.vy[i], g.vz[i], g.h_inv[i], std::ptrdiff_t(i)};
+        if (in_float)
+          simd::sph_density(hydro::Kernel::wendland_c2, 3, t, gf.view(), out);
+        else
+          simd::sph_density(hydro::Kernel::wendland_c2, 3, t, g.view(), out);
         sink += out[0];
       }
     }
@@ -243,6 +247,9 @@ int register_all() {
                                  [t](benchmark::State& s) { m2p<double, 2>(s, t); });
     benchmark::RegisterBenchmark(("sph_density/" + t).c_str(),
                                  [t](benchmark::State& s) { sph_density(s, t); });
+    if (t != "scalar")
+      benchmark::RegisterBenchmark(("sph_density_float/" + t).c_str(),
+                                   [t](benchmark::State& s) { sph_density(s, t, true); });
     benchmark::RegisterBenchmark(("sph_force/" + t).c_str(), [t](benchmark::State& s) { sph_force(s, t); });
     if (t != "scalar")
       benchmark::RegisterBenchmark(("sph_force_float/" + t).c_str(),

@@ -39,6 +39,22 @@ double mean_difference(const std::map<std::uint64_t, double>& a, const std::map<
   return sum / double(n);
 }
 
+/// L1 error of Sod's density at t = 0.2 against the exact solution, over the shock, contact
+/// and rarefaction (0.6 < x < 1.45).
+double sod_l1(const engine::Engine& e) {
+  static const testing::ExactRiemann exact({1.0, 0, 1.0}, {0.125, 0, 0.1}, 1.4);
+  const auto& g = e.particles().gas();
+  double sum = 0;
+  std::size_t n = 0;
+  for (std::size_t i = 0; i < g.size(); ++i) {
+    const double x = g.data<double>(Field::coordinates, 0)[i];
+    if (x < 0.6 || x > 1.45) continue;
+    sum += std::fabs(g.data<double>(Field::density)[i] - exact.sample((x - 1.0) / 0.2).rho);
+    ++n;
+  }
+  return sum / double(n);
+}
+
 }  // namespace
 
 BOOST_AUTO_TEST_CASE(sod_is_the_same_with_scalar_and_simd) {
@@ -53,20 +69,7 @@ BOOST_AUTO_TEST_CASE(sod_is_the_same_with_scalar_and_simd) {
   };
   auto scalar = with("scalar");
   auto simd = with("auto");
-  testing::ExactRiemann exact({1.0, 0, 1.0}, {0.125, 0, 0.1}, 1.4);
-  auto l1 = [&](const engine::Engine& e) {
-    const auto& g = e.particles().gas();
-    double sum = 0;
-    std::size_t n = 0;
-    for (std::size_t i = 0; i < g.size(); ++i) {
-      const double x = g.data<double>(Field::coordinates, 0)[i];
-      if (x < 0.6 || x > 1.45) continue;
-      sum += std::fabs(g.data<double>(Field::density)[i] - exact.sample((x - 1.0) / 0.2).rho);
-      ++n;
-    }
-    return sum / double(n);
-  };
-  const double e_scalar = l1(*scalar), e_simd = l1(*simd);
+  const double e_scalar = sod_l1(*scalar), e_simd = sod_l1(*simd);
   const double diff = mean_difference(by_id(scalar->particles().gas(), Field::density),
                                       by_id(simd->particles().gas(), Field::density));
   BOOST_TEST_MESSAGE("Sod: L1 scalar " << e_scalar << ", simd " << e_simd << "; mean |rho_simd - rho_scalar| "
@@ -120,20 +123,7 @@ BOOST_AUTO_TEST_CASE(sod_is_the_same_with_the_float_sph_loops) {
   };
   auto dbl = with("double");
   auto mixed = with("mixed");
-  testing::ExactRiemann exact({1.0, 0, 1.0}, {0.125, 0, 0.1}, 1.4);
-  auto l1 = [&](const engine::Engine& e) {
-    const auto& g = e.particles().gas();
-    double sum = 0;
-    std::size_t n = 0;
-    for (std::size_t i = 0; i < g.size(); ++i) {
-      const double x = g.data<double>(Field::coordinates, 0)[i];
-      if (x < 0.6 || x > 1.45) continue;
-      sum += std::fabs(g.data<double>(Field::density)[i] - exact.sample((x - 1.0) / 0.2).rho);
-      ++n;
-    }
-    return sum / double(n);
-  };
-  const double e_double = l1(*dbl), e_mixed = l1(*mixed);
+  const double e_double = sod_l1(*dbl), e_mixed = sod_l1(*mixed);
   const double diff = mean_difference(by_id(dbl->particles().gas(), Field::density),
                                       by_id(mixed->particles().gas(), Field::density));
   const auto s = engine::compute_statistics(mixed->particles());
