@@ -271,27 +271,21 @@ struct PackedCellF : PackedArrays<float> {
       vz[q] = float((g.v[2][j] - k.v_ref[2]) * V_inv);
       m[q] = float(g.m[j] * M_inv);
     }
+    // Padding lanes: zero mass (and, in pack(), 1/h), far outside every support (1e15: r^2
+    // stays finite in float).
     for (auto* v : {&vx, &vy, &vz, &m}) std::fill(v->begin() + n, v->end(), 0.0f);
     for (auto* v : {&x, &y, &z}) std::fill(v->begin() + n, v->end(), 1e15f);
     size = n;
   }
+  /// The force loop's values: those of the density loop, then the rest.
   void pack(const Gas& g, const std::array<double, 3>& shift, double alpha, const ForceScales& k) {
+    pack_density(g, shift, k);
     const std::size_t n = index.size(), n_pad = simd::padded(n);
-    for (auto* v :
-         {&x, &y, &z, &vx, &vy, &vz, &m, &h_inv, &pressure_term, &rho, &p, &c, &viscosity, &u, &bin})
-      v->resize(n_pad);
-    const double L_inv = 1 / k.L, V_inv = 1 / k.V, M_inv = 1 / k.M, R_inv = 1 / k.R;
+    const double R_inv = 1 / k.R, V_inv = 1 / k.V;
     const double pt_inv = 1 / k.pressure_term, p_inv = 1 / k.pressure, u_inv = 1 / k.u;
-    const double o[3] = {k.origin[0] - shift[0], k.origin[1] - shift[1], k.origin[2] - shift[2]};
+    for (auto* v : {&h_inv, &pressure_term, &rho, &p, &c, &viscosity, &u, &bin}) v->assign(n_pad, 0.0f);
     for (std::size_t q = 0; q < n; ++q) {
       const std::size_t j = index[q];
-      x[q] = float((g.x[0][j] - o[0]) * L_inv);
-      y[q] = float((g.x[1][j] - o[1]) * L_inv);
-      z[q] = float((g.x[2][j] - o[2]) * L_inv);
-      vx[q] = float((g.v[0][j] - k.v_ref[0]) * V_inv);
-      vy[q] = float((g.v[1][j] - k.v_ref[1]) * V_inv);
-      vz[q] = float((g.v[2][j] - k.v_ref[2]) * V_inv);
-      m[q] = float(g.m[j] * M_inv);
       h_inv[q] = float(k.L / g.h[j]);
       pressure_term[q] = float(g.f[j] * g.p[j] / (g.rho[j] * g.rho[j]) * pt_inv);
       rho[q] = float(g.rho[j] * R_inv);
@@ -301,11 +295,6 @@ struct PackedCellF : PackedArrays<float> {
       u[q] = float(g.u_pred[j] * u_inv);
       bin[q] = float(g.bin[j]);
     }
-    // Padding lanes: zero mass and 1/h, far outside every support (1e15: r^2 stays finite in float).
-    for (auto* v : {&vx, &vy, &vz, &m, &h_inv, &pressure_term, &rho, &p, &c, &viscosity, &u, &bin})
-      std::fill(v->begin() + n, v->end(), 0.0f);
-    for (auto* v : {&x, &y, &z}) std::fill(v->begin() + n, v->end(), 1e15f);
-    size = n;
   }
 };
 
