@@ -272,91 +272,101 @@ Packed pack(const Gas& g) {
   return p;
 }
 
+/// Runs body(kernel_functions, gas, dim, kernel, name) for every SPH kernel in 1, 2 and 3
+/// dimensions on make_gas(61, dim, seed + dim), with particle 3 exactly at particle 0's support
+/// radius along x.
+template <class F>
+void for_each_kernel_and_dimension(unsigned seed, F&& body) {
+  for (int dim = 1; dim <= 3; ++dim) {
+    for (const auto& [kernel, name] : hydro::kKernelNames) {
+      Gas g = make_gas(61, dim, seed + dim);
+      hydro::dispatch_kernel(kernel, dim, [&](auto kf) {
+        using K = decltype(kf);
+        g.x[3] = g.x[0] + K::support_factor * g.h[0], g.y[3] = g.y[0], g.z[3] = g.z[0];
+        body(kf, g, dim, kernel, std::string(name));
+      });
+    }
+  }
+}
+
 }  // namespace
 
 BOOST_AUTO_TEST_CASE(sph_density_and_force_match_scalar_on_every_target) {
   using O = ScalarOps<double>;
   const double u = unit_roundoff<double>();
-  for (int dim = 1; dim <= 3; ++dim) {
-    for (const auto& [kernel, name] : hydro::kKernelNames) {
-      Gas g = make_gas(61, dim, 5 + dim);
-      hydro::dispatch_kernel(kernel, dim, [&](auto kf) {
-        using K = decltype(kf);
-        // Particle 3 exactly at particle 0's support radius along x.
-        g.x[3] = g.x[0] + K::support_factor * g.h[0], g.y[3] = g.y[0], g.z[3] = g.z[0];
-        const Packed p = pack(g);
-        const std::size_t n = g.m.size();
-        for_each_target([&](const std::string&) {
-          for (std::size_t i = 0; i < 8; ++i) {
-            BOOST_TEST_CONTEXT("dim " << dim << " kernel " << name << " target " << i) {
-              // Density.
-              double out[6] = {0, 0, 0, 0, 0, 0};
-              simd::sph_density(kernel, dim,
-                                {g.x[i], g.y[i], g.z[i], g.vx[i], g.vy[i], g.vz[i], 1 / g.h[i],
-                                 static_cast<std::ptrdiff_t>(i)},
-                                p.view(n), out);
-              auto s = hydro::DensitySums<O>::zero();
-              double abs_rho = 0, abs_drho = 0, abs_div = 0;
-              const double H2 = K::support_factor * K::support_factor * g.h[i] * g.h[i];
-              std::size_t terms = 0;
-              for (std::size_t j = 0; j < n; ++j) {
-                const double dx = g.x[i] - g.x[j], dy = g.y[i] - g.y[j], dz = g.z[i] - g.z[j];
-                const double r2 = dx * dx + dy * dy + dz * dz;
-                if (j == i || !(r2 < H2)) continue;
-                auto t = hydro::DensitySums<O>::zero();
-                hydro::density_pair<K, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j], g.vz[i] - g.vz[j],
-                                          r2, g.m[j], 1 / g.h[i], true, t);
-                s.rho += t.rho, s.rho_dh += t.rho_dh, s.div_v += t.div_v;
-                abs_rho += std::fabs(t.rho), abs_drho += std::fabs(t.rho_dh), abs_div += std::fabs(t.div_v);
-                ++terms;
-              }
-              const double bound = kUlpsPerTerm * (double(terms) + kKappaSph) * u;
-              BOOST_TEST(std::fabs(out[0] - s.rho) <= bound * abs_rho + 1e-300);
-              BOOST_TEST(std::fabs(out[1] - s.rho_dh) <= bound * abs_drho + 1e-300);
-              BOOST_TEST(std::fabs(out[2] - s.div_v) <= bound * abs_div + 1e-300);
-              // Force, with and without conduction.
-              for (bool cond : {false, true}) {
-                const simd::SphForceTarget t{
-                    g.x[i],  g.y[i],   g.z[i], g.vx[i], g.vy[i],   g.vz[i], 1 / g.h[i],
-                    p.pt[i], g.rho[i], g.p[i], g.c[i],  g.visc[i], g.u[i],  static_cast<std::ptrdiff_t>(i)};
-                simd::SphForceResult r{0, 0, 0, 0, g.c[i], 99};
-                simd::sph_force(kernel, dim, cond, 3.0, 1.0, t, p.view(n), r);
-                hydro::ForceParticle<O> pi{1 / g.h[i], p.pt[i], g.rho[i], g.p[i], g.c[i], g.visc[i], g.u[i]};
-                double ax = 0, du = 0, vsig = g.c[i], min_bin = 99, abs_ax = 0, abs_du = 0;
-                std::size_t nf = 0;
-                for (std::size_t j = 0; j < n; ++j) {
-                  const double dx = g.x[i] - g.x[j], dy = g.y[i] - g.y[j], dz = g.z[i] - g.z[j];
-                  const double r2 = dx * dx + dy * dy + dz * dz;
-                  const double Hmax = K::support_factor * std::max(g.h[i], g.h[j]);
-                  if (j == i || !(r2 < Hmax * Hmax)) continue;
-                  hydro::ForceParticle<O> pj{1 / g.h[j], p.pt[j],   g.rho[j], g.p[j],
-                                             g.c[j],     g.visc[j], g.u[j]};
-                  const auto f =
-                      cond ? hydro::force_pair<K, true, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
-                                                           g.vz[i] - g.vz[j], r2, pi, pj, 3.0, 1.0, true)
-                           : hydro::force_pair<K, false, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
-                                                            g.vz[i] - g.vz[j], r2, pi, pj, 3.0, 1.0, true);
-                  ax -= g.m[j] * f.acc * dx, abs_ax += std::fabs(g.m[j] * f.acc * dx);
-                  du += g.m[j] * f.du_i_unit, abs_du += std::fabs(g.m[j] * f.du_i_unit);
-                  vsig = std::max(vsig, f.v_signal);
-                  min_bin = std::min(min_bin, g.bin[j]);
-                  ++nf;
-                }
-                const double fb = kUlpsPerTerm * (double(nf) + kKappaSph) * u;
-                BOOST_TEST_CONTEXT("conduction " << cond) {
-                  BOOST_TEST(std::isfinite(r.ax));
-                  BOOST_TEST(std::fabs(r.ax - ax) <= fb * abs_ax + 1e-300);
-                  BOOST_TEST(std::fabs(r.du_dt - du) <= fb * abs_du + 1e-300);
-                  BOOST_TEST(std::fabs(r.v_signal - vsig) <= 4 * u * vsig);
-                  BOOST_TEST(r.min_bin == min_bin);
-                }
-              }
+  for_each_kernel_and_dimension(5, [&](auto kf, Gas& g, int dim, hydro::Kernel kernel,
+                                       const std::string& name) {
+    using K = decltype(kf);
+    const Packed p = pack(g);
+    const std::size_t n = g.m.size();
+    for_each_target([&](const std::string&) {
+      for (std::size_t i = 0; i < 8; ++i) {
+        BOOST_TEST_CONTEXT("dim " << dim << " kernel " << name << " target " << i) {
+          // Density.
+          double out[6] = {0, 0, 0, 0, 0, 0};
+          simd::sph_density(
+              kernel, dim,
+              {g.x[i], g.y[i], g.z[i], g.vx[i], g.vy[i], g.vz[i], 1 / g.h[i], static_cast<std::ptrdiff_t>(i)},
+              p.view(n), out);
+          auto s = hydro::DensitySums<O>::zero();
+          double abs_rho = 0, abs_drho = 0, abs_div = 0;
+          const double H2 = K::support_factor * K::support_factor * g.h[i] * g.h[i];
+          std::size_t terms = 0;
+          for (std::size_t j = 0; j < n; ++j) {
+            const double dx = g.x[i] - g.x[j], dy = g.y[i] - g.y[j], dz = g.z[i] - g.z[j];
+            const double r2 = dx * dx + dy * dy + dz * dz;
+            if (j == i || !(r2 < H2)) continue;
+            auto t = hydro::DensitySums<O>::zero();
+            hydro::density_pair<K, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j], g.vz[i] - g.vz[j], r2,
+                                      g.m[j], 1 / g.h[i], true, t);
+            s.rho += t.rho, s.rho_dh += t.rho_dh, s.div_v += t.div_v;
+            abs_rho += std::fabs(t.rho), abs_drho += std::fabs(t.rho_dh), abs_div += std::fabs(t.div_v);
+            ++terms;
+          }
+          const double bound = kUlpsPerTerm * (double(terms) + kKappaSph) * u;
+          BOOST_TEST(std::fabs(out[0] - s.rho) <= bound * abs_rho + 1e-300);
+          BOOST_TEST(std::fabs(out[1] - s.rho_dh) <= bound * abs_drho + 1e-300);
+          BOOST_TEST(std::fabs(out[2] - s.div_v) <= bound * abs_div + 1e-300);
+          // Force, with and without conduction.
+          for (bool cond : {false, true}) {
+            const simd::SphForceTarget t{
+                g.x[i],  g.y[i],   g.z[i], g.vx[i], g.vy[i],   g.vz[i], 1 / g.h[i],
+                p.pt[i], g.rho[i], g.p[i], g.c[i],  g.visc[i], g.u[i],  static_cast<std::ptrdiff_t>(i)};
+            simd::SphForceResult r{0, 0, 0, 0, g.c[i], 99};
+            simd::sph_force(kernel, dim, cond, 3.0, 1.0, t, p.view(n), r);
+            hydro::ForceParticle<O> pi{1 / g.h[i], p.pt[i], g.rho[i], g.p[i], g.c[i], g.visc[i], g.u[i]};
+            double ax = 0, du = 0, vsig = g.c[i], min_bin = 99, abs_ax = 0, abs_du = 0;
+            std::size_t nf = 0;
+            for (std::size_t j = 0; j < n; ++j) {
+              const double dx = g.x[i] - g.x[j], dy = g.y[i] - g.y[j], dz = g.z[i] - g.z[j];
+              const double r2 = dx * dx + dy * dy + dz * dz;
+              const double Hmax = K::support_factor * std::max(g.h[i], g.h[j]);
+              if (j == i || !(r2 < Hmax * Hmax)) continue;
+              hydro::ForceParticle<O> pj{1 / g.h[j], p.pt[j], g.rho[j], g.p[j], g.c[j], g.visc[j], g.u[j]};
+              const auto f =
+                  cond ? hydro::force_pair<K, true, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
+                                                       g.vz[i] - g.vz[j], r2, pi, pj, 3.0, 1.0, true)
+                       : hydro::force_pair<K, false, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
+                                                        g.vz[i] - g.vz[j], r2, pi, pj, 3.0, 1.0, true);
+              ax -= g.m[j] * f.acc * dx, abs_ax += std::fabs(g.m[j] * f.acc * dx);
+              du += g.m[j] * f.du_i_unit, abs_du += std::fabs(g.m[j] * f.du_i_unit);
+              vsig = std::max(vsig, f.v_signal);
+              min_bin = std::min(min_bin, g.bin[j]);
+              ++nf;
+            }
+            const double fb = kUlpsPerTerm * (double(nf) + kKappaSph) * u;
+            BOOST_TEST_CONTEXT("conduction " << cond) {
+              BOOST_TEST(std::isfinite(r.ax));
+              BOOST_TEST(std::fabs(r.ax - ax) <= fb * abs_ax + 1e-300);
+              BOOST_TEST(std::fabs(r.du_dt - du) <= fb * abs_du + 1e-300);
+              BOOST_TEST(std::fabs(r.v_signal - vsig) <= 4 * u * vsig);
+              BOOST_TEST(r.min_bin == min_bin);
             }
           }
-        });
-      });
-    }
-  }
+        }
+      }
+    });
+  });
 }
 
 BOOST_AUTO_TEST_CASE(sph_force_in_float_matches_scalar_on_every_target) {
@@ -375,92 +385,82 @@ BOOST_AUTO_TEST_CASE(sph_force_in_float_matches_scalar_on_every_target) {
   auto to_float = [](std::vector<double>& v) {
     for (double& x : v) x = double(float(x));
   };
-  for (int dim = 1; dim <= 3; ++dim) {
-    for (const auto& [kernel, name] : hydro::kKernelNames) {
-      Gas g = make_gas(61, dim, 17 + dim);
-      hydro::dispatch_kernel(kernel, dim, [&](auto kf) {
-        using K = decltype(kf);
-        g.x[3] = g.x[0] + K::support_factor * g.h[0], g.y[3] = g.y[0], g.z[3] = g.z[0];
-        for (auto* v :
-             {&g.x, &g.y, &g.z, &g.vx, &g.vy, &g.vz, &g.m, &g.h, &g.rho, &g.p, &g.c, &g.f, &g.visc, &g.u})
-          to_float(*v);
-        const Packed p = pack(g);
-        const std::size_t n = g.m.size(), n_pad = padded(n);
-        // The float copy: every entry of the double pack rounded (h_inv and the pressure term
-        // too, and the reference takes those rounded values).
-        std::vector<AlignedVector<float>> f(15, AlignedVector<float>(n_pad, 0.0f));
-        const AlignedVector<double>* from[15] = {&p.x,  &p.y,   &p.z, &p.vx, &p.vy,   &p.vz, &p.m,  &p.h_inv,
-                                                 &p.pt, &p.rho, &p.p, &p.c,  &p.visc, &p.u,  &p.bin};
-        for (int a = 0; a < 15; ++a)
-          for (std::size_t k = 0; k < n_pad; ++k) f[a][k] = float((*from[a])[k]);
-        const simd::SphNeighboursT<float> view{f[0].data(),  f[1].data(),  f[2].data(),  f[3].data(),
-                                               f[4].data(),  f[5].data(),  f[6].data(),  f[7].data(),
-                                               f[8].data(),  f[9].data(),  f[10].data(), f[11].data(),
-                                               f[12].data(), f[13].data(), f[14].data(), n};
-        auto rounded = [&](int a, std::size_t k) { return double(f[a][k]); };
-        for_each_target([&](const std::string&) {
-          for (std::size_t i = 0; i < 8; ++i) {
-            for (bool cond : {false, true}) {
-              BOOST_TEST_CONTEXT("dim " << dim << " kernel " << name << " target " << i << " conduction "
-                                        << cond) {
-                const simd::SphForceTarget t{g.x[i],        g.y[i],
-                                             g.z[i],        g.vx[i],
-                                             g.vy[i],       g.vz[i],
-                                             rounded(7, i), rounded(8, i),
-                                             g.rho[i],      g.p[i],
-                                             g.c[i],        g.visc[i],
-                                             g.u[i],        static_cast<std::ptrdiff_t>(i)};
-                simd::SphForceResult r{0, 0, 0, 0, g.c[i], 99};
-                simd::sph_force(kernel, dim, cond, 3.0, 1.0, t, view, r);
-                hydro::ForceParticle<O> pi{rounded(7, i), rounded(8, i), g.rho[i], g.p[i],
-                                           g.c[i],        g.visc[i],     g.u[i]};
-                double ax = 0, du = 0, vsig = g.c[i], min_bin = 99, abs_ax = 0, abs_du = 0;
-                double edge_ax = 0, edge_du = 0;
-                std::size_t nf = 0;
-                for (std::size_t j = 0; j < n; ++j) {
-                  const double dx = g.x[i] - g.x[j], dy = g.y[i] - g.y[j], dz = g.z[i] - g.z[j];
-                  const double r2 = dx * dx + dy * dy + dz * dz;
-                  const double Hmax = K::support_factor / std::min(rounded(7, i), rounded(7, j));
-                  if (j == i || !(r2 < Hmax * Hmax)) continue;
-                  const bool at_edge = r2 > (1 - 32 * u) * Hmax * Hmax;
-                  hydro::ForceParticle<O> pj{rounded(7, j), rounded(8, j), g.rho[j], g.p[j],
-                                             g.c[j],        g.visc[j],     g.u[j]};
-                  const auto fp =
-                      cond ? hydro::force_pair<K, true, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
-                                                           g.vz[i] - g.vz[j], r2, pi, pj, 3.0, 1.0, true)
-                           : hydro::force_pair<K, false, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
-                                                            g.vz[i] - g.vz[j], r2, pi, pj, 3.0, 1.0, true);
-                  ax -= g.m[j] * fp.acc * dx, abs_ax += std::fabs(g.m[j] * fp.acc * dx);
-                  du += g.m[j] * fp.du_i_unit, abs_du += std::fabs(g.m[j] * fp.du_i_unit);
-                  if (at_edge) {
-                    const double shrink = (1 - 16 * u) * Hmax / std::sqrt(r2);
-                    const double ex = dx * shrink, ey = dy * shrink, ez = dz * shrink;
-                    const double er2 = ex * ex + ey * ey + ez * ez;
-                    const auto fe =
-                        cond
-                            ? hydro::force_pair<K, true, O>(ex, ey, ez, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
-                                                            g.vz[i] - g.vz[j], er2, pi, pj, 3.0, 1.0, true)
-                            : hydro::force_pair<K, false, O>(ex, ey, ez, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
-                                                             g.vz[i] - g.vz[j], er2, pi, pj, 3.0, 1.0, true);
-                    edge_ax += std::fabs(g.m[j] * fe.acc * ex), edge_du += std::fabs(g.m[j] * fe.du_i_unit);
-                  }
-                  vsig = std::max(vsig, fp.v_signal);
-                  min_bin = std::min(min_bin, g.bin[j]);
-                  ++nf;
-                }
-                const double fb = kUlpsPerTerm * (double(nf) + kKappaSph) * u;
-                BOOST_TEST(std::isfinite(r.ax));
-                BOOST_TEST(std::fabs(r.ax - ax) <= fb * abs_ax + edge_ax + 1e-300);
-                BOOST_TEST(std::fabs(r.du_dt - du) <= fb * abs_du + edge_du + 1e-300);
-                BOOST_TEST(std::fabs(r.v_signal - vsig) <= 4 * u * vsig);
-                BOOST_TEST(r.min_bin == min_bin);
+  for_each_kernel_and_dimension(17, [&](auto kf, Gas& g, int dim, hydro::Kernel kernel,
+                                        const std::string& name) {
+    using K = decltype(kf);
+    for (auto* v :
+         {&g.x, &g.y, &g.z, &g.vx, &g.vy, &g.vz, &g.m, &g.h, &g.rho, &g.p, &g.c, &g.f, &g.visc, &g.u})
+      to_float(*v);
+    const Packed p = pack(g);
+    const std::size_t n = g.m.size(), n_pad = padded(n);
+    // The float copy: every entry of the double pack rounded (h_inv and the pressure term
+    // too, and the reference takes those rounded values).
+    std::vector<AlignedVector<float>> f(15, AlignedVector<float>(n_pad, 0.0f));
+    const AlignedVector<double>* from[15] = {&p.x,  &p.y,   &p.z, &p.vx, &p.vy,   &p.vz, &p.m,  &p.h_inv,
+                                             &p.pt, &p.rho, &p.p, &p.c,  &p.visc, &p.u,  &p.bin};
+    for (int a = 0; a < 15; ++a)
+      for (std::size_t k = 0; k < n_pad; ++k) f[a][k] = float((*from[a])[k]);
+    const simd::SphNeighboursT<float> view{f[0].data(),  f[1].data(),  f[2].data(),  f[3].data(),
+                                           f[4].data(),  f[5].data(),  f[6].data(),  f[7].data(),
+                                           f[8].data(),  f[9].data(),  f[10].data(), f[11].data(),
+                                           f[12].data(), f[13].data(), f[14].data(), n};
+    auto rounded = [&](int a, std::size_t k) { return double(f[a][k]); };
+    for_each_target([&](const std::string&) {
+      for (std::size_t i = 0; i < 8; ++i) {
+        for (bool cond : {false, true}) {
+          BOOST_TEST_CONTEXT("dim " << dim << " kernel " << name << " target " << i << " conduction "
+                                    << cond) {
+            const simd::SphForceTarget t{
+                g.x[i],        g.y[i],   g.z[i], g.vx[i], g.vy[i],   g.vz[i], rounded(7, i),
+                rounded(8, i), g.rho[i], g.p[i], g.c[i],  g.visc[i], g.u[i],  static_cast<std::ptrdiff_t>(i)};
+            simd::SphForceResult r{0, 0, 0, 0, g.c[i], 99};
+            simd::sph_force(kernel, dim, cond, 3.0, 1.0, t, view, r);
+            hydro::ForceParticle<O> pi{rounded(7, i), rounded(8, i), g.rho[i], g.p[i],
+                                       g.c[i],        g.visc[i],     g.u[i]};
+            double ax = 0, du = 0, vsig = g.c[i], min_bin = 99, abs_ax = 0, abs_du = 0;
+            double edge_ax = 0, edge_du = 0;
+            std::size_t nf = 0;
+            for (std::size_t j = 0; j < n; ++j) {
+              const double dx = g.x[i] - g.x[j], dy = g.y[i] - g.y[j], dz = g.z[i] - g.z[j];
+              const double r2 = dx * dx + dy * dy + dz * dz;
+              const double Hmax = K::support_factor / std::min(rounded(7, i), rounded(7, j));
+              if (j == i || !(r2 < Hmax * Hmax)) continue;
+              const bool at_edge = r2 > (1 - 32 * u) * Hmax * Hmax;
+              hydro::ForceParticle<O> pj{rounded(7, j), rounded(8, j), g.rho[j], g.p[j],
+                                         g.c[j],        g.visc[j],     g.u[j]};
+              const auto fp =
+                  cond ? hydro::force_pair<K, true, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
+                                                       g.vz[i] - g.vz[j], r2, pi, pj, 3.0, 1.0, true)
+                       : hydro::force_pair<K, false, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
+                                                        g.vz[i] - g.vz[j], r2, pi, pj, 3.0, 1.0, true);
+              ax -= g.m[j] * fp.acc * dx, abs_ax += std::fabs(g.m[j] * fp.acc * dx);
+              du += g.m[j] * fp.du_i_unit, abs_du += std::fabs(g.m[j] * fp.du_i_unit);
+              if (at_edge) {
+                const double shrink = (1 - 16 * u) * Hmax / std::sqrt(r2);
+                const double ex = dx * shrink, ey = dy * shrink, ez = dz * shrink;
+                const double er2 = ex * ex + ey * ey + ez * ez;
+                const auto fe =
+                    cond ? hydro::force_pair<K, true, O>(ex, ey, ez, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
+                                                         g.vz[i] - g.vz[j], er2, pi, pj, 3.0, 1.0, true)
+                         : hydro::force_pair<K, false, O>(ex, ey, ez, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
+                                                          g.vz[i] - g.vz[j], er2, pi, pj, 3.0, 1.0, true);
+                edge_ax += std::fabs(g.m[j] * fe.acc * ex), edge_du += std::fabs(g.m[j] * fe.du_i_unit);
               }
+              vsig = std::max(vsig, fp.v_signal);
+              min_bin = std::min(min_bin, g.bin[j]);
+              ++nf;
             }
+            const double fb = kUlpsPerTerm * (double(nf) + kKappaSph) * u;
+            BOOST_TEST(std::isfinite(r.ax));
+            BOOST_TEST(std::fabs(r.ax - ax) <= fb * abs_ax + edge_ax + 1e-300);
+            BOOST_TEST(std::fabs(r.du_dt - du) <= fb * abs_du + edge_du + 1e-300);
+            BOOST_TEST(std::fabs(r.v_signal - vsig) <= 4 * u * vsig);
+            BOOST_TEST(r.min_bin == min_bin);
           }
-        });
-      });
-    }
-  }
+        }
+      }
+    });
+  });
 }
 
 BOOST_AUTO_TEST_CASE(sph_density_in_float_matches_scalar_on_every_target) {
@@ -469,75 +469,67 @@ BOOST_AUTO_TEST_CASE(sph_density_in_float_matches_scalar_on_every_target) {
   // (pairs within 16 u_float of the support counted at the inner edge of that zone).
   using O = ScalarOps<double>;
   const double u = unit_roundoff<float>();
-  for (int dim = 1; dim <= 3; ++dim) {
-    for (const auto& [kernel, name] : hydro::kKernelNames) {
-      Gas g = make_gas(61, dim, 29 + dim);
-      hydro::dispatch_kernel(kernel, dim, [&](auto kf) {
-        using K = decltype(kf);
-        g.x[3] = g.x[0] + K::support_factor * g.h[0], g.y[3] = g.y[0], g.z[3] = g.z[0];
-        for (auto* v : {&g.x, &g.y, &g.z, &g.vx, &g.vy, &g.vz, &g.m, &g.h})
-          for (double& x : *v) x = double(float(x));
-        const std::size_t n = g.m.size(), n_pad = padded(n);
-        std::vector<AlignedVector<float>> f(7, AlignedVector<float>(n_pad, 0.0f));
-        const std::vector<double>* from[7] = {&g.x, &g.y, &g.z, &g.vx, &g.vy, &g.vz, &g.m};
-        for (int a = 0; a < 7; ++a)
-          for (std::size_t k = 0; k < n; ++k) f[a][k] = float((*from[a])[k]);
-        const simd::SphNeighboursT<float> view{f[0].data(), f[1].data(), f[2].data(), f[3].data(),
-                                               f[4].data(), f[5].data(), f[6].data(), nullptr,
-                                               nullptr,     nullptr,     nullptr,     nullptr,
-                                               nullptr,     nullptr,     nullptr,     n};
-        for_each_target([&](const std::string&) {
-          for (std::size_t i = 0; i < 8; ++i) {
-            BOOST_TEST_CONTEXT("dim " << dim << " kernel " << name << " target " << i) {
-              const double h_inv = double(float(1 / g.h[i]));
-              double out[6] = {0, 0, 0, 0, 0, 0};
-              simd::sph_density(
-                  kernel, dim,
-                  {g.x[i], g.y[i], g.z[i], g.vx[i], g.vy[i], g.vz[i], h_inv, static_cast<std::ptrdiff_t>(i)},
-                  view, out);
-              auto s = hydro::DensitySums<O>::zero();
-              double abs_s[3] = {0, 0, 0}, edge[3] = {0, 0, 0};
-              const double H2 = K::support_factor * K::support_factor / (h_inv * h_inv);
-              std::size_t terms = 0;
-              for (std::size_t j = 0; j < n; ++j) {
-                const double dx = g.x[i] - g.x[j], dy = g.y[i] - g.y[j], dz = g.z[i] - g.z[j];
-                const double r2 = dx * dx + dy * dy + dz * dz;
-                if (j == i || !(r2 < H2)) continue;
-                auto t = hydro::DensitySums<O>::zero();
-                hydro::density_pair<K, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j], g.vz[i] - g.vz[j],
-                                          r2, g.m[j], h_inv, true, t);
-                s.rho += t.rho, s.rho_dh += t.rho_dh, s.div_v += t.div_v;
-                // The div v term's own condition: dv.dx cancels between its three products, so
-                // its size is taken as |g| sum_k |dv_k dx_k| (the same term with every product
-                // made positive: dv_k given the sign of dx_k).
-                auto t_abs = hydro::DensitySums<O>::zero();
-                auto aligned = [](double dv, double dx) { return std::copysign(std::fabs(dv), dx); };
-                hydro::density_pair<K, O>(dx, dy, dz, aligned(g.vx[i] - g.vx[j], dx),
-                                          aligned(g.vy[i] - g.vy[j], dy), aligned(g.vz[i] - g.vz[j], dz), r2,
-                                          g.m[j], h_inv, true, t_abs);
-                abs_s[0] += std::fabs(t.rho), abs_s[1] += std::fabs(t.rho_dh),
-                    abs_s[2] += std::fabs(t_abs.div_v);
-                if (r2 > (1 - 32 * u) * H2) {
-                  const double shrink = (1 - 16 * u) * std::sqrt(H2 / r2);
-                  const double ex = dx * shrink, ey = dy * shrink, ez = dz * shrink;
-                  auto e = hydro::DensitySums<O>::zero();
-                  hydro::density_pair<K, O>(ex, ey, ez, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
-                                            g.vz[i] - g.vz[j], ex * ex + ey * ey + ez * ez, g.m[j], h_inv,
-                                            true, e);
-                  edge[0] += std::fabs(e.rho), edge[1] += std::fabs(e.rho_dh), edge[2] += std::fabs(e.div_v);
-                }
-                ++terms;
-              }
-              const double bound = kUlpsPerTerm * (double(terms) + kKappaSph) * u;
-              BOOST_TEST(std::fabs(out[0] - s.rho) <= bound * abs_s[0] + edge[0] + 1e-300);
-              BOOST_TEST(std::fabs(out[1] - s.rho_dh) <= bound * abs_s[1] + edge[1] + 1e-300);
-              BOOST_TEST(std::fabs(out[2] - s.div_v) <= bound * abs_s[2] + edge[2] + 1e-300);
+  for_each_kernel_and_dimension(29, [&](auto kf, Gas& g, int dim, hydro::Kernel kernel,
+                                        const std::string& name) {
+    using K = decltype(kf);
+    for (auto* v : {&g.x, &g.y, &g.z, &g.vx, &g.vy, &g.vz, &g.m, &g.h})
+      for (double& x : *v) x = double(float(x));
+    const std::size_t n = g.m.size(), n_pad = padded(n);
+    std::vector<AlignedVector<float>> f(7, AlignedVector<float>(n_pad, 0.0f));
+    const std::vector<double>* from[7] = {&g.x, &g.y, &g.z, &g.vx, &g.vy, &g.vz, &g.m};
+    for (int a = 0; a < 7; ++a)
+      for (std::size_t k = 0; k < n; ++k) f[a][k] = float((*from[a])[k]);
+    const simd::SphNeighboursT<float> view{
+        f[0].data(), f[1].data(), f[2].data(), f[3].data(), f[4].data(), f[5].data(), f[6].data(), nullptr,
+        nullptr,     nullptr,     nullptr,     nullptr,     nullptr,     nullptr,     nullptr,     n};
+    for_each_target([&](const std::string&) {
+      for (std::size_t i = 0; i < 8; ++i) {
+        BOOST_TEST_CONTEXT("dim " << dim << " kernel " << name << " target " << i) {
+          const double h_inv = double(float(1 / g.h[i]));
+          double out[6] = {0, 0, 0, 0, 0, 0};
+          simd::sph_density(
+              kernel, dim,
+              {g.x[i], g.y[i], g.z[i], g.vx[i], g.vy[i], g.vz[i], h_inv, static_cast<std::ptrdiff_t>(i)},
+              view, out);
+          auto s = hydro::DensitySums<O>::zero();
+          double abs_s[3] = {0, 0, 0}, edge[3] = {0, 0, 0};
+          const double H2 = K::support_factor * K::support_factor / (h_inv * h_inv);
+          std::size_t terms = 0;
+          for (std::size_t j = 0; j < n; ++j) {
+            const double dx = g.x[i] - g.x[j], dy = g.y[i] - g.y[j], dz = g.z[i] - g.z[j];
+            const double r2 = dx * dx + dy * dy + dz * dz;
+            if (j == i || !(r2 < H2)) continue;
+            auto t = hydro::DensitySums<O>::zero();
+            hydro::density_pair<K, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j], g.vz[i] - g.vz[j], r2,
+                                      g.m[j], h_inv, true, t);
+            s.rho += t.rho, s.rho_dh += t.rho_dh, s.div_v += t.div_v;
+            // The div v term's own condition: dv.dx cancels between its three products, so
+            // its size is taken as |g| sum_k |dv_k dx_k| (the same term with every product
+            // made positive: dv_k given the sign of dx_k).
+            auto t_abs = hydro::DensitySums<O>::zero();
+            auto aligned = [](double dv, double dx) { return std::copysign(std::fabs(dv), dx); };
+            hydro::density_pair<K, O>(dx, dy, dz, aligned(g.vx[i] - g.vx[j], dx),
+                                      aligned(g.vy[i] - g.vy[j], dy), aligned(g.vz[i] - g.vz[j], dz), r2,
+                                      g.m[j], h_inv, true, t_abs);
+            abs_s[0] += std::fabs(t.rho), abs_s[1] += std::fabs(t.rho_dh), abs_s[2] += std::fabs(t_abs.div_v);
+            if (r2 > (1 - 32 * u) * H2) {
+              const double shrink = (1 - 16 * u) * std::sqrt(H2 / r2);
+              const double ex = dx * shrink, ey = dy * shrink, ez = dz * shrink;
+              auto e = hydro::DensitySums<O>::zero();
+              hydro::density_pair<K, O>(ex, ey, ez, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j], g.vz[i] - g.vz[j],
+                                        ex * ex + ey * ey + ez * ez, g.m[j], h_inv, true, e);
+              edge[0] += std::fabs(e.rho), edge[1] += std::fabs(e.rho_dh), edge[2] += std::fabs(e.div_v);
             }
+            ++terms;
           }
-        });
-      });
-    }
-  }
+          const double bound = kUlpsPerTerm * (double(terms) + kKappaSph) * u;
+          BOOST_TEST(std::fabs(out[0] - s.rho) <= bound * abs_s[0] + edge[0] + 1e-300);
+          BOOST_TEST(std::fabs(out[1] - s.rho_dh) <= bound * abs_s[1] + edge[1] + 1e-300);
+          BOOST_TEST(std::fabs(out[2] - s.div_v) <= bound * abs_s[2] + edge[2] + 1e-300);
+        }
+      }
+    });
+  });
 }
 
 BOOST_AUTO_TEST_CASE(unknown_target_is_refused_with_the_choices) {
