@@ -34,19 +34,35 @@ std::span<const std::byte> ParticleStore::bytes(Field f) const {
   return {b.data(), b.size()};
 }
 
+namespace {
+/// dst[i] = src[order[i]] for elements of `elem` bytes (fixed-size copies for the common
+/// sizes, which the compiler turns into single moves).
+template <std::size_t Elem>
+void gather_fixed(std::byte* dst, const std::byte* src, std::span<const std::size_t> order) {
+  for (std::size_t i = 0; i < order.size(); ++i) std::memcpy(dst + i * Elem, src + order[i] * Elem, Elem);
+}
+void gather(std::byte* dst, const std::byte* src, std::span<const std::size_t> order, std::size_t elem) {
+  if (elem == 8) return gather_fixed<8>(dst, src, order);
+  if (elem == 4) return gather_fixed<4>(dst, src, order);
+  if (elem == 1) return gather_fixed<1>(dst, src, order);
+  for (std::size_t i = 0; i < order.size(); ++i) std::memcpy(dst + i * elem, src + order[i] * elem, elem);
+}
+}  // namespace
+
 void ParticleStore::permute(std::span<const std::size_t> order) {
   assert(order.size() == size_);
+  // One scratch buffer of the largest field serves every field (gather into it, copy back): a
+  // fresh zeroed buffer per field made the page faults of touching new memory most of a rebuild.
+  std::size_t largest = 0;
+  for (Field f : fields_) largest = std::max(largest, storage_[static_cast<std::size_t>(f)].size());
+  AlignedVector<std::byte> scratch(largest);
   for (Field f : fields_) {
     const auto& fi = info(f);
     const std::size_t elem = size_of(fi.type);
     auto& buf = storage_[static_cast<std::size_t>(f)];
-    AlignedVector<std::byte> next(buf.size());
-    for (int c = 0; c < fi.components; ++c) {
-      const std::byte* src = buf.data() + c * size_ * elem;
-      std::byte* dst = next.data() + c * size_ * elem;
-      for (std::size_t i = 0; i < size_; ++i) std::memcpy(dst + i * elem, src + order[i] * elem, elem);
-    }
-    buf.swap(next);
+    for (int c = 0; c < fi.components; ++c)
+      gather(scratch.data() + c * size_ * elem, buf.data() + c * size_ * elem, order, elem);
+    if (!buf.empty()) std::memcpy(buf.data(), scratch.data(), buf.size());
   }
 }
 
