@@ -141,34 +141,20 @@ std::size_t candidates(const SphCandidateQuery& q, std::uint64_t* out) {
   const DD d;
   const hn::RebindToUnsigned<DD> du;
   const std::size_t N = hn::Lanes(d);
-  const auto zero = hn::Zero(d);
-  auto excess = [&](auto x, int k) {  // distance beyond the box along axis k, >= 0
-    const auto xs = hn::Add(x, hn::Set(d, q.shift[k]));
-    return hn::Max(hn::Max(hn::Sub(hn::Set(d, q.lo[k]), xs), hn::Sub(xs, hn::Set(d, q.hi[k]))), zero);
-  };
-  const auto reach = hn::Set(d, q.reach), factor = hn::Set(d, q.support_factor);
+  const auto sx = hn::Set(d, q.shift[0]), sy = hn::Set(d, q.shift[1]), sz = hn::Set(d, q.shift[2]);
   std::size_t count = 0, k = 0;
   for (; k + N <= q.n; k += N) {
     const std::size_t j = q.first + k;
-    const auto ex = excess(hn::LoadU(d, q.x + j), 0), ey = excess(hn::LoadU(d, q.y + j), 1),
-               ez = excess(hn::LoadU(d, q.z + j), 2);
-    // No fused multiply-add: the scalar filter's roundings exactly (same particles).
-    const auto d2 = hn::Add(hn::Add(hn::Mul(ex, ex), hn::Mul(ey, ey)), hn::Mul(ez, ez));
-    const auto r = hn::Max(reach, hn::Mul(factor, hn::LoadU(d, q.h + j)));
-    const auto pass = hn::Lt(d2, hn::Mul(r, r));
+    const auto pass = hydro::within_reach<OD>(
+        hn::Add(hn::LoadU(d, q.x + j), sx), hn::Add(hn::LoadU(d, q.y + j), sy),
+        hn::Add(hn::LoadU(d, q.z + j), sz), hn::LoadU(d, q.h + j), q.lo, q.hi, q.reach, q.support_factor);
     count += hn::CompressStore(hn::Iota(du, j), hn::RebindMask(du, pass), du, out + count);
   }
-  for (; k < q.n; ++k) {  // the tail, in the same arithmetic
+  for (; k < q.n; ++k) {  // the tail: the same formula on scalars
     const std::size_t j = q.first + k;
-    const double p[3] = {q.x[j], q.y[j], q.z[j]};
-    double e[3];
-    for (int a = 0; a < 3; ++a) {
-      const double xs = p[a] + q.shift[a];
-      e[a] = std::max(std::max(q.lo[a] - xs, xs - q.hi[a]), 0.0);
-    }
-    const double d2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2];
-    const double r = std::max(q.reach, q.support_factor * q.h[j]);
-    if (d2 < r * r) out[count++] = j;
+    if (hydro::within_reach<ScalarOps<double>>(q.x[j] + q.shift[0], q.y[j] + q.shift[1], q.z[j] + q.shift[2],
+                                               q.h[j], q.lo, q.hi, q.reach, q.support_factor))
+      out[count++] = j;
   }
   return count;
 }

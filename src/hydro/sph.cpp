@@ -82,13 +82,7 @@ struct TargetReach {
 
   /// Squared distance of point x from the box.
   double distance2(double x, double y, double z) const {
-    const double p[3] = {x, y, z};
-    double d2 = 0;
-    for (int d = 0; d < 3; ++d) {
-      const double e = std::max(std::max(lo[d] - p[d], p[d] - hi[d]), 0.0);
-      d2 += e * e;
-    }
-    return d2;
+    return box_distance2<ScalarOps<double>>(x, y, z, lo.data(), hi.data());
   }
 };
 
@@ -128,12 +122,11 @@ void select_candidates(const Gas& g, const space::Cell& cell, const std::array<d
     return;
   }
   for (std::size_t j = first; j < first + n_cell; ++j) {
-    if (reach) {
-      const double d2 = reach->distance2(g.x[0][j] + shift[0], g.x[1][j] + shift[1], g.x[2][j] + shift[2]);
-      const double r =
-          reach->neighbour_support ? std::max(reach->reach, support_factor * g.h[j]) : reach->reach;
-      if (!(d2 < r * r)) continue;
-    }
+    if (reach &&
+        !within_reach<ScalarOps<double>>(g.x[0][j] + shift[0], g.x[1][j] + shift[1], g.x[2][j] + shift[2],
+                                         g.h[j], reach->lo.data(), reach->hi.data(), reach->reach,
+                                         reach->neighbour_support ? support_factor : 0.0))
+      continue;
     index.push_back(j);
   }
 }

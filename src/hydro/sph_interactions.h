@@ -50,6 +50,30 @@ inline void density_pair(typename Ops::V dx, typename Ops::V dy, typename Ops::V
   s.curl_z = Ops::mul_add(g, Ops::sub(Ops::mul(dvx, dy), Ops::mul(dvy, dx)), s.curl_z);
 }
 
+/// Squared distance of the points (x, y, z) from the box [lo, hi] (zero inside). Plain
+/// multiplies and adds, no fused multiply-add: every back end gives the same bits, so the
+/// neighbour-candidate filters of the scalar loops and of simd/ keep the same particles.
+template <class Ops>
+inline typename Ops::V box_distance2(typename Ops::V x, typename Ops::V y, typename Ops::V z,
+                                     const double lo[3], const double hi[3]) {
+  auto excess = [&](typename Ops::V p, int d) {  // distance beyond the box along axis d, >= 0
+    return Ops::max(Ops::max(Ops::sub(Ops::set(lo[d]), p), Ops::sub(p, Ops::set(hi[d]))), Ops::zero());
+  };
+  const auto ex = excess(x, 0), ey = excess(y, 1), ez = excess(z, 2);
+  return Ops::add(Ops::add(Ops::mul(ex, ex), Ops::mul(ey, ey)), Ops::mul(ez, ez));
+}
+
+/// Whether a neighbour candidate at (x, y, z) with smoothing length h can interact with a target
+/// in the box [lo, hi]: within max(reach, support_factor h) of it (support_factor 0: within
+/// reach, the targets' largest support).
+template <class Ops>
+inline typename Ops::M within_reach(typename Ops::V x, typename Ops::V y, typename Ops::V z,
+                                    typename Ops::V h, const double lo[3], const double hi[3], double reach,
+                                    double support_factor) {
+  const auto r = Ops::max(Ops::set(reach), Ops::mul(Ops::set(support_factor), h));
+  return Ops::lt(box_distance2<Ops>(x, y, z, lo, hi), Ops::mul(r, r));
+}
+
 /// What the force loop needs of one particle (i or j side).
 template <class Ops>
 struct ForceParticle {
@@ -59,8 +83,8 @@ struct ForceParticle {
   V rho;
   V pressure;
   V sound_speed;
-  V viscosity;      ///< alpha * Balsara switch of this particle
-  V u;              ///< predicted internal energy (conduction)
+  V viscosity;  ///< alpha * Balsara switch of this particle
+  V u;          ///< predicted internal energy (conduction)
 };
 
 /// Pair terms of the force loop, shared by both sides so that momentum and energy are
@@ -79,10 +103,11 @@ struct ForceTerms {
 /// and Price 2008 conduction du_i += m_j alpha_u v_sig^u (u_i - u_j) / rho_ij * dWbar/dr,
 /// v_sig^u = sqrt(|P_i - P_j| / rho_ij)). `Conduction` compiles the conduction term in or out.
 template <class Kernel, bool Conduction, class Ops>
-inline ForceTerms<Ops> force_pair(typename Ops::V dx, typename Ops::V dy, typename Ops::V dz, typename Ops::V dvx,
-                                  typename Ops::V dvy, typename Ops::V dvz, typename Ops::V r2,
-                                  const ForceParticle<Ops>& pi, const ForceParticle<Ops>& pj, double beta,
-                                  double conduction_alpha, typename Ops::M mask) {
+inline ForceTerms<Ops> force_pair(typename Ops::V dx, typename Ops::V dy, typename Ops::V dz,
+                                  typename Ops::V dvx, typename Ops::V dvy, typename Ops::V dvz,
+                                  typename Ops::V r2, const ForceParticle<Ops>& pi,
+                                  const ForceParticle<Ops>& pj, double beta, double conduction_alpha,
+                                  typename Ops::M mask) {
   using V = typename Ops::V;
   const auto positive = Ops::mask_and(mask, Ops::gt(r2, Ops::zero()));
   const V r2_safe = Ops::select(positive, r2, Ops::set(1.0));
@@ -98,7 +123,8 @@ inline ForceTerms<Ops> force_pair(typename Ops::V dx, typename Ops::V dy, typena
   const V rho_mean_inv = Ops::div(Ops::set(2.0), Ops::add(pi.rho, pj.rho));
   const V alpha = Ops::mul(Ops::set(0.5), Ops::add(pi.viscosity, pj.viscosity));
   // Pi_ij = -alpha v_sig mu / (2 rho_mean) >= 0 for approaching pairs
-  const V visc = Ops::neg(Ops::mul(Ops::mul(Ops::mul(Ops::set(0.5), alpha), Ops::mul(v_sig, mu)), rho_mean_inv));
+  const V visc =
+      Ops::neg(Ops::mul(Ops::mul(Ops::mul(Ops::set(0.5), alpha), Ops::mul(v_sig, mu)), rho_mean_inv));
   const V pi_dw = Ops::mul(pi.pressure_term, dwi);
   const V pj_dw = Ops::mul(pj.pressure_term, dwj);
   const V visc_dw = Ops::mul(visc, dw_mean);
