@@ -103,6 +103,16 @@ struct SphCandidateQuery {
 /// d2 < r^2 of the same doubles, so the same particles in the same order.
 std::size_t sph_candidates(const SphCandidateQuery& q, std::uint64_t* out);
 
+/// The active particles of a cell for the time-step limiter: positions, supports H h_i and time
+/// bins (as doubles), n entries in buffers padded to padded(n) (padding: bin +inf).
+struct LimiterActives {
+  const double *x, *y, *z, *support, *bin;
+  std::size_t n;
+};
+/// min(below, smallest bin of the actives within max(support_i, support_j) of the neighbour at
+/// (x, y, z) (its shift applied)): hydro::limiter_min_bin over the lanes.
+double sph_limiter_min_bin(const LimiterActives& a, double x, double y, double z, double support_j, double below);
+
 /// One target i of the density loop: its position, velocity and 1/h; `self` is i's index in the
 /// neighbour buffer (skipped) or -1.
 struct SphDensityTarget {

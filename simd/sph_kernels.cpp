@@ -137,7 +137,7 @@ HWY_FLATTEN void force_loop(double beta, double alpha_u, const SphForceTarget& t
   out.min_bin = double(hn::GetLane(hn::MinOfLanes(d, min_bin)));
 }
 
-std::size_t candidates(const SphCandidateQuery& q, std::uint64_t* out) {
+HWY_FLATTEN std::size_t candidates(const SphCandidateQuery& q, std::uint64_t* out) {
   const DD d;
   const hn::RebindToUnsigned<DD> du;
   const std::size_t N = hn::Lanes(d);
@@ -157,6 +157,20 @@ std::size_t candidates(const SphCandidateQuery& q, std::uint64_t* out) {
       out[count++] = j;
   }
   return count;
+}
+
+HWY_FLATTEN double limiter_min_bin(const LimiterActives& a, double x, double y, double z, double support_j,
+                                   double below) {
+  const DD d;
+  const std::size_t N = hn::Lanes(d);
+  const auto xj = hn::Set(d, x), yj = hn::Set(d, y), zj = hn::Set(d, z), sj = hn::Set(d, support_j);
+  auto best = hn::Set(d, below);
+  for (std::size_t k = 0; k < a.n; k += N) {  // padding lanes carry bin +inf: never below
+    best = hydro::limiter_min_bin<OD>(hn::Sub(hn::Load(d, a.x + k), xj), hn::Sub(hn::Load(d, a.y + k), yj),
+                                      hn::Sub(hn::Load(d, a.z + k), zj), hn::Load(d, a.support + k), sj,
+                                      hn::Load(d, a.bin + k), best);
+  }
+  return hn::GetLane(hn::MinOfLanes(d, best));
 }
 
 template <class T>
@@ -190,6 +204,11 @@ HWY_EXPORT(density_float);
 HWY_EXPORT(candidates);
 HWY_EXPORT(force_double);
 HWY_EXPORT(force_float);
+HWY_EXPORT(limiter_min_bin);
+
+double sph_limiter_min_bin(const LimiterActives& a, double x, double y, double z, double support_j, double below) {
+  return HWY_DYNAMIC_DISPATCH(limiter_min_bin)(a, x, y, z, support_j, below);
+}
 
 void sph_density(hydro::Kernel kernel, int dim, const SphDensityTarget& i, const SphNeighbours& j,
                  double out[6]) {

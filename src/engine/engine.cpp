@@ -176,8 +176,12 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
   settings.periodic = scene_.boundary == scene::Boundary::periodic;
   settings.box = scene_.box_size;
   settings.cell_split_size = static_cast<int>(scene_.params.get_int("Scheduler", "cell_split_size"));
-  for (const auto& m : modules_)
+  for (const auto& m : modules_) {
     settings.kernel_support_factor = std::max(settings.kernel_support_factor, m->kernel_support_factor());
+    drift_every_leaf_ = drift_every_leaf_ || m->reads_every_cell();
+    neighbour_search_factor_ = std::max(neighbour_search_factor_, m->neighbour_search_factor());
+    h_growth_bound_ = std::max(h_growth_bound_, m->smoothing_length_growth_bound());
+  }
   space_ = space::Space(settings);
   register_task_types();
   scheduler_ = std::make_unique<Scheduler>(options_.threads);
@@ -210,8 +214,7 @@ void Engine::log(const std::string& line, bool to_stdout) {
 
 void Engine::register_task_types() {
   auto cell = [this](const Task& t) -> const space::Cell& { return space_.cells()[t.ci]; };
-  drift_type_ =
-      registry_.register_type("drift", [this, cell](const Task& t, int) { drift_cell(cell(t), drift_dt_); });
+  drift_type_ = registry_.register_type("drift", [this](const Task& t, int) { drift_cell(t.ci); });
   init_type_ =
       registry_.register_type("init_forces", [this, cell](const Task& t, int) { init_cell(cell(t)); });
   kick2_type_ = registry_.register_type("kick2", [this, cell](const Task& t, int) {
@@ -219,8 +222,10 @@ void Engine::register_task_types() {
   });
   timestep_type_ =
       registry_.register_type("timestep", [this, cell](const Task& t, int) { timestep_cell(cell(t)); });
-  kick1_type_ =
-      registry_.register_type("kick1", [this, cell](const Task& t, int) { kick_cell(cell(t), true); });
+  kick1_type_ = registry_.register_type("kick1", [this, cell](const Task& t, int) {
+    kick_cell(cell(t), true);
+    space_.measure_leaf(particles_, t.ci);  // new velocities and step ends
+  });
   global_dt_type_ = registry_.register_type("global_timestep", [this](const Task&, int) {
     // Every particle is active with global time-steps: all take the smallest bin.
     int b = timestep::kMaxTimeBins;
@@ -249,7 +254,11 @@ double Engine::interaction_radius() const {
   return factor * r;
 }
 
-void Engine::drift_cell(const space::Cell& cell, double dt) {
+void Engine::drift_cell(space::CellIndex leaf) {
+  // From the leaf's own tick: leaves not read by a step stay where they were (drift on demand).
+  space::Cell& cell = space_.cells()[leaf];
+  const IntegerTime target = drift_target_;
+  const double dt = double(target - cell.ti_drift) * timeline_.time_base();
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     auto& store = particles_.species[s];
     for (int d = 0; d < scene_.dimension; ++d) {
@@ -258,7 +267,9 @@ void Engine::drift_cell(const space::Cell& cell, double dt) {
       for (std::size_t i = cell.first[s]; i < cell.first[s] + cell.count[s]; ++i) x[i] += v[i] * dt;
     }
   }
-  for (auto& m : modules_) m->drift_cell(cell, dt, drift_target_);
+  for (auto& m : modules_) m->drift_cell(cell, dt, target);
+  cell.ti_drift = target;
+  space_.measure_positions(particles_, leaf);
 }
 
 void Engine::init_cell(const space::Cell& cell) {
@@ -324,41 +335,93 @@ void Engine::timestep_cell(const space::Cell& cell) {
   }
 }
 
-void Engine::refresh_space() {
+void Engine::refresh_space(IntegerTime ti) {
   const auto t0 = std::chrono::steady_clock::now();
-  const double radius = interaction_radius();
   timers_.rebuilt = false;
-  space_.update_bounds(particles_);
+  // The cells' bounds (measured where drifted, bounds elsewhere) decide; a rebuild drifts all.
+  double radius = 0;
+  for (auto leaf : space_.leaves()) radius = std::max(radius, space_.cells()[leaf].h_max);
+  radius *= space_.settings().kernel_support_factor;
   if (space_.needs_rebuild(radius)) {
-    space_.rebuild(particles_, radius);
+    drift_all(ti);
+    space_.rebuild(particles_, interaction_radius(), ti);
     for (auto& m : modules_) m->on_rebuild(space_);
     last_cost_.clear();  // cells are renumbered: last step's task costs no longer apply
     timers_.rebuilt = true;
+    find_active(ti);
   }
   timers_.rebuild_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void Engine::find_active(IntegerTime ti) {
+  const auto& cells = space_.cells();
+  cell_active_.assign(cells.size(), 0);
+  active_leaves_.clear();
+  for (auto leaf : space_.leaves()) {
+    if (cells[leaf].size() == 0 || cells[leaf].ti_end_min != ti) continue;
+    active_leaves_.push_back(leaf);
+    for (auto k = leaf; k != space::kNoCell && !cell_active_[k]; k = cells[k].parent) cell_active_[k] = 1;
+  }
+}
+
+void Engine::drift_leaves(IntegerTime ti, const std::vector<space::CellIndex>& leaves) {
+  drift_target_ = ti;
+  graph_.clear();
+  for (auto leaf : leaves) {
+    auto& c = space_.cells()[leaf];
+    if (c.ti_drift == ti) continue;
+    if (c.size())
+      graph_.add_task(drift_type_, leaf, -1, 0, double(c.size()));
+    else
+      c.ti_drift = ti;
+  }
+  if (!graph_.empty()) {
+    run_tasks("drift", false, true);
+    timers_.tasks += graph_.size();
+  }
+  space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
+}
+
+void Engine::drift_all(IntegerTime ti) { drift_leaves(ti, space_.leaves()); }
+
+void Engine::drift_for_step(IntegerTime ti) {
+  if (drift_every_leaf_) return drift_all(ti);
+  // The active leaves and every leaf within the search radius of one (on the bounds of the
+  // leaves not drifted: they cover where those particles can be now, and the radius of a
+  // smoothing length grown by one drift). The density loop's pairs are built on the same
+  // bounds once these are drifted, so they are a subset; the force loop's too, as the
+  // density loop grows no h beyond the search radius without building its pairs again.
+  const auto& cells = space_.cells();
+  std::vector<std::uint8_t> mark(cells.size(), 0);
+  std::vector<space::CellIndex> need;
+  auto add = [&](space::CellIndex c) {
+    if (!mark[c]) need.push_back(c);
+    mark[c] = 1;
+  };
+  for (auto leaf : active_leaves_) add(leaf);
+  if (neighbour_search_factor_ > 0) {
+    space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
+    const double f = neighbour_search_factor_;
+    for (const auto& p : space_.leaf_pairs([f](const space::Cell& c) { return f * c.h_max; }, true, cell_active_)) {
+      add(p.ci);
+      add(p.cj);
+    }
+  }
+  drift_leaves(ti, need);
 }
 
 void Engine::run_force_graph(IntegerTime ti, bool first) {
   ti_force_ = ti;
   kick_opening_only_ = first;
   const auto& cells = space_.cells();
-  std::vector<std::uint8_t> cell_active(cells.size(), 0);
-  std::vector<space::CellIndex> active_leaves;
-  for (auto leaf : space_.leaves()) {
-    const auto& c = cells[leaf];
-    bool any = false;
-    for (int s = 0; s < particles::kSpeciesCount && !any; ++s) {
-      const auto* end = particles_.species[s].data<std::int64_t>(Field::ti_end);
-      for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i)
-        if (end[i] == ti) {
-          any = true;
-          break;
-        }
-    }
-    if (!any) continue;
-    active_leaves.push_back(leaf);
-    for (auto k = leaf; k != space::kNoCell; k = cells[k].parent) cell_active[k] = 1;
-  }
+  const auto& active_leaves = active_leaves_;
+  const auto& cell_active = cell_active_;
+  // Smoothing lengths of the active particles change in the density loop: their leaves are
+  // measured again before the next pairs are built.
+  auto measure_active = [&] {
+    for (auto leaf : active_leaves) space_.measure_positions(particles_, leaf);
+    space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
+  };
   const bool dump = dump_tasks_every_ > 0 && state_.step % dump_tasks_every_ == 0;
   auto run_graph = [&](const char* phase, const char* what) {
     if (options_.dump_graph && state_.step <= 1 && !first) {
@@ -400,8 +463,10 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     if (attempt >= 8)
       throw NumericalError("the density loop did not settle after " + std::to_string(attempt + 1) +
                            " attempts at step " + std::to_string(state_.step));
-    space_.update_bounds(particles_);
+    measure_active();
+    drift_for_step(ti);  // larger smoothing lengths may reach leaves not drifted yet
   }
+  measure_active();  // the force pairs are built on the new smoothing lengths
 
   // Phase 2: forces, closing kick, new time-steps, opening kick.
   graph_.clear();
@@ -430,34 +495,20 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     global = graph_.add_task(global_dt_type_);
     for (auto leaf : active_leaves) graph_.add_dependency(tstep[leaf], global);
   }
+  cell_changed_.assign(cells.size(), 0);
   StepTasks step{graph_, space_, ti,    active_leaves, cell_active,
-                 begin,  end,    tstep, kick1,         scene_.time.global_timestep};
+                 begin,  end,    tstep, kick1,         scene_.time.global_timestep, cell_changed_};
   for (auto& m : modules_) m->add_tasks(step);
   run_graph("force", "force");
   timers_.busy_fraction = wall_ns_ > 0 ? double(busy_ns_) / double(wall_ns_) : 0;
 }
 
 IntegerTime Engine::next_step_end() const {
+  // Every leaf's earliest step end is kept by the tasks that change them (measure_leaf).
   IntegerTime end = timestep::kMaxTicks;
-  for (const auto& store : particles_.species) {
-    if (store.empty()) continue;
-    const auto* e = store.data<std::int64_t>(Field::ti_end);
-    for (std::size_t i = 0; i < store.size(); ++i) end = std::min(end, e[i]);
-  }
-  return end;
-}
-
-void Engine::drift_to(IntegerTime ti) {
-  if (ti == drift_tick_) return;
-  drift_dt_ = double(ti - drift_tick_) * timeline_.time_base();
-  drift_target_ = ti;
-  graph_.clear();
   for (auto leaf : space_.leaves())
-    if (space_.cells()[leaf].size())
-      graph_.add_task(drift_type_, leaf, -1, 0, double(space_.cells()[leaf].size()));
-  run_tasks("drift", false, true);
-  timers_.tasks += graph_.size();
-  drift_tick_ = ti;
+    if (space_.cells()[leaf].size()) end = std::min(end, space_.cells()[leaf].ti_end_min);
+  return end;
 }
 
 particles::Particles Engine::predicted_at(IntegerTime ti) const {
@@ -474,6 +525,20 @@ void Engine::predict(IntegerTime ti, particles::Particles& p) const {
   // second-order prediction). Outputs at a step boundary are taken after the opening kick.
   // p holds copies of (some of) the fields of particles_, which gives the times and rates.
   const bool periodic = scene_.boundary == scene::Boundary::periodic;
+  // Leaves not drifted to ti: their particles moved at v_half since the leaf's tick.
+  for (auto leaf : space_.leaves()) {
+    const auto& c = space_.cells()[leaf];
+    if (c.ti_drift == ti || c.size() == 0) continue;
+    const double dt = double(ti - c.ti_drift) * timeline_.time_base();
+    for (int s = 0; s < particles::kSpeciesCount; ++s) {
+      if (!p.species[s].has(Field::coordinates)) continue;
+      for (int d = 0; d < scene_.dimension; ++d) {
+        double* x = p.species[s].data<double>(Field::coordinates, d);
+        const double* v = particles_.species[s].data<double>(Field::velocities, d);
+        for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) x[i] += v[i] * dt;
+      }
+    }
+  }
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     auto& store = p.species[s];
     const auto& from = particles_.species[s];
@@ -571,7 +636,12 @@ void Engine::write_statistics(IntegerTime ti) {
 
 void Engine::write_outputs_at(IntegerTime ti, bool is_end) {
   if (state_.ti_next_statistics == ti || is_end) write_statistics(ti);
-  if (state_.ti_next_snapshot == ti || is_end) write_snapshot(ti);
+  if (state_.ti_next_snapshot == ti || is_end) {
+    // A snapshot holds every particle's predicted density and smoothing length: drift all
+    // (as SWIFT's drift_all). Statistics read positions only, which predict() extrapolates.
+    if (!(ti == 0 && state_.step == 0)) drift_all(ti);
+    write_snapshot(ti);
+  }
 }
 
 void Engine::write_checkpoint() {
@@ -699,7 +769,6 @@ void Engine::start() {
        << (deterministic_ ? "; deterministic" : "");
   if (!log_preamble_.empty()) run_log_ << log_preamble_ << (log_preamble_.back() == '\n' ? "" : "\n");
   log(head.str());
-  drift_tick_ = state_.ti_current;
   if (!resumed_)
     for (auto& store : particles_.species) {
       // No time bin yet: the largest, so that no neighbour's limiter reads a bin of 0.
@@ -708,17 +777,18 @@ void Engine::start() {
     }
   if (resumed_ && !restored_space_.empty()) {
     // The cells of the interrupted run: the same cells, the same sums, the same bits.
+    // Every leaf's tick, bounds and measurements come back as they were written.
     space_.deserialize(restored_space_);
     restored_space_.clear();
-    space_.update_bounds(particles_);
   } else {
-    space_.rebuild(particles_, interaction_radius());
+    space_.rebuild(particles_, interaction_radius(), state_.ti_current);
   }
   for (auto& m : modules_) m->on_rebuild(space_);
   last_cost_.clear();
   if (resumed_) return;
   // Forces at time_begin for every particle (all are active at tick 0), then snapshot_0000 and
   // the first statistics row with the initial velocities, then the first half kick.
+  find_active(0);
   run_force_graph(0, true);
   check_finite("after the initial forces");
   state_.ti_next_snapshot = 0;
@@ -739,19 +809,30 @@ void Engine::one_step() {
   for (;;) {
     const IntegerTime next = std::min(state_.ti_next_snapshot, state_.ti_next_statistics);
     if (next <= state_.ti_current || next >= ti_end) break;
-    drift_to(next);
     write_outputs_at(next, false);
   }
-  drift_to(ti_end);
-  refresh_space();
+  find_active(ti_end);
+  drift_for_step(ti_end);
+  refresh_space(ti_end);
   last_dt_ = double(ti_end - state_.ti_current) * timeline_.time_base();
   state_.ti_current = ti_end;
   ++state_.step;
   long long updated = 0;
-  for (const auto& store : particles_.species)
-    for (std::size_t i = 0; i < store.size(); ++i) updated += is_active(store, i, ti_end);
+  for (auto leaf : active_leaves_) {
+    const auto& c = space_.cells()[leaf];
+    for (int s = 0; s < particles::kSpeciesCount; ++s)
+      for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i)
+        updated += is_active(particles_.species[s], i, ti_end);
+  }
   last_updated_ = updated;
   run_force_graph(ti_end, false);
+  // Active leaves were measured by their opening kick; inactive ones whose particles a task
+  // woke up are measured now, for the next step's bounds and active leaves.
+  for (std::size_t c = 0; c < cell_changed_.size(); ++c)
+    if (cell_changed_[c]) {
+      space_.measure_leaf(particles_, space::CellIndex(c));
+      cell_changed_[c] = 0;
+    }
   check_finite("after the force tasks");
   const bool is_end = ti_end == timestep::kMaxTicks;
   write_outputs_at(ti_end, is_end);

@@ -1,8 +1,9 @@
 // The engine: owns the scene, the particles, the space of cells and the physics modules, and
 // advances the system with kick-drift-kick leapfrog on hierarchical time bins. Each step is
-// two task graphs run on the thread pool: the drift of every leaf cell, then (after the tree
-// is refreshed or rebuilt) the force, kick and time-step tasks of the active cells. Snapshots,
-// statistics and checkpoints are written between steps.
+// task graphs run on the thread pool: the drift of the leaf cells the step reads (its active
+// leaves and their neighbours; every leaf where a module reads them all), then (after the
+// tree is refreshed or rebuilt) the force, kick and time-step tasks of the active cells.
+// Snapshots, statistics and checkpoints are written between steps.
 #pragma once
 
 #include <atomic>
@@ -89,10 +90,18 @@ class Engine {
   void start();
   void one_step();
   double interaction_radius() const;
-  void refresh_space();
+  void refresh_space(timestep::IntegerTime ti);
   void run_force_graph(timestep::IntegerTime ti, bool first);
-  void drift_to(timestep::IntegerTime ti);
-  void drift_cell(const space::Cell& cell, double dt);
+  /// Finds the leaves with particles whose step ends at ti (active_leaves_, cell_active_).
+  void find_active(timestep::IntegerTime ti);
+  /// Drifts to ti the leaves this step reads: the active ones and those within the modules'
+  /// neighbour search radius of them (every leaf if a module reads them all).
+  void drift_for_step(timestep::IntegerTime ti);
+  /// Drifts every leaf to ti (before a rebuild or a snapshot).
+  void drift_all(timestep::IntegerTime ti);
+  /// Drifts the listed leaves that are not at ti yet, as tasks; then the cells' bounds at ti.
+  void drift_leaves(timestep::IntegerTime ti, const std::vector<space::CellIndex>& leaves);
+  void drift_cell(space::CellIndex leaf);
   void init_cell(const space::Cell& cell);
   void kick_cell(const space::Cell& cell, bool opening);
   void timestep_cell(const space::Cell& cell);
@@ -163,10 +172,17 @@ class Engine {
   bool all_finite_ = false;  ///< every value was finite when the last graph ended
   /// Current step: tick of the forces, drift interval, kick phase.
   timestep::IntegerTime ti_force_ = 0;
-  double drift_dt_ = 0;
   bool kick_opening_only_ = false;
-  int global_bin_ = 0;                    ///< global time-stepping: the bin every particle takes
-  timestep::IntegerTime drift_tick_ = 0;  ///< tick the positions are drifted to
+  int global_bin_ = 0;  ///< global time-stepping: the bin every particle takes
+  /// This step's active leaves and, per cell index, 1 for a cell holding active particles.
+  std::vector<space::CellIndex> active_leaves_;
+  std::vector<std::uint8_t> cell_active_;
+  /// Per cell index: set by tasks that changed particles of a leaf that is not active.
+  std::vector<std::uint8_t> cell_changed_;
+  /// Drift on demand, from the modules: every leaf each step, or a search factor (0: none).
+  bool drift_every_leaf_ = false;
+  double neighbour_search_factor_ = 0;
+  double h_growth_bound_ = 1;
   std::ofstream run_log_;
   std::string log_preamble_;
   std::chrono::steady_clock::time_point wall_start_;

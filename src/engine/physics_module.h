@@ -46,6 +46,9 @@ struct StepTasks {
   std::span<const TaskId> kick1_begin;
   /// True with global time-steps (every particle on one bin).
   bool global_timestep = false;
+  /// Per cell index: a task that moves, kicks or re-bins particles of a leaf that is not active
+  /// (the time-step limiter's wake-up) sets the leaf's byte: the engine measures it again.
+  std::span<std::uint8_t> particles_changed = {};
 };
 
 class PhysicsModule {
@@ -83,6 +86,15 @@ class PhysicsModule {
   virtual double potential_energy(const particles::Particles& particles) const = 0;
   /// Search radius of a gas particle in units of its smoothing length (0: no neighbour search).
   virtual double kernel_support_factor() const { return 0; }
+  // Drift on demand: a step drifts its active leaves and the leaves its tasks read besides.
+  /// True when this module's tasks read every particle each step (a gravity tree): every leaf
+  /// is drifted then.
+  virtual bool reads_every_cell() const { return false; }
+  /// Radius, in units of a cell's h_max, within which this module's tasks read the particles
+  /// of other cells (SPH: the density loop's search radius); 0: none beyond the active leaves.
+  virtual double neighbour_search_factor() const { return 0; }
+  /// Largest factor one drift can grow a smoothing length by (bounds h in cells not drifted).
+  virtual double smoothing_length_growth_bound() const { return 1; }
   /// Called after the space was rebuilt (cells renumbered, particles re-sorted).
   virtual void on_rebuild(const space::Space& space) { (void)space; }
 };

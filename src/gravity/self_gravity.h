@@ -35,6 +35,7 @@ class SelfGravity final : public engine::PhysicsModule {
   /// potential; inactive particles' potentials date from their last active step.
   double potential_energy(const particles::Particles& particles) const override;
   void on_rebuild(const space::Space& space) override;
+  bool reads_every_cell() const override { return true; }
 
   /// The solver (tests, benchmarks).
   const GravityTree& tree() const { return tree_; }

@@ -62,10 +62,6 @@ inline Separation separation(const Gas& g, std::size_t i, std::size_t j, const s
   return {dx, dy, dz, dx * dx + dy * dy + dz * dz};
 }
 
-/// Relative margin on the smoothing lengths when density pairs are built: the ghost's
-/// iteration may grow h by this much before the pairs must be rebuilt.
-constexpr double kSearchSkin = 0.25;
-
 /// Where the targets of a gather loop are: the bounding box of their positions and the largest
 /// support radius among them. Neighbour candidates farther from the box than `reach` (and, for
 /// the force loop, than their own support) cannot interact with any target and are not packed.
@@ -552,10 +548,10 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
   ti_ = step.ti;
   rerun_ = false;
   const auto& cells = step.space.cells();
-  const double factor = info_.support_factor * (1 + kSearchSkin);
+  const double factor = neighbour_search_factor();
   search_radius_.assign(cells.size(), 0);
   for (std::size_t c = 0; c < cells.size(); ++c) search_radius_[c] = factor * cells[c].h_max;
-  auto all = step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; });
+  auto all = step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true, step.cell_active);
   density_pairs_.clear();
   for (const auto& p : all)
     if ((step.cell_active[p.ci] || step.cell_active[p.cj]) && cells[p.ci].count[0] && cells[p.cj].count[0])
@@ -595,9 +591,10 @@ bool Sph::pre_force_needs_rerun() { return rerun_.exchange(false); }
 void Sph::add_tasks(engine::StepTasks& step) {
   space_ = &step.space;
   ti_ = step.ti;
+  particles_changed_ = step.particles_changed;
   const auto& cells = step.space.cells();
   const double factor = info_.support_factor;
-  auto all = step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; });
+  auto all = step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true, step.cell_active);
   force_pairs_.clear();
   for (const auto& p : all)
     if ((step.cell_active[p.ci] || step.cell_active[p.cj]) && cells[p.ci].count[0] && cells[p.cj].count[0])
@@ -1053,7 +1050,7 @@ double Sph::max_timestep(const particles::ParticleStore& store, std::size_t i) c
 // Time-step limiter: wake-up of inactive neighbours
 // ---------------------------------------------------------------------------------------
 
-void Sph::wake_up(std::size_t j, int bin_i) {
+bool Sph::wake_up(std::size_t j, int bin_i) {
   // Particle j's step may be at most 4 times longer than its active neighbour's: its step is
   // cut to end at the next multiple of 2^(bin_i + 2) ticks. The part of the opening kick
   // beyond that end is taken back from v and u, and the drift since the step began is
@@ -1062,7 +1059,7 @@ void Sph::wake_up(std::size_t j, int bin_i) {
   const int b = std::min(bin_i + 2, timestep::kMaxTimeBins);
   const timestep::IntegerTime step = timestep::ticks_of_bin(b);
   const timestep::IntegerTime t_wake = (ti_ / step + 1) * step;
-  if (t_wake >= g.ti_end[j]) return;
+  if (t_wake >= g.ti_end[j]) return false;
   const double removed_half = 0.5 * double(g.ti_end[j] - t_wake) * timeline_.time_base();
   const double drifted = double(ti_ - g.ti_begin[j]) * timeline_.time_base();
   auto& gas = particles_.gas();
@@ -1073,6 +1070,7 @@ void Sph::wake_up(std::size_t j, int bin_i) {
   }
   g.u[j] = std::max(g.u[j] - g.u_dt[j] * removed_half, settings_.u_min);
   g.ti_end[j] = t_wake;
+  return true;
 }
 
 namespace {
@@ -1135,15 +1133,36 @@ void limiter_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std
   };
   split(a, wake_end(rb.active_min_bin, ti), reach_b, {-shift[0], -shift[1], -shift[2]}, active_a, wakeable_a);
   if (!self) split(b, wake_end(ra.active_min_bin, ti), reach_a, shift, active_b, wakeable_b);
+  // Each wakeable j is woken once, by the smallest bin among the actives within reach
+  // (hydro::limiter_min_bin; waking by each of them in turn ends at the same step end).
+  thread_local AlignedVector<double> px, py, pz, psupport, pbin;
   auto visit = [&](const std::vector<std::size_t>& act, const std::vector<std::size_t>& wak,
                    const std::array<double, 3>& s) {
-    for (std::size_t i : act)
-      for (std::size_t j : wak) {
-        if (g.bin[j] <= g.bin[i] + 2) continue;
-        const auto [dx, dy, dz, r2] = separation(g, i, j, s);
-        const double Hmax = H * std::max(g.h[i], g.h[j]);
-        if (r2 < Hmax * Hmax) wake(j, g.bin[i]);
+    if (act.empty() || wak.empty()) return;
+    const std::size_t n = act.size(), np = simd::padded(n);
+    for (auto* v : {&px, &py, &pz, &psupport}) v->assign(np, 0.0);
+    pbin.assign(np, std::numeric_limits<double>::infinity());
+    for (std::size_t k = 0; k < n; ++k) {
+      const std::size_t i = act[k];
+      px[k] = g.x[0][i], py[k] = g.x[1][i], pz[k] = g.x[2][i];
+      psupport[k] = H * g.h[i];
+      pbin[k] = g.bin[i];
+    }
+    const simd::LimiterActives packed{px.data(), py.data(), pz.data(), psupport.data(), pbin.data(), n};
+    const bool vector = simd::enabled();
+    for (std::size_t j : wak) {
+      // Only an active particle more than two bins below j wakes it.
+      const double below = double(g.bin[j]) - 2;
+      const double xj = g.x[0][j] + s[0], yj = g.x[1][j] + s[1], zj = g.x[2][j] + s[2], sj = H * g.h[j];
+      double best = below;
+      if (vector) {
+        best = simd::sph_limiter_min_bin(packed, xj, yj, zj, sj, below);
+      } else {
+        for (std::size_t k = 0; k < n; ++k)
+          best = limiter_min_bin<Ops>(px[k] - xj, py[k] - yj, pz[k] - zj, psupport[k], sj, pbin[k], best);
       }
+      if (best < below) wake(j, int(best));
+    }
   };
   if (self) {
     // In a self task the two lists are the same cell's (the limits: ra = rb).
@@ -1163,8 +1182,13 @@ void Sph::limiter_self(const space::Cell& c) {
 
 void Sph::limiter_pair(const space::CellPair& p) {
   Gas g(particles_.gas());
-  limiter_cells(g, space_->cells()[p.ci], space_->cells()[p.cj], p.shift, ti_, false, info_.support_factor,
-                [&](std::size_t j, int b) { wake_up(j, b); });
+  const auto& a = space_->cells()[p.ci];
+  limiter_cells(g, a, space_->cells()[p.cj], p.shift, ti_, false, info_.support_factor,
+                [&](std::size_t j, int b) {
+                  if (!wake_up(j, b) || particles_changed_.empty()) return;
+                  // This task locks both cells: a plain store is race-free.
+                  particles_changed_[j >= a.first[0] && j < a.first[0] + a.count[0] ? p.ci : p.cj] = 1;
+                });
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1179,7 +1203,7 @@ void Sph::drift_cell(const space::Cell& c, double dt, timestep::IntegerTime ti) 
   const int dim = settings_.dimension;
   const double tb = timeline_.time_base();
   for (std::size_t i = c.first[0]; i < c.first[0] + c.count[0]; ++i) {
-    const double w = std::clamp(g.div_v[i] * dt / dim, -0.2, 0.2);
+    const double w = std::clamp(g.div_v[i] * dt / dim, -kMaxDriftLogH, kMaxDriftLogH);
     g.h[i] = std::clamp(g.h[i] * std::exp(w), settings_.h_min, settings_.h_max);
     if (g.rho[i] > 0) g.rho[i] *= std::exp(-dim * w);
     const double since_mid = (double(ti - g.ti_begin[i]) - 0.5 * double(g.ti_end[i] - g.ti_begin[i])) * tb;
@@ -1191,6 +1215,8 @@ void Sph::drift_cell(const space::Cell& c, double dt, timestep::IntegerTime ti) 
     }
   }
 }
+
+double Sph::smoothing_length_growth_bound() const { return std::exp(kMaxDriftLogH) * (1 + 1e-12); }
 
 void Sph::kick_particle(particles::ParticleStore& store, std::size_t i, double half_dt) const {
   if (store.species() != particles::Species::gas) return;

@@ -39,9 +39,17 @@ struct SphSettings {
 
 class Sph final : public engine::PhysicsModule {
  public:
+  /// Relative margin on the smoothing lengths when density pairs are built: the ghost's
+  /// iteration may grow h by this much before the pairs must be rebuilt.
+  static constexpr double kSearchSkin = 0.25;
+  /// A drift changes ln h by at most this (the predicted h of a long drift stays bounded).
+  static constexpr double kMaxDriftLogH = 0.2;
+
   Sph(const scene::Scene& scene, particles::Particles& particles, const timestep::TimeLine& timeline);
   std::string name() const override { return "SPH"; }
   double kernel_support_factor() const override { return info_.support_factor; }
+  double neighbour_search_factor() const override { return info_.support_factor * (1 + kSearchSkin); }
+  double smoothing_length_growth_bound() const override;
   void register_task_types(engine::TaskRegistry& registry) override;
   void add_pre_force_tasks(engine::StepTasks& step) override;
   bool pre_force_needs_rerun() override;
@@ -78,7 +86,8 @@ class Sph final : public engine::PhysicsModule {
   void densities_at(Iterates& pending, space::CellIndex leaf) const;
   /// EOS, grad-h term, Balsara switch, viscosity of particle i once its density is final.
   void finish_density(std::size_t i);
-  void wake_up(std::size_t j, int bin_i);
+  /// Cuts particle j's step for an active neighbour of bin bin_i; false when it did not need it.
+  bool wake_up(std::size_t j, int bin_i);
   double predicted_u(std::size_t i, timestep::IntegerTime ti) const;
 
   SphSettings settings_;
@@ -87,6 +96,7 @@ class Sph final : public engine::PhysicsModule {
   const timestep::TimeLine& timeline_;
   const space::Space* space_ = nullptr;
   timestep::IntegerTime ti_ = 0;
+  std::span<std::uint8_t> particles_changed_;  ///< the step's flags of leaves woken up
   engine::TaskTypeId t_init_ = 0, t_dself_ = 0, t_dpair_ = 0, t_ghost_ = 0, t_fself_ = 0, t_fpair_ = 0,
                      t_lself_ = 0, t_lpair_ = 0;
   std::vector<space::CellPair> density_pairs_, force_pairs_;

@@ -74,6 +74,20 @@ inline typename Ops::M within_reach(typename Ops::V x, typename Ops::V y, typena
   return Ops::lt(box_distance2<Ops>(x, y, z, lo, hi), Ops::mul(r, r));
 }
 
+/// The time-step limiter's search (Saitoh & Makino 2009): of the active particles i within the
+/// larger of the two supports of a neighbour j, at x_i - (x_j + shift) = (dx, dy, dz), the
+/// smallest time bin below `below` (lanes that do not qualify give `below`). The minimum over i
+/// is what wake-up needs: the smallest bin cuts j's step the most.
+template <class Ops>
+inline typename Ops::V limiter_min_bin(typename Ops::V dx, typename Ops::V dy, typename Ops::V dz,
+                                       typename Ops::V support_i, typename Ops::V support_j,
+                                       typename Ops::V bin_i, typename Ops::V below) {
+  const auto r2 = Ops::add(Ops::add(Ops::mul(dx, dx), Ops::mul(dy, dy)), Ops::mul(dz, dz));
+  const auto r = Ops::max(support_i, support_j);
+  const auto in = Ops::mask_and(Ops::lt(r2, Ops::mul(r, r)), Ops::lt(bin_i, below));
+  return Ops::select(in, bin_i, below);
+}
+
 /// What the force loop needs of one particle (i or j side).
 template <class Ops>
 struct ForceParticle {

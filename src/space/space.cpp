@@ -30,7 +30,7 @@ double max_radius(const particles::ParticleStore& gas, const std::vector<std::si
 
 }  // namespace
 
-void Space::rebuild(particles::Particles& particles, double interaction_radius) {
+void Space::rebuild(particles::Particles& particles, double interaction_radius, std::int64_t ti) {
   const int dim = settings_.dimension;
   ++rebuilds_;
   rebuild_radius_ = interaction_radius;
@@ -157,6 +157,7 @@ void Space::rebuild(particles::Particles& particles, double interaction_radius) 
   for (int s = 0; s < particles::kSpeciesCount; ++s) particles.species[s].permute(order[s]);
   for (std::size_t c = 0; c < cells_.size(); ++c)
     if (cells_[c].is_leaf()) leaves_.push_back(static_cast<CellIndex>(c));
+  set_drifted(ti);
   update_bounds(particles);
 }
 
@@ -215,10 +216,73 @@ void Space::split_cell(CellIndex ci, const particles::Particles& particles,
   for (int o = 0; o < nchild; ++o) split_cell(kids[o], particles, order);
 }
 
-void Space::update_bounds(const particles::Particles& particles) {
+void Space::measure_leaf(const particles::Particles& particles, CellIndex leaf) {
+  measure_positions(particles, leaf);
+  Cell& c = cells_[leaf];
+  c.ti_end_min = std::numeric_limits<std::int64_t>::max();
+  double v2_max = 0;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    const auto& store = particles.species[s];
+    if (c.count[s] == 0) continue;
+    const std::size_t first = c.first[s], last = first + c.count[s];
+    if (store.has(Field::velocities)) {
+      const double* vx = store.data<double>(Field::velocities, 0);
+      const double* vy = store.data<double>(Field::velocities, 1);
+      const double* vz = store.data<double>(Field::velocities, 2);
+      for (std::size_t i = first; i < last; ++i)
+        v2_max = std::max(v2_max, vx[i] * vx[i] + vy[i] * vy[i] + vz[i] * vz[i]);
+    }
+    if (store.has(Field::ti_end)) {
+      const auto* end = store.data<std::int64_t>(Field::ti_end);
+      for (std::size_t i = first; i < last; ++i) c.ti_end_min = std::min(c.ti_end_min, end[i]);
+    }
+  }
+  // sqrt rounds to nearest: a hair more keeps the bound a bound.
+  c.v_max = std::sqrt(v2_max) * (1 + 4 * std::numeric_limits<double>::epsilon());
+}
+
+void Space::measure_positions(const particles::Particles& particles, CellIndex leaf) {
   const int dim = settings_.dimension;
-  const auto& gas = particles.gas();
-  const double* h = gas.has(Field::smoothing_length) ? gas.data<double>(Field::smoothing_length) : nullptr;
+  Cell& c = cells_[leaf];
+  c.drifted_lo = {kInf, kInf, kInf};
+  c.drifted_hi = {-kInf, -kInf, -kInf};
+  c.drifted_h_max = 0;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    const auto& store = particles.species[s];
+    if (c.count[s] == 0) continue;
+    const std::size_t first = c.first[s], last = first + c.count[s];
+    for (int d = 0; d < dim; ++d) {
+      const double* x = store.data<double>(Field::coordinates, d);
+      double lo = kInf, hi = -kInf;
+      for (std::size_t i = first; i < last; ++i) {
+        lo = std::min(lo, x[i]);
+        hi = std::max(hi, x[i]);
+      }
+      c.drifted_lo[d] = std::min(c.drifted_lo[d], lo);
+      c.drifted_hi[d] = std::max(c.drifted_hi[d], hi);
+    }
+    if (s == 0 && store.has(Field::smoothing_length)) {
+      const double* h = store.data<double>(Field::smoothing_length);
+      for (std::size_t i = first; i < last; ++i) c.drifted_h_max = std::max(c.drifted_h_max, h[i]);
+    }
+  }
+}
+
+void Space::update_bounds(const particles::Particles& particles) {
+  for (CellIndex l : leaves_) measure_leaf(particles, l);
+  combine_bounds(0, 0, 1, true);
+}
+
+void Space::bounds_at(std::int64_t ti, double time_base, double h_growth) {
+  combine_bounds(ti, time_base, h_growth, false);
+}
+
+void Space::set_drifted(std::int64_t ti) {
+  for (CellIndex l : leaves_) cells_[l].ti_drift = ti;
+}
+
+void Space::combine_bounds(std::int64_t ti, double time_base, double h_growth, bool all_drifted) {
+  const int dim = settings_.dimension;
   // Children are created after their parents, so a reverse sweep is bottom-up.
   for (std::size_t ci = cells_.size(); ci-- > 0;) {
     Cell& c = cells_[ci];
@@ -226,18 +290,14 @@ void Space::update_bounds(const particles::Particles& particles) {
     c.bbox_hi = {-kInf, -kInf, -kInf};
     c.h_max = 0;
     if (c.is_leaf()) {
-      for (int s = 0; s < particles::kSpeciesCount; ++s) {
-        const auto& store = particles.species[s];
-        for (int d = 0; d < dim; ++d) {
-          const double* x = store.data<double>(Field::coordinates, d);
-          for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) {
-            c.bbox_lo[d] = std::min(c.bbox_lo[d], x[i]);
-            c.bbox_hi[d] = std::max(c.bbox_hi[d], x[i]);
-          }
-        }
+      const bool drifted = all_drifted || c.ti_drift == ti;
+      // Positions move at v_half between kicks: |x(ti) - x(ti_drift)| <= v_max (ti - ti_drift).
+      const double margin = drifted ? 0 : c.v_max * double(ti - c.ti_drift) * time_base * (1 + 1e-12);
+      for (int d = 0; d < dim; ++d) {
+        c.bbox_lo[d] = c.drifted_lo[d] - margin;
+        c.bbox_hi[d] = c.drifted_hi[d] + margin;
       }
-      if (h)
-        for (std::size_t i = c.first[0]; i < c.first[0] + c.count[0]; ++i) c.h_max = std::max(c.h_max, h[i]);
+      c.h_max = drifted ? c.drifted_h_max : c.drifted_h_max * h_growth;
     } else {
       for (CellIndex k : c.children) {
         if (k == kNoCell) continue;
@@ -339,10 +399,12 @@ double Space::box_distance(const Cell& a, const Cell& b, const std::array<double
 }
 
 void Space::pair_recurse(CellIndex ci, CellIndex cj, const std::array<double, 3>& shift,
-                         const std::function<double(const Cell&)>& radius_of, std::vector<CellPair>& out) const {
+                         const std::function<double(const Cell&)>& radius_of, std::span<const std::uint8_t> active,
+                         std::vector<CellPair>& out) const {
   const Cell& a = cells_[ci];
   const Cell& b = cells_[cj];
   if (a.size() == 0 || b.size() == 0) return;
+  if (!active.empty() && !active[ci] && !active[cj]) return;
   if (box_distance(a, b, shift) > std::max(radius_of(a), radius_of(b))) return;
   if (a.is_leaf() && b.is_leaf()) {
     out.push_back({ci, cj, shift});
@@ -353,24 +415,25 @@ void Space::pair_recurse(CellIndex ci, CellIndex cj, const std::array<double, 3>
   for (CellIndex k : s.children) {
     if (k == kNoCell) continue;
     if (split_a)
-      pair_recurse(k, cj, shift, radius_of, out);
+      pair_recurse(k, cj, shift, radius_of, active, out);
     else
-      pair_recurse(ci, k, shift, radius_of, out);
+      pair_recurse(ci, k, shift, radius_of, active, out);
   }
 }
 
-std::vector<CellPair> Space::leaf_pairs(const std::function<double(const Cell&)>& radius_of, bool symmetric) const {
+std::vector<CellPair> Space::leaf_pairs(const std::function<double(const Cell&)>& radius_of, bool symmetric,
+                                        std::span<const std::uint8_t> active) const {
   std::vector<CellPair> out;
   const int dim = settings_.dimension;
   // Pairs inside one top-level cell: children of every split cell against each other.
   std::function<void(CellIndex)> self_recurse = [&](CellIndex c) {
     const Cell& cell = cells_[c];
-    if (cell.is_leaf()) return;
+    if (cell.is_leaf() || (!active.empty() && !active[c])) return;
     for (int i = 0; i < kMaxChildren; ++i) {
       if (cell.children[i] == kNoCell) continue;
       self_recurse(cell.children[i]);
       for (int j = i + 1; j < kMaxChildren; ++j)
-        if (cell.children[j] != kNoCell) pair_recurse(cell.children[i], cell.children[j], {0, 0, 0}, radius_of, out);
+        if (cell.children[j] != kNoCell) pair_recurse(cell.children[i], cell.children[j], {0, 0, 0}, radius_of, active, out);
     }
   };
   for (CellIndex t : top_) self_recurse(t);
@@ -399,7 +462,7 @@ std::vector<CellPair> Space::leaf_pairs(const std::function<double(const Cell&)>
               if (outside) continue;
               const CellIndex cj = top_[n[0] + cdim_[0] * (n[1] + cdim_[1] * n[2])];
               if (cj <= ci) continue;  // each unordered pair once; cj == ci is the self case
-              pair_recurse(ci, cj, shift, radius_of, out);
+              pair_recurse(ci, cj, shift, radius_of, active, out);
             }
       }
   if (!symmetric) {

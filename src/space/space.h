@@ -39,11 +39,23 @@ class Space {
 
   /// Sorts the particles by cell (permuting every field) and builds the tree. In a periodic
   /// box positions are wrapped into [0, L) first; with open boundaries the grid covers the
-  /// particles' bounding box. `interaction_radius` is the largest search radius now.
-  void rebuild(particles::Particles& particles, double interaction_radius);
+  /// particles' bounding box. `interaction_radius` is the largest search radius now; every
+  /// particle must be at tick `ti`.
+  void rebuild(particles::Particles& particles, double interaction_radius, std::int64_t ti = 0);
 
-  /// Recomputes every cell's particle bounding box and h_max after a drift (bottom-up).
+  /// Measures every leaf (all particles drifted to one tick) and sets every cell's bounds.
   void update_bounds(const particles::Particles& particles);
+  /// Measures one leaf after its particles moved or were kicked: its box, h_max, speed and
+  /// earliest step end. Leaves are independent: drift tasks measure theirs concurrently.
+  void measure_leaf(const particles::Particles& particles, CellIndex leaf);
+  /// Measures only what a drift or the density loop changes: the box and h_max.
+  void measure_positions(const particles::Particles& particles, CellIndex leaf);
+  /// Every cell's bounds at tick `ti` (bottom-up): measured for leaves drifted to ti; for the
+  /// others the measured box grown by v_max (ti - ti_drift) time_base and h_max by
+  /// `h_growth` (the most one drift can grow a smoothing length).
+  void bounds_at(std::int64_t ti, double time_base, double h_growth);
+  /// Marks every leaf as drifted to `ti` (after a rebuild or a drift of everything).
+  void set_drifted(std::int64_t ti);
   /// True when particles moved far enough that a rebuild pays (SWIFT's criterion: a particle
   /// left its cell by more than a fraction of the cell width) or the interaction radius no
   /// longer fits the top-level cells.
@@ -52,8 +64,11 @@ class Space {
   /// Leaf cell pairs (ci < cj or periodic images) whose particles can be within `radius_of`
   /// each other: bounding boxes closer than max(radius_of(ci), radius_of(cj)). With
   /// `symmetric`, each unordered pair appears once; otherwise both (ci,cj) and (cj,ci).
-  /// Self interactions are the leaves themselves (see leaves()).
-  std::vector<CellPair> leaf_pairs(const std::function<double(const Cell&)>& radius_of, bool symmetric = true) const;
+  /// Self interactions are the leaves themselves (see leaves()). With `active` (per cell
+  /// index, 1 where the cell holds active particles), only pairs with an active side: the
+  /// recursion skips the rest, so a step with few active cells pays for those only.
+  std::vector<CellPair> leaf_pairs(const std::function<double(const Cell&)>& radius_of, bool symmetric = true,
+                                   std::span<const std::uint8_t> active = {}) const;
 
   const std::vector<Cell>& cells() const { return cells_; }
   std::vector<Cell>& cells() { return cells_; }
@@ -74,7 +89,9 @@ class Space {
   void split_cell(CellIndex c, const particles::Particles& particles,
                   std::array<std::vector<std::size_t>, particles::kSpeciesCount>& order);
   void pair_recurse(CellIndex ci, CellIndex cj, const std::array<double, 3>& shift,
-                    const std::function<double(const Cell&)>& radius_of, std::vector<CellPair>& out) const;
+                    const std::function<double(const Cell&)>& radius_of, std::span<const std::uint8_t> active,
+                    std::vector<CellPair>& out) const;
+  void combine_bounds(std::int64_t ti, double time_base, double h_growth, bool all_drifted);
 
   SpaceSettings settings_;
   std::array<int, 3> cdim_{1, 1, 1};

@@ -532,6 +532,60 @@ BOOST_AUTO_TEST_CASE(sph_density_in_float_matches_scalar_on_every_target) {
   });
 }
 
+// ---------------------------------------------------------------------------------------
+// Time-step limiter search
+// ---------------------------------------------------------------------------------------
+
+BOOST_AUTO_TEST_CASE(limiter_search_matches_scalar_on_every_target) {
+  // A comparison of r^2 with a squared radius and a minimum: the vector result is the scalar
+  // formula's exactly, as long as no pair lies within rounding of the support radius (where a
+  // fused multiply-add may decide the other way): such random pairs are moved away; the exact
+  // edge is tested on an axis, where every evaluation gives the same r^2.
+  for_each_target([](const std::string&) {
+    std::mt19937_64 rng(11);
+    std::uniform_real_distribution<double> pos(-1, 1), sup(0.05, 0.6);
+    std::uniform_int_distribution<int> bin(0, 24);
+    for (std::size_t n : {std::size_t(1), std::size_t(3), std::size_t(8), std::size_t(17), std::size_t(64)}) {
+      const std::size_t np = padded(n);
+      AlignedVector<double> x(np, 0), y(np, 0), z(np, 0), support(np, 0),
+          b(np, std::numeric_limits<double>::infinity());
+      for (std::size_t k = 0; k < n; ++k) {
+        x[k] = pos(rng), y[k] = pos(rng), z[k] = pos(rng), support[k] = sup(rng), b[k] = bin(rng);
+      }
+      if (n > 2) {
+        x[1] = x[0], y[1] = y[0], z[1] = z[0];  // coincident actives
+      }
+      const simd::LimiterActives a{x.data(), y.data(), z.data(), support.data(), b.data(), n};
+      for (int trial = 0; trial < 200; ++trial) {
+        double xj = pos(rng), yj = pos(rng), zj = pos(rng);
+        const double sj = sup(rng), below = double(bin(rng));
+        bool near_edge = false;
+        for (std::size_t k = 0; k < n; ++k) {
+          const double dx = x[k] - xj, dy = y[k] - yj, dz = z[k] - zj, r = std::max(support[k], sj);
+          near_edge = near_edge || std::fabs(dx * dx + dy * dy + dz * dz - r * r) < 1e-12 * r * r;
+        }
+        if (near_edge) continue;
+        double expect = below;
+        for (std::size_t k = 0; k < n; ++k)
+          expect = hydro::limiter_min_bin<ScalarOps<double>>(x[k] - xj, y[k] - yj, z[k] - zj, support[k], sj, b[k],
+                                                             expect);
+        BOOST_TEST(simd::sph_limiter_min_bin(a, xj, yj, zj, sj, below) == expect);
+      }
+      // On top of an active, and exactly at the larger support along an axis (outside: r < R
+      // is strict), with every bin below the limit.
+      BOOST_TEST(simd::sph_limiter_min_bin(a, x[0], y[0], z[0], 0.0, 100.0) <= b[0]);
+      const double r0 = 0.5;  // 0.25 + r0 and its difference from 0.25 are exact
+      AlignedVector<double> ex(padded(1), 0), ey(padded(1), 0), ez(padded(1), 0), es(padded(1), 0),
+          eb(padded(1), std::numeric_limits<double>::infinity());
+      ex[0] = 0.25, es[0] = r0, eb[0] = 3;
+      const simd::LimiterActives edge{ex.data(), ey.data(), ez.data(), es.data(), eb.data(), 1};
+      BOOST_TEST(simd::sph_limiter_min_bin(edge, 0.25 + r0, 0, 0, 0.0, 10.0) == 10.0);
+      BOOST_TEST(simd::sph_limiter_min_bin(edge, 0.25 + 0.5 * r0, 0, 0, 0.0, 10.0) == 3.0);
+      BOOST_TEST(simd::sph_limiter_min_bin(edge, 0.25 + 0.5 * r0, 0, 0, 0.0, 3.0) == 3.0);  // not below
+    }
+  });
+}
+
 BOOST_AUTO_TEST_CASE(unknown_target_is_refused_with_the_choices) {
   try {
     simd::select_target("AVX9000");
