@@ -556,7 +556,13 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
   for (const auto& p : all)
     if ((step.cell_active[p.ci] || step.cell_active[p.cj]) && cells[p.ci].count[0] && cells[p.cj].count[0])
       density_pairs_.push_back(p);
-  neighbours_.assign(cells.size(), {});
+  // Only the lists filled last time are cleared (a step with few active leaves pays for those).
+  if (neighbours_.size() != cells.size()) {
+    neighbours_.assign(cells.size(), {});
+  } else {
+    for (auto c : neighbour_lists_) neighbours_[c].clear();
+  }
+  neighbour_lists_.assign(step.active_leaves.begin(), step.active_leaves.end());
   for (const auto& p : density_pairs_) {
     if (step.cell_active[p.ci]) neighbours_[p.ci].push_back({p.cj, p.shift});
     if (step.cell_active[p.cj]) neighbours_[p.cj].push_back({p.ci, {-p.shift[0], -p.shift[1], -p.shift[2]}});

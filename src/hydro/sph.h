@@ -101,6 +101,7 @@ class Sph final : public engine::PhysicsModule {
                      t_lself_ = 0, t_lpair_ = 0;
   std::vector<space::CellPair> density_pairs_, force_pairs_;
   std::vector<std::vector<Neighbour>> neighbours_;  ///< per cell index: for ghost iterations
+  std::vector<space::CellIndex> neighbour_lists_;   ///< the cells whose list is filled
   std::vector<double> search_radius_;               ///< per cell index: radius the pairs used
   std::atomic<bool> rerun_{false};
 };

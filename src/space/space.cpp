@@ -443,6 +443,7 @@ std::vector<CellPair> Space::leaf_pairs(const std::function<double(const Cell&)>
     for (int j = 0; j < cdim_[1]; ++j)
       for (int i = 0; i < cdim_[0]; ++i) {
         const CellIndex ci = top_[i + cdim_[0] * (j + cdim_[1] * k)];
+        if (!active.empty() && !active[ci]) continue;  // its pairs with active cells: theirs
         for (int dk = -rz; dk <= rz; ++dk)
           for (int dj = -ry; dj <= ry; ++dj)
             for (int di = -rx; di <= rx; ++di) {
@@ -461,8 +462,14 @@ std::vector<CellPair> Space::leaf_pairs(const std::function<double(const Cell&)>
               }
               if (outside) continue;
               const CellIndex cj = top_[n[0] + cdim_[0] * (n[1] + cdim_[1] * n[2])];
-              if (cj <= ci) continue;  // each unordered pair once; cj == ci is the self case
-              pair_recurse(ci, cj, shift, radius_of, active, out);
+              // Each unordered pair once, as (lower, higher) with the shift of the higher;
+              // cj == ci is the self case. From an active ci, a lower cj that is not active
+              // (it skips its own loop) is emitted here, with the shift it would have given.
+              if (cj > ci) {
+                pair_recurse(ci, cj, shift, radius_of, active, out);
+              } else if (cj < ci && !active.empty() && !active[cj]) {
+                pair_recurse(cj, ci, {-shift[0], -shift[1], -shift[2]}, radius_of, active, out);
+              }
             }
       }
   if (!symmetric) {
