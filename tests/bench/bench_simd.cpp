@@ -4,6 +4,7 @@
 // Counter "interactions" is per second (one thread). Peak: see tests/bench/README.md.
 #include <benchmark/benchmark.h>
 
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
@@ -229,6 +230,35 @@ void sph_force(benchmark::State& state, const std::string& target, bool in_float
   simd::select_target("auto");
 }
 
+/// The time-step limiter's search: 64 inactive neighbours against 64 active particles of
+/// another cell (supports ~0.45 over the unit cube, bins 0..20); "interactions" counts pairs.
+void sph_limiter(benchmark::State& state, const std::string& target) {
+  simd::select_target(target);
+  const SphData g;
+  constexpr std::size_t n = 64;
+  AlignedVector<double> support(simd::padded(n), 0), bin(simd::padded(n), std::numeric_limits<double>::infinity());
+  for (std::size_t k = 0; k < n; ++k) support[k] = K::support_factor / g.h_inv[k], bin[k] = double(k % 21);
+  const simd::LimiterActives a{g.x.data(), g.y.data(), g.z.data(), support.data(), bin.data(), n};
+  double sink = 0;
+  for (auto _ : state) {
+    for (std::size_t j = n; j < 2 * n; ++j) {
+      const double sj = K::support_factor / g.h_inv[j];
+      if (target == "scalar") {
+        double best = 30;
+        for (std::size_t k = 0; k < n; ++k)
+          best = hydro::limiter_min_bin<ScalarOps<double>>(g.x[k] - g.x[j], g.y[k] - g.y[j], g.z[k] - g.z[j],
+                                                           support[k], sj, bin[k], best);
+        sink += best;
+      } else {
+        sink += simd::sph_limiter_min_bin(a, g.x[j], g.y[j], g.z[j], sj, 30);
+      }
+    }
+    benchmark::DoNotOptimize(sink);
+  }
+  state.counters["interactions"] = benchmark::Counter(double(n * n) * state.iterations(), benchmark::Counter::kIsRate);
+  simd::select_target("auto");
+}
+
 /// Registers every benchmark for "scalar" and each target.
 int register_all() {
   std::vector<std::string> targets = {"scalar"};
@@ -251,6 +281,7 @@ int register_all() {
       benchmark::RegisterBenchmark(("sph_density_float/" + t).c_str(),
                                    [t](benchmark::State& s) { sph_density(s, t, true); });
     benchmark::RegisterBenchmark(("sph_force/" + t).c_str(), [t](benchmark::State& s) { sph_force(s, t); });
+    benchmark::RegisterBenchmark(("sph_limiter/" + t).c_str(), [t](benchmark::State& s) { sph_limiter(s, t); });
     if (t != "scalar")
       benchmark::RegisterBenchmark(("sph_force_float/" + t).c_str(),
                                    [t](benchmark::State& s) { sph_force(s, t, true); });
