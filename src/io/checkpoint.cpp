@@ -12,7 +12,8 @@ namespace banyan::io {
 namespace {
 
 constexpr char kMagic[8] = {'B', 'A', 'N', 'Y', 'A', 'N', 'C', 'K'};
-constexpr std::uint32_t kVersion = 2;
+/// 3: each leaf cell carries its drift tick and what was measured then (drift on demand).
+constexpr std::uint32_t kVersion = 3;
 
 /// FNV-1a, 64 bit (Fowler, Noll, Vo): cheap and detects truncation and bit flips.
 std::uint64_t fnv1a(const std::byte* p, std::size_t n, std::uint64_t h = 1469598103934665603ull) {
