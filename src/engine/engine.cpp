@@ -160,6 +160,7 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
   timeline_.time_end = scene_.time.time_end;
   max_bin_ = timeline_.bin_for_dt(scene_.time.dt_max);
   deterministic_ = scene_.params.get_bool("Scheduler", "deterministic");
+  drift_every_leaf_ = scene_.params.get_bool("Scheduler", "drift_all");
   dump_tasks_every_ = static_cast<int>(scene_.params.get_int("Scheduler", "dump_tasks"));
   check_finite_ = scene_.params.get_bool("Scheduler", "check_finite");
   try {
@@ -370,10 +371,12 @@ void Engine::drift_leaves(IntegerTime ti, const std::vector<space::CellIndex>& l
   for (auto leaf : leaves) {
     auto& c = space_.cells()[leaf];
     if (c.ti_drift == ti) continue;
-    if (c.size())
+    if (c.size()) {
       graph_.add_task(drift_type_, leaf, -1, 0, double(c.size()));
-    else
+      particles_drifted_ += static_cast<long long>(c.size());
+    } else {
       c.ti_drift = ti;
+    }
   }
   if (!graph_.empty()) {
     run_tasks("drift", false, true);

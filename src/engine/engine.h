@@ -77,6 +77,8 @@ class Engine {
   long long step() const { return state_.step; }
   double time() const { return timeline_.time_of(state_.ti_current); }
   const StepTimers& last_step_timers() const { return timers_; }
+  /// Particle drifts so far (a particle drifted in n steps counts n): what drift on demand saves.
+  long long particles_drifted() const { return particles_drifted_; }
   /// Names of every task type this scene creates.
   std::vector<std::string> task_type_names() const;
   /// Text run() writes at the top of run.log, before its own header (the scene summary).
@@ -183,6 +185,7 @@ class Engine {
   bool drift_every_leaf_ = false;
   double neighbour_search_factor_ = 0;
   double h_growth_bound_ = 1;
+  long long particles_drifted_ = 0;
   std::ofstream run_log_;
   std::string log_preamble_;
   std::chrono::steady_clock::time_point wall_start_;

@@ -123,6 +123,7 @@ constexpr ParamSpec kTable[] = {
   // 3.6 s at 50, 3.1 s at 32, 2.9 s at 20 with ~2x the tasks).
   {"Scheduler", "cell_split_size", T::integer, "32", false, 1, 1e9, {}, "Largest number of particles in a leaf cell"},
   {"Scheduler", "deterministic", T::boolean, "false", false, 0, 0, {}, "Bitwise identical results whatever the number of threads"},
+  {"Scheduler", "drift_all", T::boolean, "false", false, 0, 0, {}, "Drift every leaf each step (as GADGET; SWIFT's --drift-all), not only those the step's tasks read"},
   {"Scheduler", "dump_tasks", T::integer, "0", false, 0, 1e9, {}, "Write tasks_STEP.csv every N steps (0: never)"},
   {"Scheduler", "simd", T::string, "auto", false, 0, 0, {}, "SIMD target of the interaction kernels: auto, scalar, or a Highway target name"},
   {"Scheduler", "precision", T::choice, "mixed", false, 0, 0, "mixed|double", "Arithmetic of the SIMD gravity P2P loop: mixed (float on coordinates relative to the target group, scaled to its extent, summed per group, added in double) or double; M2P and the SPH loops are double in both"},
