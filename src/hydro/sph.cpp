@@ -467,6 +467,7 @@ SphSettings SphSettings::from(const scene::Scene& s) {
   o.dimension = s.dimension;
   o.eta = p.get_real("SPH", "resolution_eta");
   o.h_tolerance = p.get_real("SPH", "h_tolerance");
+  o.h_newton_accept = p.get_real("SPH", "h_newton_accept");
   double box_min = 1e300;
   for (int d = 0; d < s.dimension; ++d) box_min = std::min(box_min, s.box_size[d]);
   // Default h_max: the support stays below a third of the smallest periodic box side (the
@@ -811,6 +812,22 @@ void Sph::ghost(space::CellIndex leaf) {
         g.h[i] = h;
         g.rho[i] = rho;
         g.rho_dh[i] = rho_dh;
+        g.div_v[i] = p.sums[2];
+        for (int d = 0; d < 3; ++d) g.curl[d][i] = p.sums[3 + d];
+        finish_density(i);
+        continue;
+      }
+      const double dh = h_new - h;
+      if (settings_.h_newton_accept > 0 && dF > 0 && std::fabs(dh) <= settings_.h_newton_accept * h &&
+          h_new >= settings_.h_min && h_new <= settings_.h_max) {
+        // A Newton step this small is taken without another pass over the neighbours: the
+        // neighbour sum of rho moved to h_new to first order (its error, (1/2) rho'' dh^2 ~
+        // d (d + 1) / 2 (dh/h)^2 rho, is below the residual d (dh/h) rho a pass at h would have
+        // left at h_tolerance), the self terms exact; rho_dh, div v and curl stay at h.
+        const double hd_new = std::pow(h_new, dim);
+        g.h[i] = h_new;
+        g.rho[i] = p.sums[0] + p.sums[1] * dh + g.m[i] * self_w / hd_new;
+        g.rho_dh[i] = p.sums[1] - dim * g.m[i] * self_w / (hd_new * h_new);
         g.div_v[i] = p.sums[2];
         for (int d = 0; d < 3; ++d) g.curl[d][i] = p.sums[3 + d];
         finish_density(i);

@@ -21,6 +21,9 @@ struct SphSettings {
   int dimension = 3;
   double eta = 1.2348;
   double h_tolerance = 1e-4;
+  /// Newton steps of the h iteration up to this relative size are taken with the density
+  /// moved to first order instead of another pass (0: always another pass).
+  double h_newton_accept = 1e-3;
   double h_min = 0, h_max = 1e300;
   int max_iterations = 30;
   double cfl = 0.1;

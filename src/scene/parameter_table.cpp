@@ -67,6 +67,7 @@ constexpr ParamSpec kTable[] = {
   {"SPH", "kernel", T::choice, "cubic_spline", false, 0, 0, "cubic_spline|quintic_spline|wendland_c2|wendland_c4|wendland_c6", "Smoothing kernel (Dehnen & Aly 2012)"},
   {"SPH", "resolution_eta", T::real, "1.2348", false, 0.1, 10, {}, "Target smoothing length in units of the mean inter-particle separation"},
   {"SPH", "h_tolerance", T::real, "1e-4", false, 1e-12, 0.1, {}, "Relative tolerance of the smoothing-length iteration"},
+  {"SPH", "h_newton_accept", T::real, "1e-3", false, 0, 0.01, {}, "Newton steps of the smoothing-length iteration up to this relative size are taken with the density moved to first order, without another neighbour pass (0: off)"},
   {"SPH", "h_min_ratio", T::real, "0", false, 0, 1, {}, "Smallest smoothing length in units of the gravitational softening (0: no limit)"},
   {"SPH", "h_max", T::real, "", false, 1e-300, kHuge, {}, "Largest smoothing length (default: a quarter of the box)"},
   {"SPH", "max_ghost_iterations", T::integer, "30", false, 1, 1000, {}, "Newton-Raphson iterations before a particle's smoothing length counts as not converged"},
