@@ -272,6 +272,22 @@ Packed pack(const Gas& g) {
   return p;
 }
 
+/// The scalar reference of the density loop: for every neighbour j != i of target i with
+/// r^2 < H2, calls term(j, dx, dy, dz, r2, t) with the pair's terms t (hydro::density_pair).
+template <class K, class F>
+void for_each_density_term(const Gas& g, std::size_t i, double h_inv, double H2, F&& term) {
+  using O = ScalarOps<double>;
+  for (std::size_t j = 0; j < g.m.size(); ++j) {
+    const double dx = g.x[i] - g.x[j], dy = g.y[i] - g.y[j], dz = g.z[i] - g.z[j];
+    const double r2 = dx * dx + dy * dy + dz * dz;
+    if (j == i || !(r2 < H2)) continue;
+    auto t = hydro::DensitySums<O>::zero();
+    hydro::density_pair<K, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j], g.vz[i] - g.vz[j], r2, g.m[j],
+                              h_inv, true, t);
+    term(j, dx, dy, dz, r2, t);
+  }
+}
+
 /// Runs body(kernel_functions, gas, dim, kernel, name) for every SPH kernel in 1, 2 and 3
 /// dimensions on make_gas(61, dim, seed + dim), with particle 3 exactly at particle 0's support
 /// radius along x.
@@ -312,17 +328,12 @@ BOOST_AUTO_TEST_CASE(sph_density_and_force_match_scalar_on_every_target) {
           double abs_rho = 0, abs_drho = 0, abs_div = 0;
           const double H2 = K::support_factor * K::support_factor * g.h[i] * g.h[i];
           std::size_t terms = 0;
-          for (std::size_t j = 0; j < n; ++j) {
-            const double dx = g.x[i] - g.x[j], dy = g.y[i] - g.y[j], dz = g.z[i] - g.z[j];
-            const double r2 = dx * dx + dy * dy + dz * dz;
-            if (j == i || !(r2 < H2)) continue;
-            auto t = hydro::DensitySums<O>::zero();
-            hydro::density_pair<K, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j], g.vz[i] - g.vz[j], r2,
-                                      g.m[j], 1 / g.h[i], true, t);
-            s.rho += t.rho, s.rho_dh += t.rho_dh, s.div_v += t.div_v;
-            abs_rho += std::fabs(t.rho), abs_drho += std::fabs(t.rho_dh), abs_div += std::fabs(t.div_v);
-            ++terms;
-          }
+          for_each_density_term<K>(
+              g, i, 1 / g.h[i], H2, [&](std::size_t, double, double, double, double, auto t) {
+                s.rho += t.rho, s.rho_dh += t.rho_dh, s.div_v += t.div_v;
+                abs_rho += std::fabs(t.rho), abs_drho += std::fabs(t.rho_dh), abs_div += std::fabs(t.div_v);
+                ++terms;
+              });
           const double bound = kUlpsPerTerm * (double(terms) + kKappaSph) * u;
           BOOST_TEST(std::fabs(out[0] - s.rho) <= bound * abs_rho + 1e-300);
           BOOST_TEST(std::fabs(out[1] - s.rho_dh) <= bound * abs_drho + 1e-300);
@@ -495,33 +506,30 @@ BOOST_AUTO_TEST_CASE(sph_density_in_float_matches_scalar_on_every_target) {
           double abs_s[3] = {0, 0, 0}, edge[3] = {0, 0, 0};
           const double H2 = K::support_factor * K::support_factor / (h_inv * h_inv);
           std::size_t terms = 0;
-          for (std::size_t j = 0; j < n; ++j) {
-            const double dx = g.x[i] - g.x[j], dy = g.y[i] - g.y[j], dz = g.z[i] - g.z[j];
-            const double r2 = dx * dx + dy * dy + dz * dz;
-            if (j == i || !(r2 < H2)) continue;
-            auto t = hydro::DensitySums<O>::zero();
-            hydro::density_pair<K, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j], g.vz[i] - g.vz[j], r2,
-                                      g.m[j], h_inv, true, t);
-            s.rho += t.rho, s.rho_dh += t.rho_dh, s.div_v += t.div_v;
-            // The div v term's own condition: dv.dx cancels between its three products, so
-            // its size is taken as |g| sum_k |dv_k dx_k| (the same term with every product
-            // made positive: dv_k given the sign of dx_k).
-            auto t_abs = hydro::DensitySums<O>::zero();
-            auto aligned = [](double dv, double dx) { return std::copysign(std::fabs(dv), dx); };
-            hydro::density_pair<K, O>(dx, dy, dz, aligned(g.vx[i] - g.vx[j], dx),
-                                      aligned(g.vy[i] - g.vy[j], dy), aligned(g.vz[i] - g.vz[j], dz), r2,
-                                      g.m[j], h_inv, true, t_abs);
-            abs_s[0] += std::fabs(t.rho), abs_s[1] += std::fabs(t.rho_dh), abs_s[2] += std::fabs(t_abs.div_v);
-            if (r2 > (1 - 32 * u) * H2) {
-              const double shrink = (1 - 16 * u) * std::sqrt(H2 / r2);
-              const double ex = dx * shrink, ey = dy * shrink, ez = dz * shrink;
-              auto e = hydro::DensitySums<O>::zero();
-              hydro::density_pair<K, O>(ex, ey, ez, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j], g.vz[i] - g.vz[j],
-                                        ex * ex + ey * ey + ez * ez, g.m[j], h_inv, true, e);
-              edge[0] += std::fabs(e.rho), edge[1] += std::fabs(e.rho_dh), edge[2] += std::fabs(e.div_v);
-            }
-            ++terms;
-          }
+          for_each_density_term<K>(
+              g, i, h_inv, H2, [&](std::size_t j, double dx, double dy, double dz, double r2, auto t) {
+                s.rho += t.rho, s.rho_dh += t.rho_dh, s.div_v += t.div_v;
+                // The div v term's own condition: dv.dx cancels between its three products, so
+                // its size is taken as |g| sum_k |dv_k dx_k| (the same term with every product
+                // made positive: dv_k given the sign of dx_k).
+                auto t_abs = hydro::DensitySums<O>::zero();
+                auto aligned = [](double dv, double dx) { return std::copysign(std::fabs(dv), dx); };
+                hydro::density_pair<K, O>(dx, dy, dz, aligned(g.vx[i] - g.vx[j], dx),
+                                          aligned(g.vy[i] - g.vy[j], dy), aligned(g.vz[i] - g.vz[j], dz), r2,
+                                          g.m[j], h_inv, true, t_abs);
+                abs_s[0] += std::fabs(t.rho), abs_s[1] += std::fabs(t.rho_dh),
+                    abs_s[2] += std::fabs(t_abs.div_v);
+                if (r2 > (1 - 32 * u) * H2) {
+                  const double shrink = (1 - 16 * u) * std::sqrt(H2 / r2);
+                  const double ex = dx * shrink, ey = dy * shrink, ez = dz * shrink;
+                  auto e = hydro::DensitySums<O>::zero();
+                  hydro::density_pair<K, O>(ex, ey, ez, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
+                                            g.vz[i] - g.vz[j], ex * ex + ey * ey + ez * ez, g.m[j], h_inv,
+                                            true, e);
+                  edge[0] += std::fabs(e.rho), edge[1] += std::fabs(e.rho_dh), edge[2] += std::fabs(e.div_v);
+                }
+                ++terms;
+              });
           const double bound = kUlpsPerTerm * (double(terms) + kKappaSph) * u;
           BOOST_TEST(std::fabs(out[0] - s.rho) <= bound * abs_s[0] + edge[0] + 1e-300);
           BOOST_TEST(std::fabs(out[1] - s.rho_dh) <= bound * abs_s[1] + edge[1] + 1e-300);
@@ -567,8 +575,8 @@ BOOST_AUTO_TEST_CASE(limiter_search_matches_scalar_on_every_target) {
         if (near_edge) continue;
         double expect = below;
         for (std::size_t k = 0; k < n; ++k)
-          expect = hydro::limiter_min_bin<ScalarOps<double>>(x[k] - xj, y[k] - yj, z[k] - zj, support[k], sj, b[k],
-                                                             expect);
+          expect = hydro::limiter_min_bin<ScalarOps<double>>(x[k] - xj, y[k] - yj, z[k] - zj, support[k], sj,
+                                                             b[k], expect);
         BOOST_TEST(simd::sph_limiter_min_bin(a, xj, yj, zj, sj, below) == expect);
       }
       // On top of an active, and exactly at the larger support along an axis (outside: r < R
