@@ -807,14 +807,18 @@ void Sph::ghost(space::CellIndex leaf) {
       if (!(h_new > p.lo && h_new < p.hi))
         h_new = std::isfinite(p.hi) ? (p.lo > 0 ? std::sqrt(p.lo * p.hi) : 0.5 * p.hi) : 2 * h;
       h_new = std::clamp(h_new, 0.5 * h, 2.0 * h);
-      const bool at_max = h >= settings_.h_max && F < 0, at_min = h <= settings_.h_min && F > 0;
-      if (std::fabs(h_new - h) <= settings_.h_tolerance * h || at_max || at_min) {
-        g.h[i] = h;
-        g.rho[i] = rho;
-        g.rho_dh[i] = rho_dh;
+      // The particle's h is final: its density and derivatives, div v and curl from p.sums.
+      auto accept = [&](double h_final, double rho_final, double rho_dh_final) {
+        g.h[i] = h_final;
+        g.rho[i] = rho_final;
+        g.rho_dh[i] = rho_dh_final;
         g.div_v[i] = p.sums[2];
         for (int d = 0; d < 3; ++d) g.curl[d][i] = p.sums[3 + d];
         finish_density(i);
+      };
+      const bool at_max = h >= settings_.h_max && F < 0, at_min = h <= settings_.h_min && F > 0;
+      if (std::fabs(h_new - h) <= settings_.h_tolerance * h || at_max || at_min) {
+        accept(h, rho, rho_dh);
         continue;
       }
       const double dh = h_new - h;
@@ -825,12 +829,8 @@ void Sph::ghost(space::CellIndex leaf) {
         // d (d + 1) / 2 (dh/h)^2 rho, is below the residual d (dh/h) rho a pass at h would have
         // left at h_tolerance), the self terms exact; rho_dh, div v and curl stay at h.
         const double hd_new = std::pow(h_new, dim);
-        g.h[i] = h_new;
-        g.rho[i] = p.sums[0] + p.sums[1] * dh + g.m[i] * self_w / hd_new;
-        g.rho_dh[i] = p.sums[1] - dim * g.m[i] * self_w / (hd_new * h_new);
-        g.div_v[i] = p.sums[2];
-        for (int d = 0; d < 3; ++d) g.curl[d][i] = p.sums[3 + d];
-        finish_density(i);
+        accept(h_new, p.sums[0] + p.sums[1] * dh + g.m[i] * self_w / hd_new,
+               p.sums[1] - dim * g.m[i] * self_w / (hd_new * h_new));
         continue;
       }
       p.h = std::clamp(h_new, settings_.h_min, settings_.h_max);
