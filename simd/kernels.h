@@ -111,7 +111,8 @@ struct LimiterActives {
 };
 /// min(below, smallest bin of the actives within max(support_i, support_j) of the neighbour at
 /// (x, y, z) (its shift applied)): hydro::limiter_min_bin over the lanes.
-double sph_limiter_min_bin(const LimiterActives& a, double x, double y, double z, double support_j, double below);
+double sph_limiter_min_bin(const LimiterActives& a, double x, double y, double z, double support_j,
+                           double below);
 
 /// One target i of the density loop: its position, velocity and 1/h; `self` is i's index in the
 /// neighbour buffer (skipped) or -1.

@@ -206,7 +206,8 @@ HWY_EXPORT(force_double);
 HWY_EXPORT(force_float);
 HWY_EXPORT(limiter_min_bin);
 
-double sph_limiter_min_bin(const LimiterActives& a, double x, double y, double z, double support_j, double below) {
+double sph_limiter_min_bin(const LimiterActives& a, double x, double y, double z, double support_j,
+                           double below) {
   return HWY_DYNAMIC_DISPATCH(limiter_min_bin)(a, x, y, z, support_j, below);
 }
 

@@ -405,7 +405,8 @@ void Engine::drift_for_step(IntegerTime ti) {
   if (neighbour_search_factor_ > 0) {
     space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
     const double f = neighbour_search_factor_;
-    for (const auto& p : space_.leaf_pairs([f](const space::Cell& c) { return f * c.h_max; }, true, cell_active_)) {
+    for (const auto& p :
+         space_.leaf_pairs([f](const space::Cell& c) { return f * c.h_max; }, true, cell_active_)) {
       add(p.ci);
       add(p.cj);
     }
@@ -499,8 +500,9 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     for (auto leaf : active_leaves) graph_.add_dependency(tstep[leaf], global);
   }
   cell_changed_.assign(cells.size(), 0);
-  StepTasks step{graph_, space_, ti,    active_leaves, cell_active,
-                 begin,  end,    tstep, kick1,         scene_.time.global_timestep, cell_changed_};
+  StepTasks step{graph_,       space_, ti,    active_leaves, cell_active,
+                 begin,        end,    tstep, kick1,         scene_.time.global_timestep,
+                 cell_changed_};
   for (auto& m : modules_) m->add_tasks(step);
   run_graph("force", "force");
   timers_.busy_fraction = wall_ns_ > 0 ? double(busy_ns_) / double(wall_ns_) : 0;

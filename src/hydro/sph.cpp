@@ -552,7 +552,8 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
   const double factor = neighbour_search_factor();
   search_radius_.assign(cells.size(), 0);
   for (std::size_t c = 0; c < cells.size(); ++c) search_radius_[c] = factor * cells[c].h_max;
-  auto all = step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true, step.cell_active);
+  auto all =
+      step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true, step.cell_active);
   density_pairs_.clear();
   for (const auto& p : all)
     if ((step.cell_active[p.ci] || step.cell_active[p.cj]) && cells[p.ci].count[0] && cells[p.cj].count[0])
@@ -601,7 +602,8 @@ void Sph::add_tasks(engine::StepTasks& step) {
   particles_changed_ = step.particles_changed;
   const auto& cells = step.space.cells();
   const double factor = info_.support_factor;
-  auto all = step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true, step.cell_active);
+  auto all =
+      step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true, step.cell_active);
   force_pairs_.clear();
   for (const auto& p : all)
     if ((step.cell_active[p.ci] || step.cell_active[p.cj]) && cells[p.ci].count[0] && cells[p.cj].count[0])

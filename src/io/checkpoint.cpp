@@ -105,7 +105,8 @@ void write_checkpoint(const std::filesystem::path& dir, const std::string& param
   const auto tmp = temporary_name(final_path);
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    out.write(reinterpret_cast<const char*>(w.bytes().data()), static_cast<std::streamsize>(w.bytes().size()));
+    out.write(reinterpret_cast<const char*>(w.bytes().data()),
+              static_cast<std::streamsize>(w.bytes().size()));
     if (!out) throw std::runtime_error("cannot write checkpoint " + tmp.string());
   }
   commit_file(tmp, final_path);
@@ -113,7 +114,8 @@ void write_checkpoint(const std::filesystem::path& dir, const std::string& param
 
 Checkpoint read_checkpoint(const std::filesystem::path& dir_in, const std::string& subdir) {
   std::filesystem::path dir = dir_in;
-  if (!std::filesystem::exists(checkpoint_file(dir)) && std::filesystem::exists(checkpoint_file(dir / subdir)))
+  if (!std::filesystem::exists(checkpoint_file(dir)) &&
+      std::filesystem::exists(checkpoint_file(dir / subdir)))
     dir = dir / subdir;
   const auto file = checkpoint_file(dir);
   std::ifstream in(file, std::ios::binary);
@@ -123,12 +125,14 @@ Checkpoint read_checkpoint(const std::filesystem::path& dir_in, const std::strin
   in.seekg(0);
   in.read(reinterpret_cast<char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
   const std::string name = file.string();
-  if (bytes.size() < sizeof kMagic + sizeof(std::uint64_t) || std::memcmp(bytes.data(), kMagic, sizeof kMagic) != 0)
+  if (bytes.size() < sizeof kMagic + sizeof(std::uint64_t) ||
+      std::memcmp(bytes.data(), kMagic, sizeof kMagic) != 0)
     throw InputError(name + ": not a Banyan checkpoint (bad magic or truncated)");
   std::uint64_t stored;
   std::memcpy(&stored, bytes.data() + bytes.size() - sizeof stored, sizeof stored);
   if (fnv1a(bytes.data(), bytes.size() - sizeof stored) != stored)
-    throw InputError(name + ": checkpoint checksum mismatch: the file is truncated or corrupt; refusing to restart");
+    throw InputError(name +
+                     ": checkpoint checksum mismatch: the file is truncated or corrupt; refusing to restart");
   Reader r(bytes, name);
   char magic[8];
   r.raw(magic, sizeof magic);
@@ -159,7 +163,8 @@ Checkpoint read_checkpoint(const std::filesystem::path& dir_in, const std::strin
     auto& store = c.particles.species[s];
     store = particles::ParticleStore(static_cast<particles::Species>(s), fields);
     store.resize(n);
-    for (std::size_t k = 0; k < fields.size(); ++k) std::memcpy(store.bytes(fields[k]).data(), data[k].data(), data[k].size());
+    for (std::size_t k = 0; k < fields.size(); ++k)
+      std::memcpy(store.bytes(fields[k]).data(), data[k].data(), data[k].size());
   }
   const auto space_bytes = r.pod<std::uint64_t>();
   if (space_bytes > bytes.size()) throw InputError(name + ": checkpoint is corrupt (space state size)");

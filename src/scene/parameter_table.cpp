@@ -1,8 +1,8 @@
 // The one table of scene parameters. Adding a key here is all it takes for the scene parser,
 // used_parameters.yml, snapshots' /Parameters and `banyan params --markdown` to know it.
-#include "scene/parameters.h"
-
 #include <array>
+
+#include "scene/parameters.h"
 
 namespace banyan::scene {
 namespace {

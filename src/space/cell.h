@@ -27,7 +27,7 @@ struct Cell {
   std::array<std::size_t, particles::kSpeciesCount> count{0, 0};
   CellIndex parent = kNoCell;
   std::array<CellIndex, kMaxChildren> children{kNoCell, kNoCell, kNoCell, kNoCell,
-                                                kNoCell, kNoCell, kNoCell, kNoCell};
+                                               kNoCell, kNoCell, kNoCell, kNoCell};
   std::int16_t depth = 0;
   bool split = false;
   /// Largest smoothing length of the cell's gas particles (SPH) now (a bound where not drifted).

@@ -1,11 +1,11 @@
 #include "space/space.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
+#include <limits>
 #include <stdexcept>
 #include <type_traits>
-#include <cmath>
-#include <limits>
 
 #include "base/error.h"
 
@@ -19,8 +19,8 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr int kMaxDepth = 52;
 
 /// Largest search radius of the gas particles in `order[first, first+count)`.
-double max_radius(const particles::ParticleStore& gas, const std::vector<std::size_t>& order, std::size_t first,
-                  std::size_t count, double factor) {
+double max_radius(const particles::ParticleStore& gas, const std::vector<std::size_t>& order,
+                  std::size_t first, std::size_t count, double factor) {
   if (factor == 0 || !gas.has(Field::smoothing_length)) return 0;
   const double* h = gas.data<double>(Field::smoothing_length);
   double r = 0;
@@ -88,7 +88,8 @@ void Space::rebuild(particles::Particles& particles, double interaction_radius, 
       continue;
     }
     int n = std::clamp(static_cast<int>(std::ceil(target)), 1, settings_.max_top_cells);
-    if (interaction_radius > 0) n = std::min(n, std::max(1, static_cast<int>(std::floor(extent[d] / interaction_radius))));
+    if (interaction_radius > 0)
+      n = std::min(n, std::max(1, static_cast<int>(std::floor(extent[d] / interaction_radius))));
     if (settings_.periodic) {
       if (interaction_radius > extent[d] / 3)
         throw NumericalError("interaction radius " + std::to_string(interaction_radius) +
@@ -185,7 +186,8 @@ void Space::split_cell(CellIndex ci, const particles::Particles& particles,
     for (std::size_t k = 0; k < count; ++k) {
       int o = 0;
       for (int d = 0; d < dim; ++d)
-        if (store.data<double>(Field::coordinates, d)[ord[first + k]] >= c.loc[d] + c.width[d] / 2) o |= 1 << d;
+        if (store.data<double>(Field::coordinates, d)[ord[first + k]] >= c.loc[d] + c.width[d] / 2)
+          o |= 1 << d;
       octant[k] = static_cast<std::uint8_t>(o);
       ++start[o + 1];
     }
@@ -392,15 +394,16 @@ void Space::deserialize(std::span<const std::byte> in) {
 double Space::box_distance(const Cell& a, const Cell& b, const std::array<double, 3>& shift) const {
   double r2 = 0;
   for (int d = 0; d < settings_.dimension; ++d) {
-    const double gap = std::max({0.0, b.bbox_lo[d] + shift[d] - a.bbox_hi[d], a.bbox_lo[d] - (b.bbox_hi[d] + shift[d])});
+    const double gap =
+        std::max({0.0, b.bbox_lo[d] + shift[d] - a.bbox_hi[d], a.bbox_lo[d] - (b.bbox_hi[d] + shift[d])});
     r2 += gap * gap;
   }
   return std::sqrt(r2);
 }
 
 void Space::pair_recurse(CellIndex ci, CellIndex cj, const std::array<double, 3>& shift,
-                         const std::function<double(const Cell&)>& radius_of, std::span<const std::uint8_t> active,
-                         std::vector<CellPair>& out) const {
+                         const std::function<double(const Cell&)>& radius_of,
+                         std::span<const std::uint8_t> active, std::vector<CellPair>& out) const {
   const Cell& a = cells_[ci];
   const Cell& b = cells_[cj];
   if (a.size() == 0 || b.size() == 0) return;
@@ -433,7 +436,8 @@ std::vector<CellPair> Space::leaf_pairs(const std::function<double(const Cell&)>
       if (cell.children[i] == kNoCell) continue;
       self_recurse(cell.children[i]);
       for (int j = i + 1; j < kMaxChildren; ++j)
-        if (cell.children[j] != kNoCell) pair_recurse(cell.children[i], cell.children[j], {0, 0, 0}, radius_of, active, out);
+        if (cell.children[j] != kNoCell)
+          pair_recurse(cell.children[i], cell.children[j], {0, 0, 0}, radius_of, active, out);
     }
   };
   for (CellIndex t : top_) self_recurse(t);

@@ -236,7 +236,8 @@ void sph_limiter(benchmark::State& state, const std::string& target) {
   simd::select_target(target);
   const SphData g;
   constexpr std::size_t n = 64;
-  AlignedVector<double> support(simd::padded(n), 0), bin(simd::padded(n), std::numeric_limits<double>::infinity());
+  AlignedVector<double> support(simd::padded(n), 0),
+      bin(simd::padded(n), std::numeric_limits<double>::infinity());
   for (std::size_t k = 0; k < n; ++k) support[k] = K::support_factor / g.h_inv[k], bin[k] = double(k % 21);
   const simd::LimiterActives a{g.x.data(), g.y.data(), g.z.data(), support.data(), bin.data(), n};
   double sink = 0;
@@ -255,7 +256,8 @@ void sph_limiter(benchmark::State& state, const std::string& target) {
     }
     benchmark::DoNotOptimize(sink);
   }
-  state.counters["interactions"] = benchmark::Counter(double(n * n) * state.iterations(), benchmark::Counter::kIsRate);
+  state.counters["interactions"] =
+      benchmark::Counter(double(n * n) * state.iterations(), benchmark::Counter::kIsRate);
   simd::select_target("auto");
 }
 
@@ -281,7 +283,8 @@ int register_all() {
       benchmark::RegisterBenchmark(("sph_density_float/" + t).c_str(),
                                    [t](benchmark::State& s) { sph_density(s, t, true); });
     benchmark::RegisterBenchmark(("sph_force/" + t).c_str(), [t](benchmark::State& s) { sph_force(s, t); });
-    benchmark::RegisterBenchmark(("sph_limiter/" + t).c_str(), [t](benchmark::State& s) { sph_limiter(s, t); });
+    benchmark::RegisterBenchmark(("sph_limiter/" + t).c_str(),
+                                 [t](benchmark::State& s) { sph_limiter(s, t); });
     if (t != "scalar")
       benchmark::RegisterBenchmark(("sph_force_float/" + t).c_str(),
                                    [t](benchmark::State& s) { sph_force(s, t, true); });

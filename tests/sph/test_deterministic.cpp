@@ -3,7 +3,6 @@
 // time bins (Sedov with the limiter); a restart continues bitwise; drift on demand gives the
 // state of drifting every leaf to rounding.
 #include <boost/test/unit_test.hpp>
-
 #include <cmath>
 #include <cstring>
 #include <map>
@@ -48,12 +47,11 @@ BOOST_AUTO_TEST_CASE(sph_restart_is_bitwise_the_uninterrupted_run) {
   std::vector<std::string> o = {"InitialConditions:n:12", "Scheduler:deterministic:true",
                                 "TimeIntegration:time_end:0.02", "Snapshots:delta_time:1e300"};
   auto full = testing::run_scene("inputs/sedov_3d.yml", o, "sph_restart_full", 2);
-  auto scene = scene::Scene::load(testing::source_path("inputs/sedov_3d.yml").string(),
-                                  [&] {
-                                    auto p = o;
-                                    p.push_back("Restarts:max_run_hours:1e-12");
-                                    return p;
-                                  }());
+  auto scene = scene::Scene::load(testing::source_path("inputs/sedov_3d.yml").string(), [&] {
+    auto p = o;
+    p.push_back("Restarts:max_run_hours:1e-12");
+    return p;
+  }());
   engine::RunOptions opt;
   opt.output_dir = testing::scratch_dir("sph_restart_parts");
   opt.quiet = true;
@@ -64,7 +62,8 @@ BOOST_AUTO_TEST_CASE(sph_restart_is_bitwise_the_uninterrupted_run) {
     BOOST_TEST(first.step() == 1);
   }
   opt.threads = 1;
-  auto resumed = engine::Engine::from_checkpoint(io::read_checkpoint(opt.output_dir), opt, {"Restarts:max_run_hours:0"});
+  auto resumed =
+      engine::Engine::from_checkpoint(io::read_checkpoint(opt.output_dir), opt, {"Restarts:max_run_hours:0"});
   BOOST_TEST((resumed.run() == engine::StopReason::finished));
   BOOST_TEST(resumed.step() == full->step());
   BOOST_TEST(bitwise_equal(resumed.particles(), full->particles()));
@@ -87,7 +86,8 @@ BOOST_AUTO_TEST_CASE(drift_on_demand_matches_drifting_every_leaf) {
   const auto& a = demand->particles().gas();
   const auto& b = all->particles().gas();
   std::map<std::uint64_t, std::size_t> index;
-  for (std::size_t i = 0; i < b.size(); ++i) index[b.data<std::uint64_t>(particles::Field::particle_ids)[i]] = i;
+  for (std::size_t i = 0; i < b.size(); ++i)
+    index[b.data<std::uint64_t>(particles::Field::particle_ids)[i]] = i;
   double dx = 0, drho = 0;
   for (std::size_t i = 0; i < a.size(); ++i) {
     const std::size_t j = index.at(a.data<std::uint64_t>(particles::Field::particle_ids)[i]);
