@@ -33,4 +33,3 @@ SPH:
 Gravity:
   softening: wendland_c2
   softening_length: 0.05                 # 5e14 cm
-  adaptive_softening: true

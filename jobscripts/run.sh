@@ -4,7 +4,7 @@
 #   default scene: inputs/evrard.yml, output in runs/<scene name>/
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-"$here/jobscripts/setup.sh"
+"$here/jobscripts/setup.sh" banyan   # the program alone: tests and benchmarks are test.sh's
 scene="${1:-$here/inputs/evrard.yml}"
 [ $# -gt 0 ] && shift
 name="$(basename "$scene" .yml)"

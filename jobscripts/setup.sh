@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs the Debian packages Banyan needs (when missing), then configures and builds a
 # Release build in build/. Idempotent: a second call only rebuilds what changed.
-# Usage: jobscripts/setup.sh            (sourced by run.sh and test.sh)
+# Usage: jobscripts/setup.sh [TARGET...]   (called by run.sh and test.sh)
+#   TARGETs: the CMake targets to build (run.sh: banyan alone); none: everything.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
@@ -32,4 +33,6 @@ build="${BANYAN_BUILD_DIR:-$here/build}"
 if [ ! -f "$build/CMakeCache.txt" ]; then
   cmake -S "$here" -B "$build" -DCMAKE_BUILD_TYPE=Release
 fi
-cmake --build "$build" -j "$(nproc)"
+targets=()
+for t in "$@"; do targets+=(--target "$t"); done
+cmake --build "$build" -j "$(nproc)" "${targets[@]}"

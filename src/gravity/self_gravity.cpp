@@ -18,12 +18,7 @@ SelfGravity::SelfGravity(const scene::Scene& scene, particles::Particles& partic
     : particles_(particles),
       external_(external),
       tree_(GravitySettings::from(scene)),
-      eta_(scene.params.get_real("Gravity", "eta")) {
-  if (scene.params.get_bool("Gravity", "adaptive_softening"))
-    std::cerr
-        << "banyan: warning: Gravity:adaptive_softening is not implemented; every particle gets the fixed "
-           "softening Gravity:softening_length\n";
-}
+      eta_(scene.params.get_real("Gravity", "eta")) {}
 
 void SelfGravity::register_task_types(engine::TaskRegistry& registry) {
   const Solver solver = tree_.settings().solver;

@@ -10,7 +10,7 @@
 //    1105, eq. 34), Gravity:eta and epsilon = Gravity:softening_length, for both species. With
 //    epsilon = 0 the criterion has no length scale and sets no limit (TimeIntegration:dt_max does).
 // Gravity is that of an isolated system, in periodic boxes too: periodic gravity (Ewald, TreePM)
-// is not included. Gravity:adaptive_softening is not included (a fixed softening is used).
+// is not included. Gravity:adaptive_softening is refused by the scene (scene::Scene::from) until it exists.
 #pragma once
 
 #include "engine/physics_module.h"

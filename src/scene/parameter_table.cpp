@@ -57,7 +57,7 @@ constexpr ParamSpec kTable[] = {
 
   // --- Scene ---
   {"Scene", "dimension", T::integer, "3", false, 1, 3, {}, "Number of spatial dimensions"},
-  {"Scene", "boundary", T::choice, "periodic", false, 0, 0, "periodic|open", "Box boundary: periodic, or open (vacuum) where the domain follows the particles"},
+  {"Scene", "boundary", T::choice, "periodic", false, 0, 0, "periodic|open", "Box boundary: periodic, or open (vacuum) where the domain follows the particles; self-gravity needs open (periodic self-gravity is not implemented)"},
   {"Scene", "box_size", T::real, "", false, 1e-300, kHuge, {}, "Box side length; taken from the IC file's BoxSize or the generator when absent"},
   {"Scene", "hydro", T::boolean, "false", false, 0, 0, {}, "Smoothed particle hydrodynamics on (gas particles)"},
   {"Scene", "self_gravity", T::boolean, "false", false, 0, 0, {}, "Self-gravity on (all particles)"},
@@ -97,7 +97,7 @@ constexpr ParamSpec kTable[] = {
   {"Gravity", "multipole_order", T::integer, "2", false, 1, 4, {}, "Multipole order: 1 monopole, 2 quadrupole, 3 octupole, 4 hexadecapole"},
   {"Gravity", "softening", T::choice, "wendland_c2", false, 0, 0, "plummer|spline|wendland_c2", "Softening kernel"},
   {"Gravity", "softening_length", T::real, "0.01", false, 0, kHuge, {}, "Plummer-equivalent softening length"},
-  {"Gravity", "adaptive_softening", T::boolean, "false", false, 0, 0, {}, "Gas softening tied to the SPH smoothing length"},
+  {"Gravity", "adaptive_softening", T::boolean, "false", false, 0, 0, {}, "Gas softening tied to the SPH smoothing length: not implemented, true is refused"},
   {"Gravity", "eta", T::real, "0.025", false, 1e-9, 10, {}, "Time-step factor of the acceleration criterion dt = sqrt(2 eta softening / |a|)"},
 
   // --- ExternalPotential ---
@@ -132,8 +132,8 @@ constexpr ParamSpec kTable[] = {
   {"Scheduler", "check_finite", T::boolean, "false", false, 0, 0, {}, "Stop at the first non-finite value (exit 3) naming particle, field, step and task"},
 
   // --- Offload ---
-  {"Offload", "enabled", T::boolean, "false", false, 0, 0, {}, "Offload pair interactions to a GPU with OpenMP target"},
-  {"Offload", "device", T::integer, "0", false, 0, 1024, {}, "OpenMP device number"},
+  {"Offload", "enabled", T::boolean, "false", false, 0, 0, {}, "Offload pair interactions to a GPU with OpenMP target: not implemented, true is refused"},
+  {"Offload", "device", T::integer, "0", false, 0, 1024, {}, "OpenMP device number: not implemented, refused when given"},
 
   // --- Restarts ---
   {"Restarts", "enable", T::boolean, "true", false, 0, 0, {}, "Write checkpoints"},

@@ -4,6 +4,8 @@
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <array>
+#include <atomic>
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
@@ -22,6 +24,8 @@ std::string full_key(std::string_view section, std::string_view key) {
   s += key;
   return s;
 }
+
+void note_read(std::string_view section, std::string_view key);
 
 const ParamSpec* lookup(std::string_view section, std::string_view key) {
   for (const auto& p : parameter_table())
@@ -271,6 +275,7 @@ Parameters Parameters::from_string(const std::string& yaml, const std::string& o
   // Keys the scene leaves out take the accuracy preset's value where it has one, else the
   // table's default; keys the scene or an override gives win over both.
   const auto accuracy = params.values_.find(full_key("Scene", "accuracy"));
+  note_read("Scene", "accuracy");
   const std::string preset = accuracy == params.values_.end() ? "default" : accuracy->second.text;
   auto preset_value = [&](const ParamSpec& p) -> const PresetValue* {
     for (const auto& v : accuracy_presets())
@@ -312,34 +317,65 @@ namespace {
 [[noreturn]] void missing(std::string_view section, std::string_view key) {
   throw InputError("parameter " + full_key(section, key) + " is not set and has no default");
 }
+
+// One flag per table row; getters may run on any thread.
+constexpr std::size_t kMaxParameters = 512;
+std::array<std::atomic<bool>, kMaxParameters> g_read{};
+
+void note_read(std::string_view section, std::string_view key) {
+  const auto table = parameter_table();
+  for (std::size_t i = 0; i < table.size() && i < kMaxParameters; ++i)
+    if (table[i].key == key && table[i].section == section) {
+      g_read[i].store(true, std::memory_order_relaxed);
+      return;
+    }
+}
 }  // namespace
+
+std::vector<std::string> keys_read() {
+  std::vector<std::string> out;
+  const auto table = parameter_table();
+  if (table.size() > kMaxParameters) throw std::logic_error("parameter table larger than kMaxParameters");
+  for (std::size_t i = 0; i < table.size(); ++i)
+    if (g_read[i].load(std::memory_order_relaxed)) out.push_back(full_key(table[i].section, table[i].key));
+  return out;
+}
+
+void reset_keys_read() {
+  for (auto& f : g_read) f.store(false, std::memory_order_relaxed);
+}
 
 bool Parameters::get_bool(std::string_view section, std::string_view key) const {
   auto v = find(section, key);
+  note_read(section, key);
   if (!v) missing(section, key);
   return v->text == "true";
 }
 
 long long Parameters::get_int(std::string_view section, std::string_view key) const {
   auto v = find(section, key);
+  note_read(section, key);
   if (!v) missing(section, key);
   return std::stoll(v->text);
 }
 
 double Parameters::get_real(std::string_view section, std::string_view key) const {
   auto v = find(section, key);
+  note_read(section, key);
   if (!v) missing(section, key);
   return std::strtod(v->text.c_str(), nullptr);
 }
 
 std::string Parameters::get_string(std::string_view section, std::string_view key) const {
   auto v = find(section, key);
+  note_read(section, key);
   if (!v) missing(section, key);
   return v->text;
 }
 
 std::optional<double> Parameters::get_real_opt(std::string_view section, std::string_view key) const {
   auto v = find(section, key);
+  note_read(section, key);
   if (!v) return std::nullopt;
   return std::strtod(v->text.c_str(), nullptr);
 }
@@ -347,6 +383,7 @@ std::optional<double> Parameters::get_real_opt(std::string_view section, std::st
 std::optional<std::string> Parameters::get_string_opt(std::string_view section,
                                                       std::string_view key) const {
   auto v = find(section, key);
+  note_read(section, key);
   if (!v || v->text.empty()) return std::nullopt;
   return v->text;
 }

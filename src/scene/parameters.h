@@ -92,6 +92,15 @@ class Parameters {
   std::string origin_;
 };
 
+/// Every "Section:key" that a typed getter (get_bool, get_int, get_real, get_string and their
+/// optional forms) has returned since the program started or since reset_keys_read(): what the
+/// code paths run so far read. has(), given(), all() and to_yaml() do not count: they list keys,
+/// they do not use them. A key of the table that no code path reads is accepted and ignored;
+/// tests/scene walks the table with this.
+std::vector<std::string> keys_read();
+/// Forgets the keys read so far.
+void reset_keys_read();
+
 /// The closest of `candidates` to `word` by edit distance, if close enough to suggest.
 std::optional<std::string> did_you_mean(std::string_view word,
                                         const std::vector<std::string>& candidates);

@@ -44,6 +44,23 @@ Scene Scene::from(Parameters params) {
   bool has_generator = p.get_string("InitialConditions", "generator") != "none";
   if (!has_file && !has_generator)
     errors.push_back("InitialConditions: give file_name or a generator (one of the choices of InitialConditions:generator)");
+  // Options whose feature does not exist yet refuse to run rather than change nothing.
+  if (s.modules.self_gravity && s.boundary == Boundary::periodic)
+    errors.push_back(
+        "Scene:boundary is periodic and Scene:self_gravity is on, but periodic self-gravity (Ewald or "
+        "TreePM) is not implemented: the tree would compute isolated gravity and the potential would jump "
+        "where particles wrap. Set Scene:boundary: open (an isolated system) or switch Scene:self_gravity off");
+  if (p.get_bool("Gravity", "adaptive_softening"))
+    errors.push_back(
+        "Gravity:adaptive_softening: true is not implemented (softening tied to the SPH smoothing length, "
+        "Price & Monaghan 2007); remove the key or set it to false: every particle then gets "
+        "Gravity:softening_length");
+  if (p.get_bool("Offload", "enabled") || p.given("Offload", "device"))
+    errors.push_back("Offload:" +
+                     (p.get_bool("Offload", "enabled") ? std::string("enabled: true")
+                                                       : "device: " + std::to_string(p.get_int("Offload", "device"))) +
+                     ": GPU offload is not implemented (this build has no offload/ kernels); every "
+                     "interaction runs on the CPU. Remove the Offload section");
   if (!s.modules.hydro && !s.modules.gravity())
     errors.push_back("Scene: no physics is on; switch on Scene:hydro, Scene:self_gravity or an ExternalPotential");
   if (!errors.empty()) {

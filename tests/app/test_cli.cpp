@@ -85,6 +85,38 @@ BOOST_AUTO_TEST_CASE(bad_scene_exits_2_naming_file_line_and_key) {
   BOOST_TEST(out.find("missing.yml") != std::string::npos, out);
 }
 
+BOOST_AUTO_TEST_CASE(options_without_their_feature_are_refused_naming_the_key) {
+  // Each of these would be accepted and change nothing (or, for periodic self-gravity, give
+  // isolated gravity in a periodic box): exit 2, the key named, what is missing said.
+  auto dir = scratch_dir("cli_refused");
+  const std::string sphere = "Scene:\n  hydro: true\n  self_gravity: true\nTimeIntegration:\n  time_end: 0.1\n"
+                             "InitialConditions:\n  generator: evrard\n  n: 200\n";
+  const struct {
+    const char* extra;
+    const char* key;
+    const char* missing;
+  } cases[] = {
+      {"", "Scene:boundary is periodic", "periodic self-gravity"},  // the default boundary
+      {"-P Scene:boundary:open -P Gravity:adaptive_softening:true", "Gravity:adaptive_softening", "not implemented"},
+      {"-P Scene:boundary:open -P Offload:enabled:true", "Offload:enabled", "GPU offload is not implemented"},
+      {"-P Scene:boundary:open -P Offload:device:1", "Offload:device: 1", "GPU offload is not implemented"},
+  };
+  const auto f = write_scene(dir, "sphere.yml", sphere);
+  for (const auto& c : cases) {
+    for (const char* cmd : {"check", "run"}) {
+      int st;
+      const std::string output = std::string(cmd) == "run" ? " --output " + (dir / "out").string() : "";
+      auto out = run_banyan(std::string(cmd) + " " + f.string() + " " + c.extra + output, st);
+      BOOST_TEST(st == 2, cmd << " " << c.extra << ": " << out);
+      BOOST_TEST(out.find(c.key) != std::string::npos, out);
+      BOOST_TEST(out.find(c.missing) != std::string::npos, out);
+    }
+  }
+  int st;
+  auto out = run_banyan("check " + f.string() + " -P Scene:boundary:open", st);
+  BOOST_TEST(st == 0, out);
+}
+
 BOOST_AUTO_TEST_CASE(check_prints_the_scene_summary) {
   auto dir = scratch_dir("cli_check");
   auto f = write_scene(dir, "halo.yml", kHaloScene);

@@ -1,1 +1,1 @@
-banyan_add_test(test_scene scene test_parameters.cpp test_accuracy_presets.cpp)
+banyan_add_test(test_scene scene test_parameters.cpp test_accuracy_presets.cpp test_keys_read.cpp)

@@ -15,6 +15,7 @@ using scene::Parameters;
 namespace {
 const char* kScene = R"(
 Scene:
+  boundary: open
   hydro: true
   self_gravity: true
 TimeIntegration:
