@@ -1,0 +1,632 @@
+// The particle distribution and migration layer (src/domain/exchange.h) under mpirun on 1, 2 and
+// 3 ranks: every rank builds the same particles with a deterministic generator, keeps its slab,
+// and the exchange must give every rank exactly the particles of its top cells, sorted by ID,
+// every byte of every field equal to the one-rank set; after many migrations too. The checks
+// that compare with the one-rank set run on every rank against that set, built locally, so
+// nothing needs gathering.
+#define BOOST_TEST_MODULE mpi_exchange
+#define BOOST_TEST_NO_MAIN
+#include <mpi.h>
+
+#include <algorithm>
+#include <bit>
+#include <boost/test/unit_test.hpp>
+#include <cmath>
+#include <cstring>
+#include <iomanip>
+#include <iostream>
+#include <limits>
+#include <numeric>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "domain/exchange.h"
+#include "ics/generators.h"
+#include "scene/parameters.h"
+#include "space/space.h"
+
+using namespace banyan;
+using namespace banyan::domain;
+using particles::Field;
+using particles::Particles;
+using particles::ParticleStore;
+
+namespace {
+
+MPI_Comm world() { return MPI_COMM_WORLD; }
+int my_rank() {
+  int r = 0;
+  MPI_Comm_rank(world(), &r);
+  return r;
+}
+int ranks() {
+  int s = 1;
+  MPI_Comm_size(world(), &s);
+  return s;
+}
+/// True on every rank when `ok` is true on every rank.
+bool everywhere(bool ok) {
+  int mine = ok, all = 0;
+  MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_LAND, world());
+  return all;
+}
+std::int64_t sum_over_ranks(std::int64_t v) {
+  std::int64_t out = 0;
+  MPI_Allreduce(&v, &out, 1, MPI_INT64_T, MPI_SUM, world());
+  return out;
+}
+std::string on_rank() {
+  return " (rank " + std::to_string(my_rank()) + " of " + std::to_string(ranks()) + ")";
+}
+std::string sci(double x) {
+  std::ostringstream os;
+  os << std::setprecision(3) << x;
+  return os.str();
+}
+void say(const std::string& text) {
+  if (my_rank() == 0) std::cout << "  [np " << ranks() << "] " << text << std::endl;
+}
+
+std::uint64_t mix(std::uint64_t x) {  // splitmix64
+  x += 0x9e3779b97f4a7c15ULL;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+  return x ^ (x >> 31);
+}
+
+scene::ModuleSet all_modules() {
+  scene::ModuleSet m;
+  m.hydro = m.self_gravity = m.time_dependent_viscosity = true;
+  return m;
+}
+
+const std::uint64_t* ids(const ParticleStore& s) { return s.data<std::uint64_t>(Field::particle_ids); }
+std::array<double, 3> position(const ParticleStore& s, std::size_t i) {
+  return {s.data<double>(Field::coordinates, 0)[i], s.data<double>(Field::coordinates, 1)[i],
+          s.data<double>(Field::coordinates, 2)[i]};
+}
+
+/// Every field the generators leave at zero gets bytes drawn from the particle's ID, so that the
+/// comparisons see every byte of every field move (doubles kept finite).
+void fill_other_fields(ParticleStore& s) {
+  static const Field generated[] = {Field::coordinates,  Field::velocities,       Field::masses,
+                                    Field::particle_ids, Field::smoothing_length, Field::internal_energy};
+  for (Field f : s.fields()) {
+    if (std::find(std::begin(generated), std::end(generated), f) != std::end(generated)) continue;
+    const auto& info = particles::info(f);
+    const std::size_t elem = particles::size_of(info.type);
+    for (int c = 0; c < info.components; ++c)
+      for (std::size_t i = 0; i < s.size(); ++i) {
+        std::uint64_t bits = mix(ids(s)[i] * 131 + static_cast<unsigned>(f) * 7 + c);
+        if (info.type == particles::DataType::f64)
+          bits = std::bit_cast<std::uint64_t>(double(bits >> 11) * 0x1p-40);
+        if (info.type == particles::DataType::f32)
+          bits = std::bit_cast<std::uint32_t>(float(bits >> 40) * 0x1p-12f);
+        std::memcpy(s.bytes(f).data() + (c * s.size() + i) * elem, &bits, elem);
+      }
+  }
+}
+
+Particles generate(const std::string& generator, const std::vector<std::string>& overrides) {
+  const std::string yaml =
+      "Scene:\n  hydro: true\n  self_gravity: true\nPhysicalConstants:\n  G: 1\nTimeIntegration:\n"
+      "  time_end: 1\nInitialConditions:\n  generator: " +
+      generator + "\n";
+  const auto params = scene::Parameters::from_string(yaml, "test.yml", overrides);
+  Particles p = Particles::for_modules(all_modules());
+  ics::generate(generator, params, p);
+  return p;
+}
+
+/// `n` collisionless particles uniform in [lo, lo + side)^3 with IDs first_id, first_id + 1, ...
+void add_collisionless(Particles& p, std::size_t n, double lo, double side, std::uint64_t first_id) {
+  ParticleStore& s = p.collisionless();
+  s.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    for (int d = 0; d < 3; ++d)
+      s.data<double>(Field::coordinates, d)[i] = lo + side * double(mix(i * 3 + d) >> 11) * 0x1p-53;
+    s.data<double>(Field::masses)[i] = 1.0 / double(n);
+    s.data<std::uint64_t>(Field::particle_ids)[i] = first_id + i;
+  }
+}
+
+/// The periodic lattice scene: 24^3 gas on a cubic lattice in the unit box and 3000 collisionless
+/// particles, IDs 1..16824 over both species.
+Particles lattice_scene() {
+  Particles p = generate("uniform", {"InitialConditions:n:24", "InitialConditions:lattice:cubic"});
+  add_collisionless(p, 3000, 0, 1, p.gas().size() + 1);
+  for (auto& s : p.species) fill_other_fields(s);
+  return p;
+}
+
+/// The Evrard sphere, 5000 gas particles (open box).
+Particles evrard_scene() {
+  Particles p = generate("evrard", {"InitialConditions:n:5000"});
+  for (auto& s : p.species) fill_other_fields(s);
+  return p;
+}
+
+std::uint64_t id_count(const Particles& p) { return p.total(); }
+
+/// The top grid a space builds on the full set, and whether TopGrid::cell_of puts every particle
+/// where the space did.
+TopGrid grid_of(Particles copy, bool periodic) {
+  space::SpaceSettings st;
+  st.dimension = 3;
+  st.periodic = periodic;
+  st.cell_split_size = 20;
+  st.max_top_cells = 8;
+  space::Space space(st);
+  space.rebuild(copy, 0.0);
+  const TopGrid grid = top_grid_of(space);
+  std::size_t wrong = 0;
+  for (std::size_t t = 0; t < space.top_cells().size(); ++t) {
+    const space::Cell& c = space.cells()[space.top_cells()[t]];
+    for (int s = 0; s < particles::kSpeciesCount; ++s)
+      for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i)
+        if (grid.cell_of(position(copy.species[s], i)) != t) ++wrong;
+  }
+  BOOST_TEST(wrong == 0u, "particles TopGrid::cell_of puts outside the space's top cell");
+  return grid;
+}
+
+/// Owner rules (domain::partition has not landed): slabs of x columns, and a scatter of cells
+/// over the ranks (every rank's cells spread through the box: most particles migrate).
+std::vector<std::int32_t> slab_owner(const TopGrid& g, int nparts) {
+  std::vector<std::int32_t> owner(g.cells());
+  for (std::size_t c = 0; c < owner.size(); ++c)
+    owner[c] = std::int32_t(std::int64_t(c % g.dims[0]) * nparts / g.dims[0]);
+  return owner;
+}
+std::vector<std::int32_t> scattered_owner(const TopGrid& g, int nparts, std::uint64_t salt) {
+  std::vector<std::int32_t> owner(g.cells());
+  for (std::size_t c = 0; c < owner.size(); ++c)
+    owner[c] = std::int32_t(mix(c + 1000 * salt) % std::uint64_t(nparts));
+  return owner;
+}
+
+/// Store of particles `index` of `s`, in that order.
+ParticleStore gather(const ParticleStore& s, const std::vector<std::size_t>& index) {
+  ParticleStore out(s.species(), s.fields());
+  out.resize(index.size());
+  for (Field f : s.fields()) {
+    const auto& info = particles::info(f);
+    const std::size_t elem = particles::size_of(info.type);
+    for (int c = 0; c < info.components; ++c)
+      for (std::size_t k = 0; k < index.size(); ++k)
+        std::memcpy(out.bytes(f).data() + (c * index.size() + k) * elem,
+                    s.bytes(f).data() + (c * s.size() + index[k]) * elem, elem);
+  }
+  return out;
+}
+
+/// What `rank` must hold: the particles of the full set in the top cells it owns, sorted by ID.
+Particles expected_on(const Particles& full, const TopGrid& grid, const std::vector<std::int32_t>& owner,
+                      int rank) {
+  Particles out;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    const ParticleStore& st = full.species[s];
+    std::vector<std::size_t> index;
+    for (std::size_t i = 0; i < st.size(); ++i)
+      if (owner[grid.cell_of(position(st, i))] == rank) index.push_back(i);
+    std::sort(index.begin(), index.end(),
+              [&](std::size_t a, std::size_t b) { return ids(st)[a] < ids(st)[b]; });
+    out.species[s] = gather(st, index);
+  }
+  return out;
+}
+
+/// Empty text when the two sets hold the same particles in the same order, every byte of every
+/// field equal; else what differs first.
+std::string difference(const Particles& a, const Particles& b) {
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    const ParticleStore &x = a.species[s], &y = b.species[s];
+    const std::string sp = "PartType" + std::to_string(s);
+    if (x.size() != y.size())
+      return sp + ": " + std::to_string(x.size()) + " particles, expected " + std::to_string(y.size());
+    if (x.fields() != y.fields()) return sp + ": different fields";
+    for (Field f : x.fields())
+      if (x.size() && std::memcmp(x.bytes(f).data(), y.bytes(f).data(), x.bytes(f).size()) != 0)
+        return sp + ": field " + std::string(particles::info(f).name) + " differs";
+  }
+  return {};
+}
+
+/// Local particles outside the top cells this rank owns.
+std::size_t misplaced(const Particles& p, const TopGrid& grid, const std::vector<std::int32_t>& owner) {
+  std::size_t n = 0;
+  for (const auto& s : p.species)
+    for (std::size_t i = 0; i < s.size(); ++i)
+      if (owner[grid.cell_of(position(s, i))] != my_rank()) ++n;
+  return n;
+}
+
+/// The checks every distribution passes, on every rank.
+void check_distribution(const Particles& local, const Particles& full, const TopGrid& grid,
+                        const std::vector<std::int32_t>& owner, const std::string& what) {
+  const GlobalCount count = global_count(local, world());
+  BOOST_TEST(count.total == std::int64_t(full.total()), what);
+  for (int s = 0; s < particles::kSpeciesCount; ++s)
+    BOOST_TEST(count.species[s] == std::int64_t(full.species[s].size()), what);
+  const IdCheck idc = check_ids(local, world(), IdRange{1, id_count(full)});
+  BOOST_TEST(idc.ok(), what << ": " << idc.message);
+  BOOST_TEST(idc.total == std::int64_t(full.total()));
+  BOOST_TEST(misplaced(local, grid, owner) == 0u, what << on_rank());
+  const std::string diff = difference(local, expected_on(full, grid, owner, my_rank()));
+  BOOST_TEST(diff.empty(), what << on_rank() << ": " << diff);
+}
+
+/// Per top cell, `q` quantities summed over the local particles of the cells this rank owns in
+/// store order (gas, then collisionless; each by ID after an exchange): m |x|^2, m v_x + u, and
+/// m 10^(8 sin id), whose 16 decades make the result depend on the order of the additions.
+constexpr std::size_t kQuantities = 3;
+std::vector<double> per_cell_sums(const Particles& p, const TopGrid& grid) {
+  std::vector<double> v(grid.cells() * kQuantities, 0.0);
+  for (const auto& s : p.species)
+    for (std::size_t i = 0; i < s.size(); ++i) {
+      const auto x = position(s, i);
+      const double m = s.data<double>(Field::masses)[i];
+      double* out = v.data() + grid.cell_of(x) * kQuantities;
+      out[0] += m * (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
+      out[1] += m * s.data<double>(Field::velocities, 0)[i] +
+                (s.has(Field::internal_energy) ? s.data<double>(Field::internal_energy)[i] : 0);
+      out[2] += m * std::pow(10.0, 8 * std::sin(double(ids(s)[i])));
+    }
+  return v;
+}
+
+/// The serial value: the full set sorted by ID, per-cell sums, then the cells in index order.
+std::vector<double> serial_sums(const Particles& full, const TopGrid& grid) {
+  const std::vector<std::int32_t> everything(grid.cells(), 0);
+  const std::vector<double> v = per_cell_sums(expected_on(full, grid, everything, 0), grid);
+  std::vector<double> out(kQuantities, 0.0);
+  for (std::size_t c = 0; c < grid.cells(); ++c)
+    for (std::size_t q = 0; q < kQuantities; ++q) out[q] += v[c * kQuantities + q];
+  return out;
+}
+
+/// One drift of the bulk flow through the periodic unit box: a displacement that varies with
+/// position (a shear on a uniform flow), wrapped; and u raised, so that values change too.
+void flow(Particles& p, int round) {
+  constexpr double L = 1, two_pi = 6.283185307179586;
+  for (auto& s : p.species) {
+    double* x[3] = {s.data<double>(Field::coordinates, 0), s.data<double>(Field::coordinates, 1),
+                    s.data<double>(Field::coordinates, 2)};
+    for (std::size_t i = 0; i < s.size(); ++i) {
+      const double d[3] = {0.173 + 0.05 * std::sin(two_pi * x[1][i] + round), 0.091,
+                           0.047 + 0.02 * std::cos(two_pi * x[0][i])};
+      for (int k = 0; k < 3; ++k) {
+        double y = x[k][i] + d[k];
+        if (y >= L) y -= L;
+        x[k][i] = y;
+      }
+    }
+    if (s.has(Field::internal_energy))
+      for (std::size_t i = 0; i < s.size(); ++i) s.data<double>(Field::internal_energy)[i] += 1;
+  }
+}
+
+/// One step of the collapse: every position pulled towards `centre` by a factor 0.7.
+void collapse(Particles& p, const std::array<double, 3>& centre) {
+  for (auto& s : p.species)
+    for (int k = 0; k < 3; ++k) {
+      double* x = s.data<double>(Field::coordinates, k);
+      for (std::size_t i = 0; i < s.size(); ++i) x[i] = centre[k] + 0.7 * (x[i] - centre[k]);
+    }
+}
+
+/// Top cells holding particles, over all ranks.
+std::int64_t occupied_cells(const Particles& p, const TopGrid& grid) {
+  std::vector<int> mine(grid.cells(), 0), all(grid.cells(), 0);
+  for (const auto& s : p.species)
+    for (std::size_t i = 0; i < s.size(); ++i) mine[grid.cell_of(position(s, i))] = 1;
+  MPI_Allreduce(mine.data(), all.data(), int(grid.cells()), MPI_INT, MPI_MAX, world());
+  return std::accumulate(all.begin(), all.end(), std::int64_t{0});
+}
+
+/// Ranks other than 0 log into this buffer, printed only when they fail.
+std::ostringstream g_rank_log;
+struct QuietOtherRanks {
+  QuietOtherRanks() {
+    if (my_rank() != 0) boost::unit_test::unit_test_log.set_stream(g_rank_log);
+  }
+};
+
+}  // namespace
+
+BOOST_TEST_GLOBAL_CONFIGURATION(QuietOtherRanks);
+
+// (a) The first distribution: slabs of the generator's order to the owners of the top cells.
+BOOST_AUTO_TEST_CASE(distribution_of_a_lattice_and_an_evrard_sphere) {
+  struct Case {
+    std::string name;
+    Particles full;
+    bool periodic;
+  };
+  Case cases[] = {{"lattice", lattice_scene(), true}, {"evrard", evrard_scene(), false}};
+  for (Case& c : cases) {
+    const double t0 = MPI_Wtime();
+    const TopGrid grid = grid_of(c.full, c.periodic);
+    for (const auto& owner : {slab_owner(grid, ranks()), scattered_owner(grid, ranks(), 1)}) {
+      Particles slab = slab_of(c.full, my_rank(), ranks());
+      BOOST_TEST(global_count(slab, world()).total == std::int64_t(c.full.total()));
+      const Particles local = distribute_initial_conditions(std::move(slab), grid, owner, world());
+      check_distribution(local, c.full, grid, owner, c.name);
+    }
+    say(c.name + ": " + std::to_string(c.full.total()) + " particles, " + std::to_string(grid.cells()) +
+        " top cells, slab and scattered owners: " + std::to_string(MPI_Wtime() - t0) + " s");
+  }
+}
+
+// (b) Migration: a bulk flow through the periodic box, 20 rounds of moving and re-exchanging.
+BOOST_AUTO_TEST_CASE(migration_in_a_periodic_bulk_flow) {
+  const double t0 = MPI_Wtime();
+  Particles reference = lattice_scene();
+  const TopGrid grid = grid_of(reference, true);
+  const auto owner = scattered_owner(grid, ranks(), 2);
+  Particles local =
+      distribute_initial_conditions(slab_of(reference, my_rank(), ranks()), grid, owner, world());
+  std::int64_t moved = 0;
+  bool all_ok = true;
+  for (int round = 0; round < 20; ++round) {
+    flow(local, round);
+    flow(reference, round);
+    // Odd rounds in messages of at most 97 particles: many Alltoallv rounds per field.
+    ExchangeOptions options;
+    if (round % 2) options.max_particles_per_message = 97;
+    const ExchangeReport rep =
+        exchange_particles(local, owner_of_particles(local, grid, owner), world(), options);
+    moved += sum_over_ranks(rep.sent);
+    BOOST_TEST(sum_over_ranks(rep.sent) == sum_over_ranks(rep.received));
+    if (round % 2 && ranks() > 1) BOOST_TEST(rep.rounds > 1);
+    const IdCheck idc = check_ids(local, world(), IdRange{1, id_count(reference)});
+    const std::string diff = difference(local, expected_on(reference, grid, owner, my_rank()));
+    if (!idc.ok() || !diff.empty() || misplaced(local, grid, owner) != 0) all_ok = false;
+    BOOST_TEST(idc.ok(), "round " << round << ": " << idc.message);
+    BOOST_TEST(diff.empty(), "round " << round << on_rank() << ": " << diff);
+  }
+  BOOST_TEST(everywhere(all_ok));
+  if (ranks() > 1) BOOST_TEST(moved > std::int64_t(reference.total()));
+  say("bulk flow: " + std::to_string(reference.total()) + " particles, 20 rounds, " + std::to_string(moved) +
+      " particle moves between ranks: " + std::to_string(MPI_Wtime() - t0) + " s");
+}
+
+// (b) Migration: a sphere collapsing onto its centre empties whole top cells and, with slab
+// owners, whole ranks (c: the ranks whose slabs miss the centre end with no particle).
+BOOST_AUTO_TEST_CASE(migration_in_a_collapsing_sphere) {
+  const double t0 = MPI_Wtime();
+  Particles reference = evrard_scene();
+  const TopGrid grid = grid_of(reference, false);
+  const auto owner = slab_owner(grid, ranks());
+  std::array<double, 3> centre;
+  for (int d = 0; d < 3; ++d) centre[d] = grid.origin[d] + 0.5 * grid.dims[d] * grid.width[d];
+  Particles local =
+      distribute_initial_conditions(slab_of(reference, my_rank(), ranks()), grid, owner, world());
+  const std::int64_t occupied_before = occupied_cells(local, grid);
+  bool all_ok = true;
+  for (int round = 0; round < 20; ++round) {
+    collapse(local, centre);
+    collapse(reference, centre);
+    exchange_particles(local, owner_of_particles(local, grid, owner), world());
+    const IdCheck idc = check_ids(local, world(), IdRange{1, id_count(reference)});
+    const std::string diff = difference(local, expected_on(reference, grid, owner, my_rank()));
+    if (!idc.ok() || !diff.empty()) all_ok = false;
+    BOOST_TEST(idc.ok(), "round " << round << ": " << idc.message);
+    BOOST_TEST(diff.empty(), "round " << round << on_rank() << ": " << diff);
+  }
+  BOOST_TEST(everywhere(all_ok));
+  const std::int64_t occupied_after = occupied_cells(local, grid);
+  BOOST_TEST(occupied_after <= 8);
+  const std::int64_t empty_ranks = sum_over_ranks(local.total() == 0 ? 1 : 0);
+  if (ranks() > 1) BOOST_TEST(empty_ranks >= 1);
+  say("collapse: " + std::to_string(reference.total()) + " particles, 20 rounds x0.7, occupied top cells " +
+      std::to_string(occupied_before) + " -> " + std::to_string(occupied_after) + ", ranks left empty " +
+      std::to_string(empty_ranks) + ": " + std::to_string(MPI_Wtime() - t0) + " s");
+}
+
+// (c) Ranks without particles: everything read on rank 0, everything owned by rank 0, nothing
+// anywhere, and messages of one particle.
+BOOST_AUTO_TEST_CASE(ranks_without_particles) {
+  const Particles full = evrard_scene();
+  const TopGrid grid = grid_of(full, false);
+  const auto scattered = scattered_owner(grid, ranks(), 3);
+
+  // All initial conditions on rank 0 (a serial reader), none elsewhere.
+  Particles held = my_rank() == 0 ? slab_of(full, 0, 1) : Particles::for_modules(all_modules());
+  Particles local = distribute_initial_conditions(std::move(held), grid, scattered, world());
+  check_distribution(local, full, grid, scattered, "from rank 0");
+
+  // Every cell owned by rank 0: the others end empty; then back, in messages of 101 particles.
+  const std::vector<std::int32_t> on_zero(grid.cells(), 0);
+  exchange_particles(local, owner_of_particles(local, grid, on_zero), world());
+  BOOST_TEST((my_rank() == 0 ? local.total() == full.total() : local.total() == 0u), on_rank());
+  check_distribution(local, full, grid, on_zero, "all on rank 0");
+  ExchangeOptions small;
+  small.max_particles_per_message = 101;
+  const ExchangeReport rep =
+      exchange_particles(local, owner_of_particles(local, grid, scattered), world(), small);
+  if (ranks() > 1) BOOST_TEST(everywhere(rep.rounds >= int(full.total() / ranks() / 101)));
+  check_distribution(local, full, grid, scattered, "back from rank 0 in rounds");
+
+  // No particle anywhere.
+  Particles none = Particles::for_modules(all_modules());
+  const ExchangeReport zero = exchange_particles(none, owner_of_particles(none, grid, scattered), world());
+  BOOST_TEST(zero.rounds == 0);
+  BOOST_TEST(global_count(none, world()).total == 0);
+  BOOST_TEST(check_ids(none, world(), IdRange{1, 0}).ok());
+  check_unique_ids(none, world());
+}
+
+// (d) Conserved sums over top cells: the same bits on any number of ranks.
+BOOST_AUTO_TEST_CASE(sums_in_global_order_are_bitwise_those_of_one_rank) {
+  for (const bool lattice : {true, false}) {
+    const Particles full = lattice ? lattice_scene() : evrard_scene();
+    const TopGrid grid = grid_of(full, lattice);
+    const auto owner = scattered_owner(grid, ranks(), 4);
+    const Particles local =
+        distribute_initial_conditions(slab_of(full, my_rank(), ranks()), grid, owner, world());
+    const std::vector<double> sums =
+        sum_in_global_order(per_cell_sums(local, grid), kQuantities, owner, world());
+    const std::vector<double> serial = serial_sums(full, grid);
+    for (std::size_t q = 0; q < kQuantities; ++q)
+      BOOST_TEST(std::bit_cast<std::uint64_t>(sums[q]) == std::bit_cast<std::uint64_t>(serial[q]),
+                 "quantity " << q << ": " << sums[q] << " against " << serial[q] << on_rank());
+    // The scalar form, on quantity 2 alone.
+    std::vector<double> q2(grid.cells());
+    const auto all = per_cell_sums(local, grid);
+    for (std::size_t c = 0; c < grid.cells(); ++c) q2[c] = all[c * kQuantities + 2];
+    BOOST_TEST(std::bit_cast<std::uint64_t>(sum_in_global_order(q2, owner, world())) ==
+               std::bit_cast<std::uint64_t>(serial[2]));
+    // The order matters for the third quantity: the particles' own order gives other bits.
+    double naive = 0;
+    for (const auto& s : full.species)
+      for (std::size_t i = 0; i < s.size(); ++i)
+        naive += s.data<double>(Field::masses)[i] * std::pow(10.0, 8 * std::sin(double(ids(s)[i])));
+    say(std::string(lattice ? "lattice" : "evrard") + " sums: " + std::to_string(grid.cells()) +
+        " cells; the third summed in generator order differs by " + sci((naive - serial[2]) / serial[2]));
+
+    // The next step end: the smallest TimeEnd over all ranks.
+    std::int64_t mine = std::numeric_limits<std::int64_t>::max(), expected = mine;
+    for (const auto& s : local.species)
+      for (std::size_t i = 0; i < s.size(); ++i)
+        mine = std::min(mine, s.data<std::int64_t>(Field::ti_end)[i]);
+    for (const auto& s : full.species)
+      for (std::size_t i = 0; i < s.size(); ++i)
+        expected = std::min(expected, s.data<std::int64_t>(Field::ti_end)[i]);
+    BOOST_TEST(min_over_ranks(mine, world()) == expected);
+  }
+}
+
+// (e) The ID check names a duplicated, a missing and an unexpected ID, on every rank.
+BOOST_AUTO_TEST_CASE(id_check_names_the_offending_ids) {
+  const Particles full = lattice_scene();
+  const TopGrid grid = grid_of(full, true);
+  const auto owner = scattered_owner(grid, ranks(), 5);
+  Particles local = distribute_initial_conditions(slab_of(full, my_rank(), ranks()), grid, owner, world());
+  const std::uint64_t n = id_count(full), last_gas = full.gas().size();
+  // Who holds gas IDs 17 and last_gas, and where.
+  const auto holder = [&](std::uint64_t id) { return owner[grid.cell_of(position(full.gas(), id - 1))]; };
+  const int a = holder(17), b = holder(last_gas);
+  const auto index_of = [&](std::uint64_t id) {
+    const std::uint64_t* v = ids(local.gas());
+    return std::size_t(std::lower_bound(v, v + local.gas().size(), id) - v);
+  };
+  const std::size_t ib = my_rank() == b ? index_of(last_gas) : 0;
+
+  // last_gas renamed 17: a duplicate (and, against 1..n, last_gas missing).
+  if (my_rank() == b) local.gas().data<std::uint64_t>(Field::particle_ids)[ib] = 17;
+  const IdCheck dup = check_ids(local, world());
+  BOOST_TEST(dup.duplicated == 1);
+  BOOST_TEST(dup.message.find("ID 17 is held 2 times") != std::string::npos, dup.message);
+  BOOST_TEST(dup.message.find("rank " + std::to_string(std::min(a, b)) + " (PartType0") != std::string::npos,
+             dup.message);
+  BOOST_TEST(
+      dup.message.find("and rank " + std::to_string(std::max(a, b)) + " (PartType0") != std::string::npos,
+      dup.message);
+  const IdCheck both = check_ids(local, world(), IdRange{1, n});
+  BOOST_TEST((both.duplicated == 1 && both.missing == 1 && both.unexpected == 0), both.message);
+  BOOST_TEST(both.message.find("ID 17 is held 2 times") != std::string::npos, both.message);
+  bool thrown = false;
+  try {
+    check_unique_ids(local, world());
+  } catch (const ExchangeError& e) {
+    thrown = std::string(e.what()) == dup.message;
+  }
+  BOOST_TEST(everywhere(thrown), "check_unique_ids throws the message on every rank");
+  // The same message on every rank.
+  std::uint64_t h = std::hash<std::string>{}(dup.message), lo = 0, hi = 0;
+  MPI_Allreduce(&h, &lo, 1, MPI_UINT64_T, MPI_MIN, world());
+  MPI_Allreduce(&h, &hi, 1, MPI_UINT64_T, MPI_MAX, world());
+  BOOST_TEST(lo == hi);
+
+  // last_gas renamed n + 7: last_gas missing (the smallest offender, named) and n + 7 unexpected.
+  if (my_rank() == b) local.gas().data<std::uint64_t>(Field::particle_ids)[ib] = n + 7;
+  const IdCheck gone = check_ids(local, world(), IdRange{1, n});
+  BOOST_TEST((gone.duplicated == 0 && gone.missing == 1 && gone.unexpected == 1), gone.message);
+  BOOST_TEST(gone.message.find("ID " + std::to_string(last_gas) + " is held by no rank") != std::string::npos,
+             gone.message);
+  BOOST_TEST(check_ids(local, world()).ok(), "no duplicate without an expected range");
+  if (my_rank() == b) local.gas().data<std::uint64_t>(Field::particle_ids)[ib] = last_gas;
+  BOOST_TEST(check_ids(local, world(), IdRange{1, n}).ok());
+  say("ID check on " + std::to_string(n) + " particles: " + dup.message);
+}
+
+// A field set that differs between ranks, and a destination that is no rank, are internal
+// errors thrown on every rank (no rank left waiting in a collective).
+BOOST_AUTO_TEST_CASE(inconsistent_inputs_throw_on_every_rank) {
+  const Particles full = evrard_scene();
+  const TopGrid grid = grid_of(full, false);
+  const auto owner = slab_owner(grid, ranks());
+  {
+    Particles local = slab_of(full, my_rank(), ranks());
+    auto dest = owner_of_particles(local, grid, owner);
+    if (my_rank() == ranks() - 1 && !dest.rank[0].empty()) dest.rank[0][0] = ranks();
+    std::string what;
+    try {
+      exchange_particles(local, dest, world());
+    } catch (const ExchangeError& e) {
+      what = e.what();
+    }
+    BOOST_TEST(everywhere(what.find("has destination " + std::to_string(ranks())) != std::string::npos),
+               what);
+    BOOST_TEST(what.find("rank " + std::to_string(ranks() - 1)) != std::string::npos, what);
+  }
+  if (ranks() > 1) {
+    scene::ModuleSet gravity_only;
+    gravity_only.self_gravity = true;
+    Particles local =
+        my_rank() == 1 ? Particles::for_modules(gravity_only) : slab_of(full, my_rank(), ranks());
+    std::string what;
+    try {
+      exchange_particles(local, owner_of_particles(local, grid, owner), world());
+    } catch (const ExchangeError& e) {
+      what = e.what();
+    }
+    BOOST_TEST(everywhere(what.find("different fields on rank 0 and rank 1") != std::string::npos), what);
+    BOOST_TEST(what.find("SmoothingLength") != std::string::npos, what);
+  }
+}
+
+// The slabs cut a set of n into pieces that tile [0, n), as even as they come.
+BOOST_AUTO_TEST_CASE(slabs_tile_the_set) {
+  for (std::uint64_t n : {0ull, 1ull, 2ull, 7ull, 1000ull, 1ull << 40})
+    for (int p : {1, 2, 3, 7}) {
+      std::uint64_t next = 0, lo = n, hi = 0;
+      for (int r = 0; r < p; ++r) {
+        const SlabRange s = slab_range(n, r, p);
+        BOOST_TEST(s.first == next);
+        next = s.first + s.count;
+        lo = std::min(lo, s.count), hi = std::max(hi, s.count);
+      }
+      BOOST_TEST(next == n);
+      BOOST_TEST(hi - std::min(lo, hi) <= 1u);
+    }
+}
+
+int main(int argc, char* argv[]) {
+  int provided = 0;
+  MPI_Init_thread(&argc, &argv, MPI_THREAD_FUNNELED, &provided);
+  // Rank 0 reports as asked; the others log errors only, into g_rank_log, shown when they fail.
+  std::vector<std::string> args(argv, argv + argc);
+  if (my_rank() != 0) {
+    std::erase_if(args, [](const std::string& a) {
+      return a.rfind("--log_level", 0) == 0 || a.rfind("--report_level", 0) == 0;
+    });
+    args.push_back("--log_level=error");
+    args.push_back("--report_level=no");
+  }
+  std::vector<char*> cargs;
+  for (auto& a : args) cargs.push_back(a.data());
+  cargs.push_back(nullptr);
+  const int result = boost::unit_test::unit_test_main(&init_unit_test, int(args.size()), cargs.data());
+  // A failure on any rank fails every rank.
+  int worst = 0;
+  MPI_Allreduce(&result, &worst, 1, MPI_INT, MPI_MAX, world());
+  if (my_rank() != 0 && result != 0)
+    std::cerr << "test_mpi_exchange, rank " << my_rank() << " of " << ranks() << ":\n"
+              << g_rank_log.str() << std::flush;
+  if (my_rank() == 0 && worst != result) std::cerr << "test_mpi_exchange: failures on other ranks\n";
+  MPI_Finalize();
+  return worst;
+}
