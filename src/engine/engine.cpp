@@ -8,6 +8,7 @@
 #include <cstring>
 #include <iostream>
 #include <limits>
+#include <map>
 #include <sstream>
 #include <stdexcept>
 
@@ -132,22 +133,107 @@ std::vector<std::string> task_type_names(const scene::Scene& scene) {
 Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions options)
     : Engine(std::move(scene), std::move(particles), std::move(options), false, io::RunState{}) {}
 
+bool restart_may_change(std::string_view section, std::string_view key) {
+  // What only decides what is written, when and where, or what is checked: the physics and
+  // the time-line up to now stay those of the checkpoint. A later time_end appends a segment
+  // to the time-line (Engine::begin_segment); from_checkpoint refuses an earlier one.
+  return section == "Snapshots" || section == "Statistics" || section == "Restarts" ||
+         (section == "TimeIntegration" && key == "time_end") ||
+         (section == "Scheduler" && (key == "check_finite" || key == "dump_tasks"));
+}
+
 Engine Engine::from_checkpoint(io::Checkpoint checkpoint, RunOptions options,
                                const std::vector<std::string>& overrides) {
-  for (const auto& o : overrides)
-    if (o.rfind("Restarts:", 0) != 0)
-      throw InputError("-P " + o +
-                       ": on --restart only Restarts:* keys may be overridden (the time-line and the "
-                       "physics are those of the checkpoint)");
-  auto params =
-      scene::Parameters::from_string(checkpoint.parameters_yaml, "checkpoint parameters", overrides);
+  const auto requested = scene::Parameters::from_string(checkpoint.parameters_yaml, "-P", overrides);
+  return from_checkpoint(std::move(checkpoint), std::move(options), requested);
+}
+
+Engine Engine::from_checkpoint(io::Checkpoint checkpoint, RunOptions options,
+                               const scene::Parameters& requested) {
+  auto params = scene::Parameters::from_string(checkpoint.parameters_yaml, "checkpoint parameters");
+  const auto as_map = [](const scene::Parameters& p) {
+    std::map<std::string, std::string> m;
+    for (auto& [k, v] : p.all()) m.emplace(k, v);
+    return m;
+  };
+  const auto old_values = as_map(params), new_values = as_map(requested);
+  const std::string where =
+      requested.origin() == "-P" ? "-P" : requested.origin() + " (the scene file or -P)";
+  // Every key the restart gives (its scene file, its -P) against the checkpoint's value.
+  std::vector<std::string> refused, changed;
+  for (const auto& spec : scene::parameter_table()) {
+    if (!requested.given(spec.section, spec.key)) continue;
+    const std::string key = std::string(spec.section) + ":" + std::string(spec.key);
+    const auto n = new_values.find(key);
+    if (n == new_values.end()) continue;
+    const auto o = old_values.find(key);
+    const bool numeric = spec.type == scene::ParamType::real || spec.type == scene::ParamType::integer;
+    if (o != old_values.end() &&
+        (numeric ? std::strtod(o->second.c_str(), nullptr) == std::strtod(n->second.c_str(), nullptr)
+                 : o->second == n->second))
+      continue;
+    const std::string was = o == old_values.end() ? "(not set)" : o->second;
+    if (restart_may_change(spec.section, spec.key)) {
+      params.set(spec.section, spec.key, n->second);
+      changed.push_back(key + ": " + was + " -> " + n->second);
+    } else {
+      refused.push_back(key + " is " + was + " in the checkpoint and " + n->second + " in " + where);
+    }
+  }
+  if (!refused.empty()) {
+    std::string msg = "--restart: ";
+    for (std::size_t k = 0; k < refused.size(); ++k) msg += (k ? "; " : "") + refused[k];
+    msg +=
+        ". A restart continues the checkpointed run and may change only TimeIntegration:time_end (later), "
+        "Snapshots:*, Statistics:*, Restarts:*, Scheduler:check_finite and Scheduler:dump_tasks; give the "
+        "checkpoint's value (see used_parameters.yml in the output folder) or start a new run";
+    throw InputError(msg);
+  }
   auto scene = scene::Scene::from(std::move(params));
-  return Engine(std::move(scene), std::move(checkpoint.particles), std::move(options), true, checkpoint.state,
-                std::move(checkpoint.space_state));
+
+  // The time-line: the checkpoint's ticks count in its current segment.
+  auto& state = checkpoint.state;
+  timestep::TimeLine segment;
+  segment.time_begin = state.segment_end > state.segment_begin
+                           ? state.segment_begin
+                           : std::strtod(old_values.at("TimeIntegration:time_begin").c_str(), nullptr);
+  segment.time_end = state.segment_end > state.segment_begin
+                         ? state.segment_end
+                         : std::strtod(old_values.at("TimeIntegration:time_end").c_str(), nullptr);
+  state.segment_begin = segment.time_begin;
+  state.segment_end = segment.time_end;
+  const double now = segment.time_of(state.ti_current), end = scene.time.time_end;
+  if (end < segment.time_end) {
+    std::ostringstream os;
+    os.precision(12);
+    os << "--restart: TimeIntegration:time_end is " << end << " in " << where
+       << ", before the end of the checkpoint's time-line, " << segment.time_end
+       << "; the checkpoint is at t=" << now;
+    if (end < now)
+      os << ": a run cannot end before the time it has reached";
+    else
+      os << ": the time-line divides [" << segment.time_begin << ", " << segment.time_end << "] into 2^"
+         << timestep::kMaxTimeBins
+         << " ticks and the particles' steps are laid out on them; ending earlier would change them. "
+         << "Resume to " << segment.time_end << " (or later), or start a new run from a snapshot";
+    throw InputError(os.str());
+  }
+  // A changed cadence: the next outputs from now on the new grid (those due now are written).
+  const auto old_real = [&](const char* key) { return std::strtod(old_values.at(key).c_str(), nullptr); };
+  const double snap_first = scene.params.get_real("Snapshots", "time_first"),
+               snap_delta = scene.params.get_real("Snapshots", "delta_time"),
+               stat_delta = scene.params.get_real("Statistics", "delta_time");
+  if (snap_first != old_real("Snapshots:time_first") || snap_delta != old_real("Snapshots:delta_time"))
+    state.ti_next_snapshot = next_output_tick(segment, snap_first, snap_delta, state.ti_current);
+  if (stat_delta != old_real("Statistics:delta_time"))
+    state.ti_next_statistics = next_output_tick(segment, scene.time.time_begin, stat_delta, state.ti_current);
+  return Engine(std::move(scene), std::move(checkpoint.particles), std::move(options), true, state,
+                std::move(checkpoint.space_state), std::move(changed));
 }
 
 Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions options, bool resumed,
-               io::RunState state, std::vector<std::byte> space_state)
+               io::RunState state, std::vector<std::byte> space_state,
+               std::vector<std::string> restart_changes)
     : scene_(std::move(scene)),
       particles_(std::move(particles)),
       options_(std::move(options)),
@@ -155,9 +241,14 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
       graph_(registry_),
       state_(state),
       resumed_(resumed),
+      restart_changes_(std::move(restart_changes)),
       restored_space_(std::move(space_state)) {
-  timeline_.time_begin = scene_.time.time_begin;
-  timeline_.time_end = scene_.time.time_end;
+  if (!(state_.segment_end > state_.segment_begin)) {  // a fresh run: its first segment
+    state_.segment_begin = scene_.time.time_begin;
+    state_.segment_end = scene_.time.time_end;
+  }
+  timeline_.time_begin = state_.segment_begin;
+  timeline_.time_end = state_.segment_end;
   max_bin_ = timeline_.bin_for_dt(scene_.time.dt_max);
   deterministic_ = scene_.params.get_bool("Scheduler", "deterministic");
   drift_every_leaf_ = scene_.params.get_bool("Scheduler", "drift_all");
@@ -639,11 +730,18 @@ void Engine::write_statistics(IntegerTime ti) {
                                                scene_.params.get_real("Statistics", "delta_time"), ti);
 }
 
-void Engine::write_outputs_at(IntegerTime ti, bool is_end) {
-  if (state_.ti_next_statistics == ti || is_end) write_statistics(ti);
+void Engine::write_outputs_at(IntegerTime ti, bool is_end, bool synchronised) {
+  // A row of statistics.csv only where every particle ends its step: then kinetic, internal
+  // and potential energy are all of time ti, from the forces just computed (v and u predicted
+  // back from the opening kick, or v(t) itself at the end). Inside a step a particle's
+  // potential is that of its last force computation while its position has moved on: such
+  // rows read errors up to 100 times larger (Evrard, 10^4 particles). A row is taken at the
+  // first synchronised step end at or after its time: at least every dt_max (no bin is
+  // longer), every step with global time-steps, and always at the end.
+  if ((synchronised && state_.ti_next_statistics <= ti) || is_end) write_statistics(ti);
   if (state_.ti_next_snapshot == ti || is_end) {
     // A snapshot holds every particle's predicted density and smoothing length: drift all
-    // (as SWIFT's drift_all). Statistics read positions only, which predict() extrapolates.
+    // (as SWIFT's drift_all).
     if (!(ti == 0 && state_.step == 0)) drift_all(ti);
     write_snapshot(ti);
   }
@@ -774,6 +872,7 @@ void Engine::start() {
        << (deterministic_ ? "; deterministic" : "");
   if (!log_preamble_.empty()) run_log_ << log_preamble_ << (log_preamble_.back() == '\n' ? "" : "\n");
   log(head.str());
+  for (const auto& change : restart_changes_) log("  changed on restart: " + change);
   if (!resumed_)
     for (auto& store : particles_.species) {
       // No time bin yet: the largest, so that no neighbour's limiter reads a bin of 0.
@@ -798,7 +897,7 @@ void Engine::start() {
   check_finite("after the initial forces");
   state_.ti_next_snapshot = 0;
   state_.ti_next_statistics = 0;
-  write_outputs_at(0, false);
+  write_outputs_at(0, false, true);
   graph_.clear();
   for (auto leaf : space_.leaves())
     if (space_.cells()[leaf].size()) graph_.add_task(kick1_type_, leaf);
@@ -810,12 +909,10 @@ void Engine::one_step() {
   timers_ = {};
   busy_ns_ = wall_ns_ = 0;
   const IntegerTime ti_end = next_step_end();
-  // Outputs that fall inside this step: drift everything to them (as SWIFT's drift_all).
-  for (;;) {
-    const IntegerTime next = std::min(state_.ti_next_snapshot, state_.ti_next_statistics);
-    if (next <= state_.ti_current || next >= ti_end) break;
-    write_outputs_at(next, false);
-  }
+  // Snapshots that fall inside this step: drift everything to them (as SWIFT's drift_all).
+  // Statistics rows wait for a step end where every particle is synchronised.
+  while (state_.ti_next_snapshot > state_.ti_current && state_.ti_next_snapshot < ti_end)
+    write_outputs_at(state_.ti_next_snapshot, false, false);
   find_active(ti_end);
   drift_for_step(ti_end);
   refresh_space(ti_end);
@@ -839,12 +936,12 @@ void Engine::one_step() {
       cell_changed_[c] = 0;
     }
   check_finite("after the force tasks");
-  const bool is_end = ti_end == timestep::kMaxTicks;
-  write_outputs_at(ti_end, is_end);
+  const bool is_end = ti_end == timestep::kMaxTicks;  // the end of the run or of a segment
+  write_outputs_at(ti_end, is_end, updated == static_cast<long long>(particles_.total()));
 
   timers_.step_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const double wall = session_seconds();
-  const double frac = double(state_.ti_current) / double(timestep::kMaxTicks);
+  const double frac = run_fraction();
   const double done = frac - session_start_fraction_;
   const double eta = done > 0 ? wall / done * (1 - frac) : NAN;
   char line[400];
@@ -855,28 +952,92 @@ void Engine::one_step() {
       state_.step, time(), last_dt_, last_updated_, particles_.total(), timers_.step_seconds,
       format_duration(eta).c_str(), timers_.tasks, 100.0 * timers_.busy_fraction, timers_.rebuild_seconds,
       timers_.rebuilt ? " (rebuilt)" : "");
-  const bool show = wall - last_progress_wall_ >= 1.0 || is_end || state_.step <= 1;
+  const bool show = wall - last_progress_wall_ >= 1.0 || finished() || state_.step <= 1;
   if (show) last_progress_wall_ = wall;
   log(line, show);
 }
 
+bool Engine::finished() const {
+  return state_.ti_current == timestep::kMaxTicks && !(timeline_.time_end < scene_.time.time_end);
+}
+
+double Engine::run_fraction() const {
+  return (time() - scene_.time.time_begin) / (scene_.time.time_end - scene_.time.time_begin);
+}
+
+void Engine::begin_segment() {
+  std::ostringstream os;
+  os.precision(12);
+  os << "TimeIntegration:time_end " << scene_.time.time_end
+     << ": the time-line goes on from t=" << timeline_.time_end
+     << " (a new segment: its own ticks, time bins from the time-step criteria)";
+  log(os.str());
+  // All particles ended their steps here (every leaf was active and drifted): the same tick
+  // 0 of the new segment, as at a run's start after its first forces.
+  drift_all(timestep::kMaxTicks);
+  state_.segment_begin = timeline_.time_end;
+  state_.segment_end = scene_.time.time_end;
+  timeline_.time_begin = state_.segment_begin;
+  timeline_.time_end = state_.segment_end;
+  max_bin_ = timeline_.bin_for_dt(scene_.time.dt_max);
+  state_.ti_current = 0;
+  for (auto& store : particles_.species) {
+    if (store.empty()) continue;
+    auto* begin = store.data<std::int64_t>(Field::ti_begin);
+    auto* end = store.data<std::int64_t>(Field::ti_end);
+    std::fill(begin, begin + store.size(), 0);
+    std::fill(end, end + store.size(), 0);
+    // The limiter's record of the neighbours' bins counts in the old ticks: none yet, as at
+    // a run's start (the next force loop records the new bins).
+    if (store.has(Field::min_neighbour_bin)) {
+      auto* b = store.data<std::int8_t>(Field::min_neighbour_bin);
+      std::fill(b, b + store.size(), static_cast<std::int8_t>(timestep::kMaxTimeBins));
+    }
+  }
+  space_.set_drifted(0);
+  // New time bins (as the first force graph's time-step tasks), then the opening kick.
+  ti_force_ = 0;
+  graph_.clear();
+  std::vector<TaskId> tstep;
+  for (auto leaf : space_.leaves())
+    if (space_.cells()[leaf].size()) tstep.push_back(graph_.add_task(timestep_type_, leaf));
+  if (scene_.time.global_timestep) {
+    const TaskId global = graph_.add_task(global_dt_type_);
+    for (TaskId t : tstep) graph_.add_dependency(t, global);
+  }
+  run_tasks("time-step", false, !scene_.time.global_timestep);
+  graph_.clear();
+  for (auto leaf : space_.leaves())
+    if (space_.cells()[leaf].size()) graph_.add_task(kick1_type_, leaf);
+  run_tasks("opening kick", false, true);
+  space_.bounds_at(0, timeline_.time_base(), h_growth_bound_);
+  // Outputs after the segment's start (those at its start were the old segment's end).
+  state_.ti_next_snapshot = next_output_tick(timeline_, scene_.params.get_real("Snapshots", "time_first"),
+                                             scene_.params.get_real("Snapshots", "delta_time"), 0);
+  state_.ti_next_statistics = next_output_tick(timeline_, scene_.time.time_begin,
+                                               scene_.params.get_real("Statistics", "delta_time"), 0);
+}
+
 StopReason Engine::run() {
   start();
-  session_start_fraction_ = double(state_.ti_current) / double(timestep::kMaxTicks);
+  session_start_fraction_ = run_fraction();
   const double delta_hours = scene_.params.get_real("Restarts", "delta_hours");
   const double max_hours = scene_.params.get_real("Restarts", "max_run_hours");
   const auto stop_file = options_.output_dir / "stop";
-  while (state_.ti_current < timestep::kMaxTicks) {
+  while (!finished()) {
+    if (state_.ti_current == timestep::kMaxTicks) begin_segment();
     one_step();
-    if (state_.ti_current >= timestep::kMaxTicks) break;
+    if (finished()) break;
     const bool stop_requested = std::filesystem::exists(stop_file);
     const bool out_of_time = max_hours > 0 && session_seconds() >= max_hours * 3600.0;
     if (stop_requested || out_of_time) {
       write_checkpoint();
       if (stop_requested) std::filesystem::remove(stop_file);
+      std::string resume = "banyan run " + options_.scene_file + " --restart " + options_.output_dir.string();
+      for (const auto& o : options_.overrides) resume += " -P " + o;
       log(std::string(stop_requested ? "stop file found" : "Restarts:max_run_hours reached") +
           ": checkpoint written at step " + std::to_string(state_.step) + ", t=" + std::to_string(time()) +
-          "; resume with: banyan run " + options_.scene_file + " --restart " + options_.output_dir.string());
+          "; resume with: " + resume);
       return stop_requested ? StopReason::stop_file : StopReason::max_run_hours;
     }
     if (wall_at_start_ + session_seconds() - last_checkpoint_wall_ >= delta_hours * 3600.0)

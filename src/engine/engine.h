@@ -12,6 +12,7 @@
 #include <fstream>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <unordered_map>
 #include <vector>
 
@@ -33,9 +34,10 @@ namespace banyan::engine {
 struct RunOptions {
   std::filesystem::path output_dir = "runs/out";
   int threads = 1;
-  bool quiet = false;       ///< no progress lines on stdout (run.log still gets them)
-  std::string scene_file;   ///< for the "how to resume" line
-  bool dump_graph = false;  ///< write the first step's task graph as Graphviz dot
+  bool quiet = false;                  ///< no progress lines on stdout (run.log still gets them)
+  std::string scene_file;              ///< for the "how to resume" line
+  std::vector<std::string> overrides;  ///< this session's -P, for the "how to resume" line
+  bool dump_graph = false;             ///< write the first step's task graph as Graphviz dot
 };
 
 /// Why run() returned.
@@ -50,6 +52,11 @@ struct StepTimers {
   bool rebuilt = false;
 };
 
+/// True for a key that a restart may change (the output cadence and names, diagnostics,
+/// checkpointing, a later TimeIntegration:time_end); every other key stays the checkpoint's,
+/// as changing it would make the resumed run differ from the one that was checkpointed.
+bool restart_may_change(std::string_view section, std::string_view key);
+
 /// Names of every task type a run of `scene` creates (the engine's, then its modules'), found
 /// without running it or allocating particles: for `banyan check`'s scene summary.
 std::vector<std::string> task_type_names(const scene::Scene& scene);
@@ -58,8 +65,14 @@ class Engine {
  public:
   /// A fresh run from initial conditions.
   Engine(scene::Scene scene, particles::Particles particles, RunOptions options);
-  /// A run resumed from a checkpoint (its parameters, state and particles); `overrides`
-  /// (Section:key:value) may change the Restarts section only.
+  /// A run resumed from a checkpoint (its parameters, state and particles). `requested`: the
+  /// parameters of the restart (its scene file and -P); each key they give that differs from
+  /// the checkpoint's takes effect where restart_may_change() allows it and is refused
+  /// otherwise (InputError naming the key and both values). A later TimeIntegration:time_end
+  /// appends a segment to the time-line (see begin_segment()); an earlier one is refused.
+  static Engine from_checkpoint(io::Checkpoint checkpoint, RunOptions options,
+                                const scene::Parameters& requested);
+  /// The same with the checkpoint's parameters changed by `overrides` (Section:key:value) only.
   static Engine from_checkpoint(io::Checkpoint checkpoint, RunOptions options,
                                 const std::vector<std::string>& overrides = {});
   ~Engine();
@@ -86,11 +99,23 @@ class Engine {
 
  private:
   Engine(scene::Scene scene, particles::Particles particles, RunOptions options, bool resumed,
-         io::RunState state, std::vector<std::byte> space_state = {});
+         io::RunState state, std::vector<std::byte> space_state = {},
+         std::vector<std::string> restart_changes = {});
 
   void register_task_types();
   void start();
   void one_step();
+  /// True when the run has reached TimeIntegration:time_end (the end of its last segment).
+  bool finished() const;
+  /// Fraction of [time_begin, time_end] done (progress line, ETA).
+  double run_fraction() const;
+  /// Starts the next segment of the time-line, [end of this one, TimeIntegration:time_end],
+  /// when a restart moved time_end later. Every particle ended its step at the end of this
+  /// segment (closing kick, positions drifted, forces of that time), so it starts as a run
+  /// does after its first forces: ticks from 0 on the new time base, time bins from the
+  /// time-step criteria, opening kick. The ticks of earlier segments are not touched: a run
+  /// resumed inside one is bitwise the run that was checkpointed.
+  void begin_segment();
   double interaction_radius() const;
   void refresh_space(timestep::IntegerTime ti);
   void run_force_graph(timestep::IntegerTime ti, bool first);
@@ -108,7 +133,9 @@ class Engine {
   void kick_cell(const space::Cell& cell, bool opening);
   void timestep_cell(const space::Cell& cell);
   timestep::IntegerTime next_step_end() const;
-  void write_outputs_at(timestep::IntegerTime ti, bool is_end);
+  /// Outputs due at tick ti: the snapshot when one falls there; the statistics row when one is
+  /// due and every particle is `synchronised` at ti (ends its step there); both at the end.
+  void write_outputs_at(timestep::IntegerTime ti, bool is_end, bool synchronised);
   void write_snapshot(timestep::IntegerTime ti);
   void write_statistics(timestep::IntegerTime ti);
   void write_checkpoint();
@@ -195,6 +222,8 @@ class Engine {
   double session_start_fraction_ = 0;
   long long last_updated_ = 0;
   double last_dt_ = 0;
+  /// Keys the restart changed ("Section:key: old -> new"), logged by start().
+  std::vector<std::string> restart_changes_;
   StepTimers timers_;
   std::vector<std::byte> restored_space_;  ///< the checkpoint's tree, used once by start()
   std::int64_t busy_ns_ = 0, wall_ns_ = 0;

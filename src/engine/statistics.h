@@ -21,7 +21,9 @@ struct GlobalStatistics {
 /// in a fixed order (deterministic). e_pot is left 0: the physics modules provide it.
 GlobalStatistics compute_statistics(const particles::Particles& particles);
 
-/// Header of statistics.csv.
+/// Header of statistics.csv. The engine writes a row only where every particle ends its step
+/// (the first such step end at or after each Statistics:delta_time), so that every energy in
+/// it is of one time (Engine::write_outputs_at).
 std::string statistics_csv_header();
 /// One row of statistics.csv.
 std::string statistics_csv_row(long long step, double time, double dt, const GlobalStatistics& s,

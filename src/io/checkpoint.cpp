@@ -13,7 +13,21 @@ namespace {
 
 constexpr char kMagic[8] = {'B', 'A', 'N', 'Y', 'A', 'N', 'C', 'K'};
 /// 3: each leaf cell carries its drift tick and what was measured then (drift on demand).
-constexpr std::uint32_t kVersion = 3;
+/// 4: the run state carries the segment of the time-line (a restart may extend time_end).
+constexpr std::uint32_t kVersion = 4;
+/// Oldest version still read: 3 (its run state has no segment; the parameters give it).
+constexpr std::uint32_t kOldestVersion = 3;
+
+/// The run state as version 3 wrote it.
+struct RunStateV3 {
+  long long step = 0;
+  std::int64_t ti_current = 0;
+  int next_snapshot_index = 0;
+  std::int64_t ti_next_snapshot = 0;
+  std::int64_t ti_next_statistics = 0;
+  double wall_seconds = 0;
+  std::uint64_t statistics_bytes = 0;
+};
 
 /// FNV-1a, 64 bit (Fowler, Noll, Vo): cheap and detects truncation and bit flips.
 std::uint64_t fnv1a(const std::byte* p, std::size_t n, std::uint64_t h = 1469598103934665603ull) {
@@ -136,12 +150,24 @@ Checkpoint read_checkpoint(const std::filesystem::path& dir_in, const std::strin
   Reader r(bytes, name);
   char magic[8];
   r.raw(magic, sizeof magic);
-  if (auto v = r.pod<std::uint32_t>(); v != kVersion)
-    throw InputError(name + ": checkpoint version " + std::to_string(v) + " not supported (expected " +
-                     std::to_string(kVersion) + ")");
+  const auto version = r.pod<std::uint32_t>();
+  if (version < kOldestVersion || version > kVersion)
+    throw InputError(name + ": checkpoint version " + std::to_string(version) + " not supported (expected " +
+                     std::to_string(kOldestVersion) + " to " + std::to_string(kVersion) + ")");
   Checkpoint c;
   c.parameters_yaml = r.string();
-  c.state = r.pod<RunState>();
+  if (version == 3) {
+    const auto old = r.pod<RunStateV3>();
+    c.state.step = old.step;
+    c.state.ti_current = old.ti_current;
+    c.state.next_snapshot_index = old.next_snapshot_index;
+    c.state.ti_next_snapshot = old.ti_next_snapshot;
+    c.state.ti_next_statistics = old.ti_next_statistics;
+    c.state.wall_seconds = old.wall_seconds;
+    c.state.statistics_bytes = old.statistics_bytes;
+  } else {
+    c.state = r.pod<RunState>();
+  }
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     const int species = r.pod<std::int32_t>();
     if (species != s) throw InputError(name + ": checkpoint is corrupt (species order)");

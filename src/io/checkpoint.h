@@ -19,8 +19,14 @@ struct RunState {
   int next_snapshot_index = 0;
   std::int64_t ti_next_snapshot = 0;
   std::int64_t ti_next_statistics = 0;
-  double wall_seconds = 0;            ///< wall time used by the run so far (all sessions)
+  double wall_seconds = 0;             ///< wall time used by the run so far (all sessions)
   std::uint64_t statistics_bytes = 0;  ///< length of statistics.csv at the checkpoint
+  /// The segment of the time-line the ticks count in: [0, 2^56] maps to [segment_begin,
+  /// segment_end]. The first is [time_begin, time_end]; a restart with a later time_end
+  /// appends [old time_end, new time_end]. Both 0 (unset): [time_begin, time_end] of the
+  /// parameters (checkpoints of version 3).
+  double segment_begin = 0;
+  double segment_end = 0;
 };
 
 /// Everything a checkpoint holds.

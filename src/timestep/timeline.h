@@ -2,7 +2,9 @@
 // [time_begin, time_end] is divided into 2^kMaxTimeBins ticks; a particle on time bin b takes
 // steps of 2^b ticks and is active when the current tick is a multiple of 2^b. Integer ticks
 // make the hierarchy exact and restarts bitwise reproducible (as SWIFT's time-line; Schaller
-// et al. 2024, MNRAS 530, 2378, section 4).
+// et al. 2024, MNRAS 530, 2378, section 4). A restart with a later time_end continues on a
+// new time-line [old time_end, new time_end] from the old end, where every particle is
+// synchronised (Engine::begin_segment): the ticks already laid out are not touched.
 #pragma once
 
 #include <algorithm>

@@ -26,7 +26,11 @@ const char* kRunHelp =
     "  --threads N         worker threads (default: all cores)\n"
     "  --output DIR        output folder\n"
     "  -P S:k:v            override scene key k of section S (repeatable)\n"
-    "  --restart DIR       resume from the checkpoint in DIR (the output folder or its checkpoint/)\n"
+    "  --restart DIR       resume from the checkpoint in DIR (the output folder or its checkpoint/);\n"
+    "                      the scene file and -P may change TimeIntegration:time_end (later: the run\n"
+    "                      is extended), Snapshots:*, Statistics:*, Restarts:*, Scheduler:check_finite\n"
+    "                      and Scheduler:dump_tasks; any other key that differs from the checkpoint's\n"
+    "                      stops with exit 2 naming it\n"
     "  --quiet             progress only in run.log\n"
     "  --dump-graph        write the task graphs of the first step as Graphviz dot (graph_1_*.dot)\n"
     "  A file named 'stop' in the output folder, or Restarts:max_run_hours, makes the run write a\n"
@@ -86,21 +90,24 @@ int command_run(const std::vector<std::string>& args) {
   }
   if (scene_file.empty()) throw InputError(std::string("banyan run: no scene file given\n") + kRunHelp);
   options.scene_file = scene_file;
-  options.output_dir = output.empty() ? std::filesystem::path("runs") / std::filesystem::path(scene_file).stem()
-                                      : std::filesystem::path(output);
+  options.overrides = overrides;
+  options.output_dir = output.empty()
+                           ? std::filesystem::path("runs") / std::filesystem::path(scene_file).stem()
+                           : std::filesystem::path(output);
   omp_set_num_threads(options.threads);
 
   if (!restart.empty()) {
-    // The checkpoint's parameters win (the time-line and the physics must not change); the
-    // scene file is still validated so that typos are caught, and -P may change Restarts:*.
-    scene::Scene::load(scene_file);
+    // Each key the scene file or -P gives is compared with the checkpoint's: one a restart may
+    // change takes effect (a later time_end extends the run), any other that differs is
+    // refused (Engine::from_checkpoint); keys they leave out keep the checkpoint's values.
+    const auto requested = scene::Scene::load(scene_file, overrides);
     auto checkpoint = io::read_checkpoint(restart);
     if (output.empty()) {
       std::filesystem::path dir = restart;
       options.output_dir = std::filesystem::exists(io::checkpoint_file(dir)) ? dir.parent_path() : dir;
     }
     {
-      auto engine = engine::Engine::from_checkpoint(std::move(checkpoint), options, overrides);
+      auto engine = engine::Engine::from_checkpoint(std::move(checkpoint), options, requested.params);
       engine.set_log_preamble(
           scene_summary(scene_file, engine.scene(), engine.particles(), engine.task_type_names()));
       engine.run();
