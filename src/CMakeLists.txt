@@ -1,6 +1,6 @@
 # banyan_core: everything but main(), so tests and benchmarks link the same code the program runs.
 # Folders follow the data flow: scene -> ics/particles -> space -> engine -> hydro/gravity ->
-# timestep -> io; app/ holds the command line.
+# timestep -> io; domain/ splits the space over MPI ranks; app/ holds the command line.
 file(GLOB_RECURSE BANYAN_CORE_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/base/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/scene/*.cpp
@@ -8,6 +8,7 @@ file(GLOB_RECURSE BANYAN_CORE_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/ics/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/io/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/space/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/domain/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/engine/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/hydro/*.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/gravity/*.cpp

@@ -133,7 +133,7 @@ constexpr ParamSpec kTable[] = {
 
   // --- Offload ---
   {"Offload", "enabled", T::boolean, "false", false, 0, 0, {}, "Offload pair interactions to a GPU with OpenMP target: not implemented, true is refused"},
-  {"Offload", "device", T::integer, "0", false, 0, 1024, {}, "OpenMP device number: not implemented, refused when given"},
+  {"Offload", "device", T::integer, "0", false, 0, 1024, {}, "OpenMP device number: not implemented, any but 0 is refused"},
 
   // --- Restarts ---
   {"Restarts", "enable", T::boolean, "true", false, 0, 0, {}, "Write checkpoints"},

@@ -55,7 +55,9 @@ Scene Scene::from(Parameters params) {
         "Gravity:adaptive_softening: true is not implemented (softening tied to the SPH smoothing length, "
         "Price & Monaghan 2007); remove the key or set it to false: every particle then gets "
         "Gravity:softening_length");
-  if (p.get_bool("Offload", "enabled") || p.given("Offload", "device"))
+  // used_parameters.yml and checkpoints give every key, so a device is refused when it is not
+  // the default one rather than when it is given.
+  if (p.get_bool("Offload", "enabled") || p.get_int("Offload", "device") != 0)
     errors.push_back("Offload:" +
                      (p.get_bool("Offload", "enabled") ? std::string("enabled: true")
                                                        : "device: " + std::to_string(p.get_int("Offload", "device"))) +

@@ -10,6 +10,7 @@
 
 #include "app/commands/commands.h"
 #include "app/commands/options.h"
+#include "base/mpi.h"
 #include "app/commands/scene_summary.h"
 #include "engine/engine.h"
 #include "ics/initial_conditions.h"
@@ -54,6 +55,18 @@ void report_peak_memory(const engine::RunOptions& options) {
   if (!options.quiet) std::cout << line << "\n";
 }
 
+}  // namespace
+
+namespace {
+// The scene and its initial conditions are checked on every rank first, so that a bad input is
+// reported as such; a run itself uses one process until the domain decomposition drives it.
+void refuse_many_ranks() {
+  if (mpi::size() > 1)
+    throw InputError("started on " + std::to_string(mpi::size()) +
+                     " MPI ranks: a run on several MPI ranks is not implemented yet (the METIS partition "
+                     "exists: banyan partition; the engine does not exchange cells between ranks). Run one "
+                     "process and give it the node's cores with --threads");
+}
 }  // namespace
 
 int command_run(const std::vector<std::string>& args) {
@@ -102,6 +115,7 @@ int command_run(const std::vector<std::string>& args) {
     // refused (Engine::from_checkpoint); keys they leave out keep the checkpoint's values.
     const auto requested = scene::Scene::load(scene_file, overrides);
     auto checkpoint = io::read_checkpoint(restart);
+    refuse_many_ranks();
     if (output.empty()) {
       std::filesystem::path dir = restart;
       options.output_dir = std::filesystem::exists(io::checkpoint_file(dir)) ? dir.parent_path() : dir;
@@ -120,6 +134,7 @@ int command_run(const std::vector<std::string>& args) {
     auto scene = scene::Scene::load(scene_file, overrides);
     std::vector<std::string> warnings;
     auto particles = ics::load_initial_conditions(scene, &warnings);
+    refuse_many_ranks();
     for (const auto& w : warnings) std::cerr << "banyan run: warning: " << w << "\n";
     engine::Engine engine(std::move(scene), std::move(particles), options);
     engine.set_log_preamble(
