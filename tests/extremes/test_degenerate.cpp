@@ -8,6 +8,7 @@
 
 #include "extremes.h"
 #include "gravity/p2p.h"
+#include "hydro/kernels.h"
 
 using namespace banyan;
 using particles::Field;
@@ -241,7 +242,21 @@ void single_gas_particle(double h0, const std::vector<std::string>& overrides, c
                boost::test_tools::tolerance(1e-12));
   BOOST_TEST(s.data<double>(Field::internal_energy)[0] == 0.7);
   BOOST_TEST(s.data<double>(Field::smoothing_length)[0] == 1.0);  // SPH:h_max
-  BOOST_TEST(s.data<double>(Field::density)[0] > 0.0);
+  // The density is the self-contribution m W(0, h) at the final h = 1 (the scenes' cubic
+  // spline): what the ghost derived it from was the complete sum at that h, not the partial
+  // one of a pass whose h outgrew its pairs (0 here).
+  using Cubic3 = hydro::KernelFunctions<hydro::Kernel::cubic_spline, 3>;
+  BOOST_TEST(s.data<double>(Field::density)[0] == Cubic3::self_factor * g.m,
+             boost::test_tools::tolerance(1e-12));
+  BOOST_TEST(s.data<double>(Field::velocity_divergence)[0] == 0.0);
+  if (s.has(Field::viscosity_alpha)) {
+    // Morris & Monaghan with no compression (div v = 0): alpha only decays from its initial
+    // SPH:viscosity_alpha = 0.8 towards viscosity_alpha_min = 0.1, on tau = h / (0.1 c) >= 1.1
+    // (c = 0.88), so by under 10 % in 0.1 time units.
+    const double alpha = s.data<double>(Field::viscosity_alpha)[0];
+    BOOST_TEST(alpha <= 0.8, name << ": alpha " << alpha);
+    BOOST_TEST(alpha > 0.72, name << ": alpha " << alpha);
+  }
 }
 
 }  // namespace
@@ -266,13 +281,15 @@ BOOST_AUTO_TEST_CASE(a_single_particle) {
 }
 
 BOOST_AUTO_TEST_CASE(a_single_gas_particle_growing_its_smoothing_length) {
-  // KNOWN BUG (src/hydro/sph.cpp, Sph::ghost; fails until the patch in the commit message of
-  // this test is applied): with time-dependent viscosity on (the default), a lone particle whose
-  // h must grow past the search radius of its density pairs gets ViscosityParameters = NaN. The
-  // ghost's "rerun" exit (h outgrew the pairs) still calls finish_density, on a density that
-  // holds only the neighbour sums (0 here: no neighbour), so div v = -0 / 0 = NaN, and the
-  // Morris & Monaghan update turns alpha into NaN for good (0 * NaN in a_new). With neighbours
-  // the same path updates alpha twice per step from a wrong density.
+  // With time-dependent viscosity on (the default), a lone particle starting at h = 0.1 must
+  // grow its h tenfold to h_max, past the search radius its density pairs were built for: the
+  // ghost hands the leaf back for a rerun with new pairs (Sph::pre_force_needs_rerun) and derives
+  // nothing from the incomplete density of that pass. Until 7fc59fc it finished that density
+  // (EOS, div v = -0 / 0 = NaN, alpha updated from it), which made ViscosityParameters NaN for
+  // good (and, with neighbours, updated alpha twice a step until 1eb9a38 moved that update to
+  // the force phase, once a step); with the NaN detector on (testing::scene_of) such a value
+  // now stops the run at the ghost task. single_gas_particle checks every field finite, the density the
+  // particle's own kernel at h_max, div v = 0 and alpha only decaying, as no compression drives it.
   single_gas_particle(0.1, {}, "single_gas_growing_h");
 }
 

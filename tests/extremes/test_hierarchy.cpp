@@ -7,7 +7,8 @@
 // The core is far from equilibrium (P ~ r^-4.5) and blows out, so the innermost bins keep
 // changing. The run stops at t = 2e-4, long before the envelope's first step ends (~1e7 core
 // steps): what is tested is that a few hundred steps run on the hierarchy without NaN, with
-// individual steps updating a fraction of the particles.
+// individual steps updating a fraction of the particles, conserving energy and momentum to what
+// the integrator's error at this CFL allows (bounds from a study over the CFL number).
 #include <boost/test/unit_test.hpp>
 #include <fstream>
 #include <random>
@@ -102,6 +103,28 @@ BOOST_AUTO_TEST_CASE(time_bins_spanning_more_than_20_levels) {
   auto scene = testing::scene_of(kScene, {"TimeIntegration:time_end:2e-4"});
   auto e = testing::make_engine(scene, testing::gas_particles(scene, cloud(n)), "deep_hierarchy", 2);
   BOOST_TEST((e->run() == engine::StopReason::finished));
+  // Conservation, from statistics.csv (rows at t = 0 and at time_end, where every particle's
+  // step ends): the total energy (thermal ~72, the core's, turning into kinetic energy as it
+  // blows out; gravity's part is ~1e-4 of it) against its initial value, the momentum against
+  // the momentum scale sum m |v| at the end.
+  const auto st = testing::read_statistics(testing::run_dir("deep_hierarchy"));
+  BOOST_TEST_REQUIRE(st.at("e_tot").size() == 2u);
+  const double e0 = st.at("e_tot").front(), e1 = st.at("e_tot").back();
+  const double energy_drift = (e1 - e0) / e0;
+  double p_scale = 0;
+  const auto& g = e->particles().gas();
+  for (std::size_t i = 0; i < g.size(); ++i)
+    p_scale += g.data<double>(Field::masses)[i] * std::hypot(g.data<double>(Field::velocities, 0)[i],
+                                                             g.data<double>(Field::velocities, 1)[i],
+                                                             g.data<double>(Field::velocities, 2)[i]);
+  const double momentum = std::hypot(st.at("mom_x").back() - st.at("mom_x").front(),
+                                     st.at("mom_y").back() - st.at("mom_y").front(),
+                                     st.at("mom_z").back() - st.at("mom_z").front()) /
+                          p_scale;
+  BOOST_TEST_MESSAGE("deep hierarchy: E0 " << e0 << " (e_int " << st.at("e_int").front() << ", e_pot "
+                                           << st.at("e_pot").front() << "), e_kin at the end "
+                                           << st.at("e_kin").back() << ", energy drift " << energy_drift
+                                           << ", momentum change " << momentum << " of sum m|v| " << p_scale);
   const auto s = spread_of(e->particles().gas());
   BOOST_TEST(testing::first_non_finite(e->particles()).empty(), testing::first_non_finite(e->particles()));
   BOOST_TEST(testing::min_internal_energy(e->particles()) >= 0.0);
@@ -129,4 +152,19 @@ BOOST_AUTO_TEST_CASE(time_bins_spanning_more_than_20_levels) {
   // Still a huge contrast after the blow-out (h spans 655x measured). The bins are not tested at
   // the end: the last steps are cut to land on time_end, which compresses the hierarchy.
   BOOST_TEST(s.h_hi / s.h_lo > 1e2);
+  // Conservation across the hierarchy, measured at CFL 0.2 / 0.1 (the scene's) / 0.05 / 0.025:
+  //  - energy drift +8.0e-4 / -9.8e-4 / -4.4e-4 / -1.7e-4: the integrator's error, of order the
+  //    step and shrinking with it below CFL 0.1 (global steps at CFL 0.1: -5.9e-4, so the
+  //    hierarchy adds ~60 %).
+  //    Bound 2e-3, twice the measured value; without the time-step limiter the envelope next to
+  //    the blown-out core keeps its long steps and the drift is 7.9e-2.
+  //  - momentum change 1.5e-4 / 3.3e-5 / 1.6e-5 / 7.0e-6 of sum m |v|: the SPH pair forces are
+  //    antisymmetric, but with individual steps an active particle is kicked by an inactive
+  //    neighbour that returns the momentum only at its own kick, from forces at another time,
+  //    so the error is O(dt) (global steps: 1.3e-13, round-off; direct instead of tree gravity
+  //    changes nothing, G = 1e-4). Bound 1e-4, three times the measured value: without the
+  //    limiter 3.9e-3; a closing kick over the particle's time bin instead of the step it took
+  //    (wrong for a particle the limiter woke and cut short) 3.4e-4.
+  BOOST_TEST(std::fabs(energy_drift) < 2e-3);
+  BOOST_TEST(momentum < 1e-4);
 }
