@@ -517,8 +517,8 @@ BOOST_AUTO_TEST_CASE(kepler_orbit_energy_and_period_over_100_orbits) {
   //    1.1e-3 coarse, and halving dt divides it by ~4;
   //  - at apocentre after 100 orbits the energy error is back to round-off (< 1e-9): it does
   //    not grow (a drift would show there as well).
-  // The final states are used, not statistics.csv: its rows fall up to a tick before a step
-  // ends (the output tick is rounded), where the potentials are those of the step's start.
+  // The final states are used, not statistics.csv: its rows are taken only where every
+  // particle ends its step, which is not the exact pericentre or apocentre time asked for.
   struct Result {
     double energy_error, phase, radius;
     long long steps;
