@@ -38,6 +38,15 @@ def plot_energy(run_dir, out):
     print(f"wrote {out}")
 
 
+def support_over_h(f):
+    """What SmoothingLength is divided by to give h: /Code's "Kernel support over h" when the
+    file holds the support radius (Banyan's snapshots), else 1 (IC files, older snapshots)."""
+    code = f["Code"].attrs if "Code" in f else {}
+    if code.get("SmoothingLength convention", b"h") in (b"support radius", "support radius"):
+        return float(code["Kernel support over h"])
+    return 1.0
+
+
 def plot_density(snapshot, out):
     with h5py.File(snapshot, "r") as f:
         box = np.array(f["Header"].attrs["BoxSize"], dtype=float).ravel()
@@ -54,6 +63,8 @@ def plot_density(snapshot, out):
         m = g["Masses"][:]
         rho = g["Density"][:] if "Density" in g else None
         g_h = g["SmoothingLength"][:] if "SmoothingLength" in g else None
+        if g_h is not None:
+            g_h = g_h / support_over_h(f)
     fig, ax = plt.subplots(figsize=(5.5, 4.5))
     if dim == 1:
         y = rho if rho is not None else np.ones_like(x[:, 0])

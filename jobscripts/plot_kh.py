@@ -80,7 +80,7 @@ def mode_amplitude(snapshot):
         x, y = g["Coordinates"][:, 0], g["Coordinates"][:, 1]
         vy, h = g["Velocities"][:, 1], g["SmoothingLength"][:]
         t = float(f["Header"].attrs["Time"])
-    w = h * h * interface_weight(y)
+    w = h * h * interface_weight(y)  # SmoothingLength's convention (h or support) cancels in the ratio
     s, c = np.sum(vy * w * np.sin(K * x)), np.sum(vy * w * np.cos(K * x))
     return t, 2 * np.hypot(s, c) / np.sum(w)
 

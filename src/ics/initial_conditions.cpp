@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "base/error.h"
+#include "hydro/kernels.h"
 #include "ics/generators.h"
 #include "io/snapshot.h"
 
@@ -16,7 +17,19 @@ particles::Particles load_initial_conditions(scene::Scene& scene, std::vector<st
   std::string source;
   if (auto file = scene.params.get_string_opt("InitialConditions", "file_name")) {
     source = *file;
-    const auto header = io::read_initial_conditions(*file, particles);
+    // GADGET files hold the kernel support radius: h = SmoothingLength / gamma_K of the run's kernel.
+    const double support_over_h =
+        scene.modules.hydro
+            ? hydro::kernel_info(hydro::kernel_from_name(scene.params.get_string("SPH", "kernel")),
+                                 scene.dimension)
+                  .support_factor
+            : 0.0;
+    const auto header = io::read_initial_conditions(*file, particles, support_over_h);
+    if (header.smoothing_length_convention == io::SmoothingLengthConvention::support_radius &&
+        header.smoothing_length_origin.starts_with("GADGET") && warnings)
+      warnings->push_back(*file + ": " + header.smoothing_length_origin +
+                          ": SmoothingLength read as the kernel support radius, h = SmoothingLength / " +
+                          std::to_string(header.smoothing_length_divisor));
     if (header.dimension != 0 && header.dimension != scene.dimension)
       throw InputError(*file + ": /Header Dimension=" + std::to_string(header.dimension) +
                        " differs from the scene's Scene:dimension=" + std::to_string(scene.dimension));

@@ -209,6 +209,12 @@ bool H5Dataset::is_signed() const {
   return H5Tget_class(type.get()) == H5T_INTEGER && H5Tget_sign(type.get()) == H5T_SGN_2;
 }
 
+std::size_t H5Dataset::element_size() const {
+  H5Id type(H5Dget_type(id()), H5Tclose);
+  check(type.get(), "cannot get the element type");
+  return H5Tget_size(type.get());
+}
+
 void H5Dataset::transfer_rows(hsize_t first, hsize_t count, hid_t mem_type, void* out, const void* in) const {
   if (count == 0) return;
   const auto dims = shape();
@@ -237,6 +243,29 @@ bool H5Group::has(std::string_view name) const {
   const htri_t exists = H5Lexists(id(), std::string(name).c_str(), H5P_DEFAULT);
   check(exists, "cannot look up '" + std::string(name) + "'");
   return exists > 0;
+}
+
+std::vector<std::string> H5Group::links() const {
+  H5G_info_t info;
+  check(H5Gget_info(id(), &info), "cannot list the group");
+  std::vector<std::string> out;
+  for (hsize_t i = 0; i < info.nlinks; ++i) {
+    const ssize_t size =
+        H5Lget_name_by_idx(id(), ".", H5_INDEX_NAME, H5_ITER_INC, i, nullptr, 0, H5P_DEFAULT);
+    check(size, "cannot get a link name");
+    std::string name(std::size_t(size) + 1, '\0');
+    check(H5Lget_name_by_idx(id(), ".", H5_INDEX_NAME, H5_ITER_INC, i, name.data(), name.size(), H5P_DEFAULT),
+          "cannot get a link name");
+    name.resize(std::size_t(size));
+    out.push_back(std::move(name));
+  }
+  return out;
+}
+
+bool H5Group::is_dataset(std::string_view name) const {
+  H5Id object(H5Oopen(id(), std::string(name).c_str(), H5P_DEFAULT), H5Oclose);
+  check(object.get(), "cannot open '" + std::string(name) + "'");
+  return H5Iget_type(object.get()) == H5I_DATASET;
 }
 
 H5Group H5Group::open_group(std::string_view name) const {

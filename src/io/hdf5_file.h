@@ -115,6 +115,8 @@ class H5Dataset : public H5Object {
   H5Class element_class() const;
   /// True for signed integer elements.
   bool is_signed() const;
+  /// Bytes of one element as stored in the file.
+  std::size_t element_size() const;
 
   /// Reads rows [first, first + count) into `out` (row-major), converting to T.
   template <class T>
@@ -149,6 +151,10 @@ class H5Group : public H5Object {
  public:
   /// True when `name` (one path component) is a link in this group.
   bool has(std::string_view name) const;
+  /// Names of the links in this group, in name order.
+  std::vector<std::string> links() const;
+  /// True when link `name` of this group is a dataset.
+  bool is_dataset(std::string_view name) const;
   H5Group open_group(std::string_view name) const;
   H5Group create_group(std::string_view name);
   H5Dataset open_dataset(std::string_view name) const;

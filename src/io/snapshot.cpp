@@ -25,6 +25,16 @@
 //  - BoxSize = 0 (GADGET's non-periodic runs) reads as "no box" (has_box = false).
 //  - Masses come from MassTable[type] when the dataset is absent and the entry is > 0.
 //  - Whatever species are in the file are read; a store reads only the fields it has.
+//  - SmoothingLength: snapshots hold the kernel's support radius H = gamma_K h (GADGET's
+//    convention, what yt's GADGET-HDF5 frontend assumes: with SWIFT's h its SPH projections show
+//    the particle lattice); IC files Banyan writes hold h (SWIFT's convention, what SWIFT reads).
+//    /Code records which ("SmoothingLength convention": "support radius" or "h") and gamma_K
+//    ("Kernel support over h"). The reader converts back with the file's own gamma_K, so a
+//    snapshot read as ICs gives the run's h to rounding, whatever kernel reads it.
+//  - Files without that attribute: SWIFT's (h) are told by a "SWIFT" Code in /Header or /Code,
+//    a /Header Dimension (GADGET has none), SWIFT's /Units names or a SWIFT scheme group;
+//    anything else is taken as GADGET's (support radius, divided by the running kernel's
+//    gamma_K). yt's SWIFT frontend does the same for SWIFT snapshots.
 #include "io/snapshot.h"
 
 #include <algorithm>
@@ -57,6 +67,9 @@ using particles::ParticleStore;
 constexpr int kGadgetTypes = 6;
 /// Rows converted per block between the store's component-major and the file's row-major layout.
 constexpr std::size_t kBlockRows = std::size_t(1) << 16;
+/// /Code "SmoothingLength convention" values.
+constexpr const char* kSupportRadius = "support radius";
+constexpr const char* kSmoothingLengthH = "h";
 /// What an initial-conditions file carries (each when the store has it).
 constexpr Field kIcFields[] = {Field::coordinates,  Field::velocities,       Field::masses,
                                Field::particle_ids, Field::smoothing_length, Field::internal_energy};
@@ -176,7 +189,8 @@ H5Group write_header(H5File& f, const std::array<double, 3>& box, int dimension,
 
 /// Factor from internal units to `out` units of a quantity with exponents `e` (exactly 1 when
 /// the systems are equal, so such snapshots hold the internal values bit for bit).
-double unit_scale(const scene::UnitSystem& internal, const scene::UnitSystem& out, const scene::UnitExponents& e) {
+double unit_scale(const scene::UnitSystem& internal, const scene::UnitSystem& out,
+                  const scene::UnitExponents& e) {
   const double a = internal.conversion_to_cgs(e), b = out.conversion_to_cgs(e);
   return a == b ? 1.0 : a / b;
 }
@@ -221,6 +235,19 @@ std::string_view trimmed(std::string_view text) {
   return text.substr(first, text.find_last_not_of(' ') - first + 1);
 }
 
+/// The SmoothingLength convention of a file: "support radius" with gamma_K > 0, else "h".
+void write_convention(H5Group& code, double support_over_h) {
+  const bool support = support_over_h > 0;
+  code.write_attribute("SmoothingLength convention", support ? kSupportRadius : kSmoothingLengthH);
+  code.write_attribute("Kernel support over h", support ? support_over_h : 0.0);
+  code.write_attribute("SmoothingLength description",
+                       support ? "SmoothingLength = kernel support radius H (GADGET's convention, what yt's "
+                                 "GADGET-HDF5 frontend assumes) = (Kernel support over h) * h, with h "
+                                 "SWIFT's smoothing length (twice the kernel's standard deviation)"
+                               : "SmoothingLength = h, SWIFT's smoothing length (twice the kernel's standard "
+                                 "deviation); the kernel support radius is gamma_K * h");
+}
+
 /// /Code: provenance of the build and the run, and the smoothing-length convention.
 void write_code(H5File& f, const SnapshotInfo& info) {
   H5Group g = f.create_group("Code");
@@ -232,9 +259,7 @@ void write_code(H5File& f, const SnapshotInfo& info) {
   g.write_attribute("BuildType", BANYAN_BUILD_TYPE);
   g.write_attribute("SimdTarget", info.simd_target);
   g.write_attribute("Kernel", info.kernel);
-  g.write_attribute("KernelSupportFactor", info.kernel_support_factor);
-  g.write_attribute("SmoothingLengthConvention",
-                    "kernel support radius = KernelSupportFactor * SmoothingLength");
+  write_convention(g, info.kernel_support_factor);
 }
 
 /// "[ g cm^-3 ]": the cgs units of a quantity with exponents `e`.
@@ -298,18 +323,19 @@ H5Dataset write_field(H5Group& group, const ParticleStore& store, Field f, doubl
 }
 
 /// Writes /PartTypeN with `fields`; with `units`, converted from `internal` to them and with
-/// unit attributes. Returns its XDMF grid.
+/// unit attributes; SmoothingLength times `support_over_h` when > 0. Returns its XDMF grid.
 XdmfGrid write_species(H5File& f, int species, const ParticleStore& store, const std::vector<Field>& fields,
-                       const scene::UnitSystem* units, const scene::UnitSystem* internal = nullptr) {
-  XdmfGrid grid{group_name(species), store.size(), {}};
+                       double support_over_h, const scene::UnitSystem* units,
+                       const scene::UnitSystem* internal = nullptr) {
+  XdmfGrid grid{group_name(species), store.size(), {}, {}};
   H5Group g = f.create_group(grid.group);
   for (Field field : fields) {
     const FieldInfo& fi = particles::info(field);
-    const double scale = units && internal ? unit_scale(*internal, *units, fi.units) : 1.0;
+    double scale = units && internal ? unit_scale(*internal, *units, fi.units) : 1.0;
+    if (field == Field::smoothing_length && support_over_h > 0) scale *= support_over_h;
     H5Dataset ds =
         visit_type(fi.type, [&](auto tag) { return write_field<decltype(tag)>(g, store, field, scale); });
     if (units) write_unit_attributes(ds, fi, *units);
-    grid.datasets.push_back({std::string(fi.name), fi.components, fi.type});
   }
   return grid;
 }
@@ -394,6 +420,55 @@ IcFileHeader read_header_values(const H5Group& header) {
     header.fail("NumFilesPerSnapshot = " + std::to_string(files[0]) +
                 ": multi-file initial conditions are not supported");
   return out;
+}
+
+/// A string attribute, or "" when absent.
+std::string optional_string(const H5Object& object, std::string_view name) {
+  return object.has_attribute(name) ? object.read_string_attribute(name) : std::string();
+}
+
+/// How a file's SmoothingLength is to be read (see the notes at the top of this file).
+struct ConventionFound {
+  SmoothingLengthConvention convention = SmoothingLengthConvention::h;
+  double divisor = 1;  ///< from the file; 0: the running kernel's gamma_K
+  std::string origin;
+};
+
+ConventionFound find_convention(const H5File& f, const H5Group& header) {
+  if (f.has("Code")) {
+    const H5Group code = f.open_group("Code");
+    if (code.has_attribute("SmoothingLength convention")) {
+      const std::string value = code.read_string_attribute("SmoothingLength convention");
+      const std::string origin = "/Code SmoothingLength convention = \"" + value + "\"";
+      if (value == kSmoothingLengthH) return {SmoothingLengthConvention::h, 1, origin};
+      if (value != kSupportRadius)
+        code.fail("SmoothingLength convention = '" + value + "', expected '" + kSupportRadius + "' or '" +
+                  kSmoothingLengthH + "'");
+      const auto factor = optional_attribute<double>(code, "Kernel support over h");
+      if (factor.empty() || !std::isfinite(factor[0]) || !(factor[0] > 0))
+        code.fail("SmoothingLength convention = '" + value +
+                  "' needs an attribute 'Kernel support over h' that is finite and > 0");
+      return {SmoothingLengthConvention::support_radius, factor[0], origin};
+    }
+    if (optional_string(code, "Code") == "SWIFT")
+      return {SmoothingLengthConvention::h, 1, "/Code Code = SWIFT"};
+  }
+  if (optional_string(header, "Code") == "SWIFT")
+    return {SmoothingLengthConvention::h, 1, "/Header Code = SWIFT"};
+  if (header.has_attribute("Dimension"))
+    return {SmoothingLengthConvention::h, 1, "SWIFT file (/Header Dimension)"};
+  if (f.has("Units") && f.open_group("Units").has_attribute("Unit length in cgs (U_L)"))
+    return {SmoothingLengthConvention::h, 1, "SWIFT file (SWIFT's /Units names)"};
+  for (const char* group : {"HydroScheme", "GravityScheme", "Policy", "SubgridScheme"})
+    if (f.has(group)) return {SmoothingLengthConvention::h, 1, std::string("SWIFT file (/") + group + ")"};
+  return {SmoothingLengthConvention::support_radius, 0, "GADGET file (no SWIFT or Banyan marks)"};
+}
+
+/// Divides every gas SmoothingLength by `divisor` (support radius to h).
+void to_smoothing_length(ParticleStore& gas, double divisor) {
+  if (divisor == 1 || !gas.has(Field::smoothing_length)) return;
+  double* h = gas.data<double>(Field::smoothing_length);
+  for (std::size_t i = 0; i < gas.size(); ++i) h[i] /= divisor;
 }
 
 /// Splits the '|'-separated alias list of a field.
@@ -627,9 +702,12 @@ void check_unique_ids(const H5File& f, const Particles& p) {
 void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene, const Particles& particles,
                     const SnapshotInfo& info, bool xdmf) {
   std::vector<XdmfGrid> grids;
+  const double support = info.kernel_support_factor;
   const scene::UnitSystem out = output_units(scene);
-  const double length = unit_scale(scene.units, out, {0, 1, 0, 0}), time = unit_scale(scene.units, out, {0, 0, 1, 0});
-  const std::array<double, 3> box{scene.box_size[0] * length, scene.box_size[1] * length, scene.box_size[2] * length};
+  const double length = unit_scale(scene.units, out, {0, 1, 0, 0}),
+               time = unit_scale(scene.units, out, {0, 0, 1, 0});
+  const std::array<double, 3> box{scene.box_size[0] * length, scene.box_size[1] * length,
+                                  scene.box_size[2] * length};
   write_atomically(file, [&](H5File& f) {
     H5Group header = write_header(f, box, scene.dimension, info.time * time, counts_of(particles));
     header.write_attribute("Step", std::int64_t(info.step));
@@ -641,17 +719,23 @@ void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene
       const ParticleStore& store = particles.species[s];
       if (store.empty()) continue;
       grids.push_back(write_species(f, s, store, info.all_fields ? store.fields() : snapshot_fields(store),
-                                    &out, &scene.units));
+                                    support, &out, &scene.units));
     }
+    if (xdmf) write_xdmf_topology(f, grids);
   });
-  if (xdmf) write_text_atomic(xdmf_path(file), xdmf_text(file.filename().string(), info.time, grids));
+  if (!xdmf) return;
+  // The sidecar and the series describe the file as written.
+  const XdmfSnapshot written = read_xdmf_snapshot(file);
+  write_text_atomic(xdmf_path(file), xdmf_text(written));
+  update_xdmf_series(file, written);
 }
 
-IcFileHeader read_initial_conditions(const std::filesystem::path& file, Particles& particles) {
+IcFileHeader read_initial_conditions(const std::filesystem::path& file, Particles& particles,
+                                     double kernel_support_over_h) {
   const H5File f = H5File::open(file);
   if (!f.has("Header")) f.fail("missing group /Header (not a GADGET/SWIFT initial-conditions file)");
   const H5Group header = f.open_group("Header");
-  const IcFileHeader out = read_header_values(header);
+  IcFileHeader out = read_header_values(header);
   const Counts n = read_counts(header);
   if (n[0] + n[1] == 0) header.fail("no particles: NumPart_ThisFile is all zeros");
   if (out.entropy_flag && n[0] > 0 && particles.gas().has(Field::internal_energy))
@@ -667,6 +751,18 @@ IcFileHeader read_initial_conditions(const std::filesystem::path& file, Particle
   for (int s = 0; s < particles::kSpeciesCount; ++s)
     validate_species(f, s, particles.species[s], read[s].sources);
   check_unique_ids(f, particles);
+
+  const ConventionFound convention = find_convention(f, header);
+  out.smoothing_length_convention = convention.convention;
+  out.smoothing_length_origin = convention.origin;
+  out.smoothing_length_divisor = convention.divisor > 0 ? convention.divisor : kernel_support_over_h;
+  const bool needs_h = !read[0].sources[index_of(Field::smoothing_length)].empty();
+  if (needs_h && !(out.smoothing_length_divisor > 0))
+    f.fail_child("PartType0/" + read[0].sources[index_of(Field::smoothing_length)],
+                 convention.origin +
+                     ": read as the kernel support radius, whose conversion to h needs the "
+                     "kernel's support over h, which the caller did not give");
+  to_smoothing_length(particles.gas(), out.smoothing_length_divisor);
   return out;
 }
 
@@ -674,9 +770,13 @@ void write_initial_conditions(const std::filesystem::path& file, const Particles
                               const std::array<double, 3>& box_size, int dimension) {
   write_atomically(file, [&](H5File& f) {
     write_header(f, box_size, dimension, 0.0, counts_of(particles));
+    H5Group code = f.create_group("Code");
+    code.write_attribute("Code", "Banyan");
+    code.write_attribute("Version", BANYAN_VERSION);
+    write_convention(code, 0);  // h, as SWIFT's ICs
     for (int s = 0; s < particles::kSpeciesCount; ++s) {
       const ParticleStore& store = particles.species[s];
-      if (!store.empty()) write_species(f, s, store, ic_fields(store), nullptr);
+      if (!store.empty()) write_species(f, s, store, ic_fields(store), 0, nullptr);
     }
   });
 }

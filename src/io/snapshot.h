@@ -1,5 +1,11 @@
 // Snapshots and initial conditions in the GADGET/SWIFT HDF5 layout: /Header, /Units, /Code,
 // /Parameters, /PartType0 (gas), /PartType1 (collisionless). yt loads them as GADGET-HDF5.
+//
+// SmoothingLength conventions. Banyan's h is SWIFT's (kernel support radius H = gamma_K h,
+// hydro/kernels.h). Snapshots hold GADGET's convention, SmoothingLength = H, which yt's
+// GADGET-HDF5 frontend (the one yt.load picks for them) takes for the support radius; /Code
+// says so ("SmoothingLength convention" = "support radius", "Kernel support over h" = gamma_K).
+// IC files that Banyan writes hold h ("SmoothingLength convention" = "h"), as SWIFT's do.
 #pragma once
 
 #include <array>
@@ -18,15 +24,23 @@ struct SnapshotInfo {
   int output_index = 0;
   std::string simd_target;  ///< SIMD target that ran (provenance)
   std::string kernel;       ///< SPH kernel name, empty without hydro
-  /// SmoothingLength convention: kernel support radius = factor * SmoothingLength.
+  /// gamma_K = H / h of the kernel: the snapshot's SmoothingLength is gamma_K h (0: no kernel
+  /// known, SmoothingLength is then h).
   double kernel_support_factor = 0;
   /// Every field the particles carry, not only the snapshot's (a dump for debugging).
   bool all_fields = false;
 };
 
-/// Writes a snapshot (and, when `xdmf`, its .xmf sidecar) atomically.
+/// Writes a snapshot atomically; with `xdmf`, also its vertex lists (/XdmfTopology), its .xmf
+/// sidecar and, for a file named BASE_NNNN.hdf5, the run's time series BASEs.xmf.
 void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene,
                     const particles::Particles& particles, const SnapshotInfo& info, bool xdmf);
+
+/// What an IC file's SmoothingLength holds, and how the reader told.
+enum class SmoothingLengthConvention {
+  h,               ///< SWIFT's h (SWIFT files, Banyan's IC files)
+  support_radius,  ///< the kernel's support radius H (GADGET files, Banyan's snapshots)
+};
 
 /// What an IC file says beside its particles.
 struct IcFileHeader {
@@ -35,12 +49,23 @@ struct IcFileHeader {
   int dimension = 0;  ///< 0 when the file does not say
   bool entropy_flag = false;
   double time = 0;
+  SmoothingLengthConvention smoothing_length_convention = SmoothingLengthConvention::h;
+  /// H / h the file's SmoothingLength was divided by (1 for the h convention).
+  double smoothing_length_divisor = 1;
+  /// How the convention was decided, e.g. "/Code SmoothingLength convention" or "GADGET file".
+  std::string smoothing_length_origin;
 };
 
 /// Reads initial conditions (SWIFT/GADGET layout, singular or plural dataset names) into
 /// `particles`, whose stores already hold the fields the scene needs. Checks shapes, NaN/Inf,
 /// masses and smoothing lengths > 0, unique IDs. Throws InputError naming dataset and particle.
-IcFileHeader read_initial_conditions(const std::filesystem::path& file, particles::Particles& particles);
+/// SmoothingLength becomes Banyan's h: files with /Code "SmoothingLength convention" (Banyan's)
+/// are converted with their own "Kernel support over h"; SWIFT files (a /Header Code or /Code
+/// Code "SWIFT", a /Header Dimension, SWIFT's /Units names, or a SWIFT scheme group) hold h;
+/// other files are GADGET's and hold the support radius, divided by `kernel_support_over_h`
+/// (the running kernel's gamma_K; 0 refuses such a file when the gas needs smoothing lengths).
+IcFileHeader read_initial_conditions(const std::filesystem::path& file, particles::Particles& particles,
+                                     double kernel_support_over_h = 0);
 
 /// Writes an initial-conditions file in the SWIFT layout (what `banyan ic` produces).
 void write_initial_conditions(const std::filesystem::path& file, const particles::Particles& particles,

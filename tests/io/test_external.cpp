@@ -1,7 +1,13 @@
-// Files from and for other tools: SWIFT-style ICs written by h5py load with the right values,
-// and yt 4.1 loads a snapshot with its GADGET-HDF5 frontend, units and values intact.
+// Files from and for other tools: SWIFT-style ICs written by h5py load with the right values;
+// yt 4.1 loads a snapshot with its GADGET-HDF5 frontend, units and values intact, and projects
+// a uniform lattice uniformly; the XDMF files of 1D, 2D and 3D runs have the structure
+// ParaView's readers need; a snapshot read back as initial conditions gives the same run.
 #include <boost/test/unit_test.hpp>
+#include <cmath>
+#include <limits>
+#include <map>
 
+#include "io/hdf5_file.h"
 #include "io/snapshot.h"
 #include "support/test_support.h"
 
@@ -76,6 +82,7 @@ BOOST_AUTO_TEST_CASE(yt_loads_snapshot_as_gadget_hdf5) {
 Scene:
   hydro: true
   self_gravity: true
+  boundary: open
 TimeIntegration:
   time_end: 1.0
 InitialConditions:
@@ -113,4 +120,105 @@ InternalUnitSystem:
   const int rc = run_python("yt_load.py", args, dir, &out);
   BOOST_TEST(rc == 0, out);
   BOOST_TEST(out.find("yt_load: OK") != std::string::npos, out);
+}
+
+namespace {
+
+/// Output folder of `banyan run SCENE ARGS`, run once per test program.
+const std::filesystem::path& run_once(const std::string& name, const std::string& scene,
+                                      const std::string& args) {
+  static std::map<std::string, std::filesystem::path> runs;
+  if (auto it = runs.find(name); it != runs.end()) return it->second;
+  const auto dir = testing::scratch_dir("io_run_" + name);
+  std::string out;
+  const int rc = testing::run_command(testing::banyan_exe() + " run " +
+                                          testing::source_path("inputs/" + scene).string() + " " + args +
+                                          " --quiet --threads 1 --output " + (dir / "run").string(),
+                                      &out);
+  BOOST_REQUIRE_MESSAGE(rc == 0, out);
+  return runs[name] = dir / "run";
+}
+
+/// Sedov 16^3 (the ambient medium is a uniform lattice at t = 0), snapshots at t = 0, 1e-4, 2e-4.
+const std::filesystem::path& sedov_run() {
+  return run_once("sedov", "sedov_3d.yml",
+                  "-P InitialConditions:n:16 -P TimeIntegration:time_end:2e-4 -P Snapshots:delta_time:1e-4");
+}
+
+/// Evrard's sphere (open boundary), 1000 particles, one snapshot at t = 0.
+const std::filesystem::path& evrard_run() {
+  return run_once(
+      "evrard", "evrard.yml",
+      "-P InitialConditions:n:1000 -P TimeIntegration:time_end:1e-3 -P Snapshots:delta_time:1e-3");
+}
+
+std::vector<double> dataset(const std::filesystem::path& file, const std::string& name) {
+  return io::H5File::open(file).open_group("PartType0").open_dataset(name).read_all<double>();
+}
+
+}  // namespace
+
+BOOST_AUTO_TEST_CASE(yt_projects_a_uniform_lattice_uniformly) {
+  // yt's GADGET-HDF5 frontend takes SmoothingLength for the kernel support radius: with
+  // SWIFT's h its projections show the particle lattice (0.72..1.28 of the mean at 32^3).
+  const auto lattice = sedov_run() / "snapshot_0000.hdf5", open = evrard_run() / "snapshot_0000.hdf5";
+  std::string out;
+  const int rc = run_python("yt_projection.py", lattice.string() + " " + open.string() + " 0.01",
+                            lattice.parent_path(), &out);
+  BOOST_TEST_MESSAGE(out);
+  BOOST_TEST(rc == 0, out);
+  BOOST_TEST(out.find("yt_projection: OK") != std::string::npos, out);
+}
+
+BOOST_AUTO_TEST_CASE(xdmf_of_1d_2d_3d_runs_has_the_structure_paraview_reads) {
+  const std::filesystem::path runs[] = {
+      run_once("sod", "sod_1d.yml",
+               "-P InitialConditions:n:56 -P TimeIntegration:time_end:2e-3 -P Snapshots:delta_time:1e-3"),
+      run_once("gresho", "gresho_2d.yml",
+               "-P InitialConditions:n:16 -P TimeIntegration:time_end:2e-3 -P Snapshots:delta_time:1e-3"),
+      sedov_run()};
+  for (const auto& run : runs) {
+    std::string out;
+    const std::string args = (run / "snapshots.xmf").string() + " " + (run / "snapshot_0000.xmf").string() +
+                             " " + (run / "snapshot_0002.xmf").string() + " --series 3";
+    const int rc = testing::run_command(
+        "/usr/bin/python3 " + testing::source_path("tests/io/check_xdmf.py").string() + " " + args, &out);
+    BOOST_TEST_MESSAGE(out);
+    BOOST_TEST(rc == 0, out);
+  }
+}
+
+BOOST_AUTO_TEST_CASE(snapshot_read_as_initial_conditions_gives_the_same_first_density) {
+  const auto first = sedov_run() / "snapshot_0000.hdf5";
+  // The smoothing lengths read back: the snapshot's support radius over its gamma_K, to rounding.
+  Particles p = Particles::for_modules(scene::ModuleSet{.hydro = true});
+  const auto header = io::read_initial_conditions(first, p);
+  BOOST_TEST((header.smoothing_length_convention == io::SmoothingLengthConvention::support_radius));
+  const auto H = dataset(first, "SmoothingLength");
+  const double gamma =
+      io::H5File::open(first).open_group("Code").read_attribute<double>("Kernel support over h")[0];
+  BOOST_TEST(gamma == 1.8257418583505538, boost::test_tools::tolerance(1e-12));  // cubic spline, 3D
+  const double* h = p.gas().data<double>(Field::smoothing_length);
+  double worst_h = 0;
+  for (std::size_t i = 0; i < H.size(); ++i) worst_h = std::max(worst_h, std::fabs(h[i] * gamma / H[i] - 1));
+  BOOST_TEST(worst_h <= 2 * std::numeric_limits<double>::epsilon());
+
+  // A run from that snapshot computes the same densities and keeps the smoothing lengths.
+  const auto again = run_once("sedov_again", "sedov_3d.yml",
+                              "-P InitialConditions:file_name:" + first.string() +
+                                  " -P TimeIntegration:time_end:1e-4 -P Snapshots:delta_time:1e-4") /
+                     "snapshot_0000.hdf5";
+  double worst_rho = 0, worst_H = 0;
+  const auto rho = dataset(first, "Density"), rho_again = dataset(again, "Density");
+  const auto H_again = dataset(again, "SmoothingLength");
+  BOOST_REQUIRE(rho_again.size() == rho.size());
+  for (std::size_t i = 0; i < rho.size(); ++i) {
+    worst_rho = std::max(worst_rho, std::fabs(rho_again[i] / rho[i] - 1));
+    worst_H = std::max(worst_H, std::fabs(H_again[i] / H[i] - 1));
+  }
+  BOOST_TEST_MESSAGE("snapshot as ICs: h back to "
+                     << worst_h << "; first density computation: smoothing lengths to " << worst_H
+                     << ", densities to " << worst_rho);
+  BOOST_TEST(worst_H < 1e-12);
+  BOOST_TEST(worst_rho < 1e-12);
 }

@@ -287,4 +287,73 @@ BOOST_AUTO_TEST_CASE(header_values_refused) {
   expect_error(file, {"missing attribute NumPart_ThisFile"});
 }
 
+BOOST_AUTO_TEST_CASE(smoothing_length_conventions_are_told_apart) {
+  // good_ics holds h = 0.2 and /Code SmoothingLength convention = "h" (Banyan's IC files).
+  const auto h_of = [](const std::filesystem::path& file, double kernel_support_over_h) {
+    Particles p = modules_particles(true);
+    const auto header = io::read_initial_conditions(file, p, kernel_support_over_h);
+    BOOST_TEST_MESSAGE(file.filename() << ": " << header.smoothing_length_origin);
+    return std::pair{p.gas().data<double>(Field::smoothing_length)[3], header};
+  };
+  auto [h, header] = h_of(good_ics(testing::scratch_dir("io_ic_conv_banyan"), "banyan_ics"), 2.0);
+  BOOST_TEST(h == 0.2);
+  BOOST_TEST((header.smoothing_length_convention == io::SmoothingLengthConvention::h));
+
+  // A Banyan snapshot: the support radius, divided by the file's own gamma_K (not the caller's).
+  auto file = edited_ics("conv_snapshot", [](io::H5File& f) {
+    auto code = f.open_group("Code");
+    code.write_attribute("SmoothingLength convention", "support radius");
+    code.write_attribute("Kernel support over h", 1.6);
+  });
+  std::tie(h, header) = h_of(file, 2.0);
+  BOOST_TEST(h == 0.2 / 1.6);
+  BOOST_TEST((header.smoothing_length_convention == io::SmoothingLengthConvention::support_radius));
+  BOOST_TEST(header.smoothing_length_divisor == 1.6);
+
+  // SWIFT files hold h: told by /Header Dimension, a SWIFT Code, SWIFT's /Units names.
+  const auto swift = [](const std::string& name, const std::function<void(io::H5File&)>& mark) {
+    return edited_ics(name, [&](io::H5File& f) {
+      f.remove("Code");
+      H5Adelete(f.open_group("Header").id(), "Dimension");
+      mark(f);
+    });
+  };
+  for (const auto& file :
+       {swift("conv_dimension",
+              [](io::H5File& f) { f.open_group("Header").write_attribute("Dimension", std::int32_t{3}); }),
+        swift("conv_header_code",
+              [](io::H5File& f) { f.open_group("Header").write_attribute("Code", "SWIFT"); }),
+        swift("conv_code_group",
+              [](io::H5File& f) { f.create_group("Code").write_attribute("Code", "SWIFT"); }),
+        swift("conv_units", [](io::H5File& f) {
+          f.create_group("Units").write_attribute("Unit length in cgs (U_L)", 1.0);
+        })}) {
+    std::tie(h, header) = h_of(file, 2.0);
+    BOOST_TEST(h == 0.2, file);
+    BOOST_TEST((header.smoothing_length_convention == io::SmoothingLengthConvention::h), file);
+  }
+
+  // A GADGET file (no marks): the support radius, divided by the running kernel's gamma_K.
+  file = swift("conv_gadget", [](io::H5File&) {});
+  std::tie(h, header) = h_of(file, 2.0);
+  BOOST_TEST(h == 0.1);
+  BOOST_TEST(header.smoothing_length_origin.starts_with("GADGET"));
+  // ... which cannot be read without it when the gas needs smoothing lengths.
+  expect_error(file, {"/PartType0/SmoothingLength", "GADGET file", "read as the kernel support radius"});
+  BOOST_TEST(read_error(file, false).empty());
+
+  // A convention Banyan does not know, or a support radius without its factor, is refused.
+  expect_error(edited_ics("conv_unknown",
+                          [](io::H5File& f) {
+                            f.open_group("Code").write_attribute("SmoothingLength convention", "diameter");
+                          }),
+               {"/Code: SmoothingLength convention = 'diameter'"});
+  expect_error(edited_ics("conv_no_factor",
+                          [](io::H5File& f) {
+                            f.open_group("Code").write_attribute("SmoothingLength convention",
+                                                                 "support radius");
+                          }),
+               {"/Code: SmoothingLength convention = 'support radius' needs", "Kernel support over h"});
+}
+
 BOOST_AUTO_TEST_SUITE_END()

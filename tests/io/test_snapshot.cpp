@@ -1,5 +1,6 @@
-// Snapshots: every dataset round-trips bitwise, the metadata groups say what the run was, the
-// XDMF sidecar names the datasets, and a write killed half-way leaves the previous file intact.
+// Snapshots: every dataset round-trips bitwise (SmoothingLength as gamma_K h, back to h to
+// rounding), the metadata groups say what the run was, the XDMF sidecar and the run's time
+// series describe the files, and a write killed half-way leaves the previous file intact.
 #define BOOST_TEST_MODULE io
 #include <signal.h>
 #include <sys/resource.h>
@@ -8,8 +9,10 @@
 
 #include <boost/test/unit_test.hpp>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <numeric>
 #include <random>
 #include <sstream>
@@ -31,6 +34,7 @@ const char* kScene = R"(
 Scene:
   hydro: true
   self_gravity: true
+  boundary: open
 TimeIntegration:
   time_end: 1.0
 InitialConditions:
@@ -139,6 +143,9 @@ std::string read_text(const std::filesystem::path& p) {
   return ss.str();
 }
 
+/// gamma_K of sample_info(): the snapshots' SmoothingLength is kSupport * h.
+constexpr double kSupport = 1.936492;
+
 io::SnapshotInfo sample_info() {
   io::SnapshotInfo info;
   info.time = 0.375;
@@ -146,7 +153,7 @@ io::SnapshotInfo sample_info() {
   info.output_index = 3;
   info.simd_target = "AVX2";
   info.kernel = "wendland_c2";
-  info.kernel_support_factor = 1.936492;
+  info.kernel_support_factor = kSupport;
   return info;
 }
 
@@ -172,7 +179,14 @@ BOOST_AUTO_TEST_CASE(snapshot_datasets_round_trip_bitwise) {
         const auto dims = ds.shape();
         BOOST_TEST(dims[0] == store.size());
         BOOST_TEST(dims.size() == (fi.components == 1 ? 1u : 2u));
-        BOOST_TEST((dataset_bytes(ds, fi.type) == row_major_bytes(store, field)));
+        if (field == Field::smoothing_length) {
+          // GADGET's convention: the kernel support radius gamma_K h.
+          const auto H = ds.read_all<double>();
+          const double* h = store.data<double>(field);
+          for (std::size_t i = 0; i < store.size(); ++i) BOOST_TEST(H[i] == h[i] * kSupport);
+        } else {
+          BOOST_TEST((dataset_bytes(ds, fi.type) == row_major_bytes(store, field)));
+        }
       }
     }
   }
@@ -186,12 +200,20 @@ BOOST_AUTO_TEST_CASE(snapshot_datasets_round_trip_bitwise) {
   BOOST_TEST(header.box_size[0] == 2.0);
   BOOST_TEST(header.dimension == 3);
   BOOST_TEST(header.time == 0.375);
+  BOOST_TEST(header.smoothing_length_divisor == kSupport);
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     BOOST_TEST(back.species[s].size() == p.species[s].size());
     for (Field field : p.species[s].fields())
-      if (particles::info(field).in_ics)
+      if (particles::info(field).in_ics && field != Field::smoothing_length)
         BOOST_TEST(same_bytes(back.species[s], p.species[s], field), particles::info(field).name);
   }
+  // h back to rounding: (h gamma_K) / gamma_K is h within one rounding of each operation.
+  const double* h = p.gas().data<double>(Field::smoothing_length);
+  const double* h_back = back.gas().data<double>(Field::smoothing_length);
+  double worst = 0;
+  for (std::size_t i = 0; i < p.gas().size(); ++i) worst = std::max(worst, std::fabs(h_back[i] / h[i] - 1));
+  BOOST_TEST_MESSAGE("SmoothingLength read back: largest relative difference " << worst);
+  BOOST_TEST(worst <= 2 * std::numeric_limits<double>::epsilon());
 }
 
 BOOST_AUTO_TEST_CASE(snapshot_metadata_groups) {
@@ -239,7 +261,9 @@ BOOST_AUTO_TEST_CASE(snapshot_metadata_groups) {
   BOOST_TEST(code.read_string_attribute("Code") == "Banyan");
   BOOST_TEST(code.read_string_attribute("SimdTarget") == "AVX2");
   BOOST_TEST(code.read_string_attribute("Kernel") == "wendland_c2");
-  BOOST_TEST(code.read_attribute<double>("KernelSupportFactor")[0] == 1.936492);
+  BOOST_TEST(code.read_attribute<double>("Kernel support over h")[0] == kSupport);
+  BOOST_TEST(code.read_string_attribute("SmoothingLength convention") == "support radius");
+  BOOST_TEST(code.read_string_attribute("SmoothingLength description").find("GADGET") != std::string::npos);
   for (const char* key : {"Version", "GitHash", "Compiler", "Flags"})
     BOOST_TEST(!code.read_string_attribute(key).empty(), key);
 
@@ -316,29 +340,100 @@ BOOST_AUTO_TEST_CASE(non_cubic_box_is_written_as_three_sides) {
 BOOST_AUTO_TEST_CASE(xdmf_sidecar_names_the_datasets) {
   const auto dir = testing::scratch_dir("io_xdmf");
   const auto file = dir / "snapshot_0007.hdf5";
-  io::write_snapshot(file, make_scene(), random_particles(12, 7), sample_info(), true);
+  Particles p = random_particles(12, 7);
+  // IDs past 2^33 (read as 32-bit if declared UInt Precision="8").
+  std::uint64_t* ids = p.gas().data<std::uint64_t>(Field::particle_ids);
+  for (std::size_t i = 0; i < p.gas().size(); ++i) ids[i] += (std::uint64_t(1) << 33) + 5;
+  io::write_snapshot(file, make_scene(), p, sample_info(), true);
   const auto xmf = dir / "snapshot_0007.xmf";
   BOOST_REQUIRE(std::filesystem::exists(xmf));
   const std::string text = read_text(xmf);
   for (const char* needle :
-       {"<Xdmf Version=\"2.0\">", "TopologyType=\"Polyvertex\" NumberOfElements=\"12\"",
-        "TopologyType=\"Polyvertex\" NumberOfElements=\"7\"", "GeometryType=\"XYZ\"",
-        "snapshot_0007.hdf5:/PartType0/Coordinates", "snapshot_0007.hdf5:/PartType0/Density",
-        "snapshot_0007.hdf5:/PartType0/SmoothingLength", "snapshot_0007.hdf5:/PartType1/Velocities",
-        "snapshot_0007.hdf5:/PartType1/ParticleIDs", "Dimensions=\"12 3\"",
-        "Name=\"Velocities\" AttributeType=\"Vector\"", "Name=\"Density\" AttributeType=\"Scalar\"",
-        "<Time Value=\"0.375\"/>"})
+       {"<Xdmf Version=\"2.0\">", "TopologyType=\"Polyvertex\" NumberOfElements=\"12\" NodesPerElement=\"1\"",
+        "TopologyType=\"Polyvertex\" NumberOfElements=\"7\" NodesPerElement=\"1\"",
+        "<DataItem Dimensions=\"12\" NumberType=\"Int\" Precision=\"4\" Format=\"HDF\">"
+        "snapshot_0007.hdf5:/XdmfTopology/PartType0</DataItem>",
+        "GeometryType=\"XYZ\"", "snapshot_0007.hdf5:/PartType0/Coordinates",
+        "snapshot_0007.hdf5:/PartType0/Density", "snapshot_0007.hdf5:/PartType0/SmoothingLength",
+        "snapshot_0007.hdf5:/PartType1/Velocities",
+        "<DataItem Dimensions=\"7\" NumberType=\"Int\" Precision=\"8\" Format=\"HDF\">"
+        "snapshot_0007.hdf5:/PartType1/ParticleIDs</DataItem>",
+        "Dimensions=\"12 3\"", "Name=\"Velocities\" AttributeType=\"Vector\"",
+        "Name=\"Density\" AttributeType=\"Scalar\"", "<Time Value=\"0.375\"/>"})
     BOOST_TEST(text.find(needle) != std::string::npos, needle);
   BOOST_TEST(text.find("PartType1/Density") == std::string::npos);
-  // Well-formed XML (Python's parser is stricter than a text search).
+  BOOST_TEST(text.find("UInt") == std::string::npos);
+  // The vertex lists: 0..N-1 per species.
+  const auto topology = io::H5File::open(file).open_group("XdmfTopology");
+  for (const auto& [group, n] : {std::pair{"PartType0", 12}, std::pair{"PartType1", 7}}) {
+    std::vector<std::int64_t> expected(n);
+    std::iota(expected.begin(), expected.end(), 0);
+    BOOST_TEST((topology.open_dataset(group).read_all<std::int64_t>() == expected), group);
+  }
+  // The structure ParaView's readers need (tests/io/check_xdmf.py: XML, shapes, types, times).
   std::string out;
   const int rc = testing::run_command(
-      "/usr/bin/python3 -c 'import sys, xml.etree.ElementTree as E; E.parse(sys.argv[1])' " + xmf.string(),
+      "/usr/bin/python3 " + testing::source_path("tests/io/check_xdmf.py").string() + " " + xmf.string(),
       &out);
   BOOST_TEST(rc == 0, out);
   // No temporary files are left behind.
   for (const auto& entry : std::filesystem::directory_iterator(dir))
     BOOST_TEST(entry.path().filename().string().find(".tmp") == std::string::npos, entry.path());
+}
+
+BOOST_AUTO_TEST_CASE(xdmf_time_series_holds_the_runs_snapshots) {
+  const auto dir = testing::scratch_dir("io_xdmf_series");
+  auto scene = make_scene();
+  const Particles p = random_particles(20, 6);
+  const auto write = [&](int index, double time) {
+    io::SnapshotInfo info = sample_info();
+    info.time = time;
+    info.output_index = index;
+    char name[32];
+    std::snprintf(name, sizeof name, "snapshot_%04d.hdf5", index);
+    io::write_snapshot(dir / name, scene, p, info, true);
+  };
+  const auto series = dir / "snapshots.xmf";
+  const auto check_series = [&](int count, const std::string& times) {
+    std::string out;
+    const int rc =
+        testing::run_command("/usr/bin/python3 " + testing::source_path("tests/io/check_xdmf.py").string() +
+                                 " " + series.string() + " --series " + std::to_string(count),
+                             &out);
+    BOOST_TEST(rc == 0, out);
+    BOOST_TEST(out.find("times " + times) != std::string::npos, out);
+  };
+  BOOST_TEST((io::xdmf_series_path(dir / "snapshot_0003.hdf5") == series));
+  BOOST_TEST((io::xdmf_series_path(dir / "run_12.hdf5") == dir / "runs.xmf"));
+  BOOST_TEST(!io::xdmf_series_path(dir / "dump_nonfinite.hdf5"));
+  write(0, 0.0);
+  write(1, 0.25);
+  write(2, 0.5);
+  check_series(3, "[0.0, 0.25, 0.5]");
+  BOOST_TEST(read_text(series).find("CollectionType=\"Temporal\"") != std::string::npos);
+  // A restart from before snapshot 1 writes it again: the series drops the old snapshot 2 until
+  // it is written again, then holds the new one.
+  write(1, 0.3);
+  check_series(2, "[0.0, 0.3]");
+  write(2, 0.6);
+  check_series(3, "[0.0, 0.3, 0.6]");
+  // Other files of the folder are not part of it.
+  io::write_snapshot(dir / "dump_nonfinite.hdf5", scene, p, sample_info(), true);
+  std::ofstream(dir / "snapshot_0001.hdf5.tmp.1") << "partial";
+  std::ofstream(dir / "other_0001.hdf5") << "not HDF5";
+  write(3, 0.75);
+  check_series(4, "[0.0, 0.3, 0.6, 0.75]");
+  // Snapshots in GADGET's units: the times are the files' /Header Time (check_xdmf compares).
+  scene = scene::Scene::from(scene::Parameters::from_string(
+      std::string(kScene).replace(std::string(kScene).find("units: internal"), 15, "units: gadget"),
+      "io_test.yml"));
+  scene.set_box({2.0, 2.0, 2.0});
+  write(4, 1.0);
+  check_series(5, "[0.0, 0.3, 0.6, 0.75, ");
+  const double t4 =
+      io::H5File::open(dir / "snapshot_0004.hdf5").open_group("Header").read_attribute<double>("Time")[0];
+  BOOST_TEST(t4 == scene.units.time_in_cgs() / (3.0856775814913673e21 / 1e5),
+             boost::test_tools::tolerance(1e-6));
 }
 
 BOOST_AUTO_TEST_CASE(kill_during_write_leaves_old_file_intact) {
