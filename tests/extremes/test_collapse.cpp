@@ -39,7 +39,10 @@ struct CollapseState {
 
 /// The state a snapshot holds (its densities and potentials are those of the snapshot's time).
 CollapseState state_of(const std::filesystem::path& snapshot) {
-  const auto gas = io::H5File::open(snapshot).open_group("PartType0");
+  const auto file = io::H5File::open(snapshot);
+  const auto gas = file.open_group("PartType0");
+  // Snapshots hold the kernel's support radius (GADGET's convention); h is that over gamma_K.
+  const double support_over_h = file.open_group("Code").read_attribute<double>("Kernel support over h").at(0);
   const auto m = gas.open_dataset("Masses").read_all<double>();
   const auto x = gas.open_dataset("Coordinates").read_all<double>();
   const auto v = gas.open_dataset("Velocities").read_all<double>();
@@ -56,8 +59,8 @@ CollapseState state_of(const std::filesystem::path& snapshot) {
     s.e_pot += 0.5 * m[i] * phi[i];
     s.e_comp += m[i] * compression_energy(rho[i]);
     s.rho_max = std::max(s.rho_max, rho[i]);
-    s.h_min = std::min(s.h_min, h[i]);
-    s.h_max = std::max(s.h_max, h[i]);
+    s.h_min = std::min(s.h_min, h[i] / support_over_h);
+    s.h_max = std::max(s.h_max, h[i] / support_over_h);
     for (int d = 0; d < 3; ++d) s.momentum[d] += m[i] * vi[d];
     s.angular_momentum[0] += m[i] * (r[1] * vi[2] - r[2] * vi[1]);
     s.angular_momentum[1] += m[i] * (r[2] * vi[0] - r[0] * vi[2]);
