@@ -1,4 +1,4 @@
-// The banyan commands: run, ic, check, params, tradeoff. Each returns the process exit code.
+// The banyan commands: run, ic, check, params, tradeoff, partition. Each returns the process exit code.
 #pragma once
 
 #include <string>
@@ -13,6 +13,7 @@ int command_ic(const std::vector<std::string>& args);
 int command_check(const std::vector<std::string>& args);
 int command_params(const std::vector<std::string>& args);
 int command_tradeoff(const std::vector<std::string>& args);
+int command_partition(const std::vector<std::string>& args);
 
 /// `banyan --version` text: version, git hash, compiler, SIMD targets.
 std::string version_text();

@@ -28,6 +28,8 @@ const char* kUsage =
     "  params            print the parameter reference (--markdown for a table)\n"
     "  tradeoff SCENE.yml  run a scene over a grid of settings against a reference: cost and errors\n"
     "                    of each (banyan tradeoff --help)\n"
+    "  partition SCENE.yml --ranks N,...  METIS domain decomposition of the top-level cells over\n"
+    "                    MPI ranks: cut, balance, bytes per rank (banyan partition --help)\n"
     "\n"
     "  --help, --version\n"
     "exit codes: 0 success, 1 internal error, 2 bad input, 3 numerical failure\n";
@@ -55,6 +57,7 @@ int main_dispatch(int argc, char** argv) {
     if (cmd == "check") return command_check(rest);
     if (cmd == "params") return command_params(rest);
     if (cmd == "tradeoff") return command_tradeoff(rest);
+    if (cmd == "partition") return command_partition(rest);
     std::cerr << "banyan: unknown command '" << cmd << "'\n" << kUsage;
     return static_cast<int>(ExitCode::bad_input);
   } catch (const std::exception& e) {
