@@ -3,6 +3,7 @@
 
 #include "app/commands/commands.h"
 #include "base/error.h"
+#include "base/mpi.h"
 #include "build_info.h"
 #include "simd/kernels.h"
 
@@ -14,6 +15,10 @@ std::string version_text() {
   s += "SIMD targets:";
   for (const auto& t : simd::compiled_targets()) s += " " + t;
   s += " (dispatch picks " + simd::dispatched_target() + ")\n";
+  s += "MPI: ";
+  s += mpi::active() ? std::to_string(mpi::size()) + " rank(s), thread level " + mpi::thread_level()
+                     : std::string("not started (run under mpirun or srun for ranks)");
+  s += "\n";
   return s;
 }
 
@@ -43,15 +48,19 @@ int main_dispatch(int argc, char** argv) {
   }
   const std::string cmd = args.front();
   std::vector<std::string> rest(args.begin() + 1, args.end());
-  try {
+  return mpi::run_agreed(cmd, [&]() -> int {
     if (cmd == "--help" || cmd == "-h" || cmd == "help") {
-      std::cout << kUsage;
+      if (mpi::rank() == 0) std::cout << kUsage;
       return 0;
     }
     if (cmd == "--version") {
-      std::cout << version_text();
+      if (mpi::rank() == 0) std::cout << version_text();
       return 0;
     }
+    // Only a run has work to share between ranks; the other commands would each do it N times.
+    if (mpi::size() > 1 && cmd != "run")
+      throw InputError("started on " + std::to_string(mpi::size()) +
+                       " MPI ranks: this command runs on one process; start it without mpirun");
     if (cmd == "run") return command_run(rest);
     if (cmd == "ic") return command_ic(rest);
     if (cmd == "check") return command_check(rest);
@@ -60,12 +69,7 @@ int main_dispatch(int argc, char** argv) {
     if (cmd == "partition") return command_partition(rest);
     std::cerr << "banyan: unknown command '" << cmd << "'\n" << kUsage;
     return static_cast<int>(ExitCode::bad_input);
-  } catch (const std::exception& e) {
-    const ExitCode code = exit_code_of(e);
-    std::cerr << "banyan " << cmd << ": " << (code == ExitCode::internal ? "internal error: " : "error: ")
-              << e.what() << "\n";
-    return static_cast<int>(code);
-  }
+  });
 }
 
 }  // namespace banyan::app
