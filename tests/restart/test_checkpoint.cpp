@@ -383,6 +383,15 @@ BOOST_AUTO_TEST_CASE(an_interrupted_extension_resumes_bitwise) {
   }
 }
 
+/// Runs `scene` on the command line into `dir` until its first step's checkpoint (a wall-time
+/// limit that any step exceeds).
+static void checkpoint_after_the_first_step(const std::filesystem::path& scene, const std::filesystem::path& dir) {
+  std::string out;
+  BOOST_REQUIRE(
+      banyan_cli("run " + scene.string() + " --output " + dir.string() + " -P Restarts:max_run_hours:1e-12",
+                 out) == 0);
+}
+
 BOOST_AUTO_TEST_CASE(a_restart_refuses_a_changed_physics_key) {
   // A checkpoint after the first step of a run to 0.4. Each refusal: exit 2, the key and both
   // values named, the run folder untouched. Then the resume the message asks for runs.
@@ -390,9 +399,7 @@ BOOST_AUTO_TEST_CASE(a_restart_refuses_a_changed_physics_key) {
   const auto scene = write_file(root / "evrard.yml", evrard_yaml(0.4));
   const auto dir = root / "run";
   std::string out;
-  BOOST_REQUIRE(
-      banyan_cli("run " + scene.string() + " --output " + dir.string() + " -P Restarts:max_run_hours:1e-12",
-                 out) == 0);
+  checkpoint_after_the_first_step(scene, dir);
   const auto stats_size = std::filesystem::file_size(dir / "statistics.csv");
   const std::string restart = " --restart " + dir.string();
   auto refused = [&](const std::string& args, const std::vector<std::string>& words) {
@@ -425,9 +432,7 @@ BOOST_AUTO_TEST_CASE(a_restart_changes_the_output_cadence) {
   const auto scene = write_file(root / "evrard.yml", evrard_yaml(0.4));
   const auto dir = root / "run";
   std::string out;
-  BOOST_REQUIRE(
-      banyan_cli("run " + scene.string() + " --output " + dir.string() + " -P Restarts:max_run_hours:1e-12",
-                 out) == 0);
+  checkpoint_after_the_first_step(scene, dir);
   const auto rows_before = statistics_rows(dir);
   BOOST_REQUIRE(
       banyan_cli(
