@@ -1,5 +1,6 @@
 #include "io/hdf5_file.h"
 
+#include <cstdint>
 #include <stdexcept>
 #include <system_error>
 
@@ -216,24 +217,60 @@ std::size_t H5Dataset::element_size() const {
 }
 
 void H5Dataset::transfer_rows(hsize_t first, hsize_t count, hid_t mem_type, void* out, const void* in) const {
-  if (count == 0) return;
+  const RowBlock block{first, count};
+  transfer_blocks(std::span<const RowBlock>(&block, 1), mem_type, out, in);
+}
+
+void H5Dataset::transfer_blocks(std::span<const RowBlock> blocks, hid_t mem_type, void* out,
+                                const void* in) const {
+  const bool collective = context_->comm != MPI_COMM_NULL;
+  hsize_t rows = 0;
+  for (const RowBlock& b : blocks) rows += b.count;
+  if (rows == 0 && !collective) return;
   const auto dims = shape();
   if (dims.empty()) fail("is a scalar, expected rows");
-  if (first + count > dims[0])
-    fail("rows " + std::to_string(first) + ".." + std::to_string(first + count) + " out of range (" +
-         std::to_string(dims[0]) + " rows)");
   std::vector<hsize_t> start(dims.size(), 0), block = dims;
-  start[0] = first;
-  block[0] = count;
   H5Id file_space(H5Dget_space(id()), H5Sclose);
-  check(H5Sselect_hyperslab(file_space.get(), H5S_SELECT_SET, start.data(), nullptr, block.data(), nullptr),
-        "cannot select rows");
+  H5S_seloper_t op = H5S_SELECT_SET;
+  hsize_t end = 0;  // one past the last row selected so far
+  for (const RowBlock& b : blocks) {
+    if (b.count == 0) continue;
+    if (b.first + b.count > dims[0] || b.first + b.count < b.first)
+      fail("rows " + std::to_string(b.first) + ".." + std::to_string(b.first + b.count) + " out of range (" +
+           std::to_string(dims[0]) + " rows)");
+    if (op == H5S_SELECT_OR && b.first < end)
+      fail("row blocks out of order: rows " + std::to_string(b.first) + ".." +
+           std::to_string(b.first + b.count) + " after rows up to " + std::to_string(end));
+    start[0] = b.first;
+    block[0] = b.count;
+    check(H5Sselect_hyperslab(file_space.get(), op, start.data(), nullptr, block.data(), nullptr),
+          "cannot select rows");
+    op = H5S_SELECT_OR;
+    end = b.first + b.count;
+  }
+  if (rows == 0) check(H5Sselect_none(file_space.get()), "cannot select no rows");
+  block[0] = rows;
   H5Id mem_space(H5Screate_simple(int(block.size()), block.data(), nullptr), H5Sclose);
   check(mem_space.get(), "cannot make a memory dataspace");
-  if (out)
-    check(H5Dread(id(), mem_type, mem_space.get(), file_space.get(), H5P_DEFAULT, out), "cannot read");
-  else
-    check(H5Dwrite(id(), mem_type, mem_space.get(), file_space.get(), H5P_DEFAULT, in), "cannot write");
+  H5Id transfer;
+  if (collective) {
+    transfer = H5Id(H5Pcreate(H5P_DATASET_XFER), H5Pclose);
+    check(transfer.get(), "cannot make a transfer property list");
+    check(H5Pset_dxpl_mpio(transfer.get(), H5FD_MPIO_COLLECTIVE), "cannot ask for collective transfers");
+  }
+  const hid_t xfer = collective ? transfer.get() : H5P_DEFAULT;
+  // A rank without rows passes a valid address all the same (HDF5 refuses a null buffer).
+  std::uint64_t nothing = 0;
+  const herr_t status =
+      out ? H5Dread(id(), mem_type, mem_space.get(), file_space.get(), xfer, rows ? out : &nothing)
+          : H5Dwrite(id(), mem_type, mem_space.get(), file_space.get(), xfer, rows ? in : &nothing);
+  if (!collective) return check(status, out ? "cannot read" : "cannot write");
+  // Every rank learns whether some rank failed, so that all leave the collective sequence together.
+  const int mine = status >= 0;
+  int all = 0;
+  MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_LAND, context_->comm);
+  if (!mine) fail(out ? "cannot read" : "cannot write");
+  if (!all) fail(std::string(out ? "cannot read" : "cannot write") + ": the transfer failed on another rank");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -330,6 +367,17 @@ H5File H5File::create(const std::filesystem::path& file) {
   auto context = std::make_shared<const H5Context>(H5Context{file, false});
   H5Id id(H5Fcreate(file.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose);
   if (!id.valid()) raise(*context, "cannot create the file");
+  return H5File(std::move(id), std::move(context));
+}
+
+H5File H5File::create_parallel(const std::filesystem::path& file, MPI_Comm comm) {
+  silence_hdf5_errors();
+  auto context = std::make_shared<const H5Context>(H5Context{file, false, comm});
+  H5Id access(H5Pcreate(H5P_FILE_ACCESS), H5Pclose);
+  if (!access.valid() || H5Pset_fapl_mpio(access.get(), comm, MPI_INFO_NULL) < 0)
+    raise(*context, "cannot set up the MPI-IO driver");
+  H5Id id(H5Fcreate(file.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, access.get()), H5Fclose);
+  if (!id.valid()) raise(*context, "cannot create the file (MPI-IO)");
   return H5File(std::move(id), std::move(context));
 }
 

@@ -1,9 +1,13 @@
 // A small RAII layer over the HDF5 C API: files, groups, datasets and attributes as move-only
 // handles, typed read/write helpers, and HDF5's error stack turned into exceptions that name the
 // file and the object. Files opened for reading are input: their failures throw InputError.
+// A file created with create_parallel() uses HDF5's MPI-IO driver: every call on it is then
+// collective over the file's communicator (all ranks, same order, same arguments), except the
+// rows each rank selects in write_row_blocks().
 #pragma once
 
 #include <hdf5.h>
+#include <mpi.h>
 
 #include <cstdint>
 #include <filesystem>
@@ -44,10 +48,17 @@ hid_t h5_native_type();
 /// The element class of a dataset or attribute as stored in the file.
 enum class H5Class { integer, floating, string, other };
 
-/// What failures report: the file, and whether it is input (InputError) or output.
+/// What failures report: the file, and whether it is input (InputError) or output; and, for a
+/// file opened with the MPI-IO driver, its communicator (raw data transfers are collective).
 struct H5Context {
   std::filesystem::path file;
   bool input = false;
+  MPI_Comm comm = MPI_COMM_NULL;
+};
+
+/// Rows [first, first + count) of a dataset.
+struct RowBlock {
+  hsize_t first = 0, count = 0;
 };
 
 /// Any object with attributes: file (root group), group or dataset.
@@ -128,6 +139,14 @@ class H5Dataset : public H5Object {
   void write_rows(hsize_t first, hsize_t count, const T* in) {
     transfer_rows(first, count, h5_native_type<T>(), nullptr, in);
   }
+  /// Writes the union of `blocks` (increasing, not overlapping) from `in`, which holds their
+  /// rows one after the other (row-major). In a parallel file this is one collective write
+  /// (H5FD_MPIO_COLLECTIVE): every rank calls it, each with its own blocks (none: it selects
+  /// nothing), and a failure on any rank throws on every rank.
+  template <class T>
+  void write_row_blocks(std::span<const RowBlock> blocks, const T* in) {
+    transfer_blocks(blocks, h5_native_type<T>(), nullptr, in);
+  }
   /// Every element, row-major, converted to T.
   template <class T>
   std::vector<T> read_all() const {
@@ -144,6 +163,7 @@ class H5Dataset : public H5Object {
   H5Dataset(H5Id id, std::shared_ptr<const H5Context> context, std::string path)
       : H5Object(std::move(id), std::move(context), std::move(path)) {}
   void transfer_rows(hsize_t first, hsize_t count, hid_t mem_type, void* out, const void* in) const;
+  void transfer_blocks(std::span<const RowBlock> blocks, hid_t mem_type, void* out, const void* in) const;
 };
 
 /// A group (or a file's root group): links to groups and datasets.
@@ -183,6 +203,11 @@ class H5File : public H5Group {
   static H5File open_rw(const std::filesystem::path& file);
   /// Creates (truncates) a file; failures throw std::runtime_error.
   static H5File create(const std::filesystem::path& file);
+  /// Creates (truncates) a file with the MPI-IO driver (H5Pset_fapl_mpio), collectively over
+  /// `comm`, which must outlive the file; failures throw std::runtime_error on every rank.
+  static H5File create_parallel(const std::filesystem::path& file, MPI_Comm comm);
+  /// True for a file of create_parallel().
+  bool parallel() const { return context_->comm != MPI_COMM_NULL; }
   /// Flushes and closes the file, reporting failures (the destructor cannot).
   void close();
 

@@ -35,6 +35,15 @@
 //    a /Header Dimension (GADGET has none), SWIFT's /Units names or a SWIFT scheme group;
 //    anything else is taken as GADGET's (support radius, divided by the running kernel's
 //    gamma_K). yt's SWIFT frontend does the same for SWIFT snapshots.
+//  - Many ranks (io/parallel_layout.h): one writer for both cases, the rows a process writes
+//    being the only difference (one process: one segment of everything, written in blocks of
+//    65536 rows exactly as before). Attributes and dataset creation are collective in parallel
+//    HDF5, so every rank writes rank 0's SnapshotInfo and the ranks' scene and field lists are
+//    compared by digest first; the layout is checked (every row written once) before the file
+//    exists, and each collective write tells every rank whether some rank failed, so that a
+//    failure ends every rank at the same call. Initial conditions are read by each rank
+//    independently (HDF5's default driver, its slab's rows); their checks are agreed between
+//    ranks phase by phase, so every rank throws the same InputError.
 #include "io/snapshot.h"
 
 #include <algorithm>
@@ -42,14 +51,17 @@
 #include <charconv>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <sstream>
+#include <stdexcept>
 #include <string_view>
 #include <type_traits>
 #include <vector>
 
 #include "base/error.h"
 #include "build_info.h"
+#include "domain/exchange.h"
 #include "io/atomic_file.h"
 #include "io/hdf5_file.h"
 #include "io/xdmf.h"
@@ -119,24 +131,270 @@ std::string number_text(double v) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Writing
+// Many ranks. Every function taking a communicator is collective over it; MPI_COMM_NULL means
+// one process alone, and then nothing here calls MPI (a plain `banyan run` has no MPI).
+
+int rank_in(MPI_Comm comm) {
+  int r = 0;
+  if (comm != MPI_COMM_NULL) MPI_Comm_rank(comm, &r);
+  return r;
+}
+int ranks_in(MPI_Comm comm) {
+  int n = 1;
+  if (comm != MPI_COMM_NULL) MPI_Comm_size(comm, &n);
+  return n;
+}
+
+/// `text` as rank `root` has it, on every rank.
+void broadcast(std::string& text, int root, MPI_Comm comm) {
+  unsigned long long length = text.size();
+  MPI_Bcast(&length, 1, MPI_UNSIGNED_LONG_LONG, root, comm);
+  text.resize(std::size_t(length));
+  if (length > 0) MPI_Bcast(text.data(), int(length), MPI_CHAR, root, comm);
+}
+
+/// The kinds of failure that agreed() carries from rank to rank.
+enum class Failure : int { none = 0, input, invalid_argument, other };
+
+/// Runs `body`, which must not wait on other ranks, on every rank of `comm`; when it throws on
+/// some, every rank throws the failure of the lowest of them (its type and message), so that no
+/// rank is left waiting in a collective that the others skip. Without a communicator it just
+/// runs `body`.
+template <class Body>
+void agreed(MPI_Comm comm, Body&& body) {
+  if (comm == MPI_COMM_NULL) return body();
+  Failure kind = Failure::none;
+  std::string message;
+  try {
+    body();
+  } catch (const InputError& e) {
+    kind = Failure::input, message = e.what();
+  } catch (const std::invalid_argument& e) {
+    kind = Failure::invalid_argument, message = e.what();
+  } catch (const std::exception& e) {
+    kind = Failure::other, message = e.what();
+  }
+  const int size = ranks_in(comm), mine = kind == Failure::none ? size : rank_in(comm);
+  int first = size;
+  MPI_Allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, comm);
+  if (first == size) return;
+  int code = static_cast<int>(kind);
+  MPI_Bcast(&code, 1, MPI_INT, first, comm);
+  broadcast(message, first, comm);
+  switch (static_cast<Failure>(code)) {
+    case Failure::input:
+      throw InputError(message);
+    case Failure::invalid_argument:
+      throw std::invalid_argument(message);
+    default:
+      throw std::runtime_error(message);
+  }
+}
+
+/// 64-bit FNV-1a of `text`: a digest to compare what ranks hold without sending it.
+std::uint64_t digest(std::string_view text) {
+  std::uint64_t h = 0xcbf29ce484222325ULL;
+  for (unsigned char c : text) h = (h ^ c) * 0x100000001b3ULL;
+  return h;
+}
+
+/// Throws std::invalid_argument on every rank when the ranks' `text` differ.
+void require_same_on_every_rank(const std::string& text, const std::string& what, MPI_Comm comm) {
+  const std::uint64_t mine[2] = {digest(text), ~digest(text)};
+  std::uint64_t all[2] = {0, 0};
+  MPI_Allreduce(mine, all, 2, MPI_UINT64_T, MPI_MAX, comm);
+  if (all[0] != ~all[1]) throw std::invalid_argument("the ranks disagree on " + what);
+}
 
 /// Writes a file under a temporary name and renames it into place once complete; on failure
-/// the temporary file is removed and the previous file stays.
+/// the temporary file is removed and the previous file stays. With a communicator the file is
+/// created with the MPI-IO driver by every rank (`body` is then collective) under rank 0's
+/// temporary name, and rank 0 renames it.
 template <class Body>
-void write_atomically(const std::filesystem::path& file, Body&& body) {
-  const auto tmp = temporary_name(file);
+void write_atomically(const std::filesystem::path& file, MPI_Comm comm, Body&& body) {
+  const bool lead = rank_in(comm) == 0;
+  std::string tmp = lead ? temporary_name(file).string() : std::string();
+  if (comm != MPI_COMM_NULL) broadcast(tmp, 0, comm);
   try {
-    H5File out = H5File::create(tmp);
+    H5File out = comm == MPI_COMM_NULL ? H5File::create(tmp) : H5File::create_parallel(tmp, comm);
     body(out);
     out.close();
   } catch (...) {
     std::error_code ec;
-    std::filesystem::remove(tmp, ec);
+    if (lead) std::filesystem::remove(tmp, ec);
     throw;
   }
-  commit_file(tmp, file);
+  agreed(comm, [&] {
+    if (lead) commit_file(tmp, file);
+  });
 }
+
+template <class Body>
+void write_atomically(const std::filesystem::path& file, Body&& body) {
+  write_atomically(file, MPI_COMM_NULL, std::forward<Body>(body));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Which rows each rank writes
+
+/// One species of one rank: its segments in file order, and how many writes of at most
+/// rows_per_write rows every rank makes per dataset (the most any rank needs).
+struct SpeciesPlan {
+  std::uint64_t total = 0;  ///< rows of the datasets
+  std::vector<FileSegment> segments;
+  std::uint64_t local = 0;  ///< rows this rank writes
+  std::uint64_t rows_per_write = kBlockRows;
+  std::uint64_t writes = 0;
+};
+using WritePlan = std::array<SpeciesPlan, particles::kSpeciesCount>;
+
+/// What is wrong with this rank's segments of one species (empty when nothing): segments in
+/// increasing file order within [0, total), covering each local particle once.
+std::string segment_error(const std::vector<FileSegment>& segments, std::uint64_t total, std::uint64_t size,
+                          int species) {
+  const std::string where = group_name(species) + ": ";
+  std::uint64_t end = 0, sum = 0;
+  std::vector<std::pair<std::uint64_t, std::uint64_t>> local;  // (local_first, count)
+  for (const FileSegment& g : segments) {
+    const std::string text = "segment (file " + std::to_string(g.file_first) + ", count " +
+                             std::to_string(g.count) + ", local " + std::to_string(g.local_first) + ")";
+    if (g.file_first < end) return where + text + " overlaps or precedes the one before";
+    if (g.count > total || g.file_first > total - g.count)
+      return where + text + " goes past the " + std::to_string(total) + " rows of the file";
+    if (g.count > size || g.local_first > size - g.count)
+      return where + text + " goes past the " + std::to_string(size) + " particles of the rank";
+    end = g.file_first + g.count;
+    sum += g.count;
+    if (g.count > 0) local.emplace_back(g.local_first, g.count);
+  }
+  if (sum != size)
+    return where + "the segments hold " + std::to_string(sum) + " particles, the rank has " +
+           std::to_string(size);
+  std::sort(local.begin(), local.end());
+  for (std::size_t k = 1; k < local.size(); ++k)
+    if (local[k].first < local[k - 1].first + local[k - 1].second)
+      return where + "two segments hold local particle " + std::to_string(local[k].first);
+  return {};
+}
+
+/// The plan of a layout, checked (else std::invalid_argument on every rank): each rank's
+/// segments as segment_error() wants, the same totals on every rank, and all ranks' segments
+/// tiling every row of the file exactly once (checked on rank 0).
+WritePlan plan_of(const SnapshotLayout& layout, const Particles& particles, MPI_Comm comm) {
+  constexpr int S = particles::kSpeciesCount;
+  WritePlan plan;
+  const std::uint64_t per_write = layout.max_rows_per_write > 0 ? layout.max_rows_per_write : kBlockRows;
+  std::string error;
+  for (int s = 0; s < S && error.empty(); ++s) {
+    SpeciesPlan& p = plan[s];
+    p.total = layout.total[s];
+    p.rows_per_write = per_write;
+    for (const FileSegment& g : layout.segments[s])
+      if (g.count > 0) p.segments.push_back(g);
+    p.local = particles.species[s].size();
+    p.writes = (p.local + per_write - 1) / per_write;
+    error = segment_error(p.segments, p.total, p.local, s);
+  }
+  if (comm == MPI_COMM_NULL) {  // one process writes every row
+    for (int s = 0; s < S && error.empty(); ++s)
+      if (plan[s].local != plan[s].total)
+        error = group_name(s) + " has " + std::to_string(plan[s].total) + " rows but the process holds " +
+                std::to_string(plan[s].local) + " particles";
+    if (!error.empty()) throw std::invalid_argument("snapshot layout: " + error);
+    return plan;
+  }
+  const int rank = rank_in(comm);
+  agreed(comm, [&] {
+    if (!error.empty())
+      throw std::invalid_argument("snapshot layout, rank " + std::to_string(rank) + ": " + error);
+  });
+  // Totals: the same everywhere (max of t and of ~t), and the sum of the ranks' particles.
+  std::array<std::uint64_t, 3 * S> mine{}, most{};
+  std::array<std::uint64_t, S> sum{}, local{};
+  for (int s = 0; s < S; ++s) {
+    mine[s] = plan[s].total, mine[S + s] = ~plan[s].total, mine[2 * S + s] = plan[s].writes;
+    local[s] = plan[s].local;
+  }
+  MPI_Allreduce(mine.data(), most.data(), 3 * S, MPI_UINT64_T, MPI_MAX, comm);
+  MPI_Allreduce(local.data(), sum.data(), S, MPI_UINT64_T, MPI_SUM, comm);
+  for (int s = 0; s < S; ++s) {
+    if (most[s] != ~most[S + s])
+      throw std::invalid_argument("snapshot layout: the ranks give different totals for " + group_name(s));
+    if (sum[s] != plan[s].total)
+      throw std::invalid_argument("snapshot layout: " + group_name(s) + " has " +
+                                  std::to_string(plan[s].total) + " rows but the ranks hold " +
+                                  std::to_string(sum[s]) + " particles");
+    plan[s].writes = most[2 * S + s];
+  }
+  // Every row written once: the ranks' segments, gathered on rank 0, tile [0, total).
+  const int size = ranks_in(comm);
+  for (int s = 0; s < S; ++s) {
+    std::vector<std::uint64_t> pairs;
+    for (const FileSegment& g : plan[s].segments) pairs.insert(pairs.end(), {g.file_first, g.count});
+    const int n = int(pairs.size());
+    std::vector<int> counts(rank == 0 ? size : 0), starts(rank == 0 ? size : 0);
+    MPI_Gather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, comm);
+    std::vector<std::uint64_t> all;
+    if (rank == 0) {
+      long long at = 0;
+      for (int r = 0; r < size; ++r) starts[r] = int(at), at += counts[r];
+      all.resize(std::size_t(at));
+    }
+    MPI_Gatherv(pairs.data(), n, MPI_UINT64_T, all.data(), counts.data(), starts.data(), MPI_UINT64_T, 0,
+                comm);
+    agreed(comm, [&] {
+      if (rank != 0) return;
+      std::vector<std::pair<std::uint64_t, std::uint64_t>> segments;
+      for (std::size_t k = 0; k < all.size(); k += 2) segments.emplace_back(all[k], all[k + 1]);
+      std::sort(segments.begin(), segments.end());
+      std::uint64_t end = 0;
+      for (const auto& [first, count] : segments) {
+        if (first != end)
+          throw std::invalid_argument(
+              "snapshot layout: " + group_name(s) + " rows " + std::to_string(std::min(first, end)) + ".." +
+              std::to_string(std::max(first, end)) +
+              (first > end ? " are written by no rank" : " are written by two ranks"));
+        end = first + count;
+      }
+    });
+  }
+  return plan;
+}
+
+/// Writes this rank's rows of `ds` in plan.writes writes (the same number on every rank) of at
+/// most rows_per_write rows: fill(local_first, rows, out, file_first) puts the row-major values
+/// of local particles [local_first, local_first + rows) in `out`; they go to rows
+/// [file_first, file_first + rows). One process writing everything writes blocks of
+/// rows_per_write rows in order.
+template <class T, class Fill>
+void write_planned(H5Dataset& ds, const SpeciesPlan& plan, std::size_t comps, Fill&& fill) {
+  const std::uint64_t per_write = plan.rows_per_write;
+  std::vector<T> buffer(std::size_t(std::min(plan.local, per_write)) * comps);
+  std::vector<RowBlock> blocks;
+  std::size_t next = 0;    // segment being written
+  std::uint64_t done = 0;  // its rows written so far
+  for (std::uint64_t w = 0; w < plan.writes; ++w) {
+    blocks.clear();
+    std::uint64_t filled = 0;
+    while (filled < per_write && next < plan.segments.size()) {
+      const FileSegment& g = plan.segments[next];
+      const std::uint64_t rows = std::min(per_write - filled, g.count - done);
+      fill(std::size_t(g.local_first + done), std::size_t(rows), buffer.data() + filled * comps,
+           g.file_first + done);
+      if (!blocks.empty() && blocks.back().first + blocks.back().count == g.file_first + done)
+        blocks.back().count += rows;
+      else
+        blocks.push_back({g.file_first + done, rows});
+      filled += rows;
+      done += rows;
+      if (done == g.count) ++next, done = 0;
+    }
+    ds.write_row_blocks(std::span<const RowBlock>(blocks), buffer.data());
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Writing
 
 /// Particle counts of the file's six types: gas, collisionless, then zeros.
 Counts counts_of(const Particles& p) {
@@ -298,15 +556,15 @@ void write_unit_attributes(H5Dataset& ds, const FieldInfo& fi, const scene::Unit
   ds.write_attribute("Description", fi.description);
 }
 
-/// Writes one field as an N x components row-major dataset (the store is component-major).
+/// Writes one field as an N x components row-major dataset (the store is component-major):
+/// this rank's rows as `plan` says.
 template <class T>
-H5Dataset write_field(H5Group& group, const ParticleStore& store, Field f, double scale = 1) {
+H5Dataset write_field(H5Group& group, const ParticleStore& store, Field f, double scale,
+                      const SpeciesPlan& plan) {
   const FieldInfo& fi = particles::info(f);
-  const std::size_t n = store.size(), comps = fi.components;
-  H5Dataset ds = group.create_dataset<T>(fi.name, field_shape(n, fi.components));
-  std::vector<T> block(std::min(n, kBlockRows) * comps);
-  for (std::size_t first = 0; first < n; first += kBlockRows) {
-    const std::size_t rows = std::min(kBlockRows, n - first);
+  const std::size_t comps = fi.components;
+  H5Dataset ds = group.create_dataset<T>(fi.name, field_shape(plan.total, fi.components));
+  write_planned<T>(ds, plan, comps, [&](std::size_t first, std::size_t rows, T* block, std::uint64_t) {
     for (std::size_t c = 0; c < comps; ++c) {
       const T* src = store.data<T>(f, int(c)) + first;
       if constexpr (std::is_floating_point_v<T>) {
@@ -317,27 +575,49 @@ H5Dataset write_field(H5Group& group, const ParticleStore& store, Field f, doubl
       }
       for (std::size_t r = 0; r < rows; ++r) block[r * comps + c] = src[r];
     }
-    ds.write_rows(first, rows, block.data());
-  }
+  });
   return ds;
 }
 
 /// Writes /PartTypeN with `fields`; with `units`, converted from `internal` to them and with
 /// unit attributes; SmoothingLength times `support_over_h` when > 0. Returns its XDMF grid.
 XdmfGrid write_species(H5File& f, int species, const ParticleStore& store, const std::vector<Field>& fields,
-                       double support_over_h, const scene::UnitSystem* units,
+                       const SpeciesPlan& plan, double support_over_h, const scene::UnitSystem* units,
                        const scene::UnitSystem* internal = nullptr) {
-  XdmfGrid grid{group_name(species), store.size(), {}, {}};
+  XdmfGrid grid{group_name(species), std::size_t(plan.total), {}, {}};
   H5Group g = f.create_group(grid.group);
   for (Field field : fields) {
     const FieldInfo& fi = particles::info(field);
     double scale = units && internal ? unit_scale(*internal, *units, fi.units) : 1.0;
     if (field == Field::smoothing_length && support_over_h > 0) scale *= support_over_h;
-    H5Dataset ds =
-        visit_type(fi.type, [&](auto tag) { return write_field<decltype(tag)>(g, store, field, scale); });
+    H5Dataset ds = visit_type(
+        fi.type, [&](auto tag) { return write_field<decltype(tag)>(g, store, field, scale, plan); });
     if (units) write_unit_attributes(ds, fi, *units);
   }
   return grid;
+}
+
+/// /XdmfTopology/PartTypeN = 0, 1, ..., count - 1 (int32, or int64 past 2^31 - 1) for every grid
+/// with particles, each rank writing its rows (the value of a row is its index), as
+/// io::write_xdmf_topology does for one process.
+void write_topology(H5File& f, const std::vector<XdmfGrid>& grids,
+                    const std::vector<const SpeciesPlan*>& plans) {
+  H5Group g = f.create_group(kXdmfTopologyGroup);
+  for (std::size_t k = 0; k < grids.size(); ++k) {
+    const XdmfGrid& grid = grids[k];
+    if (grid.count == 0) continue;
+    auto write = [&](auto tag) {
+      using T = decltype(tag);
+      H5Dataset ds = g.create_dataset<T>(grid.group, {hsize_t(grid.count)});
+      write_planned<T>(ds, *plans[k], 1, [](std::size_t, std::size_t rows, T* out, std::uint64_t file_first) {
+        for (std::size_t r = 0; r < rows; ++r) out[r] = static_cast<T>(file_first + r);
+      });
+    };
+    if (grid.count - 1 <= std::size_t(std::numeric_limits<std::int32_t>::max()))
+      write(std::int32_t{});
+    else
+      write(std::int64_t{});
+  }
 }
 
 std::vector<Field> snapshot_fields(const ParticleStore& store) {
@@ -516,14 +796,15 @@ void check_dataset(const H5Dataset& ds, const FieldInfo& fi, std::uint64_t n, in
   if (fi.id == Field::particle_ids && cls != H5Class::integer) ds.fail("ParticleIDs must be integers");
 }
 
-/// Reads an N x components dataset into the store's component-major arrays, block by block.
+/// Reads rows [file_first, file_first + size()) of an N x components dataset into the store's
+/// component-major arrays, block by block.
 template <class T>
-void read_field(const H5Dataset& ds, ParticleStore& store, Field f) {
+void read_field(const H5Dataset& ds, ParticleStore& store, Field f, std::uint64_t file_first) {
   const std::size_t n = store.size(), comps = particles::info(f).components;
   std::vector<T> block(std::min(n, kBlockRows) * comps);
   for (std::size_t first = 0; first < n; first += kBlockRows) {
     const std::size_t rows = std::min(kBlockRows, n - first);
-    ds.read_rows(first, rows, block.data());
+    ds.read_rows(file_first + first, rows, block.data());
     for (std::size_t c = 0; c < comps; ++c) {
       T* dst = store.data<T>(f, int(c)) + first;
       for (std::size_t r = 0; r < rows; ++r) dst[r] = block[r * comps + c];
@@ -531,13 +812,16 @@ void read_field(const H5Dataset& ds, ParticleStore& store, Field f) {
   }
 }
 
-/// Reads ParticleIDs of any integer type; signed IDs must not be negative.
-void read_ids(const H5Dataset& ds, ParticleStore& store) {
-  if (!ds.is_signed()) return read_field<std::uint64_t>(ds, store, Field::particle_ids);
-  const std::vector<std::int64_t> ids = ds.read_all<std::int64_t>();
+/// Reads ParticleIDs of any integer type (rows from file_first on); signed IDs must not be
+/// negative.
+void read_ids(const H5Dataset& ds, ParticleStore& store, std::uint64_t file_first) {
+  if (!ds.is_signed()) return read_field<std::uint64_t>(ds, store, Field::particle_ids, file_first);
+  std::vector<std::int64_t> ids(store.size());
+  ds.read_rows(file_first, ids.size(), ids.data());
   std::uint64_t* dst = store.data<std::uint64_t>(Field::particle_ids);
   for (std::size_t i = 0; i < ids.size(); ++i) {
-    if (ids[i] < 0) ds.fail("particle " + std::to_string(i) + " has negative ID " + std::to_string(ids[i]));
+    if (ids[i] < 0)
+      ds.fail("particle " + std::to_string(file_first + i) + " has negative ID " + std::to_string(ids[i]));
     dst[i] = static_cast<std::uint64_t>(ids[i]);
   }
 }
@@ -574,12 +858,14 @@ void handle_missing(const H5Group& group, const FieldInfo& fi, ParticleStore& st
   }
 }
 
-/// Reads every in_ics field the store has from /PartTypeN (n particles).
-SpeciesRead read_species(const H5File& f, int species, std::uint64_t n, ParticleStore& store,
-                         const std::vector<double>& mass_table) {
+/// Reads every in_ics field the store has from /PartTypeN (n particles): the rows of `slab`
+/// (all n for a whole read). The checks of the datasets are made whatever the slab, so that every
+/// reader of a file finds the same faults.
+SpeciesRead read_species(const H5File& f, int species, std::uint64_t n, domain::SlabRange slab,
+                         ParticleStore& store, const std::vector<double>& mass_table) {
   SpeciesRead out;
   store.resize(0);
-  store.resize(n);
+  store.resize(slab.count);
   const std::string name = group_name(species);
   if (!f.has(name)) {
     if (n > 0)
@@ -604,18 +890,18 @@ SpeciesRead read_species(const H5File& f, int species, std::uint64_t n, Particle
     const H5Dataset ds = g.open_dataset(*dataset);
     check_dataset(ds, fi, n, species);
     if (field == Field::particle_ids) {
-      read_ids(ds, store);
+      read_ids(ds, store, slab.first);
       out.has_ids = true;
     } else {
-      visit_type(fi.type, [&](auto tag) { read_field<decltype(tag)>(ds, store, field); });
+      visit_type(fi.type, [&](auto tag) { read_field<decltype(tag)>(ds, store, field, slab.first); });
     }
     out.sources[index_of(field)] = *dataset;
   }
   return out;
 }
 
-/// Numbers species that had no ParticleIDs from one past the largest ID in the file.
-void assign_missing_ids(Particles& p, const std::array<SpeciesRead, particles::kSpeciesCount>& read) {
+/// The largest ParticleID this process read (0 when none).
+std::uint64_t largest_id(const Particles& p, const std::array<SpeciesRead, particles::kSpeciesCount>& read) {
   std::uint64_t largest = 0;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     const ParticleStore& store = p.species[s];
@@ -623,27 +909,39 @@ void assign_missing_ids(Particles& p, const std::array<SpeciesRead, particles::k
     const std::uint64_t* ids = store.data<std::uint64_t>(Field::particle_ids);
     largest = std::max(largest, *std::max_element(ids, ids + store.size()));
   }
+  return largest;
+}
+
+/// Numbers species that had no ParticleIDs from one past `largest`, the largest ID in the file:
+/// species after species (`total` particles each), by file index (this process holds rows
+/// from `first` on).
+void assign_missing_ids(Particles& p, const std::array<SpeciesRead, particles::kSpeciesCount>& read,
+                        std::uint64_t largest,
+                        const std::array<std::uint64_t, particles::kSpeciesCount>& first,
+                        const Counts& total) {
   std::uint64_t next = largest + 1;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     ParticleStore& store = p.species[s];
-    if (read[s].has_ids || store.empty()) continue;
+    if (read[s].has_ids || total[s] == 0) continue;
     std::uint64_t* ids = store.data<std::uint64_t>(Field::particle_ids);
-    for (std::size_t i = 0; i < store.size(); ++i) ids[i] = next++;
+    for (std::size_t i = 0; i < store.size(); ++i) ids[i] = next + first[s] + i;
+    next += total[s];
   }
 }
 
-/// "particle 12 (ID 13)": a particle named by index and ID, for messages.
-std::string particle_text(const ParticleStore& store, std::size_t i) {
-  return "particle " + std::to_string(i) + " (ID " +
+/// "particle 12 (ID 13)": a particle named by its index in the file (this process's store
+/// holds the rows from `first` on) and ID, for messages.
+std::string particle_text(const ParticleStore& store, std::size_t i, std::uint64_t first) {
+  return "particle " + std::to_string(first + i) + " (ID " +
          std::to_string(store.data<std::uint64_t>(Field::particle_ids)[i]) + ")";
 }
 
 /// Checks one value: finite, and positive (masses, smoothing lengths) or non-negative (energies).
 template <class T>
-void check_value(const H5Group& g, const std::string& dataset, const ParticleStore& store, Field f,
-                 std::size_t i, int c, T v) {
+void check_value(const H5Group& g, const std::string& dataset, const ParticleStore& store,
+                 std::uint64_t first, Field f, std::size_t i, int c, T v) {
   const auto fail = [&](const std::string& what) {
-    g.fail_child(dataset, particle_text(store, i) + ": " + what);
+    g.fail_child(dataset, particle_text(store, i, first) + ": " + what);
   };
   if (!std::isfinite(v)) {
     const int comps = particles::info(f).components;
@@ -655,8 +953,9 @@ void check_value(const H5Group& g, const std::string& dataset, const ParticleSto
   if (f == Field::internal_energy && v < 0) fail("value " + number_text(double(v)) + " must be >= 0");
 }
 
-/// Checks every floating-point value a species read from the file.
-void validate_species(const H5File& f, int species, const ParticleStore& store, const Sources& sources) {
+/// Checks every floating-point value a species read from the file (rows from `first` on).
+void validate_species(const H5File& f, int species, const ParticleStore& store, const Sources& sources,
+                      std::uint64_t first) {
   if (store.empty()) return;
   const H5Group g = f.open_group(group_name(species));
   for (Field field : store.fields()) {
@@ -667,7 +966,8 @@ void validate_species(const H5File& f, int species, const ParticleStore& store, 
       if constexpr (std::is_floating_point_v<T>) {
         for (int c = 0; c < particles::info(field).components; ++c) {
           const T* v = store.data<T>(field, c);
-          for (std::size_t i = 0; i < store.size(); ++i) check_value(g, dataset, store, field, i, c, v[i]);
+          for (std::size_t i = 0; i < store.size(); ++i)
+            check_value(g, dataset, store, first, field, i, c, v[i]);
         }
       }
     });
@@ -701,15 +1001,51 @@ void check_unique_ids(const H5File& f, const Particles& p) {
 
 void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene, const Particles& particles,
                     const SnapshotInfo& info, bool xdmf) {
+  write_snapshot(file, scene, particles, info, xdmf, whole_layout(particles));
+}
+
+void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene, const Particles& particles,
+                    const SnapshotInfo& info_given, bool xdmf, const SnapshotLayout& layout) {
+  // One rank writes as one process does, with HDF5's default driver: the same bytes.
+  const MPI_Comm comm = ranks_in(layout.comm) > 1 ? layout.comm : MPI_COMM_NULL;
+  const WritePlan plan = plan_of(layout, particles, comm);
+  SnapshotInfo info = info_given;
+  if (comm != MPI_COMM_NULL) {
+    // Attributes are collective: every rank writes rank 0's info, and the rest must agree.
+    MPI_Bcast(&info.time, 1, MPI_DOUBLE, 0, comm);
+    MPI_Bcast(&info.step, 1, MPI_LONG_LONG, 0, comm);
+    MPI_Bcast(&info.output_index, 1, MPI_INT, 0, comm);
+    MPI_Bcast(&info.kernel_support_factor, 1, MPI_DOUBLE, 0, comm);
+    int all_fields = info.all_fields;
+    MPI_Bcast(&all_fields, 1, MPI_INT, 0, comm);
+    info.all_fields = all_fields != 0;
+    broadcast(info.simd_target, 0, comm);
+    broadcast(info.kernel, 0, comm);
+    std::ostringstream held;
+    held << scene.dimension << ' ' << number_text(scene.box_size[0]) << ' ' << number_text(scene.box_size[1])
+         << ' ' << number_text(scene.box_size[2]) << ' ' << number_text(scene.units.length_in_cgs) << ' '
+         << number_text(scene.units.mass_in_cgs) << ' ' << number_text(scene.units.velocity_in_cgs) << '\n';
+    for (const auto& [key, value] : scene.params.all()) held << key << '=' << value << '\n';
+    for (const ParticleStore& store : particles.species) {
+      for (Field f : info.all_fields ? store.fields() : snapshot_fields(store))
+        held << particles::info(f).name << ' ';
+      held << '\n';
+    }
+    require_same_on_every_rank(
+        held.str(), "the scene, its units or the particles' fields of snapshot " + file.string(), comm);
+  }
   std::vector<XdmfGrid> grids;
+  std::vector<const SpeciesPlan*> grid_plans;
   const double support = info.kernel_support_factor;
   const scene::UnitSystem out = output_units(scene);
   const double length = unit_scale(scene.units, out, {0, 1, 0, 0}),
                time = unit_scale(scene.units, out, {0, 0, 1, 0});
   const std::array<double, 3> box{scene.box_size[0] * length, scene.box_size[1] * length,
                                   scene.box_size[2] * length};
-  write_atomically(file, [&](H5File& f) {
-    H5Group header = write_header(f, box, scene.dimension, info.time * time, counts_of(particles));
+  Counts counts{};
+  for (int s = 0; s < particles::kSpeciesCount; ++s) counts[s] = plan[s].total;
+  write_atomically(file, comm, [&](H5File& f) {
+    H5Group header = write_header(f, box, scene.dimension, info.time * time, counts);
     header.write_attribute("Step", std::int64_t(info.step));
     header.write_attribute("OutputIndex", std::int32_t(info.output_index));
     write_units(f, out);
@@ -717,57 +1053,107 @@ void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene
     write_code(f, info);
     for (int s = 0; s < particles::kSpeciesCount; ++s) {
       const ParticleStore& store = particles.species[s];
-      if (store.empty()) continue;
+      if (plan[s].total == 0) continue;
       grids.push_back(write_species(f, s, store, info.all_fields ? store.fields() : snapshot_fields(store),
-                                    support, &out, &scene.units));
+                                    plan[s], support, &out, &scene.units));
+      grid_plans.push_back(&plan[s]);
     }
-    if (xdmf) write_xdmf_topology(f, grids);
+    if (xdmf) write_topology(f, grids, grid_plans);
   });
   if (!xdmf) return;
-  // The sidecar and the series describe the file as written.
-  const XdmfSnapshot written = read_xdmf_snapshot(file);
-  write_text_atomic(xdmf_path(file), xdmf_text(written));
-  update_xdmf_series(file, written);
+  // The sidecar and the series describe the file as written; rank 0 writes them.
+  agreed(comm, [&] {
+    if (rank_in(comm) != 0) return;
+    const XdmfSnapshot written = read_xdmf_snapshot(file);
+    write_text_atomic(xdmf_path(file), xdmf_text(written));
+    update_xdmf_series(file, written);
+  });
 }
+
+namespace {
+
+/// The reader behind read_initial_conditions (comm = MPI_COMM_NULL: every row, errors thrown
+/// where found) and read_initial_conditions_slab (this rank's slab of each species; each phase's
+/// errors agreed over the ranks before the next collective).
+IcSlab read_ics(const std::filesystem::path& file, Particles& particles, double kernel_support_over_h,
+                MPI_Comm comm) {
+  constexpr int S = particles::kSpeciesCount;
+  const int rank = rank_in(comm), size = ranks_in(comm);
+  IcSlab slab;
+  IcFileHeader& out = slab.header;
+  std::optional<H5File> f;
+  std::array<SpeciesRead, S> read;
+  Counts n{};
+  agreed(comm, [&] {
+    f.emplace(H5File::open(file));
+    if (!f->has("Header")) f->fail("missing group /Header (not a GADGET/SWIFT initial-conditions file)");
+    const H5Group header = f->open_group("Header");
+    out = read_header_values(header);
+    n = read_counts(header);
+    if (n[0] + n[1] == 0) header.fail("no particles: NumPart_ThisFile is all zeros");
+    if (out.entropy_flag && n[0] > 0 && particles.gas().has(Field::internal_energy))
+      header.fail(
+          "Flag_Entropy_ICs = 1: entropic-function ICs are not supported; store the specific internal "
+          "energy u = A rho^(gamma-1) / (gamma-1) in InternalEnergy and set Flag_Entropy_ICs = 0");
+    const std::vector<double> mass_table = optional_attribute<double>(header, "MassTable");
+    for (int s = 0; s < S; ++s) {
+      const domain::SlabRange rows = domain::slab_range(n[s], rank, size);
+      slab.first[s] = rows.first;
+      slab.total[s] = n[s];
+      read[s] = read_species(*f, s, n[s], rows, particles.species[s], mass_table);
+    }
+  });
+
+  std::uint64_t largest = largest_id(particles, read);
+  if (comm != MPI_COMM_NULL) {
+    const std::uint64_t mine = largest;
+    MPI_Allreduce(&mine, &largest, 1, MPI_UINT64_T, MPI_MAX, comm);
+  }
+  assign_missing_ids(particles, read, largest, slab.first, n);
+  agreed(comm, [&] {
+    for (int s = 0; s < S; ++s) validate_species(*f, s, particles.species[s], read[s].sources, slab.first[s]);
+  });
+  if (comm == MPI_COMM_NULL) {
+    check_unique_ids(*f, particles);
+  } else {
+    const domain::IdCheck ids = domain::check_ids(particles, comm);  // the same outcome on every rank
+    if (!ids.ok())
+      f->fail(ids.message +
+              (size > 1 ? " (particle indices count from the first row of each rank's slab)" : ""));
+  }
+
+  agreed(comm, [&] {
+    const ConventionFound convention = find_convention(*f, f->open_group("Header"));
+    out.smoothing_length_convention = convention.convention;
+    out.smoothing_length_origin = convention.origin;
+    out.smoothing_length_divisor = convention.divisor > 0 ? convention.divisor : kernel_support_over_h;
+    const bool needs_h = !read[0].sources[index_of(Field::smoothing_length)].empty();
+    if (needs_h && !(out.smoothing_length_divisor > 0))
+      f->fail_child("PartType0/" + read[0].sources[index_of(Field::smoothing_length)],
+                    convention.origin +
+                        ": read as the kernel support radius, whose conversion to h needs the "
+                        "kernel's support over h, which the caller did not give");
+  });
+  to_smoothing_length(particles.gas(), out.smoothing_length_divisor);
+  return slab;
+}
+
+}  // namespace
 
 IcFileHeader read_initial_conditions(const std::filesystem::path& file, Particles& particles,
                                      double kernel_support_over_h) {
-  const H5File f = H5File::open(file);
-  if (!f.has("Header")) f.fail("missing group /Header (not a GADGET/SWIFT initial-conditions file)");
-  const H5Group header = f.open_group("Header");
-  IcFileHeader out = read_header_values(header);
-  const Counts n = read_counts(header);
-  if (n[0] + n[1] == 0) header.fail("no particles: NumPart_ThisFile is all zeros");
-  if (out.entropy_flag && n[0] > 0 && particles.gas().has(Field::internal_energy))
-    header.fail(
-        "Flag_Entropy_ICs = 1: entropic-function ICs are not supported; store the specific internal "
-        "energy u = A rho^(gamma-1) / (gamma-1) in InternalEnergy and set Flag_Entropy_ICs = 0");
-  const std::vector<double> mass_table = optional_attribute<double>(header, "MassTable");
+  return read_ics(file, particles, kernel_support_over_h, MPI_COMM_NULL).header;
+}
 
-  std::array<SpeciesRead, particles::kSpeciesCount> read;
-  for (int s = 0; s < particles::kSpeciesCount; ++s)
-    read[s] = read_species(f, s, n[s], particles.species[s], mass_table);
-  assign_missing_ids(particles, read);
-  for (int s = 0; s < particles::kSpeciesCount; ++s)
-    validate_species(f, s, particles.species[s], read[s].sources);
-  check_unique_ids(f, particles);
-
-  const ConventionFound convention = find_convention(f, header);
-  out.smoothing_length_convention = convention.convention;
-  out.smoothing_length_origin = convention.origin;
-  out.smoothing_length_divisor = convention.divisor > 0 ? convention.divisor : kernel_support_over_h;
-  const bool needs_h = !read[0].sources[index_of(Field::smoothing_length)].empty();
-  if (needs_h && !(out.smoothing_length_divisor > 0))
-    f.fail_child("PartType0/" + read[0].sources[index_of(Field::smoothing_length)],
-                 convention.origin +
-                     ": read as the kernel support radius, whose conversion to h needs the "
-                     "kernel's support over h, which the caller did not give");
-  to_smoothing_length(particles.gas(), out.smoothing_length_divisor);
-  return out;
+IcSlab read_initial_conditions_slab(const std::filesystem::path& file, Particles& particles,
+                                    double kernel_support_over_h, MPI_Comm comm) {
+  if (comm == MPI_COMM_NULL) throw std::invalid_argument("read_initial_conditions_slab: no communicator");
+  return read_ics(file, particles, kernel_support_over_h, comm);
 }
 
 void write_initial_conditions(const std::filesystem::path& file, const Particles& particles,
                               const std::array<double, 3>& box_size, int dimension) {
+  const WritePlan plan = plan_of(whole_layout(particles), particles, MPI_COMM_NULL);
   write_atomically(file, [&](H5File& f) {
     write_header(f, box_size, dimension, 0.0, counts_of(particles));
     H5Group code = f.create_group("Code");
@@ -776,7 +1162,7 @@ void write_initial_conditions(const std::filesystem::path& file, const Particles
     write_convention(code, 0);  // h, as SWIFT's ICs
     for (int s = 0; s < particles::kSpeciesCount; ++s) {
       const ParticleStore& store = particles.species[s];
-      if (!store.empty()) write_species(f, s, store, ic_fields(store), 0, nullptr);
+      if (!store.empty()) write_species(f, s, store, ic_fields(store), plan[s], 0, nullptr);
     }
   });
 }

@@ -9,9 +9,11 @@
 #pragma once
 
 #include <array>
+#include <cstdint>
 #include <filesystem>
 #include <string>
 
+#include "io/parallel_layout.h"
 #include "particles/particle_store.h"
 #include "scene/scene.h"
 
@@ -35,6 +37,19 @@ struct SnapshotInfo {
 /// sidecar and, for a file named BASE_NNNN.hdf5, the run's time series BASEs.xmf.
 void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene,
                     const particles::Particles& particles, const SnapshotInfo& info, bool xdmf);
+
+/// The same file written by the ranks of `layout.comm` together, each passing its own particles
+/// and where they go (layout_by_top_cell): the datasets are created with the layout's totals
+/// and each rank writes its segments, collectively with the MPI-IO driver; the attributes are
+/// rank 0's `info` and the scene (which every rank must hold the same); rank 0 renames the file
+/// into place and writes the XDMF sidecar and series once it is closed. Collective over
+/// layout.comm. The file is the one write_snapshot() writes from all the particles in file
+/// order (h5diff finds no difference); with MPI_COMM_NULL or one rank it is that very file,
+/// byte for byte. A layout that does not write every row once (or that some rank's particles
+/// do not match) throws std::invalid_argument on every rank before the file is created.
+void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene,
+                    const particles::Particles& particles, const SnapshotInfo& info, bool xdmf,
+                    const SnapshotLayout& layout);
 
 /// What an IC file's SmoothingLength holds, and how the reader told.
 enum class SmoothingLengthConvention {
@@ -66,6 +81,23 @@ struct IcFileHeader {
 /// (the running kernel's gamma_K; 0 refuses such a file when the gas needs smoothing lengths).
 IcFileHeader read_initial_conditions(const std::filesystem::path& file, particles::Particles& particles,
                                      double kernel_support_over_h = 0);
+
+/// What one rank read of an IC file: the header (as read_initial_conditions returns it), and per
+/// species the particles in the file and this rank's first row.
+struct IcSlab {
+  IcFileHeader header;
+  std::array<std::uint64_t, particles::kSpeciesCount> first{}, total{};
+};
+
+/// This rank's slab of each species of an IC file, rows [N r / P, N (r + 1) / P) of the P ranks
+/// of `comm` (domain::slab_range), read independently by each rank, then checked and converted
+/// as read_initial_conditions does (the same code): the slabs of all ranks together are its
+/// result, bit for bit (IDs a species lacks are numbered by file index). Collective over `comm`:
+/// a fault any rank finds throws on every rank, the InputError of the lowest such rank (naming
+/// the file, dataset and file index of the particle); duplicate IDs are found across ranks
+/// (domain::check_ids). The slabs then go to their owners (domain::distribute_initial_conditions).
+IcSlab read_initial_conditions_slab(const std::filesystem::path& file, particles::Particles& particles,
+                                    double kernel_support_over_h, MPI_Comm comm);
 
 /// Writes an initial-conditions file in the SWIFT layout (what `banyan ic` produces).
 void write_initial_conditions(const std::filesystem::path& file, const particles::Particles& particles,
