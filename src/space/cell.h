@@ -30,6 +30,12 @@ struct Cell {
                                                kNoCell, kNoCell, kNoCell, kNoCell};
   std::int16_t depth = 0;
   bool split = false;
+  /// Whether the cell's top-level cell is owned by another MPI rank (Space::owner). Such a cell
+  /// holds no particles of this rank and is not split; later a proxy fills it with the owner's
+  /// particles and tree. The physics reads it exactly as it reads a local cell: this flag is
+  /// the only difference (SWIFT's nodeID). Always false on one rank. (It sits in what was the
+  /// padding after `split`: sizeof(Cell) is unchanged.)
+  bool foreign = false;
   /// Largest smoothing length of the cell's gas particles (SPH) now (a bound where not drifted).
   double h_max = 0;
   /// Largest distance a particle has drifted since the last rebuild.

@@ -30,14 +30,78 @@ double max_radius(const particles::ParticleStore& gas, const std::vector<std::si
 
 }  // namespace
 
+GridInputs Space::grid_inputs(const particles::Particles& particles, double interaction_radius) const {
+  GridInputs in;
+  in.particles = particles.total();
+  in.interaction_radius = interaction_radius;
+  if (!settings_.periodic)
+    for (const auto& store : particles.species)
+      for (int d = 0; d < settings_.dimension; ++d) {
+        const double* x = store.data<double>(Field::coordinates, d);
+        for (std::size_t i = 0; i < store.size(); ++i) {
+          in.lo[d] = std::min(in.lo[d], x[i]);
+          in.hi[d] = std::max(in.hi[d], x[i]);
+        }
+      }
+  return in;
+}
+
+TopGeometry Space::top_grid(const SpaceSettings& settings, const GridInputs& in) {
+  const int dim = settings.dimension;
+  const double interaction_radius = in.interaction_radius;
+  TopGeometry g;
+  // The domain: the periodic box, or the particles' bounding box.
+  std::array<double, 3> extent{1, 1, 1};
+  if (settings.periodic) {
+    for (int d = 0; d < dim; ++d) extent[d] = settings.box[d];
+  } else {
+    for (int d = 0; d < dim; ++d) {
+      // Pad so that no particle sits on the upper face, and keep a non-zero extent for
+      // degenerate sets (one particle, all particles on a plane).
+      double w = in.hi[d] - in.lo[d];
+      const double pad = std::max({w * 1e-6, std::fabs(in.hi[d]) * 1e-12, 1e-300});
+      if (!(w > 0)) w = std::max({interaction_radius, std::fabs(in.lo[d]) * 1e-9, 1e-300});
+      g.origin[d] = in.lo[d] - pad;
+      extent[d] = w + 2 * pad;
+    }
+    // A cubic domain keeps cells cubic.
+    double w = 0;
+    for (int d = 0; d < dim; ++d) w = std::max(w, extent[d]);
+    for (int d = 0; d < dim; ++d) extent[d] = w;
+  }
+
+  // The grid: cells at least one interaction radius wide, about as many as the
+  // particle count needs.
+  const double target = std::pow(double(in.particles) / std::max(1, settings.cell_split_size), 1.0 / dim);
+  for (int d = 0; d < dim; ++d) {
+    int n = std::clamp(static_cast<int>(std::ceil(target)), 1, settings.max_top_cells);
+    if (interaction_radius > 0)
+      n = std::min(n, std::max(1, static_cast<int>(std::floor(extent[d] / interaction_radius))));
+    if (settings.periodic) {
+      if (interaction_radius > extent[d] / 3)
+        throw NumericalError("interaction radius " + std::to_string(interaction_radius) +
+                             " exceeds a third of the periodic box side " + std::to_string(extent[d]) +
+                             " (smoothing lengths too large for the box: lower SPH:h_max or add particles)");
+      n = std::max(n, 3);
+    }
+    g.dims[d] = n;
+    g.width[d] = extent[d] / n;
+  }
+  return g;
+}
+
 void Space::rebuild(particles::Particles& particles, double interaction_radius, std::int64_t ti) {
+  rebuild(particles, grid_inputs(particles, interaction_radius), Ownership{}, ti);
+}
+
+void Space::rebuild(particles::Particles& particles, const GridInputs& global, const Ownership& ownership,
+                    std::int64_t ti) {
   const int dim = settings_.dimension;
   ++rebuilds_;
-  rebuild_radius_ = interaction_radius;
+  rebuild_radius_ = global.interaction_radius;
 
-  // 1. The domain: the periodic box, or the particles' bounding box.
-  if (settings_.periodic) {
-    origin_ = {0, 0, 0};
+  // 1. In a periodic box, positions wrapped into [0, L).
+  if (settings_.periodic)
     for (auto& store : particles.species)
       for (int d = 0; d < dim; ++d) {
         const double L = settings_.box[d];
@@ -48,61 +112,18 @@ void Space::rebuild(particles::Particles& particles, double interaction_radius, 
           x[i] = y >= L ? 0 : y;
         }
       }
-  }
-  std::array<double, 3> extent{1, 1, 1};
-  if (settings_.periodic) {
-    for (int d = 0; d < dim; ++d) extent[d] = settings_.box[d];
-  } else {
-    std::array<double, 3> lo{kInf, kInf, kInf}, hi{-kInf, -kInf, -kInf};
-    for (const auto& store : particles.species)
-      for (int d = 0; d < dim; ++d) {
-        const double* x = store.data<double>(Field::coordinates, d);
-        for (std::size_t i = 0; i < store.size(); ++i) {
-          lo[d] = std::min(lo[d], x[i]);
-          hi[d] = std::max(hi[d], x[i]);
-        }
-      }
-    for (int d = 0; d < dim; ++d) {
-      // Pad so that no particle sits on the upper face, and keep a non-zero extent for
-      // degenerate sets (one particle, all particles on a plane).
-      double w = hi[d] - lo[d];
-      const double pad = std::max({w * 1e-6, std::fabs(hi[d]) * 1e-12, 1e-300});
-      if (!(w > 0)) w = std::max({interaction_radius, std::fabs(lo[d]) * 1e-9, 1e-300});
-      origin_[d] = lo[d] - pad;
-      extent[d] = w + 2 * pad;
-    }
-    // A cubic domain keeps cells cubic.
-    double w = 0;
-    for (int d = 0; d < dim; ++d) w = std::max(w, extent[d]);
-    for (int d = 0; d < dim; ++d) extent[d] = w;
-  }
 
-  // 2. Top-level grid: cells at least one interaction radius wide, about as many as the
-  // particle count needs.
-  std::size_t n_total = particles.total();
-  const double target = std::pow(double(n_total) / std::max(1, settings_.cell_split_size), 1.0 / dim);
-  for (int d = 0; d < 3; ++d) {
-    if (d >= dim) {
-      cdim_[d] = 1;
-      top_width_[d] = 1;
-      continue;
-    }
-    int n = std::clamp(static_cast<int>(std::ceil(target)), 1, settings_.max_top_cells);
-    if (interaction_radius > 0)
-      n = std::min(n, std::max(1, static_cast<int>(std::floor(extent[d] / interaction_radius))));
-    if (settings_.periodic) {
-      if (interaction_radius > extent[d] / 3)
-        throw NumericalError("interaction radius " + std::to_string(interaction_radius) +
-                             " exceeds a third of the periodic box side " + std::to_string(extent[d]) +
-                             " (smoothing lengths too large for the box: lower SPH:h_max or add particles)");
-      n = std::max(n, 3);
-    }
-    cdim_[d] = n;
-    top_width_[d] = extent[d] / n;
-  }
+  // 2. The top-level grid and its owners.
+  const TopGeometry grid = top_grid(settings_, global);
+  const std::size_t ntop = grid.cells();
+  if (!ownership.owner.empty() && ownership.owner.size() != ntop)
+    throw std::invalid_argument("Space::rebuild: " + std::to_string(ownership.owner.size()) + " owners for " +
+                                std::to_string(ntop) + " top cells");
+  std::vector<std::int32_t> owner = ownership.owner;
+  if (owner.empty()) owner.assign(ntop, ownership.rank);
 
   // 3. Counting sort of each species by top-level cell.
-  const std::size_t ntop = std::size_t(cdim_[0]) * cdim_[1] * cdim_[2];
+  std::size_t misplaced = 0, first_misplaced = ntop;
   std::array<std::vector<std::size_t>, particles::kSpeciesCount> order;
   std::array<std::vector<std::size_t>, particles::kSpeciesCount> starts;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
@@ -115,12 +136,17 @@ void Space::rebuild(particles::Particles& particles, double interaction_radius, 
         int c = 0;
         if (d < dim) {
           const double x = store.data<double>(Field::coordinates, d)[i];
-          c = std::clamp(static_cast<int>(std::floor((x - origin_[d]) / top_width_[d])), 0, cdim_[d] - 1);
+          c = std::clamp(static_cast<int>(std::floor((x - grid.origin[d]) / grid.width[d])), 0,
+                         grid.dims[d] - 1);
         }
         k += stride * c;
-        stride *= cdim_[d];
+        stride *= grid.dims[d];
       }
       key[i] = static_cast<std::uint32_t>(k);
+      if (owner[k] != ownership.rank) {
+        ++misplaced;
+        first_misplaced = std::min(first_misplaced, k);
+      }
     }
     starts[s].assign(ntop + 1, 0);
     for (std::size_t i = 0; i < n; ++i) ++starts[s][key[i] + 1];
@@ -129,6 +155,16 @@ void Space::rebuild(particles::Particles& particles, double interaction_radius, 
     auto pos = starts[s];
     for (std::size_t i = 0; i < n; ++i) order[s][pos[key[i]]++] = i;
   }
+  if (misplaced)
+    throw std::logic_error(
+        "Space::rebuild on rank " + std::to_string(ownership.rank) + ": " + std::to_string(misplaced) +
+        " particles lie in top cells of other ranks (first: top cell " + std::to_string(first_misplaced) +
+        " of rank " + std::to_string(owner[first_misplaced]) + "); exchange them first");
+  cdim_ = grid.dims;
+  origin_ = grid.origin;
+  top_width_ = grid.width;
+  rank_ = ownership.rank;
+  owner_ = std::move(owner);
 
   // 4. Top-level cells, then the tree.
   cells_.clear();
@@ -149,15 +185,19 @@ void Space::rebuild(particles::Particles& particles, double interaction_radius, 
           c.first[s] = starts[s][lin];
           c.count[s] = starts[s][lin + 1] - starts[s][lin];
         }
+        c.foreign = owner_[lin] != rank_;
         top_.push_back(static_cast<CellIndex>(cells_.size()));
         cells_.push_back(c);
       }
-  for (CellIndex t : top_) split_cell(t, particles, order);
+  // Only local top cells are split: a foreign one stays an empty leaf until a proxy fills it.
+  for (CellIndex t : top_)
+    if (!cells_[t].foreign) split_cell(t, particles, order);
 
   // 5. Particles sorted by cell: every cell's particles are contiguous.
   for (int s = 0; s < particles::kSpeciesCount; ++s) particles.species[s].permute(order[s]);
   for (std::size_t c = 0; c < cells_.size(); ++c)
     if (cells_[c].is_leaf()) leaves_.push_back(static_cast<CellIndex>(c));
+  apply_ownership();
   set_drifted(ti);
   update_bounds(particles);
 }
@@ -389,6 +429,67 @@ void Space::deserialize(std::span<const std::byte> in) {
   get_vector(in, top_);
   get_vector(in, leaves_);
   if (!in.empty()) throw std::runtime_error("space state has trailing bytes");
+  // Checkpoints are of one rank: every top cell is its (the flags are set again from that,
+  // whatever the bytes held where older versions had padding).
+  std::size_t ntop = std::size_t(cdim_[0]) * cdim_[1] * cdim_[2];
+  if (top_.size() != ntop || cells_.size() < ntop)
+    throw std::runtime_error("space state does not fit its grid");
+  for (std::size_t t = 0; t < ntop; ++t)
+    if (top_[t] != static_cast<CellIndex>(t)) throw std::runtime_error("space state does not fit its grid");
+  for (std::size_t c = 0; c < cells_.size(); ++c) {
+    const CellIndex p = cells_[c].parent;
+    if ((c < ntop) != (p == kNoCell) || (p != kNoCell && (p < 0 || std::size_t(p) >= c)))
+      throw std::runtime_error("space state does not fit its grid");
+  }
+  rank_ = 0;
+  owner_.assign(ntop, 0);
+  apply_ownership();
+}
+
+void Space::apply_ownership() {
+  // Children come after their parents: a forward sweep gives every cell its top cell's flag.
+  for (std::size_t c = 0; c < cells_.size(); ++c) {
+    Cell& cell = cells_[c];
+    cell.foreign = cell.parent == kNoCell ? owner_[c] != rank_ : cells_[cell.parent].foreign;
+  }
+  foreign_neighbours_.clear();
+  if (std::all_of(owner_.begin(), owner_.end(), [&](std::int32_t o) { return o == rank_; })) return;
+  std::vector<std::uint8_t> needed(top_.size(), 0);
+  for (int k = 0; k < cdim_[2]; ++k)
+    for (int j = 0; j < cdim_[1]; ++j)
+      for (int i = 0; i < cdim_[0]; ++i) {
+        if (cells_[top_[i + cdim_[0] * (j + cdim_[1] * k)]].foreign) continue;
+        for_each_stencil_cell(i, j, k, [&](CellIndex cj, const std::array<double, 3>&) {
+          if (cells_[cj].foreign) needed[cj] = 1;
+        });
+      }
+  for (std::size_t t = 0; t < needed.size(); ++t)
+    if (needed[t]) foreign_neighbours_.push_back(top_[t]);
+}
+
+template <class F>
+void Space::for_each_stencil_cell(int i, int j, int k, F&& f) const {
+  const int dim = settings_.dimension;
+  const int rx = dim > 0 ? 1 : 0, ry = dim > 1 ? 1 : 0, rz = dim > 2 ? 1 : 0;
+  for (int dk = -rz; dk <= rz; ++dk)
+    for (int dj = -ry; dj <= ry; ++dj)
+      for (int di = -rx; di <= rx; ++di) {
+        int n[3] = {i + di, j + dj, k + dk};
+        std::array<double, 3> shift{0, 0, 0};
+        bool outside = false;
+        for (int d = 0; d < 3; ++d) {
+          if (n[d] >= 0 && n[d] < cdim_[d]) continue;
+          if (!settings_.periodic) {
+            outside = true;
+            break;
+          }
+          const int wrap = n[d] < 0 ? 1 : -1;
+          n[d] += wrap * cdim_[d];
+          shift[d] = -wrap * settings_.box[d];
+        }
+        if (outside) continue;
+        f(top_[n[0] + cdim_[0] * (n[1] + cdim_[1] * n[2])], shift);
+      }
 }
 
 double Space::box_distance(const Cell& a, const Cell& b, const std::array<double, 3>& shift) const {
@@ -427,7 +528,6 @@ void Space::pair_recurse(CellIndex ci, CellIndex cj, const std::array<double, 3>
 std::vector<CellPair> Space::leaf_pairs(const std::function<double(const Cell&)>& radius_of, bool symmetric,
                                         std::span<const std::uint8_t> active) const {
   std::vector<CellPair> out;
-  const int dim = settings_.dimension;
   // Pairs inside one top-level cell: children of every split cell against each other.
   std::function<void(CellIndex)> self_recurse = [&](CellIndex c) {
     const Cell& cell = cells_[c];
@@ -440,41 +540,28 @@ std::vector<CellPair> Space::leaf_pairs(const std::function<double(const Cell&)>
           pair_recurse(cell.children[i], cell.children[j], {0, 0, 0}, radius_of, active, out);
     }
   };
-  for (CellIndex t : top_) self_recurse(t);
-  // Pairs of adjacent top-level cells, each unordered pair once (with its periodic shift).
-  const int rx = dim > 0 ? 1 : 0, ry = dim > 1 ? 1 : 0, rz = dim > 2 ? 1 : 0;
+  // Foreign top cells: their own pairs are their owner's.
+  for (CellIndex t : top_)
+    if (!cells_[t].foreign) self_recurse(t);
+  // Pairs of adjacent top-level cells, each unordered pair once (with its periodic shift),
+  // but none between two foreign cells.
   for (int k = 0; k < cdim_[2]; ++k)
     for (int j = 0; j < cdim_[1]; ++j)
       for (int i = 0; i < cdim_[0]; ++i) {
         const CellIndex ci = top_[i + cdim_[0] * (j + cdim_[1] * k)];
         if (!active.empty() && !active[ci]) continue;  // its pairs with active cells: theirs
-        for (int dk = -rz; dk <= rz; ++dk)
-          for (int dj = -ry; dj <= ry; ++dj)
-            for (int di = -rx; di <= rx; ++di) {
-              int n[3] = {i + di, j + dj, k + dk};
-              std::array<double, 3> shift{0, 0, 0};
-              bool outside = false;
-              for (int d = 0; d < 3; ++d) {
-                if (n[d] >= 0 && n[d] < cdim_[d]) continue;
-                if (!settings_.periodic) {
-                  outside = true;
-                  break;
-                }
-                const int wrap = n[d] < 0 ? 1 : -1;
-                n[d] += wrap * cdim_[d];
-                shift[d] = -wrap * settings_.box[d];
-              }
-              if (outside) continue;
-              const CellIndex cj = top_[n[0] + cdim_[0] * (n[1] + cdim_[1] * n[2])];
-              // Each unordered pair once, as (lower, higher) with the shift of the higher;
-              // cj == ci is the self case. From an active ci, a lower cj that is not active
-              // (it skips its own loop) is emitted here, with the shift it would have given.
-              if (cj > ci) {
-                pair_recurse(ci, cj, shift, radius_of, active, out);
-              } else if (cj < ci && !active.empty() && !active[cj]) {
-                pair_recurse(cj, ci, {-shift[0], -shift[1], -shift[2]}, radius_of, active, out);
-              }
-            }
+        const bool ci_foreign = cells_[ci].foreign;
+        for_each_stencil_cell(i, j, k, [&](CellIndex cj, const std::array<double, 3>& shift) {
+          if (ci_foreign && cells_[cj].foreign) return;
+          // Each unordered pair once, as (lower, higher) with the shift of the higher;
+          // cj == ci is the self case. From an active ci, a lower cj that is not active
+          // (it skips its own loop) is emitted here, with the shift it would have given.
+          if (cj > ci) {
+            pair_recurse(ci, cj, shift, radius_of, active, out);
+          } else if (cj < ci && !active.empty() && !active[cj]) {
+            pair_recurse(cj, ci, {-shift[0], -shift[1], -shift[2]}, radius_of, active, out);
+          }
+        });
       }
   if (!symmetric) {
     const std::size_t n = out.size();

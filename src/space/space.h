@@ -4,7 +4,9 @@
 
 #include <array>
 #include <cstddef>
+#include <cstdint>
 #include <functional>
+#include <limits>
 #include <span>
 #include <vector>
 
@@ -33,6 +35,40 @@ struct SpaceSettings {
   int max_top_cells = 32;
 };
 
+/// What the top-level grid is a function of (Space::top_grid): quantities of all particles.
+/// On one rank they are the local particles' (Space::grid_inputs); on many, the caller reduces
+/// each rank's over the ranks (exact: MPI_MIN / MPI_MAX of the bounds, as
+/// domain::global_bounds, MPI_SUM of the counts, MPI_MAX of the radius), so that every rank
+/// computes the identical grid.
+struct GridInputs {
+  /// Smallest and largest coordinate of any particle per dimension (open box only; a periodic
+  /// grid covers the box). +inf / -inf where there are none.
+  std::array<double, 3> lo{std::numeric_limits<double>::infinity(), std::numeric_limits<double>::infinity(),
+                           std::numeric_limits<double>::infinity()};
+  std::array<double, 3> hi{-std::numeric_limits<double>::infinity(), -std::numeric_limits<double>::infinity(),
+                           -std::numeric_limits<double>::infinity()};
+  /// Particles of every species.
+  std::uint64_t particles = 0;
+  /// The largest search radius of any particle now (top cells are at least this wide).
+  double interaction_radius = 0;
+};
+
+/// The top-level grid: cell (i, j, k) is [origin + (i, j, k) width, + width), numbered
+/// i + nx (j + ny k); dims are 1 and origin 0 beyond the dimension (width 1 there).
+struct TopGeometry {
+  std::array<int, 3> dims{1, 1, 1};
+  std::array<double, 3> origin{0, 0, 0};
+  std::array<double, 3> width{1, 1, 1};
+  std::size_t cells() const { return std::size_t(dims[0]) * dims[1] * dims[2]; }
+};
+
+/// Which rank owns each top cell (SWIFT's cell nodeID), as a rebuild is given it.
+struct Ownership {
+  int rank = 0;  ///< this rank
+  /// Owner of each top cell (TopGeometry numbering); empty: every top cell is this rank's.
+  std::vector<std::int32_t> owner;
+};
+
 class Space {
  public:
   explicit Space(SpaceSettings settings) : settings_(settings) {}
@@ -40,8 +76,24 @@ class Space {
   /// Sorts the particles by cell (permuting every field) and builds the tree. In a periodic
   /// box positions are wrapped into [0, L) first; with open boundaries the grid covers the
   /// particles' bounding box. `interaction_radius` is the largest search radius now; every
-  /// particle must be at tick `ti`.
+  /// particle must be at tick `ti`. One rank: rebuild(particles, grid_inputs(particles,
+  /// interaction_radius), {}, ti).
   void rebuild(particles::Particles& particles, double interaction_radius, std::int64_t ti = 0);
+  /// The same on a grid fixed from outside: top_grid(settings(), global), each top cell owned
+  /// as `ownership` says. Only this rank's top cells are split; the others are empty leaves
+  /// flagged Cell::foreign. Every particle must lie in a top cell of this rank (after the
+  /// periodic wrap; domain::exchange_particles puts them there), else std::logic_error.
+  void rebuild(particles::Particles& particles, const GridInputs& global, const Ownership& ownership,
+               std::int64_t ti = 0);
+
+  /// The top-level grid of a set of particles: a pure function of the settings and `in`, so
+  /// that ranks given the same inputs compute the same bits. Cells at least one interaction
+  /// radius wide (at least 3 per dimension when periodic: throws NumericalError when the
+  /// radius exceeds a third of the box), about particles / cell_split_size of them, at most
+  /// max_top_cells per dimension; an open box's grid is a cube over [lo, hi], slightly padded.
+  static TopGeometry top_grid(const SpaceSettings& settings, const GridInputs& in);
+  /// This rank's own inputs: its particles' bounds (open box) and count, and `interaction_radius`.
+  GridInputs grid_inputs(const particles::Particles& particles, double interaction_radius) const;
 
   /// Measures every leaf (all particles drifted to one tick) and sets every cell's bounds.
   void update_bounds(const particles::Particles& particles);
@@ -70,6 +122,24 @@ class Space {
   std::vector<CellPair> leaf_pairs(const std::function<double(const Cell&)>& radius_of, bool symmetric = true,
                                    std::span<const std::uint8_t> active = {}) const;
 
+  /// The grid of the last rebuild.
+  TopGeometry top_geometry() const { return {cdim_, origin_, top_width_}; }
+  /// The owner of top cell `top` (top cells are cells 0 .. top_cells().size() - 1, so a top
+  /// cell's index is its cell index) and this rank; one rank: 0 and 0.
+  std::int32_t owner(std::size_t top) const { return owner_[top]; }
+  const std::vector<std::int32_t>& owners() const { return owner_; }
+  int rank() const { return rank_; }
+  /// A cell is local when its top-level cell is owned by this rank.
+  bool is_local(CellIndex c) const { return !cells_[c].foreign; }
+  /// The foreign top cells in the pair stencil of a local top cell (the 3^d - 1 neighbours
+  /// leaf_pairs pairs, wrapped when periodic), in cell index order: the proxies this rank
+  /// needs. Top cells are at least the interaction radius wide (and a rebuild comes before
+  /// particles stray so far that they are not), so every foreign particle within the search
+  /// radius of a local one is in one of them; gravity's near field reads the same stencil.
+  /// Counts play no part: the owner of a cell derives from the owners alone the same list of
+  /// cells to send, with no message. Empty on one rank.
+  const std::vector<CellIndex>& foreign_neighbours() const { return foreign_neighbours_; }
+
   const std::vector<Cell>& cells() const { return cells_; }
   std::vector<Cell>& cells() { return cells_; }
   const std::vector<CellIndex>& top_cells() const { return top_; }
@@ -92,6 +162,12 @@ class Space {
                     const std::function<double(const Cell&)>& radius_of, std::span<const std::uint8_t> active,
                     std::vector<CellPair>& out) const;
   void combine_bounds(std::int64_t ti, double time_base, double h_growth, bool all_drifted);
+  /// Calls f(cj, shift) for each top cell of the pair stencil of top cell (i, j, k) (itself
+  /// included), as leaf_pairs iterates it.
+  template <class F>
+  void for_each_stencil_cell(int i, int j, int k, F&& f) const;
+  /// Cell::foreign of every cell and foreign_neighbours() from owner_ and rank_.
+  void apply_ownership();
 
   SpaceSettings settings_;
   std::array<int, 3> cdim_{1, 1, 1};
@@ -102,6 +178,9 @@ class Space {
   std::vector<CellIndex> leaves_;
   long long rebuilds_ = 0;
   double rebuild_radius_ = 0;
+  int rank_ = 0;
+  std::vector<std::int32_t> owner_;
+  std::vector<CellIndex> foreign_neighbours_;
 };
 
 }  // namespace banyan::space

@@ -1,1 +1,1 @@
-banyan_add_test(test_space space test_neighbours.cpp)
+banyan_add_test(test_space space test_neighbours.cpp test_ownership.cpp)
