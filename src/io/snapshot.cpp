@@ -598,8 +598,8 @@ XdmfGrid write_species(H5File& f, int species, const ParticleStore& store, const
 }
 
 /// /XdmfTopology/PartTypeN = 0, 1, ..., count - 1 (int32, or int64 past 2^31 - 1) for every grid
-/// with particles, each rank writing its rows (the value of a row is its index), as
-/// io::write_xdmf_topology does for one process.
+/// with particles, each rank writing its rows (the value of a row is its index); one process
+/// writes every row.
 void write_topology(H5File& f, const std::vector<XdmfGrid>& grids,
                     const std::vector<const SpeciesPlan*>& plans) {
   H5Group g = f.create_group(kXdmfTopologyGroup);

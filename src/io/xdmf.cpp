@@ -31,8 +31,6 @@
 namespace banyan::io {
 namespace {
 
-/// Rows of a vertex list written per block.
-constexpr std::size_t kBlockRows = std::size_t(1) << 16;
 /// GADGET's particle types PartType0..5.
 constexpr int kGadgetTypes = 6;
 
@@ -254,27 +252,6 @@ std::filesystem::path xdmf_path(const std::filesystem::path& snapshot) {
   auto out = snapshot;
   out.replace_extension(".xmf");
   return out;
-}
-
-void write_xdmf_topology(H5File& file, const std::vector<XdmfGrid>& grids) {
-  H5Group g = file.create_group(kXdmfTopologyGroup);
-  for (const auto& grid : grids) {
-    if (grid.count == 0) continue;
-    auto write = [&](auto tag) {
-      using T = decltype(tag);
-      H5Dataset ds = g.create_dataset<T>(grid.group, {hsize_t(grid.count)});
-      std::vector<T> block(std::min(grid.count, kBlockRows));
-      for (std::size_t first = 0; first < grid.count; first += kBlockRows) {
-        const std::size_t rows = std::min(kBlockRows, grid.count - first);
-        for (std::size_t r = 0; r < rows; ++r) block[r] = static_cast<T>(first + r);
-        ds.write_rows(first, rows, block.data());
-      }
-    };
-    if (grid.count - 1 <= std::size_t(std::numeric_limits<std::int32_t>::max()))
-      write(std::int32_t{});
-    else
-      write(std::int64_t{});
-  }
 }
 
 XdmfSnapshot read_xdmf_snapshot(const std::filesystem::path& hdf5) {

@@ -47,10 +47,6 @@ inline constexpr const char* kXdmfTopologyGroup = "XdmfTopology";
 /// Path of the sidecar of `snapshot`: the same name with extension ".xmf".
 std::filesystem::path xdmf_path(const std::filesystem::path& snapshot);
 
-/// Writes /XdmfTopology/PartTypeN = 0, 1, ..., count-1 (int32, or int64 past 2^31 - 1) for
-/// every grid with particles: the explicit connectivity of one vertex cell per particle.
-void write_xdmf_topology(H5File& file, const std::vector<XdmfGrid>& grids);
-
 /// The XDMF description of a snapshot read back from its file: /Header Time, each PartTypeN
 /// group with its N-row numeric datasets, and the vertex lists of /XdmfTopology.
 XdmfSnapshot read_xdmf_snapshot(const std::filesystem::path& hdf5);
