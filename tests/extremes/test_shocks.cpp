@@ -36,13 +36,16 @@ BOOST_AUTO_TEST_CASE(sedov_blast_into_a_cold_background) {
   const double drift = std::fabs(engine::compute_statistics(e->particles()).e_tot() - e0) / e0;
   BOOST_TEST_MESSAGE("Sedov cold: energy drift at the end " << drift << ", largest over " << s.rows
                                                             << " rows " << s.max_energy_drift);
-  BOOST_TEST(s.rows == 31u);
+  // Rows are taken only where every particle ends its step: the cold background's long steps
+  // (a quarter of the run, 0.0075) make those t = 0, 0.0075, 0.015, 0.0225 and 0.03.
+  BOOST_TEST(s.rows == 5u);
   BOOST_TEST(s.all_finite);
   BOOST_TEST(s.min_e_int >= 0.0);
   // The shipped Sedov test (24^3, u = 1e-6, Mach 2600) drifts by 1.7e-3 with the time-step
   // limiter and is held to 5e-3; a colder background must not make it worse (the hot/cold
   // time-bin contrast is larger, but the limiter wakes the cold particles before the shock
-  // arrives). Measured here: 1.7e-3 at most over the run, 7e-4 at the end.
+  // arrives). Measured here: 7.2e-4 at most over the synchronised rows, the same at the end
+  // (rows inside steps, before they were left out, read up to 1.7e-3).
   BOOST_TEST(s.max_energy_drift < 5e-3);
   BOOST_TEST(drift < 5e-3);
 }
