@@ -2,6 +2,7 @@
 
 #include <mpi.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <exception>
 #include <iostream>
@@ -54,6 +55,26 @@ std::string thread_level() {
   }
 }
 
+int lowest_failing_rank(bool failed, MPI_Comm comm) {
+  int rank = 0, size = 1;
+  MPI_Comm_rank(comm, &rank);
+  MPI_Comm_size(comm, &size);
+  const int mine = failed ? rank : size;
+  int first = size;
+  MPI_Allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, comm);
+  return first;
+}
+
+void broadcast_string(std::string& text, int root, MPI_Comm comm) {
+  unsigned long long length = text.size();
+  MPI_Bcast(&length, 1, MPI_UNSIGNED_LONG_LONG, root, comm);
+  text.resize(static_cast<std::size_t>(length));
+  // MPI counts are int: long texts go in pieces.
+  constexpr std::size_t kPiece = std::size_t(1) << 30;
+  for (std::size_t at = 0; at < text.size(); at += kPiece)
+    MPI_Bcast(text.data() + at, static_cast<int>(std::min(kPiece, text.size() - at)), MPI_CHAR, root, comm);
+}
+
 int run_agreed(const std::string& command, const std::function<int()>& body) {
   int code = 0;
   std::string message;
@@ -70,24 +91,19 @@ int run_agreed(const std::string& command, const std::function<int()>& body) {
     return code;
   }
   // The lowest failing rank speaks for all: its code and its message.
-  const int mine = failed ? g_rank : g_size;
-  int first = g_size;
-  MPI_Allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, MPI_COMM_WORLD);
+  const int first = lowest_failing_rank(failed, MPI_COMM_WORLD);
   if (first == g_size) return code;
-  int agreed = code, length = static_cast<int>(message.size());
-  MPI_Bcast(&agreed, 1, MPI_INT, first, MPI_COMM_WORLD);
-  MPI_Bcast(&length, 1, MPI_INT, first, MPI_COMM_WORLD);
-  std::vector<char> text(message.begin(), message.end());
-  text.resize(static_cast<std::size_t>(length));
-  MPI_Bcast(text.data(), length, MPI_CHAR, first, MPI_COMM_WORLD);
+  int agreed_code = code;
+  MPI_Bcast(&agreed_code, 1, MPI_INT, first, MPI_COMM_WORLD);
+  broadcast_string(message, first, MPI_COMM_WORLD);
   if (g_rank == 0) {
     // "error: ..." or "internal error: ...": the rank goes before the colon of the kind.
-    std::string said(text.begin(), text.end());
+    const std::string& said = message;
     const auto colon = said.find(": ");
     const std::string where = " (rank " + std::to_string(first) + " of " + std::to_string(g_size) + ")";
     std::cerr << "banyan " << command << ": " << said.substr(0, colon) << where << said.substr(colon) << "\n";
   }
-  return agreed;
+  return agreed_code;
 }
 
 void abort_all(int code, const std::string& message) {

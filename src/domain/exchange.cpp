@@ -8,6 +8,7 @@
 #include <numeric>
 #include <sstream>
 
+#include "base/mpi.h"
 #include "space/space.h"
 
 namespace banyan::domain {
@@ -35,16 +36,11 @@ std::string species_name(int s) { return "PartType" + std::to_string(s); }
 /// skip a collective the others enter: every rank throws ExchangeError with the message of the
 /// lowest failing rank, which names it.
 void agree(const std::string& error, MPI_Comm comm) {
-  const int rank = comm_rank(comm), size = comm_size(comm);
-  const int mine = error.empty() ? size : rank;
-  int first = size;
-  MPI_Allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, comm);
+  const int size = comm_size(comm);
+  const int first = mpi::lowest_failing_rank(!error.empty(), comm);
   if (first == size) return;
   std::string message = error;
-  int length = static_cast<int>(message.size());
-  MPI_Bcast(&length, 1, MPI_INT, first, comm);
-  message.resize(static_cast<std::size_t>(length));
-  MPI_Bcast(message.data(), length, MPI_CHAR, first, comm);
+  mpi::broadcast_string(message, first, comm);
   throw ExchangeError("rank " + std::to_string(first) + " of " + std::to_string(size) + ": " + message);
 }
 
@@ -473,10 +469,7 @@ IdCheck check_ids(const Particles& local, MPI_Comm comm, std::optional<IdRange> 
   // The rank that checked the smallest offending ID says what it is: the same message on any
   // number of ranks.
   const int speaker = static_cast<int>(first_worst % std::uint64_t(size));
-  int length = static_cast<int>(said.size());
-  MPI_Bcast(&length, 1, MPI_INT, speaker, comm);
-  said.resize(std::size_t(length));
-  MPI_Bcast(said.data(), length, MPI_CHAR, speaker, comm);
+  mpi::broadcast_string(said, speaker, comm);
   std::ostringstream os;
   os << "ParticleIDs not unique: " << out.duplicated << " duplicated, ";
   if (expected)

@@ -60,6 +60,7 @@
 #include <vector>
 
 #include "base/error.h"
+#include "base/mpi.h"
 #include "build_info.h"
 #include "domain/exchange.h"
 #include "io/atomic_file.h"
@@ -145,51 +146,7 @@ int ranks_in(MPI_Comm comm) {
   return n;
 }
 
-/// `text` as rank `root` has it, on every rank.
-void broadcast(std::string& text, int root, MPI_Comm comm) {
-  unsigned long long length = text.size();
-  MPI_Bcast(&length, 1, MPI_UNSIGNED_LONG_LONG, root, comm);
-  text.resize(std::size_t(length));
-  if (length > 0) MPI_Bcast(text.data(), int(length), MPI_CHAR, root, comm);
-}
-
-/// The kinds of failure that agreed() carries from rank to rank.
-enum class Failure : int { none = 0, input, invalid_argument, other };
-
-/// Runs `body`, which must not wait on other ranks, on every rank of `comm`; when it throws on
-/// some, every rank throws the failure of the lowest of them (its type and message), so that no
-/// rank is left waiting in a collective that the others skip. Without a communicator it just
-/// runs `body`.
-template <class Body>
-void agreed(MPI_Comm comm, Body&& body) {
-  if (comm == MPI_COMM_NULL) return body();
-  Failure kind = Failure::none;
-  std::string message;
-  try {
-    body();
-  } catch (const InputError& e) {
-    kind = Failure::input, message = e.what();
-  } catch (const std::invalid_argument& e) {
-    kind = Failure::invalid_argument, message = e.what();
-  } catch (const std::exception& e) {
-    kind = Failure::other, message = e.what();
-  }
-  const int size = ranks_in(comm), mine = kind == Failure::none ? size : rank_in(comm);
-  int first = size;
-  MPI_Allreduce(&mine, &first, 1, MPI_INT, MPI_MIN, comm);
-  if (first == size) return;
-  int code = static_cast<int>(kind);
-  MPI_Bcast(&code, 1, MPI_INT, first, comm);
-  broadcast(message, first, comm);
-  switch (static_cast<Failure>(code)) {
-    case Failure::input:
-      throw InputError(message);
-    case Failure::invalid_argument:
-      throw std::invalid_argument(message);
-    default:
-      throw std::runtime_error(message);
-  }
-}
+using mpi::agreed;
 
 /// 64-bit FNV-1a of `text`: a digest to compare what ranks hold without sending it.
 std::uint64_t digest(std::string_view text) {
@@ -214,7 +171,7 @@ template <class Body>
 void write_atomically(const std::filesystem::path& file, MPI_Comm comm, Body&& body) {
   const bool lead = rank_in(comm) == 0;
   std::string tmp = lead ? temporary_name(file).string() : std::string();
-  if (comm != MPI_COMM_NULL) broadcast(tmp, 0, comm);
+  if (comm != MPI_COMM_NULL) mpi::broadcast_string(tmp, 0, comm);
   try {
     H5File out = comm == MPI_COMM_NULL ? H5File::create(tmp) : H5File::create_parallel(tmp, comm);
     body(out);
@@ -1019,8 +976,8 @@ void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene
     int all_fields = info.all_fields;
     MPI_Bcast(&all_fields, 1, MPI_INT, 0, comm);
     info.all_fields = all_fields != 0;
-    broadcast(info.simd_target, 0, comm);
-    broadcast(info.kernel, 0, comm);
+    mpi::broadcast_string(info.simd_target, 0, comm);
+    mpi::broadcast_string(info.kernel, 0, comm);
     std::ostringstream held;
     held << scene.dimension << ' ' << number_text(scene.box_size[0]) << ' ' << number_text(scene.box_size[1])
          << ' ' << number_text(scene.box_size[2]) << ' ' << number_text(scene.units.length_in_cgs) << ' '
