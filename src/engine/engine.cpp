@@ -24,6 +24,7 @@ namespace banyan::engine {
 
 using particles::Field;
 using timestep::IntegerTime;
+using timestep::next_output_tick;
 
 namespace {
 
@@ -33,57 +34,6 @@ std::string format_duration(double s) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "%02lld:%02lld:%02lld", t / 3600, (t / 60) % 60, t % 60);
   return buf;
-}
-
-/// Tick of the first output time first + k delta strictly after tick `after` (kMaxTicks: the end).
-IntegerTime next_output_tick(const timestep::TimeLine& tl, double first, double delta, IntegerTime after) {
-  const double t = tl.time_of(after);
-  double k = std::max(0.0, std::floor((t - first) / delta) + 1);
-  for (;; k += 1) {
-    const double tk = first + k * delta;
-    if (tk >= tl.time_end) return timestep::kMaxTicks;
-    const IntegerTime ti = tl.tick_of(tk);
-    if (ti > after) return ti;
-  }
-}
-
-/// The NaN detector's error inside a task: what is non-finite, for the engine to complete
-/// with the task, the step and the dump (see Engine::run_tasks).
-class NonFiniteValue : public NumericalError {
- public:
-  using NumericalError::NumericalError;
-};
-
-/// Index of the first non-finite value of x[first, last), or last when all are finite. Blocks
-/// are tested without a branch per value: x * 0 is 0 for a finite x and NaN for NaN and +-inf,
-/// so a block's sum of x * 0 is 0 unless it holds one. Eight partial sums (the loop
-/// vectorises without waiting on one sum); only a failing block is searched.
-std::size_t find_non_finite(const double* x, std::size_t first, std::size_t last) {
-  constexpr std::size_t kBlock = 512;
-  for (std::size_t b = first; b < last; b += kBlock) {
-    const std::size_t e = std::min(last, b + kBlock);
-    double sums[8] = {0, 0, 0, 0, 0, 0, 0, 0};
-    std::size_t i = b;
-    for (; i + 8 <= e; i += 8)
-      for (int k = 0; k < 8; ++k) sums[k] += x[i + k] * 0.0;
-    for (; i < e; ++i) sums[0] += x[i] * 0.0;
-    double sum = 0;
-    for (double s : sums) sum += s;
-    if (sum == 0) continue;
-    for (i = b; i < e; ++i)
-      if (!std::isfinite(x[i])) return i;
-  }
-  return last;
-}
-
-/// Text of a non-finite value: "non-finite Velocities[1]=nan of particle ID 77 (PartType1)".
-std::string describe_non_finite(const particles::ParticleStore& store, int species, Field field,
-                                int component, std::size_t i) {
-  std::ostringstream os;
-  os << "non-finite " << particles::info(field).name << "[" << component
-     << "]=" << store.data<double>(field, component)[i] << " of particle ID "
-     << store.data<std::uint64_t>(Field::particle_ids)[i] << " (PartType" << species << ")";
-  return os.str();
 }
 
 std::uint64_t task_key(const Task& t) {
@@ -607,196 +557,6 @@ IntegerTime Engine::next_step_end() const {
   return end;
 }
 
-particles::Particles Engine::predicted_at(IntegerTime ti) const {
-  particles::Particles p = particles_;
-  predict(ti, p);
-  return p;
-}
-
-void Engine::predict(IntegerTime ti, particles::Particles& p) const {
-  // At time_end every particle has had its closing kick and no opening one: v is v(t).
-  const bool synchronised = ti == timestep::kMaxTicks;
-  // Between its kicks a particle carries its mid-step velocity; at time t it moves with
-  // v(t) = v_half + a (t - t_mid), t_mid the middle of [ti_begin, ti_end] (the leapfrog's
-  // second-order prediction). Outputs at a step boundary are taken after the opening kick.
-  // p holds copies of (some of) the fields of particles_, which gives the times and rates.
-  const bool periodic = scene_.boundary == scene::Boundary::periodic;
-  // Leaves not drifted to ti: their particles moved at v_half since the leaf's tick.
-  for (auto leaf : space_.leaves()) {
-    const auto& c = space_.cells()[leaf];
-    if (c.ti_drift == ti || c.size() == 0) continue;
-    const double dt = double(ti - c.ti_drift) * timeline_.time_base();
-    for (int s = 0; s < particles::kSpeciesCount; ++s) {
-      if (!p.species[s].has(Field::coordinates)) continue;
-      for (int d = 0; d < scene_.dimension; ++d) {
-        double* x = p.species[s].data<double>(Field::coordinates, d);
-        const double* v = particles_.species[s].data<double>(Field::velocities, d);
-        for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) x[i] += v[i] * dt;
-      }
-    }
-  }
-  for (int s = 0; s < particles::kSpeciesCount; ++s) {
-    auto& store = p.species[s];
-    const auto& from = particles_.species[s];
-    if (store.empty()) continue;
-    const auto* begin = from.data<std::int64_t>(Field::ti_begin);
-    const auto* end = from.data<std::int64_t>(Field::ti_end);
-    const bool predict_u = store.has(Field::internal_energy) && from.has(Field::internal_energy_rate);
-    for (int d = 0; d < 3; ++d) {
-      if (store.has(Field::velocities) && !synchronised) {
-        double* v = store.data<double>(Field::velocities, d);
-        const double* a = from.data<double>(Field::acceleration, d);
-        double* u = predict_u && d == 0 ? store.data<double>(Field::internal_energy) : nullptr;
-        const double* u_dt = u ? from.data<double>(Field::internal_energy_rate) : nullptr;
-        for (std::size_t i = 0; i < store.size(); ++i) {
-          const double since_mid =
-              (double(ti - begin[i]) - 0.5 * double(end[i] - begin[i])) * timeline_.time_base();
-          v[i] += a[i] * since_mid;
-          if (u) u[i] = std::max(0.0, u[i] + u_dt[i] * since_mid);
-        }
-      }
-      if (periodic && d < scene_.dimension && store.has(Field::coordinates)) {
-        double* x = store.data<double>(Field::coordinates, d);
-        const double L = scene_.box_size[d];
-        for (std::size_t i = 0; i < store.size(); ++i) {
-          if (x[i] >= 0 && x[i] < L) continue;
-          const double y = x[i] - L * std::floor(x[i] / L);
-          x[i] = y >= L ? 0 : y;
-        }
-      }
-    }
-  }
-}
-
-GlobalStatistics Engine::statistics_at(IntegerTime ti) const {
-  auto statistics_of = [&](const particles::Particles& p) {
-    auto s = compute_statistics(p);
-    for (const auto& m : modules_) s.e_pot += m->potential_energy(p);
-    return s;
-  };
-  if (ti == 0 && state_.step == 0) return statistics_of(particles_);
-  // What compute_statistics and the modules' potential_energy read, copied into a buffer kept
-  // between rows (a copy of every field, fresh each row, was ~10 % of a Sedov run).
-  constexpr Field kRead[] = {Field::masses, Field::coordinates, Field::velocities, Field::internal_energy,
-                             Field::potential};
-  for (int s = 0; s < particles::kSpeciesCount; ++s) {
-    const auto& from = particles_.species[s];
-    auto& to = statistics_copy_.species[s];
-    std::vector<Field> fields;
-    for (Field f : kRead)
-      if (from.has(f)) fields.push_back(f);
-    if (to.fields() != fields || to.species() != from.species())
-      to = particles::ParticleStore(from.species(), fields);
-    if (to.size() != from.size()) to.resize(from.size());
-    for (Field f : fields) std::memcpy(to.bytes(f).data(), from.bytes(f).data(), from.bytes(f).size());
-  }
-  predict(ti, statistics_copy_);
-  return statistics_of(statistics_copy_);
-}
-
-io::SnapshotInfo Engine::snapshot_info(double t) const {
-  io::SnapshotInfo info;
-  info.time = t;
-  info.step = state_.step;
-  info.output_index = state_.next_snapshot_index;
-  info.simd_target = simd::dispatched_target();
-  if (sph_) {
-    info.kernel = std::string(hydro::kernel_name(sph_->settings().kernel));
-    info.kernel_support_factor = sph_->kernel().support_factor;
-  }
-  return info;
-}
-
-void Engine::write_snapshot(IntegerTime ti) {
-  const io::SnapshotInfo info = snapshot_info(timeline_.time_of(ti));
-  char name[64];
-  std::snprintf(name, sizeof name, "%s_%04d.hdf5", scene_.params.get_string("Snapshots", "basename").c_str(),
-                state_.next_snapshot_index);
-  // snapshot_0000 holds the initial velocities exactly (taken before the first half kick).
-  io::write_snapshot(options_.output_dir / name, scene_,
-                     ti == 0 && state_.step == 0 ? particles_ : predicted_at(ti), info,
-                     scene_.params.get_bool("Snapshots", "xdmf"));
-  log("snapshot " + std::string(name) + " at t=" + std::to_string(info.time), false);
-  ++state_.next_snapshot_index;
-  state_.ti_next_snapshot = next_output_tick(timeline_, scene_.params.get_real("Snapshots", "time_first"),
-                                             scene_.params.get_real("Snapshots", "delta_time"), ti);
-}
-
-void Engine::write_statistics(IntegerTime ti) {
-  const auto s = statistics_at(ti);
-  std::ofstream(options_.output_dir / "statistics.csv", std::ios::app) << statistics_csv_row(
-      state_.step, timeline_.time_of(ti), last_dt_, s, last_updated_, wall_at_start_ + session_seconds());
-  state_.ti_next_statistics = next_output_tick(timeline_, scene_.time.time_begin,
-                                               scene_.params.get_real("Statistics", "delta_time"), ti);
-}
-
-void Engine::write_outputs_at(IntegerTime ti, bool is_end, bool synchronised) {
-  // A row of statistics.csv only where every particle ends its step: then kinetic, internal
-  // and potential energy are all of time ti, from the forces just computed (v and u predicted
-  // back from the opening kick, or v(t) itself at the end). Inside a step a particle's
-  // potential is that of its last force computation while its position has moved on: such
-  // rows read errors up to 100 times larger (Evrard, 10^4 particles). A row is taken at the
-  // first synchronised step end at or after its time: at least every dt_max (no bin is
-  // longer), every step with global time-steps, and always at the end.
-  if ((synchronised && state_.ti_next_statistics <= ti) || is_end) write_statistics(ti);
-  if (state_.ti_next_snapshot == ti || is_end) {
-    // A snapshot holds every particle's predicted density and smoothing length: drift all
-    // (as SWIFT's drift_all).
-    if (!(ti == 0 && state_.step == 0)) drift_all(ti);
-    write_snapshot(ti);
-  }
-}
-
-void Engine::write_checkpoint() {
-  if (!scene_.params.get_bool("Restarts", "enable")) return;
-  const double wall = wall_at_start_ + session_seconds();
-  state_.wall_seconds = wall;
-  state_.statistics_bytes = std::filesystem::file_size(options_.output_dir / "statistics.csv");
-  io::write_checkpoint(options_.output_dir / scene_.params.get_string("Restarts", "subdir"),
-                       scene_.params.to_yaml(), state_, particles_, space_.serialize());
-  last_checkpoint_wall_ = wall;
-  log("checkpoint written at step " + std::to_string(state_.step) + ", t=" + std::to_string(time()), false);
-}
-
-void Engine::check_finite(const std::string& where) {
-  if (!check_finite_) return;
-  for (int s = 0; s < particles::kSpeciesCount; ++s) {
-    const auto& store = particles_.species[s];
-    for (Field f : store.fields()) {
-      if (particles::info(f).type != particles::DataType::f64) continue;
-      for (int c = 0; c < particles::info(f).components; ++c) {
-        const std::size_t i = find_non_finite(store.data<double>(f, c), 0, store.size());
-        if (i < store.size()) fail_non_finite(describe_non_finite(store, s, f, c, i), where);
-      }
-    }
-  }
-}
-
-void Engine::check_task(TaskId id, const Task& task) const {
-  // A task is checked on its cells when it is ordered against every other task writing them:
-  // it locks them (resources), or dependencies put it between their writers (init, ghost,
-  // kicks). One with neither (the gravity multipole build, which only reads particles) could
-  // see a value that a task of another module is writing at that moment and be blamed for it:
-  // it is not checked here, and run_tasks checks every value after its graph instead.
-  if (task.ci < 0 || (!tasks_own_cells_ && graph_.resources(id).empty() && graph_.wait_count(id) == 0 &&
-                      graph_.successors(id).empty())) {
-    unchecked_tasks_.store(true, std::memory_order_relaxed);
-    return;
-  }
-  const auto& cells = space_.cells();
-  for (const std::int32_t c : {task.ci, task.cj == task.ci ? -1 : task.cj}) {
-    if (c < 0 || static_cast<std::size_t>(c) >= cells.size()) continue;
-    const auto& cell = cells[static_cast<std::size_t>(c)];
-    for (const auto& col : float_columns_) {
-      const std::size_t first = cell.first[col.species], last = first + cell.count[col.species];
-      const std::size_t i = find_non_finite(col.data, first, last);
-      if (i < last)
-        throw NonFiniteValue(
-            describe_non_finite(particles_.species[col.species], col.species, col.field, col.component, i));
-    }
-  }
-}
-
 void Engine::run_tasks(const char* phase, bool record, bool own_cells) {
   ScheduleOptions options{deterministic_, record, {}};
   if (!check_finite_) {
@@ -838,25 +598,6 @@ void Engine::run_tasks(const char* phase, bool record, bool own_cells) {
   if (unchecked_tasks_.load(std::memory_order_relaxed))
     check_finite(std::string("found after the ") + phase + " tasks (not in the cells of a checked task)");
   all_finite_ = true;
-}
-
-void Engine::fail_non_finite(const std::string& what, const std::string& where) {
-  std::ostringstream os;
-  os << what << " at step " << state_.step << ", t=" << time() << ", " << where;
-  // The state as the engine holds it (positions at the last drift, velocities at the half
-  // step), every field: what is needed to look at the neighbourhood of the particle.
-  const auto dump = options_.output_dir / "dump_nonfinite.hdf5";
-  try {
-    io::SnapshotInfo info = snapshot_info(time());
-    info.output_index = -1;
-    info.all_fields = true;
-    io::write_snapshot(dump, scene_, particles_, info, scene_.params.get_bool("Snapshots", "xdmf"));
-    os << "; state dumped to " << dump.string();
-  } catch (const std::exception& e) {
-    os << "; the dump snapshot " << dump.string() << " could not be written: " << e.what();
-  }
-  log(os.str(), false);
-  throw NumericalError(os.str());
 }
 
 void Engine::start() {

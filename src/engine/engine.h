@@ -16,6 +16,7 @@
 #include <unordered_map>
 #include <vector>
 
+#include "base/error.h"
 #include "engine/physics_module.h"
 #include "engine/scheduler.h"
 #include "engine/statistics.h"
@@ -60,6 +61,13 @@ bool restart_may_change(std::string_view section, std::string_view key);
 /// Names of every task type a run of `scene` creates (the engine's, then its modules'), found
 /// without running it or allocating particles: for `banyan check`'s scene summary.
 std::vector<std::string> task_type_names(const scene::Scene& scene);
+
+/// The NaN detector's error inside a task (Engine::check_task): what is non-finite, for the
+/// engine to complete with the task, the step and the dump (Engine::run_tasks).
+class NonFiniteValue : public NumericalError {
+ public:
+  using NumericalError::NumericalError;
+};
 
 class Engine {
  public:

@@ -64,4 +64,16 @@ struct TimeLine {
   }
 };
 
+/// Tick of the first output time first + k delta strictly after tick `after` (kMaxTicks: the end).
+inline IntegerTime next_output_tick(const TimeLine& tl, double first, double delta, IntegerTime after) {
+  const double t = tl.time_of(after);
+  double k = std::max(0.0, std::floor((t - first) / delta) + 1);
+  for (;; k += 1) {
+    const double tk = first + k * delta;
+    if (tk >= tl.time_end) return kMaxTicks;
+    const IntegerTime ti = tl.tick_of(tk);
+    if (ti > after) return ti;
+  }
+}
+
 }  // namespace banyan::timestep

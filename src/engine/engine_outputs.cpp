@@ -1,0 +1,169 @@
+// The engine's outputs between steps: particles predicted to an output time, statistics rows,
+// snapshots and checkpoints (engine.h; the step loop is engine.cpp).
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+
+#include "engine/engine.h"
+#include "hydro/sph.h"
+#include "io/snapshot.h"
+#include "simd/kernels.h"
+
+namespace banyan::engine {
+
+using particles::Field;
+using timestep::IntegerTime;
+using timestep::next_output_tick;
+
+particles::Particles Engine::predicted_at(IntegerTime ti) const {
+  particles::Particles p = particles_;
+  predict(ti, p);
+  return p;
+}
+
+void Engine::predict(IntegerTime ti, particles::Particles& p) const {
+  // At time_end every particle has had its closing kick and no opening one: v is v(t).
+  const bool synchronised = ti == timestep::kMaxTicks;
+  // Between its kicks a particle carries its mid-step velocity; at time t it moves with
+  // v(t) = v_half + a (t - t_mid), t_mid the middle of [ti_begin, ti_end] (the leapfrog's
+  // second-order prediction). Outputs at a step boundary are taken after the opening kick.
+  // p holds copies of (some of) the fields of particles_, which gives the times and rates.
+  const bool periodic = scene_.boundary == scene::Boundary::periodic;
+  // Leaves not drifted to ti: their particles moved at v_half since the leaf's tick.
+  for (auto leaf : space_.leaves()) {
+    const auto& c = space_.cells()[leaf];
+    if (c.ti_drift == ti || c.size() == 0) continue;
+    const double dt = double(ti - c.ti_drift) * timeline_.time_base();
+    for (int s = 0; s < particles::kSpeciesCount; ++s) {
+      if (!p.species[s].has(Field::coordinates)) continue;
+      for (int d = 0; d < scene_.dimension; ++d) {
+        double* x = p.species[s].data<double>(Field::coordinates, d);
+        const double* v = particles_.species[s].data<double>(Field::velocities, d);
+        for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) x[i] += v[i] * dt;
+      }
+    }
+  }
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    auto& store = p.species[s];
+    const auto& from = particles_.species[s];
+    if (store.empty()) continue;
+    const auto* begin = from.data<std::int64_t>(Field::ti_begin);
+    const auto* end = from.data<std::int64_t>(Field::ti_end);
+    const bool predict_u = store.has(Field::internal_energy) && from.has(Field::internal_energy_rate);
+    for (int d = 0; d < 3; ++d) {
+      if (store.has(Field::velocities) && !synchronised) {
+        double* v = store.data<double>(Field::velocities, d);
+        const double* a = from.data<double>(Field::acceleration, d);
+        double* u = predict_u && d == 0 ? store.data<double>(Field::internal_energy) : nullptr;
+        const double* u_dt = u ? from.data<double>(Field::internal_energy_rate) : nullptr;
+        for (std::size_t i = 0; i < store.size(); ++i) {
+          const double since_mid =
+              (double(ti - begin[i]) - 0.5 * double(end[i] - begin[i])) * timeline_.time_base();
+          v[i] += a[i] * since_mid;
+          if (u) u[i] = std::max(0.0, u[i] + u_dt[i] * since_mid);
+        }
+      }
+      if (periodic && d < scene_.dimension && store.has(Field::coordinates)) {
+        double* x = store.data<double>(Field::coordinates, d);
+        const double L = scene_.box_size[d];
+        for (std::size_t i = 0; i < store.size(); ++i) {
+          if (x[i] >= 0 && x[i] < L) continue;
+          const double y = x[i] - L * std::floor(x[i] / L);
+          x[i] = y >= L ? 0 : y;
+        }
+      }
+    }
+  }
+}
+
+GlobalStatistics Engine::statistics_at(IntegerTime ti) const {
+  auto statistics_of = [&](const particles::Particles& p) {
+    auto s = compute_statistics(p);
+    for (const auto& m : modules_) s.e_pot += m->potential_energy(p);
+    return s;
+  };
+  if (ti == 0 && state_.step == 0) return statistics_of(particles_);
+  // What compute_statistics and the modules' potential_energy read, copied into a buffer kept
+  // between rows (a copy of every field, fresh each row, was ~10 % of a Sedov run).
+  constexpr Field kRead[] = {Field::masses, Field::coordinates, Field::velocities, Field::internal_energy,
+                             Field::potential};
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    const auto& from = particles_.species[s];
+    auto& to = statistics_copy_.species[s];
+    std::vector<Field> fields;
+    for (Field f : kRead)
+      if (from.has(f)) fields.push_back(f);
+    if (to.fields() != fields || to.species() != from.species())
+      to = particles::ParticleStore(from.species(), fields);
+    if (to.size() != from.size()) to.resize(from.size());
+    for (Field f : fields) std::memcpy(to.bytes(f).data(), from.bytes(f).data(), from.bytes(f).size());
+  }
+  predict(ti, statistics_copy_);
+  return statistics_of(statistics_copy_);
+}
+
+io::SnapshotInfo Engine::snapshot_info(double t) const {
+  io::SnapshotInfo info;
+  info.time = t;
+  info.step = state_.step;
+  info.output_index = state_.next_snapshot_index;
+  info.simd_target = simd::dispatched_target();
+  if (sph_) {
+    info.kernel = std::string(hydro::kernel_name(sph_->settings().kernel));
+    info.kernel_support_factor = sph_->kernel().support_factor;
+  }
+  return info;
+}
+
+void Engine::write_snapshot(IntegerTime ti) {
+  const io::SnapshotInfo info = snapshot_info(timeline_.time_of(ti));
+  char name[64];
+  std::snprintf(name, sizeof name, "%s_%04d.hdf5", scene_.params.get_string("Snapshots", "basename").c_str(),
+                state_.next_snapshot_index);
+  // snapshot_0000 holds the initial velocities exactly (taken before the first half kick).
+  io::write_snapshot(options_.output_dir / name, scene_,
+                     ti == 0 && state_.step == 0 ? particles_ : predicted_at(ti), info,
+                     scene_.params.get_bool("Snapshots", "xdmf"));
+  log("snapshot " + std::string(name) + " at t=" + std::to_string(info.time), false);
+  ++state_.next_snapshot_index;
+  state_.ti_next_snapshot = next_output_tick(timeline_, scene_.params.get_real("Snapshots", "time_first"),
+                                             scene_.params.get_real("Snapshots", "delta_time"), ti);
+}
+
+void Engine::write_statistics(IntegerTime ti) {
+  const auto s = statistics_at(ti);
+  std::ofstream(options_.output_dir / "statistics.csv", std::ios::app) << statistics_csv_row(
+      state_.step, timeline_.time_of(ti), last_dt_, s, last_updated_, wall_at_start_ + session_seconds());
+  state_.ti_next_statistics = next_output_tick(timeline_, scene_.time.time_begin,
+                                               scene_.params.get_real("Statistics", "delta_time"), ti);
+}
+
+void Engine::write_outputs_at(IntegerTime ti, bool is_end, bool synchronised) {
+  // A row of statistics.csv only where every particle ends its step: then kinetic, internal
+  // and potential energy are all of time ti, from the forces just computed (v and u predicted
+  // back from the opening kick, or v(t) itself at the end). Inside a step a particle's
+  // potential is that of its last force computation while its position has moved on: such
+  // rows read errors up to 100 times larger (Evrard, 10^4 particles). A row is taken at the
+  // first synchronised step end at or after its time: at least every dt_max (no bin is
+  // longer), every step with global time-steps, and always at the end.
+  if ((synchronised && state_.ti_next_statistics <= ti) || is_end) write_statistics(ti);
+  if (state_.ti_next_snapshot == ti || is_end) {
+    // A snapshot holds every particle's predicted density and smoothing length: drift all
+    // (as SWIFT's drift_all).
+    if (!(ti == 0 && state_.step == 0)) drift_all(ti);
+    write_snapshot(ti);
+  }
+}
+
+void Engine::write_checkpoint() {
+  if (!scene_.params.get_bool("Restarts", "enable")) return;
+  const double wall = wall_at_start_ + session_seconds();
+  state_.wall_seconds = wall;
+  state_.statistics_bytes = std::filesystem::file_size(options_.output_dir / "statistics.csv");
+  io::write_checkpoint(options_.output_dir / scene_.params.get_string("Restarts", "subdir"),
+                       scene_.params.to_yaml(), state_, particles_, space_.serialize());
+  last_checkpoint_wall_ = wall;
+  log("checkpoint written at step " + std::to_string(state_.step) + ", t=" + std::to_string(time()), false);
+}
+
+}  // namespace banyan::engine
