@@ -149,9 +149,7 @@ class Engine {
   void write_checkpoint();
   void log(const std::string& line, bool to_stdout = true);
   GlobalStatistics statistics_at(timestep::IntegerTime ti) const;
-  /// A copy of the particles with velocities and internal energies predicted to tick ti.
-  particles::Particles predicted_at(timestep::IntegerTime ti) const;
-  /// Predicts p (copies of some of particles_' fields) to tick ti.
+  /// Predicts p (copies of some of particles_' fields, or particles_ itself) to tick ti.
   void predict(timestep::IntegerTime ti, particles::Particles& p) const;
   /// Runs graph_ (phase: "drift", "pre-force", "force", "opening kick" for messages). With
   /// Scheduler:check_finite, the cells of each task are checked right after it ran, and every
@@ -184,6 +182,8 @@ class Engine {
   particles::Particles particles_;
   /// statistics_at()'s copy of the fields it reads, kept between rows.
   mutable particles::Particles statistics_copy_;
+  /// The fields predict() changes, kept while a snapshot is written from the predicted particles.
+  particles::Particles snapshot_saved_;
   RunOptions options_;
   space::Space space_;
   std::vector<std::unique_ptr<PhysicsModule>> modules_;

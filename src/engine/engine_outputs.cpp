@@ -15,11 +15,6 @@ using particles::Field;
 using timestep::IntegerTime;
 using timestep::next_output_tick;
 
-particles::Particles Engine::predicted_at(IntegerTime ti) const {
-  particles::Particles p = particles_;
-  predict(ti, p);
-  return p;
-}
 
 void Engine::predict(IntegerTime ti, particles::Particles& p) const {
   // At time_end every particle has had its closing kick and no opening one: v is v(t).
@@ -120,10 +115,45 @@ void Engine::write_snapshot(IntegerTime ti) {
   char name[64];
   std::snprintf(name, sizeof name, "%s_%04d.hdf5", scene_.params.get_string("Snapshots", "basename").c_str(),
                 state_.next_snapshot_index);
+  const auto file = options_.output_dir / name;
+  const bool xdmf = scene_.params.get_bool("Snapshots", "xdmf");
   // snapshot_0000 holds the initial velocities exactly (taken before the first half kick).
-  io::write_snapshot(options_.output_dir / name, scene_,
-                     ti == 0 && state_.step == 0 ? particles_ : predicted_at(ti), info,
-                     scene_.params.get_bool("Snapshots", "xdmf"));
+  if (ti == 0 && state_.step == 0) {
+    io::write_snapshot(file, scene_, particles_, info, xdmf);
+  } else {
+    // The snapshot holds the particles predicted to ti. Rather than a copy of every field (as
+    // much memory again as the particles), the fields predict() changes are kept aside, the
+    // particles predicted in place, written, and given back their values bit for bit.
+    // predict() reads only fields it does not change (times, rates, accelerations) besides the
+    // velocities, which it reads for positions before it changes them.
+    constexpr Field kPredicted[] = {Field::coordinates, Field::velocities, Field::internal_energy};
+    for (int s = 0; s < particles::kSpeciesCount; ++s) {
+      const auto& from = particles_.species[s];
+      std::vector<Field> fields;
+      for (Field f : kPredicted)
+        if (from.has(f)) fields.push_back(f);
+      snapshot_saved_.species[s] = particles::ParticleStore(from.species(), fields);
+      snapshot_saved_.species[s].resize(from.size());
+      for (Field f : fields)
+        std::memcpy(snapshot_saved_.species[s].bytes(f).data(), from.bytes(f).data(), from.bytes(f).size());
+    }
+    auto restore = [&] {
+      for (int s = 0; s < particles::kSpeciesCount; ++s) {
+        auto& to = particles_.species[s];
+        const auto& saved = snapshot_saved_.species[s];
+        for (Field f : saved.fields()) std::memcpy(to.bytes(f).data(), saved.bytes(f).data(), saved.bytes(f).size());
+        snapshot_saved_.species[s] = particles::ParticleStore(saved.species(), {});
+      }
+    };
+    try {
+      predict(ti, particles_);
+      io::write_snapshot(file, scene_, particles_, info, xdmf);
+    } catch (...) {
+      restore();
+      throw;
+    }
+    restore();
+  }
   log("snapshot " + std::string(name) + " at t=" + std::to_string(info.time), false);
   ++state_.next_snapshot_index;
   state_.ti_next_snapshot = next_output_tick(timeline_, scene_.params.get_real("Snapshots", "time_first"),
