@@ -28,8 +28,10 @@
 #include "ics/generators.h"
 #include "scene/parameters.h"
 #include "space/space.h"
+#include "support/mpi_test.h"
 
 using namespace banyan;
+using namespace banyan::testing::mpi_test;
 using namespace banyan::domain;
 using particles::Field;
 using particles::Particles;
@@ -38,30 +40,10 @@ using space::CellIndex;
 
 namespace {
 
-MPI_Comm world() { return MPI_COMM_WORLD; }
-int my_rank() {
-  int r = 0;
-  MPI_Comm_rank(world(), &r);
-  return r;
-}
-int ranks() {
-  int s = 1;
-  MPI_Comm_size(world(), &s);
-  return s;
-}
 std::int64_t sum_over_ranks(std::int64_t v) {
   std::int64_t out = 0;
   MPI_Allreduce(&v, &out, 1, MPI_INT64_T, MPI_SUM, world());
   return out;
-}
-void say(const std::string& text) {
-  if (my_rank() == 0) std::cout << "  [np " << ranks() << "] " << text << std::endl;
-}
-
-scene::ModuleSet all_modules() {
-  scene::ModuleSet m;
-  m.hydro = m.self_gravity = true;
-  return m;
 }
 
 Particles generate(const std::string& generator, const std::vector<std::string>& overrides) {
@@ -103,11 +85,6 @@ double largest_radius(const Particles& p, double factor) {
   double h = 0;
   for (std::size_t i = 0; i < g.size(); ++i) h = std::max(h, g.data<double>(Field::smoothing_length)[i]);
   return factor * h;
-}
-
-std::array<double, 3> position(const particles::ParticleStore& s, std::size_t i) {
-  return {s.data<double>(Field::coordinates, 0)[i], s.data<double>(Field::coordinates, 1)[i],
-          s.data<double>(Field::coordinates, 2)[i]};
 }
 
 template <class T>
@@ -396,17 +373,7 @@ void check_scene(const Scene& scene, Rule rule) {
   say(os.str());
 }
 
-/// Ranks other than 0 log into this buffer, printed only when they fail.
-std::ostringstream g_rank_log;
-struct QuietOtherRanks {
-  QuietOtherRanks() {
-    if (my_rank() != 0) boost::unit_test::unit_test_log.set_stream(g_rank_log);
-  }
-};
-
 }  // namespace
-
-BOOST_TEST_GLOBAL_CONFIGURATION(QuietOtherRanks);
 
 BOOST_AUTO_TEST_CASE(every_rank_builds_the_one_rank_trees_of_its_top_cells) {
   const Scene scenes[] = {{"periodic lattice and cluster", lattice_and_cluster(), true},
@@ -432,28 +399,4 @@ BOOST_AUTO_TEST_CASE(a_particle_left_in_a_foreign_cell_is_refused) {
     BOOST_CHECK_THROW(sp.rebuild(held, in, space::Ownership{my_rank(), owner}), std::logic_error);
 }
 
-int main(int argc, char* argv[]) {
-  int provided = 0;
-  MPI_Init_thread(&argc, &argv, MPI_THREAD_FUNNELED, &provided);
-  // Rank 0 reports as asked; the others log errors only, into g_rank_log, shown when they fail.
-  std::vector<std::string> args(argv, argv + argc);
-  if (my_rank() != 0) {
-    std::erase_if(args, [](const std::string& a) {
-      return a.rfind("--log_level", 0) == 0 || a.rfind("--report_level", 0) == 0;
-    });
-    args.push_back("--log_level=error");
-    args.push_back("--report_level=no");
-  }
-  std::vector<char*> cargs;
-  for (auto& a : args) cargs.push_back(a.data());
-  cargs.push_back(nullptr);
-  const int result = boost::unit_test::unit_test_main(&init_unit_test, int(args.size()), cargs.data());
-  int worst = 0;
-  MPI_Allreduce(&result, &worst, 1, MPI_INT, MPI_MAX, world());
-  if (my_rank() != 0 && result != 0)
-    std::cerr << "test_mpi_space_ownership, rank " << my_rank() << " of " << ranks() << ":\n"
-              << g_rank_log.str() << std::flush;
-  if (my_rank() == 0 && worst != result) std::cerr << "test_mpi_space_ownership: failures on other ranks\n";
-  MPI_Finalize();
-  return worst;
-}
+int main(int argc, char* argv[]) { return banyan::testing::mpi_test::run_tests(argc, argv, "test_mpi_space_ownership"); }

@@ -33,8 +33,10 @@
 #include "scene/parameters.h"
 #include "scene/scene.h"
 #include "support/test_support.h"
+#include "support/mpi_test.h"
 
 using namespace banyan;
+using namespace banyan::testing::mpi_test;
 using particles::Field;
 using particles::Particles;
 using particles::ParticleStore;
@@ -44,30 +46,10 @@ namespace {
 
 constexpr int kSpecies = particles::kSpeciesCount;
 
-MPI_Comm world() { return MPI_COMM_WORLD; }
-int my_rank() {
-  int r = 0;
-  MPI_Comm_rank(world(), &r);
-  return r;
-}
-int ranks() {
-  int s = 1;
-  MPI_Comm_size(world(), &s);
-  return s;
-}
-/// True on every rank when `ok` is true on every rank.
-bool everywhere(bool ok) {
-  int mine = ok, all = 0;
-  MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_LAND, world());
-  return all;
-}
 std::uint64_t sum_over_ranks(std::uint64_t v) {
   std::uint64_t out = 0;
   MPI_Allreduce(&v, &out, 1, MPI_UINT64_T, MPI_SUM, world());
   return out;
-}
-void say(const std::string& text) {
-  if (my_rank() == 0) std::cout << "  [np " << ranks() << "] " << text << std::endl;
 }
 
 /// A fresh folder for one case, made by rank 0 and known to every rank.
@@ -79,46 +61,6 @@ fs::path shared_dir(const std::string& name) {
   path.resize(std::size_t(length));
   MPI_Bcast(path.data(), length, MPI_CHAR, 0, world());
   return path;
-}
-
-std::uint64_t mix(std::uint64_t x) {  // splitmix64
-  x += 0x9e3779b97f4a7c15ULL;
-  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
-  return x ^ (x >> 31);
-}
-
-scene::ModuleSet all_modules() {
-  scene::ModuleSet m;
-  m.hydro = m.self_gravity = m.time_dependent_viscosity = true;
-  return m;
-}
-
-const std::uint64_t* ids(const ParticleStore& s) { return s.data<std::uint64_t>(Field::particle_ids); }
-std::array<double, 3> position(const ParticleStore& s, std::size_t i) {
-  return {s.data<double>(Field::coordinates, 0)[i], s.data<double>(Field::coordinates, 1)[i],
-          s.data<double>(Field::coordinates, 2)[i]};
-}
-
-/// Every field the generators leave at zero gets bytes drawn from the particle's ID (doubles
-/// finite), so that the comparisons see every byte of every field land in its row.
-void fill_other_fields(ParticleStore& s) {
-  static const Field generated[] = {Field::coordinates,  Field::velocities,       Field::masses,
-                                    Field::particle_ids, Field::smoothing_length, Field::internal_energy};
-  for (Field f : s.fields()) {
-    if (std::find(std::begin(generated), std::end(generated), f) != std::end(generated)) continue;
-    const auto& info = particles::info(f);
-    const std::size_t elem = particles::size_of(info.type);
-    for (int c = 0; c < info.components; ++c)
-      for (std::size_t i = 0; i < s.size(); ++i) {
-        std::uint64_t bits = mix(ids(s)[i] * 131 + static_cast<unsigned>(f) * 7 + c);
-        if (info.type == particles::DataType::f64)
-          bits = std::bit_cast<std::uint64_t>(double(bits >> 11) * 0x1p-40);
-        if (info.type == particles::DataType::f32)
-          bits = std::bit_cast<std::uint32_t>(float(bits >> 40) * 0x1p-12f);
-        std::memcpy(s.bytes(f).data() + (c * s.size() + i) * elem, &bits, elem);
-      }
-  }
 }
 
 /// The same particles on every rank: a 16^3 lattice of gas from the `uniform` generator and
@@ -430,17 +372,7 @@ bool invalid_everywhere(F&& f, std::string* message) {
   return everywhere(ok);
 }
 
-/// Ranks other than 0 log into this buffer, printed only when they fail.
-std::ostringstream g_rank_log;
-struct QuietOtherRanks {
-  QuietOtherRanks() {
-    if (my_rank() != 0) boost::unit_test::unit_test_log.set_stream(g_rank_log);
-  }
-};
-
 }  // namespace
-
-BOOST_TEST_GLOBAL_CONFIGURATION(QuietOtherRanks);
 
 // The layout puts every particle where the one-process file in top-cell order has it.
 BOOST_AUTO_TEST_CASE(layout_by_top_cell_gives_the_file_order_of_cells) {
@@ -673,29 +605,4 @@ BOOST_AUTO_TEST_CASE(bad_ic_files_throw_on_every_rank) {
   BOOST_TEST(throws_everywhere(read("missing.hdf5"), {"missing.hdf5", "no such file"}, &message));
 }
 
-int main(int argc, char* argv[]) {
-  int provided = 0;
-  MPI_Init_thread(&argc, &argv, MPI_THREAD_FUNNELED, &provided);
-  // Rank 0 reports as asked; the others log errors only, into g_rank_log, shown when they fail.
-  std::vector<std::string> args(argv, argv + argc);
-  if (my_rank() != 0) {
-    std::erase_if(args, [](const std::string& a) {
-      return a.rfind("--log_level", 0) == 0 || a.rfind("--report_level", 0) == 0;
-    });
-    args.push_back("--log_level=error");
-    args.push_back("--report_level=no");
-  }
-  std::vector<char*> cargs;
-  for (auto& a : args) cargs.push_back(a.data());
-  cargs.push_back(nullptr);
-  const int result = boost::unit_test::unit_test_main(&init_unit_test, int(args.size()), cargs.data());
-  // A failure on any rank fails every rank.
-  int worst = 0;
-  MPI_Allreduce(&result, &worst, 1, MPI_INT, MPI_MAX, world());
-  if (my_rank() != 0 && result != 0)
-    std::cerr << "test_pio, rank " << my_rank() << " of " << ranks() << ":\n"
-              << g_rank_log.str() << std::flush;
-  if (my_rank() == 0 && worst != result) std::cerr << "test_pio: failures on other ranks\n";
-  MPI_Finalize();
-  return worst;
-}
+int main(int argc, char* argv[]) { return banyan::testing::mpi_test::run_tests(argc, argv, "test_pio"); }
