@@ -14,8 +14,10 @@
 
 #include "base/error.h"
 #include "space/space.h"
+#include "space/ownership_checks.h"
 
 using namespace banyan;
+using namespace banyan::testing::ownership;
 using particles::Field;
 using space::Cell;
 using space::CellIndex;
@@ -66,21 +68,6 @@ double radius_of(const particles::Particles& p, double factor) {
   return factor * h;
 }
 
-template <class T>
-bool same_bits(const T& a, const T& b) {
-  return std::memcmp(&a, &b, sizeof(T)) == 0;
-}
-
-/// Every member of two cells (but first, parent, children: positions in their own arrays).
-bool same_cell(const Cell& a, const Cell& b) {
-  return same_bits(a.loc, b.loc) && same_bits(a.width, b.width) && same_bits(a.bbox_lo, b.bbox_lo) &&
-         same_bits(a.bbox_hi, b.bbox_hi) && a.count == b.count && a.depth == b.depth && a.split == b.split &&
-         same_bits(a.h_max, b.h_max) && same_bits(a.dx_max, b.dx_max) && a.ti_drift == b.ti_drift &&
-         a.ti_end_min == b.ti_end_min && same_bits(a.v_max, b.v_max) &&
-         same_bits(a.drifted_lo, b.drifted_lo) && same_bits(a.drifted_hi, b.drifted_hi) &&
-         same_bits(a.drifted_h_max, b.drifted_h_max);
-}
-
 /// Number of cells where the subtree of `ca` in `a` differs from that of `cb` in `b`: cells,
 /// children in order, and the leaves' particles (IDs and coordinates) in order.
 std::size_t subtree_differences(const space::Space& a, const particles::Particles& pa, CellIndex ca,
@@ -108,46 +95,6 @@ std::size_t subtree_differences(const space::Space& a, const particles::Particle
       bad += subtree_differences(a, pa, x.children[o], b, pb, y.children[o]);
   }
   return bad;
-}
-
-/// Top cell of every cell.
-std::vector<CellIndex> top_of(const space::Space& sp) {
-  std::vector<CellIndex> top(sp.cells().size());
-  for (std::size_t c = 0; c < top.size(); ++c) {
-    const CellIndex p = sp.cells()[c].parent;
-    top[c] = p == space::kNoCell ? CellIndex(c) : top[p];
-  }
-  return top;
-}
-
-/// Foreign top cells whose region touches that of a local top cell (minimum-image gap 0 in
-/// every dimension, from the coordinates, not the indices).
-std::vector<CellIndex> touching_foreign(const space::Space& sp) {
-  const auto& set = sp.settings();
-  std::vector<CellIndex> out;
-  for (CellIndex f : sp.top_cells()) {
-    if (sp.is_local(f)) continue;
-    bool touches = false;
-    for (CellIndex l : sp.top_cells()) {
-      if (!sp.is_local(l) || touches) continue;
-      bool all = true;
-      for (int d = 0; d < set.dimension && all; ++d) {
-        const Cell& a = sp.cells()[f];
-        const Cell& b = sp.cells()[l];
-        double gap = std::max({0.0, a.loc[d] - (b.loc[d] + b.width[d]), b.loc[d] - (a.loc[d] + a.width[d])});
-        if (set.periodic) {
-          // The image of b shifted by a box length, whichever is nearer.
-          for (double s : {-set.box[d], set.box[d]})
-            gap = std::min(gap, std::max({0.0, a.loc[d] - (b.loc[d] + s + b.width[d]),
-                                          b.loc[d] + s - (a.loc[d] + a.width[d])}));
-        }
-        all = gap <= 1e-9 * a.width[d];
-      }
-      touches = all;
-    }
-    if (touches) out.push_back(f);
-  }
-  return out;
 }
 
 }  // namespace
