@@ -36,11 +36,6 @@ using particles::ParticleStore;
 
 namespace {
 
-std::int64_t sum_over_ranks(std::int64_t v) {
-  std::int64_t out = 0;
-  MPI_Allreduce(&v, &out, 1, MPI_INT64_T, MPI_SUM, world());
-  return out;
-}
 std::string on_rank() {
   return " (rank " + std::to_string(my_rank()) + " of " + std::to_string(ranks()) + ")";
 }

@@ -42,11 +42,6 @@ using space::CellIndex;
 
 namespace {
 
-std::int64_t sum_over_ranks(std::int64_t v) {
-  std::int64_t out = 0;
-  MPI_Allreduce(&v, &out, 1, MPI_INT64_T, MPI_SUM, world());
-  return out;
-}
 
 Particles generate(const std::string& generator, const std::vector<std::string>& overrides) {
   const std::string yaml =
@@ -253,19 +248,7 @@ void check_scene(const Scene& scene, Rule rule) {
   BOOST_TEST(sum_over_ranks(std::int64_t(compared)) == std::int64_t(ref.cells().size()), what);
 
   // (4) The local leaf pairs: the one-rank pairs between two local cells, in the same order.
-  auto rad = [](const Cell& c) { return 2 * c.h_max; };
-  using Key = std::array<std::uint64_t, 4>;
-  auto key = [](const Cell& c) {
-    return Key{std::bit_cast<std::uint64_t>(c.loc[0]), std::bit_cast<std::uint64_t>(c.loc[1]),
-               std::bit_cast<std::uint64_t>(c.loc[2]), std::uint64_t(c.depth)};
-  };
-  std::vector<std::pair<Key, Key>> mine_pairs, ref_pairs;
-  for (const auto& q : sp.leaf_pairs(rad))
-    mine_pairs.push_back({key(sp.cells()[q.ci]), key(sp.cells()[q.cj])});
-  const auto ref_top = top_of(ref);
-  for (const auto& q : ref.leaf_pairs(rad))
-    if (owner[ref_top[q.ci]] == rank && owner[ref_top[q.cj]] == rank)
-      ref_pairs.push_back({key(ref.cells()[q.ci]), key(ref.cells()[q.cj])});
+  const auto [mine_pairs, ref_pairs] = local_and_reference_pairs(sp, ref, owner, rank);
   BOOST_TEST((mine_pairs == ref_pairs),
              what << ": " << mine_pairs.size() << " leaf pairs, one rank's " << ref_pairs.size());
 

@@ -46,11 +46,6 @@ namespace {
 
 constexpr int kSpecies = particles::kSpeciesCount;
 
-std::uint64_t sum_over_ranks(std::uint64_t v) {
-  std::uint64_t out = 0;
-  MPI_Allreduce(&v, &out, 1, MPI_UINT64_T, MPI_SUM, world());
-  return out;
-}
 
 /// A fresh folder for one case, made by rank 0 and known to every rank.
 fs::path shared_dir(const std::string& name) {
@@ -226,7 +221,7 @@ fs::path check_collective_equals_serial(const WriteCase& c) {
   for (int s = 0; s < kSpecies; ++s) BOOST_TEST(layout.total[s] == c.full.species[s].size());
   std::uint64_t segments = 0;
   for (const auto& list : layout.segments) segments += list.size();
-  segments = sum_over_ranks(segments);
+  segments = std::uint64_t(sum_over_ranks(std::int64_t(segments)));
   std::uint64_t held = mine.particles.total(), fewest = held;
   MPI_Allreduce(&held, &fewest, 1, MPI_UINT64_T, MPI_MIN, world());
 

@@ -3,6 +3,10 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
+#include <bit>
+#include <cstdint>
+#include <utility>
 #include <cstring>
 #include <vector>
 
@@ -65,6 +69,31 @@ inline std::vector<CellIndex> touching_foreign(const space::Space& sp) {
     }
     if (touches) out.push_back(f);
   }
+  return out;
+}
+
+/// A cell named by its corner and depth (their bits): the same in a rank's space and in the
+/// one-rank space of the same particles.
+using CellKey = std::array<std::uint64_t, 4>;
+using PairKeys = std::vector<std::pair<CellKey, CellKey>>;
+
+/// This rank's leaf pairs (`sp`) and the one-rank space's (`ref`) between two top cells that
+/// `rank` owns, by cell keys, at a search radius of 2 h_max: equal (in order too) when the
+/// local trees pair as one rank's.
+template <class Owners>
+std::pair<PairKeys, PairKeys> local_and_reference_pairs(const space::Space& sp, const space::Space& ref,
+                                                        const Owners& owner, int rank) {
+  auto rad = [](const Cell& c) { return 2 * c.h_max; };
+  auto key = [](const Cell& c) {
+    return CellKey{std::bit_cast<std::uint64_t>(c.loc[0]), std::bit_cast<std::uint64_t>(c.loc[1]),
+                   std::bit_cast<std::uint64_t>(c.loc[2]), std::uint64_t(c.depth)};
+  };
+  std::pair<PairKeys, PairKeys> out;
+  for (const auto& q : sp.leaf_pairs(rad)) out.first.push_back({key(sp.cells()[q.ci]), key(sp.cells()[q.cj])});
+  const auto ref_top = top_of(ref);
+  for (const auto& q : ref.leaf_pairs(rad))
+    if (owner[ref_top[q.ci]] == rank && owner[ref_top[q.cj]] == rank)
+      out.second.push_back({key(ref.cells()[q.ci]), key(ref.cells()[q.cj])});
   return out;
 }
 

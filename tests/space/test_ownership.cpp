@@ -272,20 +272,7 @@ BOOST_AUTO_TEST_CASE(a_rank_splits_its_own_top_cells_as_one_rank_does) {
             BOOST_TEST(std::is_sorted(sp.foreign_neighbours().begin(), sp.foreign_neighbours().end()));
             // Leaf pairs: those of the one-rank space between two of this rank's cells, in the
             // same order (cells named by their corner and depth).
-            auto rad = [](const Cell& c) { return 2 * c.h_max; };
-            auto key = [](const Cell& c) {
-              return std::array<std::uint64_t, 4>{
-                  std::bit_cast<std::uint64_t>(c.loc[0]), std::bit_cast<std::uint64_t>(c.loc[1]),
-                  std::bit_cast<std::uint64_t>(c.loc[2]), std::uint64_t(c.depth)};
-            };
-            using PairKey = std::pair<std::array<std::uint64_t, 4>, std::array<std::uint64_t, 4>>;
-            std::vector<PairKey> mine_pairs, ref_pairs;
-            for (const auto& q : sp.leaf_pairs(rad))
-              mine_pairs.push_back({key(sp.cells()[q.ci]), key(sp.cells()[q.cj])});
-            const auto ref_top = top_of(ref);
-            for (const auto& q : ref.leaf_pairs(rad))
-              if (owner[ref_top[q.ci]] == rank && owner[ref_top[q.cj]] == rank)
-                ref_pairs.push_back({key(ref.cells()[q.ci]), key(ref.cells()[q.cj])});
+            const auto [mine_pairs, ref_pairs] = local_and_reference_pairs(sp, ref, owner, rank);
             BOOST_TEST((mine_pairs == ref_pairs));
             neighbours_total += expected.size();
             pairs_total += mine_pairs.size();

@@ -39,6 +39,11 @@ inline bool everywhere(bool ok) {
   MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_LAND, world());
   return all;
 }
+inline std::int64_t sum_over_ranks(std::int64_t v) {
+  std::int64_t out = 0;
+  MPI_Allreduce(&v, &out, 1, MPI_INT64_T, MPI_SUM, world());
+  return out;
+}
 /// A line of the test's own report, from rank 0.
 inline void say(const std::string& text) {
   if (my_rank() == 0) std::cout << "  [np " << ranks() << "] " << text << std::endl;
