@@ -13,6 +13,8 @@
 #include <stdexcept>
 
 #include "base/error.h"
+#include "base/mpi.h"
+#include "domain/exchange.h"
 #include "gravity/external_potential.h"
 #include "gravity/self_gravity.h"
 #include "hydro/sph.h"
@@ -201,6 +203,25 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
   timeline_.time_end = state_.segment_end;
   max_bin_ = timeline_.bin_for_dt(scene_.time.dt_max);
   deterministic_ = scene_.params.get_bool("Scheduler", "deterministic");
+  if (mpi::size() > 1) {
+    comm_ = MPI_COMM_WORLD;
+    rank_ = mpi::rank();
+    ranks_ = mpi::size();
+    // What several ranks do not do yet stops here, on every rank alike (the scene is the same).
+    const std::string on = "on " + std::to_string(ranks_) + " MPI ranks";
+    if (resumed_)
+      throw InputError("--restart " + on + ": checkpoints of a run on several ranks are not implemented yet");
+    if (scene_.modules.self_gravity)
+      throw InputError("Scene:self_gravity " + on +
+                       ": gravity across ranks is not implemented yet (hydrodynamics and external potentials "
+                       "are); run self-gravity on one rank with --threads");
+    if (scene_.time.global_timestep)
+      throw InputError("TimeIntegration:global_timestep " + on + ": not implemented yet; use hierarchical time-steps");
+    if (scene_.params.get_bool("Restarts", "enable"))
+      throw InputError("Restarts:enable " + on +
+                       ": checkpoints of a run on several ranks are not implemented yet; set Restarts:enable: "
+                       "false (-P Restarts:enable:false) or run on one rank");
+  }
   drift_every_leaf_ = scene_.params.get_bool("Scheduler", "drift_all");
   dump_tasks_every_ = static_cast<int>(scene_.params.get_int("Scheduler", "dump_tasks"));
   check_finite_ = scene_.params.get_bool("Scheduler", "check_finite");
@@ -230,6 +251,7 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
 
   wall_at_start_ = state_.wall_seconds;
   last_checkpoint_wall_ = state_.wall_seconds;
+  if (rank_ != 0) return;  // the run's files are rank 0's (snapshots are written by every rank)
   std::filesystem::create_directories(options_.output_dir);
   io::write_text_atomic(options_.output_dir / "used_parameters.yml", scene_.params.to_yaml());
   run_log_.open(options_.output_dir / "run.log", resumed_ ? std::ios::app : std::ios::trunc);
@@ -249,6 +271,7 @@ double Engine::session_seconds() const {
 }
 
 void Engine::log(const std::string& line, bool to_stdout) {
+  if (rank_ != 0) return;
   run_log_ << line << '\n';
   run_log_.flush();
   if (to_stdout && !options_.quiet) std::cout << line << std::endl;
@@ -381,12 +404,14 @@ void Engine::refresh_space(IntegerTime ti) {
   const auto t0 = std::chrono::steady_clock::now();
   timers_.rebuilt = false;
   // The cells' bounds (measured where drifted, bounds elsewhere) decide; a rebuild drifts all.
-  double radius = 0;
-  for (auto leaf : space_.leaves()) radius = std::max(radius, space_.cells()[leaf].h_max);
-  radius *= space_.settings().kernel_support_factor;
-  if (space_.needs_rebuild(radius)) {
+  // Several ranks: each measures its own cells, the measures are combined (the one-rank answer).
+  auto measure = space_.drift_measure();
+  measure.h_max = max_over_ranks(measure.h_max);
+  measure.top_drift = max_over_ranks(measure.top_drift);
+  measure.leaf_strayed = any_rank(measure.leaf_strayed);
+  if (space_.needs_rebuild(measure, space_.settings().kernel_support_factor)) {
     drift_all(ti);
-    space_.rebuild(particles_, interaction_radius(), ti);
+    rebuild_space(ti);
     for (auto& m : modules_) m->on_rebuild(space_);
     last_cost_.clear();  // cells are renumbered: last step's task costs no longer apply
     timers_.rebuilt = true;
@@ -399,9 +424,10 @@ void Engine::find_active(IntegerTime ti) {
   const auto& cells = space_.cells();
   cell_active_.assign(cells.size(), 0);
   active_leaves_.clear();
+  // Active proxies too (a local leaf beside one is read by its owner); tasks only for local ones.
   for (auto leaf : space_.leaves()) {
     if (cells[leaf].size() == 0 || cells[leaf].ti_end_min != ti) continue;
-    active_leaves_.push_back(leaf);
+    if (!cells[leaf].foreign) active_leaves_.push_back(leaf);
     for (auto k = leaf; k != space::kNoCell && !cell_active_[k]; k = cells[k].parent) cell_active_[k] = 1;
   }
 }
@@ -442,7 +468,10 @@ void Engine::drift_for_step(IntegerTime ti) {
     if (!mark[c]) need.push_back(c);
     mark[c] = 1;
   };
-  for (auto leaf : active_leaves_) add(leaf);
+  // Active proxies too: their owner drifts them, and drifted here alike their bounds are the
+  // owner's measured ones, so that the pairs below (and the density loop's) are the one-rank pairs.
+  for (auto leaf : space_.leaves())
+    if (cell_active_[leaf] && cells[leaf].size()) add(leaf);
   if (neighbour_search_factor_ > 0) {
     space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
     const double f = neighbour_search_factor_;
@@ -463,17 +492,22 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
   const auto& cell_active = cell_active_;
   // Smoothing lengths of the active particles change in the density loop: their leaves are
   // measured again before the next pairs are built.
+  // Several ranks: the proxies then take their owners' new values (engine_domain.cpp).
   auto measure_active = [&] {
     for (auto leaf : active_leaves) space_.measure_positions(particles_, leaf);
+    sync_proxies();
     space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
   };
   const bool dump = dump_tasks_every_ > 0 && state_.step % dump_tasks_every_ == 0;
+  // Several ranks: each writes its own graphs and task records.
+  const std::string rank_suffix = comm_ == MPI_COMM_NULL ? "" : "_rank" + std::to_string(rank_);
   auto run_graph = [&](const char* phase, const char* what) {
     if (options_.dump_graph && state_.step <= 1 && !first) {
       std::ostringstream dot;
       write_dot(dot, graph_);
       io::write_text_atomic(
-          options_.output_dir / ("graph_" + std::to_string(state_.step) + "_" + phase + ".dot"), dot.str());
+          options_.output_dir / ("graph_" + std::to_string(state_.step) + "_" + phase + rank_suffix + ".dot"),
+          dot.str());
     }
     for (std::size_t t = 0; t < graph_.size(); ++t) {
       auto it = last_cost_.find(task_key(graph_.task(TaskId(t))));
@@ -488,7 +522,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
       last_cost_[task_key(graph_.task(TaskId(t)))] = double(records[t].end_ns - records[t].start_ns);
     if (dump) {
       auto name = task_csv_name(state_.step);
-      name.insert(name.size() - 4, std::string("_") + phase);
+      name.insert(name.size() - 4, std::string("_") + phase + rank_suffix);
       write_task_csv(options_.output_dir / name, registry_, records);
     }
   };
@@ -500,11 +534,12 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     StepTasks pre{graph_, space_, ti,   active_leaves, cell_active,
                   none,   none,   none, none,          scene_.time.global_timestep};
     for (auto& m : modules_) m->add_pre_force_tasks(pre);
-    if (graph_.empty()) break;
+    // (Several ranks run it when empty too: every rank takes part in the same exchanges.)
+    if (graph_.empty() && (comm_ == MPI_COMM_NULL || !sph_)) break;
     run_graph("density", "pre-force");
     bool again = false;
     for (auto& m : modules_) again = m->pre_force_needs_rerun() || again;
-    if (!again) break;
+    if (!any_rank(again)) break;
     if (attempt >= 8)
       throw NumericalError("the density loop did not settle after " + std::to_string(attempt + 1) +
                            " attempts at step " + std::to_string(state_.step));
@@ -513,13 +548,13 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
   }
   measure_active();  // the force pairs are built on the new smoothing lengths
 
-  // Phase 2: forces, closing kick, new time-steps, opening kick.
+  // Phase 2: forces, closing kick, new time-steps.
   graph_.clear();
-  std::vector<TaskId> begin(cells.size(), -1), end(cells.size(), -1), tstep(cells.size(), -1),
-      kick1(cells.size(), -1);
+  std::vector<TaskId> begin(cells.size(), -1), end(cells.size(), -1), tstep(cells.size(), -1);
   const bool more_steps = ti < timestep::kMaxTicks;
-  TaskId global = -1;
-  if (more_steps && scene_.time.global_timestep && !first) global = graph_.add_task(global_dt_type_);
+  // The opening kick (phase 3) follows, except at the end and after the first forces (the
+  // first opening kick follows snapshot_0000, see start()).
+  const bool opening = more_steps && !first;
   for (auto leaf : active_leaves) {
     const double w = double(cells[leaf].size());
     begin[leaf] = graph_.add_task(init_type_, leaf, -1, 0, w);
@@ -528,24 +563,44 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     if (!more_steps) continue;
     tstep[leaf] = graph_.add_task(timestep_type_, leaf, -1, 0, w);
     graph_.add_dependency(end[leaf], tstep[leaf]);
-    if (first) continue;  // the first opening kick follows snapshot_0000 (see start())
-    kick1[leaf] = graph_.add_task(kick1_type_, leaf, -1, 0, w);
-    graph_.add_dependency(tstep[leaf], kick1[leaf]);
-    if (global >= 0) {
-      graph_.add_dependency(tstep[leaf], global);
-      graph_.add_dependency(global, kick1[leaf]);
-    }
   }
-  if (first && scene_.time.global_timestep) {
-    global = graph_.add_task(global_dt_type_);
+  if (more_steps && scene_.time.global_timestep) {
+    const TaskId global = graph_.add_task(global_dt_type_);
     for (auto leaf : active_leaves) graph_.add_dependency(tstep[leaf], global);
   }
+  // An active proxy's accumulators are zeroed and its modules' per-particle updates made
+  // (init_particle: e.g. the viscosity switch's step) as its owner makes them, from the same
+  // values: the force tasks that read it wait for that (forces_end stays -1: no kick here).
+  for (auto leaf : space_.leaves())
+    if (cells[leaf].foreign && cell_active[leaf] && cells[leaf].size())
+      begin[leaf] = graph_.add_task(init_type_, leaf, -1, 0, double(cells[leaf].size()));
   cell_changed_.assign(cells.size(), 0);
-  StepTasks step{graph_,       space_, ti,    active_leaves, cell_active,
-                 begin,        end,    tstep, kick1,         scene_.time.global_timestep,
-                 cell_changed_};
-  for (auto& m : modules_) m->add_tasks(step);
-  run_graph("force", "force");
+  {
+    StepTasks step{graph_, space_, ti,   active_leaves, cell_active, begin, end,
+                   tstep,  none,   scene_.time.global_timestep,       cell_changed_};
+    for (auto& m : modules_) m->add_tasks(step);
+    run_graph("force", "force");
+  }
+  sync_proxies();  // the new time bins, for the limiter of the neighbours on other ranks
+
+  // Phase 3: what reads the neighbours' new time bins (the limiter's wake-up), opening kick.
+  if (opening) {
+    graph_.clear();
+    std::vector<TaskId> kick1(cells.size(), -1);
+    for (auto leaf : active_leaves) kick1[leaf] = graph_.add_task(kick1_type_, leaf, -1, 0, double(cells[leaf].size()));
+    StepTasks step{graph_, space_, ti,    active_leaves, cell_active, none, none,
+                   none,   kick1,  scene_.time.global_timestep,        cell_changed_};
+    for (auto& m : modules_) m->add_post_timestep_tasks(step);
+    run_graph("kick", "opening kick");
+    // Active leaves were measured by their opening kick; inactive ones whose particles a task
+    // woke up are measured now, for the next step's bounds and active leaves.
+    for (std::size_t c = 0; c < cell_changed_.size(); ++c)
+      if (cell_changed_[c]) {
+        space_.measure_leaf(particles_, space::CellIndex(c));
+        cell_changed_[c] = 0;
+      }
+    sync_proxies();
+  }
   timers_.busy_fraction = wall_ns_ > 0 ? double(busy_ns_) / double(wall_ns_) : 0;
 }
 
@@ -553,8 +608,8 @@ IntegerTime Engine::next_step_end() const {
   // Every leaf's earliest step end is kept by the tasks that change them (measure_leaf).
   IntegerTime end = timestep::kMaxTicks;
   for (auto leaf : space_.leaves())
-    if (space_.cells()[leaf].size()) end = std::min(end, space_.cells()[leaf].ti_end_min);
-  return end;
+    if (space_.cells()[leaf].size() && space_.is_local(leaf)) end = std::min(end, space_.cells()[leaf].ti_end_min);
+  return comm_ == MPI_COMM_NULL ? end : domain::min_over_ranks(end, comm_);
 }
 
 void Engine::run_tasks(const char* phase, bool record, bool own_cells) {
@@ -626,7 +681,10 @@ void Engine::start() {
     space_.deserialize(restored_space_);
     restored_space_.clear();
   } else {
-    space_.rebuild(particles_, interaction_radius(), state_.ti_current);
+    // Several ranks: each holds the whole set here (every rank read or generated it); it keeps
+    // a slab, which goes to the owners of its top cells.
+    if (comm_ != MPI_COMM_NULL) particles_ = domain::slab_of(particles_, rank_, ranks_);
+    rebuild_space(state_.ti_current);
   }
   for (auto& m : modules_) m->on_rebuild(space_);
   last_cost_.clear();
@@ -641,8 +699,9 @@ void Engine::start() {
   write_outputs_at(0, false, true);
   graph_.clear();
   for (auto leaf : space_.leaves())
-    if (space_.cells()[leaf].size()) graph_.add_task(kick1_type_, leaf);
+    if (space_.cells()[leaf].size() && space_.is_local(leaf)) graph_.add_task(kick1_type_, leaf);
   run_tasks("opening kick", false, true);
+  sync_proxies();
 }
 
 void Engine::one_step() {
@@ -667,18 +726,13 @@ void Engine::one_step() {
       for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i)
         updated += is_active(particles_.species[s], i, ti_end);
   }
+  updated = sum_over_ranks(updated);
   last_updated_ = updated;
   run_force_graph(ti_end, false);
-  // Active leaves were measured by their opening kick; inactive ones whose particles a task
-  // woke up are measured now, for the next step's bounds and active leaves.
-  for (std::size_t c = 0; c < cell_changed_.size(); ++c)
-    if (cell_changed_[c]) {
-      space_.measure_leaf(particles_, space::CellIndex(c));
-      cell_changed_[c] = 0;
-    }
   check_finite("after the force tasks");
   const bool is_end = ti_end == timestep::kMaxTicks;  // the end of the run or of a segment
-  write_outputs_at(ti_end, is_end, updated == static_cast<long long>(particles_.total()));
+  const long long total = total_particles();
+  write_outputs_at(ti_end, is_end, updated == total);
 
   timers_.step_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const double wall = session_seconds();
@@ -690,7 +744,7 @@ void Engine::one_step() {
       line, sizeof line,
       "step %6lld  t=%.6e  dt=%.3e  updated %8lld/%zu  %.3e s/step  ETA %s  tasks %zu  busy %3.0f%%  "
       "rebuild %.3f s%s",
-      state_.step, time(), last_dt_, last_updated_, particles_.total(), timers_.step_seconds,
+      state_.step, time(), last_dt_, last_updated_, static_cast<std::size_t>(total), timers_.step_seconds,
       format_duration(eta).c_str(), timers_.tasks, 100.0 * timers_.busy_fraction, timers_.rebuild_seconds,
       timers_.rebuilt ? " (rebuilt)" : "");
   const bool show = wall - last_progress_wall_ >= 1.0 || finished() || state_.step <= 1;
@@ -769,8 +823,9 @@ StopReason Engine::run() {
     if (state_.ti_current == timestep::kMaxTicks) begin_segment();
     one_step();
     if (finished()) break;
-    const bool stop_requested = std::filesystem::exists(stop_file);
-    const bool out_of_time = max_hours > 0 && session_seconds() >= max_hours * 3600.0;
+    // Every rank takes the same decision (rank 0's clock and folder decide).
+    const bool stop_requested = any_rank(rank_ == 0 && std::filesystem::exists(stop_file));
+    const bool out_of_time = any_rank(rank_ == 0 && max_hours > 0 && session_seconds() >= max_hours * 3600.0);
     if (stop_requested || out_of_time) {
       write_checkpoint();
       if (stop_requested) std::filesystem::remove(stop_file);
@@ -781,7 +836,7 @@ StopReason Engine::run() {
           "; resume with: " + resume);
       return stop_requested ? StopReason::stop_file : StopReason::max_run_hours;
     }
-    if (wall_at_start_ + session_seconds() - last_checkpoint_wall_ >= delta_hours * 3600.0)
+    if (any_rank(rank_ == 0 && wall_at_start_ + session_seconds() - last_checkpoint_wall_ >= delta_hours * 3600.0))
       write_checkpoint();
   }
   write_checkpoint();

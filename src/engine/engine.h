@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "base/error.h"
+#include "domain/proxy.h"
 #include "engine/physics_module.h"
 #include "engine/scheduler.h"
 #include "engine/statistics.h"
@@ -111,6 +112,27 @@ class Engine {
          std::vector<std::string> restart_changes = {});
 
   void register_task_types();
+  // Several MPI ranks (engine_domain.cpp): each rank owns the top cells METIS gives it and
+  // holds proxies of the foreign ones its pair tasks read; one rank: no-ops.
+  /// Rebuilds the space at tick ti (every leaf drifted there). Several ranks: the proxies are
+  /// dropped, the grid is computed from every rank's particles, the top cells are partitioned
+  /// again when the grid changed, particles migrate to their owners and the proxies are fetched.
+  void rebuild_space(timestep::IntegerTime ti);
+  /// Brings every proxy up to its owner's particles and cell state (domain::sync_proxies).
+  void sync_proxies();
+  /// Owners of the top cells of `grid` from a METIS partition of the global particle counts.
+  void partition_top_cells(const space::TopGeometry& grid);
+  /// True on every rank when `value` is true on some rank.
+  bool any_rank(bool value) const;
+  double max_over_ranks(double value) const;
+  long long sum_over_ranks(long long value) const;
+  /// The particles of this rank's top cells (no proxies) of `p` (particles_ or a copy in its
+  /// order), in cell order.
+  particles::Particles local_particles(const particles::Particles& p) const;
+  /// Where local_particles(...) goes in a snapshot written by every rank (io::layout_by_top_cell).
+  io::SnapshotLayout snapshot_layout() const;
+  /// Particles over all ranks.
+  long long total_particles() const;
   void start();
   void one_step();
   /// True when the run has reached TimeIntegration:time_end (the end of its last segment).
@@ -179,7 +201,16 @@ class Engine {
   };
 
   scene::Scene scene_;
+  /// This rank's particles (all of them on one rank), then after each rebuild in the same
+  /// stores, sorted by cell with them, the proxies of the foreign top cells its tasks read.
   particles::Particles particles_;
+  /// Several ranks: MPI_COMM_WORLD; one: MPI_COMM_NULL.
+  MPI_Comm comm_ = MPI_COMM_NULL;
+  int rank_ = 0, ranks_ = 1;
+  /// Owners of the top cells of owner_grid_ (several ranks), and what is exchanged with whom.
+  std::vector<std::int32_t> owner_;
+  space::TopGeometry owner_grid_;
+  domain::ProxyPlan proxies_;
   /// statistics_at()'s copy of the fields it reads, kept between rows.
   mutable particles::Particles statistics_copy_;
   /// The fields predict() changes, kept while a snapshot is written from the predicted particles.

@@ -49,14 +49,27 @@ std::string describe_non_finite(const particles::ParticleStore& store, int speci
 
 void Engine::check_finite(const std::string& where) {
   if (!check_finite_) return;
+  // Several ranks: this rank's particles (a proxy is its owner's to check).
+  std::vector<std::pair<std::size_t, std::size_t>> ranges;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     const auto& store = particles_.species[s];
+    ranges.clear();
+    if (comm_ == MPI_COMM_NULL) {
+      ranges.emplace_back(0, store.size());
+    } else {
+      for (auto t : space_.top_cells())
+        if (space_.is_local(t)) {
+          const auto& c = space_.cells()[t];
+          ranges.emplace_back(c.first[s], c.first[s] + c.count[s]);
+        }
+    }
     for (Field f : store.fields()) {
       if (particles::info(f).type != particles::DataType::f64) continue;
-      for (int c = 0; c < particles::info(f).components; ++c) {
-        const std::size_t i = find_non_finite(store.data<double>(f, c), 0, store.size());
-        if (i < store.size()) fail_non_finite(describe_non_finite(store, s, f, c, i), where);
-      }
+      for (int c = 0; c < particles::info(f).components; ++c)
+        for (const auto& [first, last] : ranges) {
+          const std::size_t i = find_non_finite(store.data<double>(f, c), first, last);
+          if (i < last) fail_non_finite(describe_non_finite(store, s, f, c, i), where);
+        }
     }
   }
 }
@@ -76,6 +89,7 @@ void Engine::check_task(TaskId id, const Task& task) const {
   for (const std::int32_t c : {task.ci, task.cj == task.ci ? -1 : task.cj}) {
     if (c < 0 || static_cast<std::size_t>(c) >= cells.size()) continue;
     const auto& cell = cells[static_cast<std::size_t>(c)];
+    if (cell.foreign) continue;  // a proxy: its owner checks it
     for (const auto& col : float_columns_) {
       const std::size_t first = cell.first[col.species], last = first + cell.count[col.species];
       const std::size_t i = find_non_finite(col.data, first, last);
@@ -91,7 +105,10 @@ void Engine::fail_non_finite(const std::string& what, const std::string& where) 
   os << what << " at step " << state_.step << ", t=" << time() << ", " << where;
   // The state as the engine holds it (positions at the last drift, velocities at the half
   // step), every field: what is needed to look at the neighbourhood of the particle.
-  const auto dump = options_.output_dir / "dump_nonfinite.hdf5";
+  // Several ranks: each rank that stops dumps what it holds (its particles and proxies), alone.
+  const auto dump = options_.output_dir / (comm_ == MPI_COMM_NULL ? std::string("dump_nonfinite.hdf5")
+                                                                  : "dump_nonfinite_rank" + std::to_string(rank_) + ".hdf5");
+  if (rank_ != 0) std::filesystem::create_directories(options_.output_dir);
   try {
     io::SnapshotInfo info = snapshot_info(time());
     info.output_index = -1;
@@ -102,6 +119,7 @@ void Engine::fail_non_finite(const std::string& what, const std::string& where) 
     os << "; the dump snapshot " << dump.string() << " could not be written: " << e.what();
   }
   log(os.str(), false);
+  if (comm_ != MPI_COMM_NULL) os << " (rank " << rank_ << " of " << ranks_ << ")";
   throw NumericalError(os.str());
 }
 

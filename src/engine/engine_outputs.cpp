@@ -4,6 +4,8 @@
 #include <cstring>
 #include <fstream>
 
+#include <mpi.h>
+
 #include "engine/engine.h"
 #include "hydro/sph.h"
 #include "io/snapshot.h"
@@ -73,6 +75,22 @@ void Engine::predict(IntegerTime ti, particles::Particles& p) const {
 
 GlobalStatistics Engine::statistics_at(IntegerTime ti) const {
   auto statistics_of = [&](const particles::Particles& p) {
+    if (comm_ != MPI_COMM_NULL) {
+      // This rank's particles, then the sums over the ranks (in MPI's order: the last bits
+      // depend on the rank count; the particles themselves do not).
+      const auto local = local_particles(p);
+      auto s = compute_statistics(local);
+      for (const auto& m : modules_) s.e_pot += m->potential_energy(local);
+      double v[10] = {s.e_kin, s.e_int, s.e_pot, s.momentum[0], s.momentum[1], s.momentum[2],
+                      s.angular_momentum[0], s.angular_momentum[1], s.angular_momentum[2], s.mass};
+      MPI_Allreduce(MPI_IN_PLACE, v, 10, MPI_DOUBLE, MPI_SUM, comm_);
+      GlobalStatistics out;
+      out.e_kin = v[0], out.e_int = v[1], out.e_pot = v[2];
+      out.momentum = {v[3], v[4], v[5]};
+      out.angular_momentum = {v[6], v[7], v[8]};
+      out.mass = v[9];
+      return out;
+    }
     auto s = compute_statistics(p);
     for (const auto& m : modules_) s.e_pot += m->potential_energy(p);
     return s;
@@ -117,9 +135,15 @@ void Engine::write_snapshot(IntegerTime ti) {
                 state_.next_snapshot_index);
   const auto file = options_.output_dir / name;
   const bool xdmf = scene_.params.get_bool("Snapshots", "xdmf");
+  // Several ranks: this rank's particles (no proxies), written together in top-cell order, the
+  // one-rank file (parallel_layout.h).
+  auto write = [&](const particles::Particles& p) {
+    if (comm_ == MPI_COMM_NULL) return io::write_snapshot(file, scene_, p, info, xdmf);
+    io::write_snapshot(file, scene_, local_particles(p), info, xdmf, snapshot_layout());
+  };
   // snapshot_0000 holds the initial velocities exactly (taken before the first half kick).
   if (ti == 0 && state_.step == 0) {
-    io::write_snapshot(file, scene_, particles_, info, xdmf);
+    write(particles_);
   } else {
     // The snapshot holds the particles predicted to ti. Rather than a copy of every field (as
     // much memory again as the particles), the fields predict() changes are kept aside, the
@@ -147,7 +171,7 @@ void Engine::write_snapshot(IntegerTime ti) {
     };
     try {
       predict(ti, particles_);
-      io::write_snapshot(file, scene_, particles_, info, xdmf);
+      write(particles_);
     } catch (...) {
       restore();
       throw;
@@ -161,9 +185,10 @@ void Engine::write_snapshot(IntegerTime ti) {
 }
 
 void Engine::write_statistics(IntegerTime ti) {
-  const auto s = statistics_at(ti);
-  std::ofstream(options_.output_dir / "statistics.csv", std::ios::app) << statistics_csv_row(
-      state_.step, timeline_.time_of(ti), last_dt_, s, last_updated_, wall_at_start_ + session_seconds());
+  const auto s = statistics_at(ti);  // collective on several ranks; rank 0 writes the row
+  if (rank_ == 0)
+    std::ofstream(options_.output_dir / "statistics.csv", std::ios::app) << statistics_csv_row(
+        state_.step, timeline_.time_of(ti), last_dt_, s, last_updated_, wall_at_start_ + session_seconds());
   state_.ti_next_statistics = next_output_tick(timeline_, scene_.time.time_begin,
                                                scene_.params.get_real("Statistics", "delta_time"), ti);
 }

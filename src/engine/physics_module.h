@@ -2,10 +2,11 @@
 // The engine holds only the modules a scene switches on: a module that is off registers no
 // task types, adds no tasks and allocates no fields.
 //
-// Each step the engine builds one task graph. For every leaf cell holding active particles it
-// adds `init_forces` (zeroes what the modules accumulate) and `kick2` (closing half kick),
-// followed by `timestep` and `kick1`. A module adds its tasks between them: each of its tasks
-// that writes the particles of leaf L depends on forces_begin[L] and precedes forces_end[L].
+// Each step the engine builds task graphs. For every local leaf cell holding active particles
+// the force graph has `init_forces` (zeroes what the modules accumulate) and `kick2` (closing
+// half kick), followed by `timestep`; the next graph has `kick1`. A module adds its tasks between
+// them: each of its tasks that writes the particles of leaf L depends on forces_begin[L] and
+// precedes forces_end[L].
 #pragma once
 
 #include <array>
@@ -31,17 +32,21 @@ struct StepTasks {
   const space::Space& space;
   /// The tick at which the active particles' forces are computed.
   timestep::IntegerTime ti;
-  /// Leaf cells holding active particles.
+  /// This rank's leaf cells holding active particles: the module's tasks are for these.
   std::span<const space::CellIndex> active_leaves;
-  /// Per cell index: 1 when the cell (leaf or not) holds active particles.
+  /// Per cell index: 1 when the cell (leaf or not) holds active particles, proxies included (a
+  /// local cell beside an active proxy is read by the proxy's owner). A task writes only
+  /// local cells (space.is_local): a proxy's results are computed by its owner.
   std::span<const std::uint8_t> cell_active;
   /// Per cell index: the engine's task after which the leaf's force accumulators are zeroed
-  /// (-1 for cells that are not active leaves).
+  /// (-1 for cells that are not active leaves). An active proxy has one too (its modules'
+  /// init_particle updates are read by the tasks of its local neighbours) but no forces_end:
+  /// a task reads it after forces_begin and writes nothing of it.
   std::span<const TaskId> forces_begin;
   /// Per cell index: the engine's task that consumes the leaf's forces (the closing kick).
   std::span<const TaskId> forces_end;
-  /// Per cell index: the leaf's time-step task (after forces_end) and opening kick (after it):
-  /// tasks that need the new time bins (e.g. the time-step limiter) go between them.
+  /// Per cell index: the leaf's time-step task (after forces_end; force graph only) and its
+  /// opening kick (add_post_timestep_tasks only; -1 elsewhere).
   std::span<const TaskId> timestep_done;
   std::span<const TaskId> kick1_begin;
   /// True with global time-steps (every particle on one bin).
@@ -64,6 +69,11 @@ class PhysicsModule {
   /// smoothing-length iteration. They go into a graph of their own, run before add_tasks'.
   /// `step.forces_begin` holds the init tasks there; forces_end and the rest are empty.
   virtual void add_pre_force_tasks(StepTasks& step) { (void)step; }
+  /// Tasks that read the new time bins of neighbours, of every rank (the time-step limiter's
+  /// wake-up): a graph of their own after the force graph, once the bins of the proxies are
+  /// their owners'. Only the opening kicks are there: each task that writes leaf L precedes
+  /// `step.kick1_begin[L]`; forces_begin, forces_end and timestep_done are empty.
+  virtual void add_post_timestep_tasks(StepTasks& step) { (void)step; }
   /// After the pre-force graph: true when it must run again (e.g. smoothing lengths grew
   /// beyond the neighbour search radius the cell pairs were built with).
   virtual bool pre_force_needs_rerun() { return false; }

@@ -536,7 +536,7 @@ void Sph::register_task_types(engine::TaskRegistry& r) {
     t_lself_ = r.register_type("sph_limiter_self",
                                [this, cell](const engine::Task& t, int) { limiter_self(cell(t)); });
     t_lpair_ = r.register_type("sph_limiter_pair",
-                               [this](const engine::Task& t, int) { limiter_pair(force_pairs_[t.payload]); });
+                               [this](const engine::Task& t, int) { limiter_pair(limiter_pairs_[t.payload]); });
   }
 }
 
@@ -554,9 +554,11 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
   for (std::size_t c = 0; c < cells.size(); ++c) search_radius_[c] = factor * cells[c].h_max;
   auto all =
       step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true, step.cell_active);
+  // Densities of this rank's active particles only (a proxy's are its owner's).
+  auto local_active = [&](space::CellIndex c) { return step.cell_active[c] && step.space.is_local(c); };
   density_pairs_.clear();
   for (const auto& p : all)
-    if ((step.cell_active[p.ci] || step.cell_active[p.cj]) && cells[p.ci].count[0] && cells[p.cj].count[0])
+    if ((local_active(p.ci) || local_active(p.cj)) && cells[p.ci].count[0] && cells[p.cj].count[0])
       density_pairs_.push_back(p);
   // Only the lists filled last time are cleared (a step with few active leaves pays for those).
   if (neighbours_.size() != cells.size()) {
@@ -566,8 +568,8 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
   }
   neighbour_lists_.assign(step.active_leaves.begin(), step.active_leaves.end());
   for (const auto& p : density_pairs_) {
-    if (step.cell_active[p.ci]) neighbours_[p.ci].push_back({p.cj, p.shift});
-    if (step.cell_active[p.cj]) neighbours_[p.cj].push_back({p.ci, {-p.shift[0], -p.shift[1], -p.shift[2]}});
+    if (local_active(p.ci)) neighbours_[p.ci].push_back({p.cj, p.shift});
+    if (local_active(p.cj)) neighbours_[p.cj].push_back({p.ci, {-p.shift[0], -p.shift[1], -p.shift[2]}});
   }
   auto& g = step.graph;
   std::vector<engine::TaskId> init(cells.size(), -1), ghost_task(cells.size(), -1);
@@ -581,6 +583,11 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
     g.add_dependency(self, ghost_task[leaf]);
     g.add_write(self, leaf);
   }
+  // An active proxy's predicted velocities are set as its owner sets them (density_init, at a
+  // particle's first step) before the density tasks of its local neighbours read them.
+  for (auto leaf : step.space.leaves())
+    if (cells[leaf].foreign && step.cell_active[leaf] && cells[leaf].count[0])
+      init[leaf] = g.add_task(t_init_, leaf, -1, 0, double(cells[leaf].count[0]));
   for (std::size_t k = 0; k < density_pairs_.size(); ++k) {
     const auto& p = density_pairs_[k];
     const auto t =
@@ -588,6 +595,7 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
     for (auto c : {p.ci, p.cj}) {
       if (init[c] < 0) continue;  // not active: nothing of it is written
       g.add_dependency(init[c], t);
+      if (!step.space.is_local(c)) continue;  // an active proxy: read, not written
       g.add_dependency(t, ghost_task[c]);
       g.add_write(t, c);
     }
@@ -604,10 +612,17 @@ void Sph::add_tasks(engine::StepTasks& step) {
   const double factor = info_.support_factor;
   auto all =
       step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true, step.cell_active);
+  // Forces for this rank's active particles; the limiter (add_post_timestep_tasks) also wakes
+  // this rank's inactive particles beside an active proxy.
+  auto local_active = [&](space::CellIndex c) { return step.cell_active[c] && step.space.is_local(c); };
   force_pairs_.clear();
-  for (const auto& p : all)
-    if ((step.cell_active[p.ci] || step.cell_active[p.cj]) && cells[p.ci].count[0] && cells[p.cj].count[0])
-      force_pairs_.push_back(p);
+  limiter_pairs_.clear();
+  for (const auto& p : all) {
+    if (!cells[p.ci].count[0] || !cells[p.cj].count[0]) continue;
+    if (local_active(p.ci) || local_active(p.cj)) force_pairs_.push_back(p);
+    if ((step.cell_active[p.ci] && step.space.is_local(p.cj)) || (step.cell_active[p.cj] && step.space.is_local(p.ci)))
+      limiter_pairs_.push_back(p);
+  }
   auto& g = step.graph;
   for (auto leaf : step.active_leaves) {
     if (cells[leaf].count[0] == 0) continue;
@@ -616,36 +631,44 @@ void Sph::add_tasks(engine::StepTasks& step) {
     g.add_dependency(step.forces_begin[leaf], t);
     g.add_dependency(t, step.forces_end[leaf]);
     g.add_write(t, leaf);
-    if (settings_.limiter && step.kick1_begin[leaf] >= 0) {
-      const auto l = g.add_task(t_lself_, leaf, -1, 0, w);
-      g.add_dependency(step.timestep_done[leaf], l);
-      g.add_dependency(l, step.kick1_begin[leaf]);
-      g.add_write(l, leaf);
-    }
   }
   for (std::size_t k = 0; k < force_pairs_.size(); ++k) {
     const auto& p = force_pairs_[k];
     const double w = double(cells[p.ci].count[0]) * double(cells[p.cj].count[0]);
     const auto t = g.add_task(t_fpair_, p.ci, p.cj, k, w);
-    engine::TaskId l = -1;
-    const bool limiter = settings_.limiter && step.ti < timestep::kMaxTicks &&
-                         ((step.cell_active[p.ci] && step.kick1_begin[p.ci] >= 0) ||
-                          (step.cell_active[p.cj] && step.kick1_begin[p.cj] >= 0));
-    if (limiter) l = g.add_task(t_lpair_, p.ci, p.cj, k, w * 0.1);
     for (auto c : {p.ci, p.cj}) {
-      // Both cells are locked: an inactive neighbour is read here and may be woken up by
-      // the limiter of another pair.
-      g.add_write(t, c);
-      if (l >= 0) g.add_write(l, c);
-      if (step.forces_begin[c] < 0) continue;
+      if (step.forces_begin[c] < 0) continue;  // not active: nothing of it is written
       g.add_dependency(step.forces_begin[c], t);
+      if (!step.space.is_local(c)) continue;  // an active proxy: read after its init, not written
+      g.add_write(t, c);
       g.add_dependency(t, step.forces_end[c]);
-      if (l >= 0 && step.kick1_begin[c] >= 0) {
-        g.add_dependency(step.timestep_done[c], l);
-        g.add_dependency(l, step.kick1_begin[c]);
-      }
     }
-    if (l >= 0) g.add_dependency(t, l);
+  }
+}
+
+void Sph::add_post_timestep_tasks(engine::StepTasks& step) {
+  if (!settings_.limiter) return;
+  space_ = &step.space;
+  ti_ = step.ti;
+  particles_changed_ = step.particles_changed;
+  const auto& cells = step.space.cells();
+  auto& g = step.graph;
+  for (auto leaf : step.active_leaves) {
+    if (cells[leaf].count[0] == 0) continue;
+    const auto l = g.add_task(t_lself_, leaf, -1, 0, double(cells[leaf].count[0]));
+    g.add_dependency(l, step.kick1_begin[leaf]);
+    g.add_write(l, leaf);
+  }
+  for (std::size_t k = 0; k < limiter_pairs_.size(); ++k) {
+    const auto& p = limiter_pairs_[k];
+    const auto l =
+        g.add_task(t_lpair_, p.ci, p.cj, k, 0.1 * double(cells[p.ci].count[0]) * double(cells[p.cj].count[0]));
+    for (auto c : {p.ci, p.cj}) {
+      // Both local cells are locked: an inactive one may be woken up here.
+      if (!step.space.is_local(c)) continue;
+      g.add_write(l, c);
+      if (step.kick1_begin[c] >= 0) g.add_dependency(l, step.kick1_begin[c]);
+    }
   }
 }
 
@@ -683,15 +706,17 @@ inline void add_density(Gas& g, std::size_t i, std::size_t j, const std::array<d
   g.curl[2][i] = s.curl_z;
 }
 
+/// `a_targets`, `b_targets`: whether the cell's active particles get their sums here (not for
+/// a proxy's, which its owner computes).
 template <class K>
 void density_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std::array<double, 3>& shift,
-                   timestep::IntegerTime ti, bool self) {
+                   timestep::IntegerTime ti, bool self, bool a_targets = true, bool b_targets = true) {
   const double H = K::support_factor;
   for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) {
-    const bool ai = g.ti_end[i] == ti;
+    const bool ai = a_targets && g.ti_end[i] == ti;
     const double hi_inv = 1.0 / g.h[i], Hi2 = H * H * g.h[i] * g.h[i];
     for (std::size_t j = self ? i + 1 : b.first[0]; j < b.first[0] + b.count[0]; ++j) {
-      const bool aj = g.ti_end[j] == ti;
+      const bool aj = b_targets && g.ti_end[j] == ti;
       if (!ai && !aj) continue;
       const auto [dx, dy, dz, r2] = separation(g, i, j, shift);
       if (ai && r2 < Hi2) add_density<K>(g, i, j, shift, hi_inv);
@@ -716,16 +741,19 @@ void Sph::density_self(const space::Cell& c) {
 void Sph::density_pair(const space::CellPair& p) {
   Gas g(particles_.gas());
   const auto& cells = space_->cells();
+  const bool i_local = space_->is_local(p.ci), j_local = space_->is_local(p.cj);
   if (simd::enabled()) {
     const std::array<double, 3> back = {-p.shift[0], -p.shift[1], -p.shift[2]};
-    density_gather_simd(g, cells[p.ci], cells[p.cj], p.shift, ti_, false, settings_.kernel,
-                        settings_.dimension, settings_.mixed_precision);
-    density_gather_simd(g, cells[p.cj], cells[p.ci], back, ti_, false, settings_.kernel, settings_.dimension,
-                        settings_.mixed_precision);
+    if (i_local)
+      density_gather_simd(g, cells[p.ci], cells[p.cj], p.shift, ti_, false, settings_.kernel,
+                          settings_.dimension, settings_.mixed_precision);
+    if (j_local)
+      density_gather_simd(g, cells[p.cj], cells[p.ci], back, ti_, false, settings_.kernel, settings_.dimension,
+                          settings_.mixed_precision);
     return;
   }
   dispatch_kernel(settings_.kernel, settings_.dimension, [&](auto k) {
-    density_cells<decltype(k)>(g, cells[p.ci], cells[p.cj], p.shift, ti_, false);
+    density_cells<decltype(k)>(g, cells[p.ci], cells[p.cj], p.shift, ti_, false, i_local, j_local);
   });
 }
 
@@ -975,9 +1003,11 @@ void Sph::init_particle(particles::ParticleStore& store, std::size_t i) const {
 
 namespace {
 
+/// `a_targets`, `b_targets`: as density_cells'.
 template <class K, bool Conduction>
 void force_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std::array<double, 3>& shift,
-                 timestep::IntegerTime ti, bool self, const SphSettings& set) {
+                 timestep::IntegerTime ti, bool self, const SphSettings& set, bool a_targets = true,
+                 bool b_targets = true) {
   const double H = K::support_factor;
   auto particle = [&](std::size_t i) {
     ForceParticle<Ops> p;
@@ -991,11 +1021,11 @@ void force_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std::
     return p;
   };
   for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) {
-    const bool ai = g.ti_end[i] == ti;
+    const bool ai = a_targets && g.ti_end[i] == ti;
     const auto pi = particle(i);
     const double Hi = H * g.h[i];
     for (std::size_t j = self ? i + 1 : b.first[0]; j < b.first[0] + b.count[0]; ++j) {
-      const bool aj = g.ti_end[j] == ti;
+      const bool aj = b_targets && g.ti_end[j] == ti;
       if (!ai && !aj) continue;
       const auto [dx, dy, dz, r2] = separation(g, i, j, shift);
       const double Hmax = std::max(Hi, H * g.h[j]);
@@ -1042,16 +1072,17 @@ void Sph::force_pair(const space::CellPair& p) {
   Gas g(particles_.gas());
   const auto& a = space_->cells()[p.ci];
   const auto& b = space_->cells()[p.cj];
+  const bool i_local = space_->is_local(p.ci), j_local = space_->is_local(p.cj);
   if (simd::enabled()) {
-    force_gather_simd(g, a, b, p.shift, ti_, false, settings_);
-    force_gather_simd(g, b, a, {-p.shift[0], -p.shift[1], -p.shift[2]}, ti_, false, settings_);
+    if (i_local) force_gather_simd(g, a, b, p.shift, ti_, false, settings_);
+    if (j_local) force_gather_simd(g, b, a, {-p.shift[0], -p.shift[1], -p.shift[2]}, ti_, false, settings_);
     return;
   }
   dispatch_kernel(settings_.kernel, settings_.dimension, [&](auto k) {
     if (settings_.conduction)
-      force_cells<decltype(k), true>(g, a, b, p.shift, ti_, false, settings_);
+      force_cells<decltype(k), true>(g, a, b, p.shift, ti_, false, settings_, i_local, j_local);
     else
-      force_cells<decltype(k), false>(g, a, b, p.shift, ti_, false, settings_);
+      force_cells<decltype(k), false>(g, a, b, p.shift, ti_, false, settings_, i_local, j_local);
   });
 }
 
@@ -1210,9 +1241,11 @@ void Sph::limiter_pair(const space::CellPair& p) {
   const auto& a = space_->cells()[p.ci];
   limiter_cells(g, a, space_->cells()[p.cj], p.shift, ti_, false, info_.support_factor,
                 [&](std::size_t j, int b) {
-                  if (!wake_up(j, b) || particles_changed_.empty()) return;
-                  // This task locks both cells: a plain store is race-free.
-                  particles_changed_[j >= a.first[0] && j < a.first[0] + a.count[0] ? p.ci : p.cj] = 1;
+                  const auto c = j >= a.first[0] && j < a.first[0] + a.count[0] ? p.ci : p.cj;
+                  // A proxy's particles are woken by their owner, which has this pair too.
+                  if (!space_->is_local(c) || !wake_up(j, b) || particles_changed_.empty()) return;
+                  // This task locks both local cells: a plain store is race-free.
+                  particles_changed_[c] = 1;
                 });
 }
 

@@ -1,7 +1,8 @@
 // The SPH module: density loop with the smoothing-length iteration (ghost), force loop with
 // artificial viscosity and conduction, the CFL time-step and the Saitoh & Makino (2009)
 // time-step limiter with wake-up of inactive neighbours. All of it runs as tasks over the
-// cells of the space: self tasks per active leaf, pair tasks per neighbouring leaf pair.
+// cells of the space: self tasks per active leaf, pair tasks per neighbouring leaf pair. On
+// several MPI ranks a task computes for this rank's particles only and reads the proxies.
 #pragma once
 
 #include <atomic>
@@ -57,6 +58,7 @@ class Sph final : public engine::PhysicsModule {
   void add_pre_force_tasks(engine::StepTasks& step) override;
   bool pre_force_needs_rerun() override;
   void add_tasks(engine::StepTasks& step) override;
+  void add_post_timestep_tasks(engine::StepTasks& step) override;
   std::vector<std::string> task_type_names() const override;
   void init_particle(particles::ParticleStore& store, std::size_t i) const override;
   double max_timestep(const particles::ParticleStore& store, std::size_t i) const override;
@@ -102,7 +104,7 @@ class Sph final : public engine::PhysicsModule {
   std::span<std::uint8_t> particles_changed_;  ///< the step's flags of leaves woken up
   engine::TaskTypeId t_init_ = 0, t_dself_ = 0, t_dpair_ = 0, t_ghost_ = 0, t_fself_ = 0, t_fpair_ = 0,
                      t_lself_ = 0, t_lpair_ = 0;
-  std::vector<space::CellPair> density_pairs_, force_pairs_;
+  std::vector<space::CellPair> density_pairs_, force_pairs_, limiter_pairs_;
   std::vector<std::vector<Neighbour>> neighbours_;  ///< per cell index: for ghost iterations
   std::vector<space::CellIndex> neighbour_lists_;   ///< the cells whose list is filled
   std::vector<double> search_radius_;               ///< per cell index: radius the pairs used

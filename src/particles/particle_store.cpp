@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstring>
+#include <stdexcept>
 
 namespace banyan::particles {
 
@@ -63,6 +64,33 @@ void ParticleStore::permute(std::span<const std::size_t> order) {
     for (int c = 0; c < fi.components; ++c)
       gather(scratch.data() + c * size_ * elem, buf.data() + c * size_ * elem, order, elem);
     if (!buf.empty()) std::memcpy(buf.data(), scratch.data(), buf.size());
+  }
+}
+
+void ParticleStore::select(std::span<const std::size_t> order) {
+  const std::size_t n = order.size();
+  for (Field f : fields_) {
+    const auto& fi = info(f);
+    const std::size_t elem = size_of(fi.type);
+    auto& buf = storage_[static_cast<std::size_t>(f)];
+    AlignedVector<std::byte> next(n * elem * fi.components);
+    for (int c = 0; c < fi.components; ++c) gather(next.data() + c * n * elem, buf.data() + c * size_ * elem, order, elem);
+    buf.swap(next);
+  }
+  size_ = n;
+}
+
+void ParticleStore::append(const ParticleStore& other) {
+  if (other.fields_ != fields_) throw std::invalid_argument("ParticleStore::append: the stores' fields differ");
+  const std::size_t n = size_, m = other.size_;
+  if (m == 0) return;
+  resize(n + m);
+  for (Field f : fields_) {
+    const auto& fi = info(f);
+    const std::size_t elem = size_of(fi.type);
+    for (int c = 0; c < fi.components; ++c)
+      std::memcpy(storage_[static_cast<std::size_t>(f)].data() + (c * size_ + n) * elem,
+                  other.storage_[static_cast<std::size_t>(f)].data() + c * m * elem, m * elem);
   }
 }
 

@@ -53,7 +53,13 @@ class ParticleStore {
 
   /// Reorders every field: new particle i is old particle order[i].
   void permute(std::span<const std::size_t> order);
-  /// Appends particle `i` of `other` (same fields) to this store.
+  /// Keeps the particles `order` lists, in that order (repeats allowed): new particle i is old
+  /// particle order[i], and the store has order.size() particles.
+  void select(std::span<const std::size_t> order);
+  /// Appends every particle of `other`, which must have the same fields in the same order
+  /// (else std::invalid_argument).
+  void append(const ParticleStore& other);
+  /// Appends particle `i` of `other` (same fields) to this store (O(size): for a few only).
   void append_from(const ParticleStore& other, std::size_t i);
 
   /// Memory of the allocated fields per particle, in bytes.

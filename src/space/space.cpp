@@ -122,6 +122,22 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
   std::vector<std::int32_t> owner = ownership.owner;
   if (owner.empty()) owner.assign(ntop, ownership.rank);
 
+  // Foreign top cells that may hold proxies: those in the pair stencil of a local one.
+  std::vector<std::uint8_t> proxy_cell;
+  if (ownership.proxies) {
+    cdim_ = grid.dims;
+    proxy_cell.assign(ntop, 0);
+    for (int k = 0; k < cdim_[2]; ++k)
+      for (int j = 0; j < cdim_[1]; ++j)
+        for (int i = 0; i < cdim_[0]; ++i) {
+          if (owner[i + std::size_t(cdim_[0]) * (j + std::size_t(cdim_[1]) * k)] != ownership.rank) continue;
+          // top_ is not built yet: the stencil's indices are the top cells' own numbers.
+          for_each_stencil_index(i, j, k, [&](std::size_t c) {
+            if (owner[c] != ownership.rank) proxy_cell[c] = 1;
+          });
+        }
+  }
+
   // 3. Counting sort of each species by top-level cell.
   std::size_t misplaced = 0, first_misplaced = ntop;
   std::array<std::vector<std::size_t>, particles::kSpeciesCount> order;
@@ -143,7 +159,7 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
         stride *= grid.dims[d];
       }
       key[i] = static_cast<std::uint32_t>(k);
-      if (owner[k] != ownership.rank) {
+      if (owner[k] != ownership.rank && !(ownership.proxies && proxy_cell[k])) {
         ++misplaced;
         first_misplaced = std::min(first_misplaced, k);
       }
@@ -154,6 +170,13 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
     order[s].resize(n);
     auto pos = starts[s];
     for (std::size_t i = 0; i < n; ++i) order[s][pos[key[i]]++] = i;
+    // ParticleIDs order inside each top cell (see rebuild's comment in space.h).
+    if (n && store.has(Field::particle_ids)) {
+      const auto* id = store.data<std::uint64_t>(Field::particle_ids);
+      for (std::size_t c = 0; c < ntop; ++c)
+        std::sort(order[s].begin() + std::ptrdiff_t(starts[s][c]), order[s].begin() + std::ptrdiff_t(starts[s][c + 1]),
+                  [id](std::size_t a, std::size_t b) { return id[a] < id[b]; });
+    }
   }
   if (misplaced)
     throw std::logic_error(
@@ -189,9 +212,9 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
         top_.push_back(static_cast<CellIndex>(cells_.size()));
         cells_.push_back(c);
       }
-  // Only local top cells are split: a foreign one stays an empty leaf until a proxy fills it.
+  // Local top cells are split, and foreign ones holding proxies; the others stay empty leaves.
   for (CellIndex t : top_)
-    if (!cells_[t].foreign) split_cell(t, particles, order);
+    if (!cells_[t].foreign || cells_[t].size()) split_cell(t, particles, order);
 
   // 5. Particles sorted by cell: every cell's particles are contiguous.
   for (int s = 0; s < particles::kSpeciesCount; ++s) particles.species[s].permute(order[s]);
@@ -361,19 +384,32 @@ void Space::combine_bounds(std::int64_t ti, double time_base, double h_growth, b
 
 bool Space::needs_rebuild(double interaction_radius) const {
   if (cells_.empty()) return true;
-  double top_min = kInf;
-  for (int d = 0; d < settings_.dimension; ++d) top_min = std::min(top_min, top_width_[d]);
-  double exceed = 0;
-  for (CellIndex t : top_) exceed = std::max(exceed, cells_[t].dx_max);
-  // Neighbour search goes over adjacent top-level cells only: they must still cover the
-  // largest search radius plus how far particles strayed from their cells.
-  if (interaction_radius + 2 * exceed > top_min) return true;
-  // Efficiency: a leaf whose particles strayed by more than half its width.
+  DriftMeasure m = drift_measure();
+  m.h_max = interaction_radius;
+  return needs_rebuild(m, 1.0);
+}
+
+Space::DriftMeasure Space::drift_measure() const {
+  DriftMeasure m;
+  for (CellIndex t : top_)
+    if (!cells_[t].foreign) m.top_drift = std::max(m.top_drift, cells_[t].dx_max);
   for (CellIndex l : leaves_) {
     const Cell& c = cells_[l];
-    if (c.size() && c.dx_max > 0.5 * c.width[0]) return true;
+    if (c.foreign) continue;
+    m.h_max = std::max(m.h_max, c.h_max);
+    // Efficiency: a leaf whose particles strayed by more than half its width.
+    if (c.size() && c.dx_max > 0.5 * c.width[0]) m.leaf_strayed = true;
   }
-  return false;
+  return m;
+}
+
+bool Space::needs_rebuild(const DriftMeasure& m, double support_factor) const {
+  if (cells_.empty()) return true;
+  double top_min = kInf;
+  for (int d = 0; d < settings_.dimension; ++d) top_min = std::min(top_min, top_width_[d]);
+  // Neighbour search goes over adjacent top-level cells only: they must still cover the
+  // largest search radius plus how far particles strayed from their cells.
+  return m.h_max * support_factor + 2 * m.top_drift > top_min || m.leaf_strayed;
 }
 
 namespace {
@@ -465,6 +501,35 @@ void Space::apply_ownership() {
       }
   for (std::size_t t = 0; t < needed.size(); ++t)
     if (needed[t]) foreign_neighbours_.push_back(top_[t]);
+}
+
+std::vector<CellIndex> Space::subtree(CellIndex top) const {
+  std::vector<CellIndex> out{top};
+  for (std::size_t k = 0; k < out.size(); ++k)
+    for (CellIndex c : cells_[out[k]].children)
+      if (c != kNoCell) out.push_back(c);
+  return out;
+}
+
+template <class F>
+void Space::for_each_stencil_index(int i, int j, int k, F&& f) const {
+  const int dim = settings_.dimension;
+  const int rx = dim > 0 ? 1 : 0, ry = dim > 1 ? 1 : 0, rz = dim > 2 ? 1 : 0;
+  for (int dk = -rz; dk <= rz; ++dk)
+    for (int dj = -ry; dj <= ry; ++dj)
+      for (int di = -rx; di <= rx; ++di) {
+        int n[3] = {i + di, j + dj, k + dk};
+        bool outside = false;
+        for (int d = 0; d < 3; ++d) {
+          if (n[d] >= 0 && n[d] < cdim_[d]) continue;
+          if (!settings_.periodic) {
+            outside = true;
+            break;
+          }
+          n[d] += n[d] < 0 ? cdim_[d] : -cdim_[d];
+        }
+        if (!outside) f(std::size_t(n[0]) + std::size_t(cdim_[0]) * (std::size_t(n[1]) + std::size_t(cdim_[1]) * n[2]));
+      }
 }
 
 template <class F>

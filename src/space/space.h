@@ -67,6 +67,10 @@ struct Ownership {
   int rank = 0;  ///< this rank
   /// Owner of each top cell (TopGeometry numbering); empty: every top cell is this rank's.
   std::vector<std::int32_t> owner;
+  /// The particles may include copies of other ranks' particles (proxies) in the foreign top
+  /// cells of this rank's pair stencil (foreign_neighbours()): those cells are then split as
+  /// their owner splits them. Without it every particle must lie in a top cell of this rank.
+  bool proxies = false;
 };
 
 class Space {
@@ -80,9 +84,17 @@ class Space {
   /// interaction_radius), {}, ti).
   void rebuild(particles::Particles& particles, double interaction_radius, std::int64_t ti = 0);
   /// The same on a grid fixed from outside: top_grid(settings(), global), each top cell owned
-  /// as `ownership` says. Only this rank's top cells are split; the others are empty leaves
-  /// flagged Cell::foreign. Every particle must lie in a top cell of this rank (after the
-  /// periodic wrap; domain::exchange_particles puts them there), else std::logic_error.
+  /// as `ownership` says. Only this rank's top cells are split (and, with ownership.proxies,
+  /// the foreign neighbours holding proxies); the others are empty leaves flagged
+  /// Cell::foreign. Every particle must lie in a top cell of this rank, or with proxies in a
+  /// foreign neighbour (after the periodic wrap; domain::exchange_particles puts them there),
+  /// else std::logic_error.
+  ///
+  /// Within a top cell the particles are put in ParticleIDs order before the cell is split
+  /// (each child keeps its parent's order): the order, and with it the tree and every sum
+  /// over a cell's particles, is a function of the top cell's particles alone, not of where
+  /// they were stored before. That makes a proxy's tree its owner's, and a run's results the
+  /// same bits on any number of ranks.
   void rebuild(particles::Particles& particles, const GridInputs& global, const Ownership& ownership,
                std::int64_t ti = 0);
 
@@ -112,6 +124,19 @@ class Space {
   /// left its cell by more than a fraction of the cell width) or the interaction radius no
   /// longer fits the top-level cells.
   bool needs_rebuild(double interaction_radius) const;
+  /// What needs_rebuild decides from: the largest h_max of the leaves, the largest distance
+  /// particles strayed from their top cells, whether a leaf's particles strayed by more than
+  /// half its width. Over the local cells only: a proxy's bounds may be a bound (its owner
+  /// drifted it, this rank did not), its owner measures it.
+  struct DriftMeasure {
+    double h_max = 0;
+    double top_drift = 0;
+    bool leaf_strayed = false;
+  };
+  DriftMeasure drift_measure() const;
+  /// needs_rebuild from measures combined over the ranks (max, max, or): the same answer on
+  /// every rank, the one-rank answer. `support_factor`: search radius per h.
+  bool needs_rebuild(const DriftMeasure& m, double support_factor) const;
 
   /// Leaf cell pairs (ci < cj or periodic images) whose particles can be within `radius_of`
   /// each other: bounding boxes closer than max(radius_of(ci), radius_of(cj)). With
@@ -140,6 +165,10 @@ class Space {
   /// cells to send, with no message. Empty on one rank.
   const std::vector<CellIndex>& foreign_neighbours() const { return foreign_neighbours_; }
 
+  /// Cell `top` and its descendants, parents before children and children in octant order:
+  /// the same list, cell for cell, on every rank that holds the top cell's particles.
+  std::vector<CellIndex> subtree(CellIndex top) const;
+
   const std::vector<Cell>& cells() const { return cells_; }
   std::vector<Cell>& cells() { return cells_; }
   const std::vector<CellIndex>& top_cells() const { return top_; }
@@ -166,6 +195,10 @@ class Space {
   /// included), as leaf_pairs iterates it.
   template <class F>
   void for_each_stencil_cell(int i, int j, int k, F&& f) const;
+  /// The same top cells as linear indices i + nx (j + ny k) of the grid in cdim_ (usable
+  /// before top_ is built).
+  template <class F>
+  void for_each_stencil_index(int i, int j, int k, F&& f) const;
   /// Cell::foreign of every cell and foreign_neighbours() from owner_ and rank_.
   void apply_ownership();
 

@@ -4,7 +4,15 @@
 #define BOOST_TEST_MODULE mpi
 #include <boost/test/unit_test.hpp>
 
+#include <algorithm>
+#include <cmath>
 #include <fstream>
+#include <iterator>
+
+#include "io/hdf5_file.h"
+#include "io/snapshot.h"
+#include "particles/particle_store.h"
+#include "scene/scene.h"
 
 #include "support/test_support.h"
 
@@ -45,15 +53,203 @@ BOOST_AUTO_TEST_CASE(one_rank_under_mpirun_runs_as_without_it) {
   BOOST_TEST(count(out, "MPI: 2 rank(s)") == 1, out);
 }
 
-BOOST_AUTO_TEST_CASE(many_ranks_are_refused_once_with_exit_2_until_the_decomposition_exists) {
-  auto dir = scratch_dir("mpi_refused");
+namespace {
+
+/// `banyan run SCENE ARGS` on one process (no mpirun) into dir/name.
+int run_one(const std::string& scene, const std::string& args, const fs::path& out, std::string& log) {
+  return run_command("timeout 300 " + banyan_exe() + " run " + scene + " " + args + " --quiet --threads 1 --output " +
+                         out.string(),
+                     &log);
+}
+
+/// The snapshots of two output folders compared by h5diff (exit 0: every dataset and attribute
+/// equal); returns how many there were, 0 when the folders' snapshot lists differ.
+int same_snapshots(const fs::path& a, const fs::path& b, std::string& why) {
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(a))
+    if (e.path().extension() == ".hdf5") names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  for (const auto& n : names) {
+    if (!fs::exists(b / n)) {
+      why = (b / n).string() + " is missing";
+      return 0;
+    }
+    std::string out;
+    if (run_command("h5diff " + (a / n).string() + " " + (b / n).string(), &out) != 0) {
+      why = n + " differs: " + out.substr(0, 2000);
+      return 0;
+    }
+  }
+  return int(names.size());
+}
+
+/// IDs of PartType0 in a snapshot, sorted.
+std::vector<std::uint64_t> gas_ids(const fs::path& snapshot) {
+  const auto file = banyan::io::H5File::open(snapshot);
+  const auto set = file.open_dataset("PartType0/ParticleIDs");
+  std::vector<std::uint64_t> ids(set.shape().at(0));
+  set.read_rows(0, ids.size(), ids.data());
+  std::sort(ids.begin(), ids.end());
+  return ids;
+}
+
+}  // namespace
+
+BOOST_AUTO_TEST_CASE(hydrodynamics_on_2_and_3_ranks_writes_the_one_rank_snapshots_bit_for_bit) {
+  // Scheduler:deterministic orders each cell's writers by insertion; with the particles of a
+  // top cell in ID order, pairs oriented by top cell, and proxies kept equal to their owners'
+  // particles (engine_domain.cpp), every sum is added in the same order on any number of
+  // ranks: the snapshots are the same bits, which h5diff checks dataset by dataset.
+  // Sedov: a blast (time-step hierarchy 4 bins deep, the limiter waking neighbours across rank
+  // boundaries, a rebuild nearly every step); Gresho: a vortex with velocities from the start
+  // (the first step's predicted velocities of proxies); Sod in 1D (a slab decomposition).
+  struct Case {
+    std::string scene, args;
+  };
+  const std::vector<Case> cases = {
+      {"inputs/sedov_3d.yml", "-P InitialConditions:n:16 -P TimeIntegration:time_end:0.01 -P Snapshots:delta_time:0.005"},
+      {"inputs/gresho_2d.yml", "-P InitialConditions:n:32 -P TimeIntegration:time_end:0.05 -P Snapshots:delta_time:0.025"},
+      {"inputs/sod_1d.yml", "-P TimeIntegration:time_end:0.05 -P Snapshots:delta_time:0.025"},
+  };
+  auto dir = scratch_dir("mpi_bitwise");
+  for (std::size_t k = 0; k < cases.size(); ++k) {
+    const auto& c = cases[k];
+    const std::string args = c.args + " -P Scheduler:deterministic:true -P Restarts:enable:false";
+    std::string log;
+    const auto one = dir / ("one_" + std::to_string(k));
+    BOOST_TEST_REQUIRE(run_one(source_path(c.scene).string(), args, one, log) == 0, log);
+    for (int ranks : {2, 3}) {
+      const auto many = dir / ("ranks" + std::to_string(ranks) + "_" + std::to_string(k));
+      int st;
+      auto out = mpirun(ranks, "run " + source_path(c.scene).string() + " " + args +
+                                   " --quiet --threads 1 --output " + many.string(), st);
+      BOOST_TEST_REQUIRE(st == 0, out);
+      std::string why;
+      const int n = same_snapshots(one, many, why);
+      BOOST_TEST(n >= 3, c.scene << " on " << ranks << " ranks: " << why);
+      // The partition is in run.log: every rank got particles.
+      std::ifstream in(many / "run.log");
+      const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+      BOOST_TEST(count(text, "partition: ") >= 1, text);
+    }
+  }
+}
+
+BOOST_AUTO_TEST_CASE(particles_crossing_rank_boundaries_every_step_are_kept_once_each) {
+  // A periodic box of uniform gas in bulk motion: every particle crosses top cells, and so
+  // rank boundaries, in a few steps; each rebuild migrates them. Uniform, the gas stays
+  // uniform (Galilean invariance: the SPH forces see only velocity differences), so the final
+  // state is also checked against the analytic one: every particle moved by v t.
+  const std::string yaml = R"(Scene:
+  dimension: 3
+  boundary: periodic
+  hydro: true
+TimeIntegration:
+  time_end: 0.5
+  dt_max: 0.02
+Snapshots:
+  delta_time: 0.25
+Statistics:
+  delta_time: 0.1
+SPH:
+  gamma: 1.6666666666666667
+Restarts:
+  enable: false
+)";
+  auto dir = scratch_dir("mpi_migration");
+  std::ofstream(dir / "bulk.yml") << yaml;
+  const int n = 12;
+  const double v[3] = {1.0, 0.5, 0.25};
+  {
+    banyan::particles::Particles p = banyan::particles::Particles::for_modules(
+        banyan::scene::Scene::load((dir / "bulk.yml").string(), {"InitialConditions:generator:uniform"}).modules);
+    auto& g = p.gas();
+    g.resize(std::size_t(n) * n * n);
+    using banyan::particles::Field;
+    std::size_t i = 0;
+    for (int a = 0; a < n; ++a)
+      for (int b = 0; b < n; ++b)
+        for (int c = 0; c < n; ++c, ++i) {
+          const int ijk[3] = {a, b, c};
+          for (int d = 0; d < 3; ++d) {
+            g.data<double>(Field::coordinates, d)[i] = (ijk[d] + 0.5) / n;
+            g.data<double>(Field::velocities, d)[i] = v[d];
+          }
+          g.data<double>(Field::masses)[i] = 1.0 / (n * n * n);
+          g.data<double>(Field::smoothing_length)[i] = 1.2348 / n;
+          g.data<double>(Field::internal_energy)[i] = 1.0;
+          g.data<std::uint64_t>(Field::particle_ids)[i] = i + 1;
+        }
+    banyan::io::write_initial_conditions(dir / "bulk.hdf5", p, {1, 1, 1}, 3);
+  }
+  const std::string args = "-P InitialConditions:file_name:" + (dir / "bulk.hdf5").string() +
+                           " -P Scheduler:deterministic:true";
+  std::string log;
+  BOOST_TEST_REQUIRE(run_one((dir / "bulk.yml").string(), args, dir / "one", log) == 0, log);
   for (int ranks : {2, 3}) {
+    const auto out_dir = dir / ("ranks" + std::to_string(ranks));
     int st;
-    auto out = mpirun(ranks, "run " + source_path("inputs/sedov_3d.yml").string() +
-                                 " -P InitialConditions:n:8 --output " + (dir / "out").string(),
-                      st);
+    auto out = mpirun(ranks, "run " + (dir / "bulk.yml").string() + " " + args + " --quiet --threads 1 --output " +
+                                 out_dir.string(), st);
+    BOOST_TEST_REQUIRE(st == 0, out);
+    std::ifstream in(out_dir / "run.log");
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    // Migration happened, more than once.
+    BOOST_TEST(count(text, " particles migrated") >= 2, text);
+    BOOST_TEST(text.find("rebuild at step 1: 0 particles migrated") == std::string::npos, text);
+    for (const char* snap : {"snapshot_0001.hdf5", "snapshot_0002.hdf5"}) {
+      const auto ids = gas_ids(out_dir / snap);
+      BOOST_TEST_REQUIRE(ids.size() == std::size_t(n) * n * n, snap);
+      for (std::size_t k = 0; k < ids.size(); ++k)
+        if (ids[k] != k + 1) {
+          BOOST_TEST(ids[k] == k + 1, snap << ": ID " << k + 1 << " missing or duplicated");
+          break;
+        }
+    }
+    std::string why;
+    BOOST_TEST(same_snapshots(dir / "one", out_dir, why) == 3, why);
+  }
+  // The analytic state at t = 0.5: each particle at its lattice site moved by v t (wrapped).
+  // A perfect lattice's SPH forces cancel to rounding (~1e-16 of one neighbour's term), so the
+  // positions stay on it to far better than the 1e-9 allowed (a t^2 / 2 with a ~ 1e-13).
+  const auto file = banyan::io::H5File::open(dir / "ranks3" / "snapshot_0002.hdf5");
+  const auto id_set = file.open_dataset("PartType0/ParticleIDs");
+  const std::size_t count_ids = id_set.shape().at(0);
+  std::vector<std::uint64_t> ids(count_ids);
+  std::vector<double> x(3 * count_ids);
+  id_set.read_rows(0, count_ids, ids.data());
+  file.open_dataset("PartType0/Coordinates").read_rows(0, count_ids, x.data());
+  double worst = 0;
+  for (std::size_t k = 0; k < count_ids; ++k) {
+    const std::size_t i = ids[k] - 1;
+    const std::size_t ijk[3] = {i / (n * n), (i / n) % n, i % n};
+    for (int d = 0; d < 3; ++d) {
+      double expected = (double(ijk[d]) + 0.5) / n + v[d] * 0.5;
+      expected -= std::floor(expected);
+      double diff = std::fabs(x[3 * k + d] - expected);
+      worst = std::max(worst, std::min(diff, 1 - diff));
+    }
+  }
+  BOOST_TEST(worst < 1e-9);
+}
+
+BOOST_AUTO_TEST_CASE(what_several_ranks_do_not_do_yet_is_refused_once_with_exit_2) {
+  auto dir = scratch_dir("mpi_refused");
+  const std::string sedov = source_path("inputs/sedov_3d.yml").string() + " -P InitialConditions:n:8";
+  const std::vector<std::pair<std::string, std::string>> refused = {
+      // Gravity across ranks (multipoles of the top cells, proxies of opened subtrees).
+      {source_path("inputs/evrard.yml").string() + " -P InitialConditions:n:500 -P Restarts:enable:false",
+       "Scene:self_gravity on 2 MPI ranks: gravity across ranks is not implemented yet"},
+      // Checkpoints over ranks: Restarts:enable is true by default.
+      {sedov, "Restarts:enable on 2 MPI ranks: checkpoints of a run on several ranks are not implemented yet"},
+      {sedov + " -P Restarts:enable:false -P TimeIntegration:global_timestep:true",
+       "TimeIntegration:global_timestep on 2 MPI ranks: not implemented yet"},
+  };
+  for (const auto& [args, message] : refused) {
+    int st;
+    auto out = mpirun(2, "run " + args + " --output " + (dir / "out").string(), st);
     BOOST_TEST(st == 2, out);
-    BOOST_TEST(count(out, "a run on several MPI ranks is not implemented yet") == 1, out);
+    BOOST_TEST(count(out, message) == 1, out);
     BOOST_TEST(!fs::exists(dir / "out" / "snapshot_0000.hdf5"));
   }
   int st;

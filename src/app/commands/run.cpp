@@ -10,6 +10,7 @@
 
 #include "app/commands/commands.h"
 #include "app/commands/options.h"
+#include "base/error.h"
 #include "base/mpi.h"
 #include "app/commands/scene_summary.h"
 #include "engine/engine.h"
@@ -47,10 +48,15 @@ double peak_resident_mib() {
 
 /// Appends the run's peak memory to run.log (after the engine has closed it) and stdout.
 void report_peak_memory(const engine::RunOptions& options) {
-  const double mib = peak_resident_mib();
+  double mib = peak_resident_mib();
+  if (mpi::size() > 1) {  // the largest rank's, written by rank 0
+    MPI_Allreduce(MPI_IN_PLACE, &mib, 1, MPI_DOUBLE, MPI_MAX, MPI_COMM_WORLD);
+    if (mpi::rank() != 0) return;
+  }
   if (!(mib > 0)) return;
-  char line[96];
-  std::snprintf(line, sizeof line, "peak resident memory: %.1f MiB (VmHWM)", mib);
+  char line[128];
+  std::snprintf(line, sizeof line, "peak resident memory: %.1f MiB (VmHWM%s)", mib,
+                mpi::size() > 1 ? ", the largest of the ranks" : "");
   std::ofstream(options.output_dir / "run.log", std::ios::app) << line << "\n";
   if (!options.quiet) std::cout << line << "\n";
 }
@@ -58,14 +64,21 @@ void report_peak_memory(const engine::RunOptions& options) {
 }  // namespace
 
 namespace {
-// The scene and its initial conditions are checked on every rank first, so that a bad input is
-// reported as such; a run itself uses one process until the domain decomposition drives it.
-void refuse_many_ranks() {
-  if (mpi::size() > 1)
-    throw InputError("started on " + std::to_string(mpi::size()) +
-                     " MPI ranks: a run on several MPI ranks is not implemented yet (the METIS partition "
-                     "exists: banyan partition; the engine does not exchange cells between ranks). Run one "
-                     "process and give it the node's cores with --threads");
+/// Runs the engine. On several ranks a failure inside the run (a NaN, a time-step below dt_min)
+/// may be found by one rank while the others wait for it in an exchange: it ends every rank
+/// (MPI_Abort) with the exit code of its kind, after the failing rank printed the message.
+void run_engine(engine::Engine& engine) {
+  if (mpi::size() <= 1) {
+    engine.run();
+    return;
+  }
+  try {
+    engine.run();
+  } catch (const std::exception& e) {
+    mpi::abort_all(static_cast<int>(exit_code_of(e)), std::string("banyan run: error (rank ") +
+                                                          std::to_string(mpi::rank()) + " of " +
+                                                          std::to_string(mpi::size()) + "): " + e.what());
+  }
 }
 }  // namespace
 
@@ -115,7 +128,6 @@ int command_run(const std::vector<std::string>& args) {
     // refused (Engine::from_checkpoint); keys they leave out keep the checkpoint's values.
     const auto requested = scene::Scene::load(scene_file, overrides);
     auto checkpoint = io::read_checkpoint(restart);
-    refuse_many_ranks();
     if (output.empty()) {
       std::filesystem::path dir = restart;
       options.output_dir = std::filesystem::exists(io::checkpoint_file(dir)) ? dir.parent_path() : dir;
@@ -124,7 +136,7 @@ int command_run(const std::vector<std::string>& args) {
       auto engine = engine::Engine::from_checkpoint(std::move(checkpoint), options, requested.params);
       engine.set_log_preamble(
           scene_summary(scene_file, engine.scene(), engine.particles(), engine.task_type_names()));
-      engine.run();
+      run_engine(engine);
     }
     report_peak_memory(options);
     return 0;
@@ -134,12 +146,12 @@ int command_run(const std::vector<std::string>& args) {
     auto scene = scene::Scene::load(scene_file, overrides);
     std::vector<std::string> warnings;
     auto particles = ics::load_initial_conditions(scene, &warnings);
-    refuse_many_ranks();
-    for (const auto& w : warnings) std::cerr << "banyan run: warning: " << w << "\n";
+    if (mpi::rank() == 0)
+      for (const auto& w : warnings) std::cerr << "banyan run: warning: " << w << "\n";
     engine::Engine engine(std::move(scene), std::move(particles), options);
     engine.set_log_preamble(
         scene_summary(scene_file, engine.scene(), engine.particles(), engine.task_type_names()));
-    engine.run();
+    run_engine(engine);
   }
   report_peak_memory(options);
   return 0;

@@ -1,0 +1,59 @@
+// Proxies (SWIFT's foreign cells): each rank holds, beside its own particles, copies of the
+// particles of the foreign top cells in the pair stencil of its own ones, so that its pair tasks
+// read them exactly as they read local cells. The copies are fetched whole at each rebuild
+// (after the particles migrated to their owners) and kept equal to their owner's particles and
+// cell state by sync_proxies(): the engine calls it where a phase of the step changed what the
+// next phase reads across cells (engine_domain.cpp says which, and why each is needed).
+//
+// What each rank sends and receives is a function of the owners alone (proxy_plan), so the two
+// sides of every link agree on the message sizes without a message about them.
+#pragma once
+
+#include <mpi.h>
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "domain/exchange.h"
+#include "particles/particle_store.h"
+
+namespace banyan::space {
+class Space;
+}
+
+namespace banyan::domain {
+
+/// The top cells this rank exchanges with each other rank.
+struct ProxyPlan {
+  struct Link {
+    int rank = 0;
+    /// This rank's top cells in the pair stencil of a top cell of `rank` (increasing).
+    std::vector<std::int32_t> send;
+    /// `rank`'s top cells in the pair stencil of a top cell of this rank (increasing): this
+    /// rank's proxies from `rank`, which sends exactly these.
+    std::vector<std::int32_t> recv;
+  };
+  std::vector<Link> links;  ///< by increasing rank; only ranks with something to exchange
+  /// Particles this rank received as proxies at the last fetch.
+  std::int64_t proxy_particles = 0;
+};
+
+/// The plan of `rank` for a grid and its owners (one entry per top cell). Local.
+ProxyPlan proxy_plan(const TopGrid& grid, std::span<const std::int32_t> owner, int rank);
+
+/// Appends to `local` (this rank's own particles, any order) copies of the particles that the
+/// plan says this rank receives, fetched from their owners: every field of every species
+/// (collective: one MPI_Alltoallv per field, domain::exchange_particles). Returns the number of
+/// proxies appended.
+std::int64_t fetch_proxies(particles::Particles& local, const TopGrid& grid, const ProxyPlan& plan,
+                           MPI_Comm comm);
+
+/// Copies every field of the particles of each sent top cell, and the state of each cell of its
+/// tree (bounds, drift tick, earliest step end, speeds, smoothing lengths), over each proxy of
+/// it (non-blocking point-to-point messages with the linked ranks only, then MPI_Waitall).
+/// The space must have been built with the proxies of `plan` (Space::rebuild with
+/// Ownership::proxies): sender and receiver then hold the same tree for every exchanged cell.
+void sync_proxies(particles::Particles& particles, space::Space& space, const ProxyPlan& plan, MPI_Comm comm);
+
+}  // namespace banyan::domain

@@ -1,0 +1,182 @@
+// The engine on several MPI ranks (engine.h): the domain decomposition and what keeps it exact.
+//
+// Each rank owns the top cells a METIS partition gives it, and stores beside its own particles
+// proxies of the foreign top cells in their pair stencil (domain/proxy.h). A rank creates tasks
+// only for its own active leaves, and its tasks write only its own cells; they read proxies
+// exactly as local cells. Proxies are made equal to their owner's particles and cells:
+//   - at a rebuild (fetched whole, after migration);
+//   - after each density pass (the smoothing lengths, densities, pressures and switches the
+//     force loop reads, and the measured h_max that decides the next pass's pairs and drifts);
+//   - after the force graph (the new time bins the time-step limiter reads);
+//   - after the opening kicks (velocities, step ends, wake-ups: the next step's state).
+// Between these points every rank drifts a proxy exactly as its owner drifts it: a leaf is
+// drifted when it is active or paired with an active leaf, which both ranks see alike since the
+// proxies' cell state (drift tick, step ends, bounds) is the owner's; a drift is the same
+// arithmetic on the same values. Inside a top cell the particles are in ID order (Space::rebuild),
+// pairs are oriented by top-cell index, and deterministic mode orders the writers of each cell by
+// insertion: each particle's sums are added in the same order on any number of ranks, so a run
+// in Scheduler:deterministic mode gives the same bits on 1, 2 or N ranks.
+#include <mpi.h>
+
+#include <algorithm>
+#include <cstring>
+#include <sstream>
+
+#include "base/mpi.h"
+#include "domain/exchange.h"
+#include "domain/partition.h"
+#include "engine/engine.h"
+
+namespace banyan::engine {
+
+using timestep::IntegerTime;
+
+namespace {
+domain::TopGrid top_grid_from(const space::SpaceSettings& settings, const space::TopGeometry& g) {
+  domain::TopGrid t;
+  t.dimension = settings.dimension;
+  t.periodic = settings.periodic;
+  t.box = settings.box;
+  t.dims = g.dims;
+  t.origin = g.origin;
+  t.width = g.width;
+  return t;
+}
+bool same_grid(const space::TopGeometry& a, const space::TopGeometry& b) {
+  return a.dims == b.dims && a.origin == b.origin && a.width == b.width;
+}
+}  // namespace
+
+bool Engine::any_rank(bool value) const {
+  if (comm_ == MPI_COMM_NULL) return value;
+  int v = value ? 1 : 0, out = 0;
+  MPI_Allreduce(&v, &out, 1, MPI_INT, MPI_MAX, comm_);
+  return out != 0;
+}
+
+double Engine::max_over_ranks(double value) const {
+  if (comm_ == MPI_COMM_NULL) return value;
+  double out = value;
+  MPI_Allreduce(&value, &out, 1, MPI_DOUBLE, MPI_MAX, comm_);
+  return out;
+}
+
+long long Engine::sum_over_ranks(long long value) const {
+  if (comm_ == MPI_COMM_NULL) return value;
+  long long out = value;
+  MPI_Allreduce(&value, &out, 1, MPI_LONG_LONG, MPI_SUM, comm_);
+  return out;
+}
+
+long long Engine::total_particles() const {
+  if (comm_ == MPI_COMM_NULL) return static_cast<long long>(particles_.total());
+  long long mine = 0;
+  for (auto t : space_.top_cells())
+    if (space_.is_local(t)) mine += static_cast<long long>(space_.cells()[t].size());
+  return sum_over_ranks(mine);
+}
+
+void Engine::partition_top_cells(const space::TopGeometry& grid) {
+  // Vertex weights: the particles of each top cell over all ranks (before any step was
+  // measured, as SWIFT's initial partition); edges: the pair stencil. Rank 0 partitions and
+  // broadcasts (there is no ParMETIS in Debian; SWIFT does the same without it).
+  const auto tg = top_grid_from(space_.settings(), grid);
+  std::vector<std::int64_t> mine(2 * grid.cells(), 0), all(2 * grid.cells(), 0);
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    const auto& store = particles_.species[s];
+    if (store.empty()) continue;
+    const double* x[3] = {store.data<double>(particles::Field::coordinates, 0),
+                          store.data<double>(particles::Field::coordinates, 1),
+                          store.data<double>(particles::Field::coordinates, 2)};
+    for (std::size_t i = 0; i < store.size(); ++i) ++mine[std::size_t(s) * grid.cells() + tg.cell_of({x[0][i], x[1][i], x[2][i]})];
+  }
+  MPI_Allreduce(mine.data(), all.data(), int(all.size()), MPI_INT64_T, MPI_SUM, comm_);
+  std::vector<std::int32_t> owner(grid.cells(), 0);
+  std::string error, report;
+  if (rank_ == 0) {
+    try {
+      const auto graph = domain::grid_graph(grid.dims, space_.settings().dimension, space_.settings().periodic,
+                                            std::span(all).first(grid.cells()), std::span(all).subspan(grid.cells()));
+      domain::PartitionOptions options;
+      options.nparts = ranks_;
+      auto part = domain::partition(graph, options);
+      owner = part.owner;
+      std::ostringstream os;
+      os.precision(4);
+      os << "partition: " << grid.dims[0] << "x" << grid.dims[1] << "x" << grid.dims[2] << " top cells over "
+         << ranks_ << " ranks (METIS " << part.report.method << "), edge cut " << part.report.cut_weight << " ("
+         << 100 * part.report.cut_fraction << " %), imbalance " << part.report.imbalance << ", particles per rank";
+      for (auto n : part.report.part_particles) os << " " << n;
+      report = os.str();
+    } catch (const std::exception& e) {
+      error = e.what();
+    }
+  }
+  mpi::broadcast_string(error, 0, comm_);
+  if (!error.empty())
+    throw InputError("the top-level cells cannot be partitioned over " + std::to_string(ranks_) + " ranks: " + error);
+  MPI_Bcast(owner.data(), int(owner.size()), MPI_INT32_T, 0, comm_);
+  owner_ = std::move(owner);
+  owner_grid_ = grid;
+  if (rank_ == 0) log(report);
+}
+
+void Engine::rebuild_space(IntegerTime ti) {
+  if (comm_ == MPI_COMM_NULL) {
+    space_.rebuild(particles_, interaction_radius(), ti);
+    return;
+  }
+  // 1. This rank's own particles: the proxies are dropped (their owners hold them).
+  if (!space_.top_cells().empty()) particles_ = local_particles(particles_);
+  // 2. The grid from every rank's particles: exact reductions, so every rank computes its bits.
+  space::GridInputs in = space_.grid_inputs(particles_, interaction_radius());
+  space::GridInputs global = in;
+  MPI_Allreduce(in.lo.data(), global.lo.data(), 3, MPI_DOUBLE, MPI_MIN, comm_);
+  MPI_Allreduce(in.hi.data(), global.hi.data(), 3, MPI_DOUBLE, MPI_MAX, comm_);
+  MPI_Allreduce(&in.particles, &global.particles, 1, MPI_UINT64_T, MPI_SUM, comm_);
+  global.interaction_radius = max_over_ranks(in.interaction_radius);
+  const auto grid = space::Space::top_grid(space_.settings(), global);
+  // 3. Owners: partitioned again when the grid changed (an open box's grid follows its particles).
+  if (owner_.empty() || !same_grid(grid, owner_grid_)) partition_top_cells(grid);
+  // 4. Migration to the owners, then the proxies.
+  const auto tg = top_grid_from(space_.settings(), grid);
+  const auto moved = domain::exchange_particles(particles_, domain::owner_of_particles(particles_, tg, owner_), comm_);
+  proxies_ = domain::proxy_plan(tg, owner_, rank_);
+  proxies_.proxy_particles = domain::fetch_proxies(particles_, tg, proxies_, comm_);
+  space_.rebuild(particles_, global, space::Ownership{rank_, owner_, true}, ti);
+  const long long migrated = sum_over_ranks(moved.sent), proxies = sum_over_ranks(proxies_.proxy_particles);
+  if (space_.rebuild_count() > 1)
+    log("rebuild at step " + std::to_string(state_.step) + ": " + std::to_string(migrated) +
+            " particles migrated to their new owners, " + std::to_string(proxies) + " proxies",
+        false);
+}
+
+void Engine::sync_proxies() {
+  if (comm_ != MPI_COMM_NULL) domain::sync_proxies(particles_, space_, proxies_, comm_);
+}
+
+particles::Particles Engine::local_particles(const particles::Particles& p) const {
+  particles::Particles out = p;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    std::vector<std::size_t> keep;
+    for (auto t : space_.top_cells()) {
+      const auto& c = space_.cells()[t];
+      if (!space_.is_local(t)) continue;
+      for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) keep.push_back(i);
+    }
+    out.species[s].select(keep);
+  }
+  return out;
+}
+
+io::SnapshotLayout Engine::snapshot_layout() const {
+  io::TopCellCounts counts;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    counts[s].assign(space_.top_cells().size(), 0);
+    for (auto t : space_.top_cells())
+      if (space_.is_local(t)) counts[s][std::size_t(t)] = space_.cells()[t].count[s];
+  }
+  return io::layout_by_top_cell(counts, comm_);
+}
+
+}  // namespace banyan::engine
