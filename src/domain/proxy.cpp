@@ -96,14 +96,21 @@ void transfer(Particles& p, space::Space& space, const std::vector<std::int32_t>
 
 }  // namespace
 
-ProxyPlan proxy_plan(const TopGrid& grid, std::span<const std::int32_t> owner, int rank) {
+ProxyPlan proxy_plan(const TopGrid& grid, std::span<const std::int32_t> owner, int rank, bool every_cell) {
   if (owner.size() != grid.cells())
     throw ExchangeError("proxy_plan: " + std::to_string(owner.size()) + " owners for " +
                         std::to_string(grid.cells()) + " top cells");
   int ranks = rank + 1;
   for (auto o : owner) ranks = std::max(ranks, o + 1);
   std::vector<std::vector<std::int32_t>> send(ranks), recv(ranks);
-  for (int k = 0; k < grid.dims[2]; ++k)
+  if (every_cell) {
+    for (std::size_t c = 0; c < owner.size(); ++c)
+      for (int r = 0; r < ranks; ++r) {
+        if (owner[c] == rank && r != rank) send[r].push_back(std::int32_t(c));
+        if (owner[c] == r && r != rank) recv[r].push_back(std::int32_t(c));
+      }
+  }
+  for (int k = 0; k < grid.dims[2] && !every_cell; ++k)
     for (int j = 0; j < grid.dims[1]; ++j)
       for (int i = 0; i < grid.dims[0]; ++i) {
         const std::size_t c = std::size_t(i) + std::size_t(grid.dims[0]) * (std::size_t(j) + std::size_t(grid.dims[1]) * k);

@@ -39,8 +39,11 @@ struct ProxyPlan {
   std::int64_t proxy_particles = 0;
 };
 
-/// The plan of `rank` for a grid and its owners (one entry per top cell). Local.
-ProxyPlan proxy_plan(const TopGrid& grid, std::span<const std::int32_t> owner, int rank);
+/// The plan of `rank` for a grid and its owners (one entry per top cell). Local. With
+/// `every_cell` (a module reads every cell each step: the gravity tree), every top cell goes
+/// to every rank: each rank then holds a copy of every particle (memory and messages O(N) per
+/// rank: the exchange of multipoles and of the opened subtrees only is not written yet).
+ProxyPlan proxy_plan(const TopGrid& grid, std::span<const std::int32_t> owner, int rank, bool every_cell = false);
 
 /// Appends to `local` (this rank's own particles, any order) copies of the particles that the
 /// plan says this rank receives, fetched from their owners: every field of every species

@@ -211,10 +211,6 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
     const std::string on = "on " + std::to_string(ranks_) + " MPI ranks";
     if (resumed_)
       throw InputError("--restart " + on + ": checkpoints of a run on several ranks are not implemented yet");
-    if (scene_.modules.self_gravity)
-      throw InputError("Scene:self_gravity " + on +
-                       ": gravity across ranks is not implemented yet (hydrodynamics and external potentials "
-                       "are); run self-gravity on one rank with --threads");
     if (scene_.time.global_timestep)
       throw InputError("TimeIntegration:global_timestep " + on + ": not implemented yet; use hierarchical time-steps");
     if (scene_.params.get_bool("Restarts", "enable"))
@@ -242,6 +238,7 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
   for (const auto& m : modules_) {
     settings.kernel_support_factor = std::max(settings.kernel_support_factor, m->kernel_support_factor());
     drift_every_leaf_ = drift_every_leaf_ || m->reads_every_cell();
+    proxies_everywhere_ = proxies_everywhere_ || m->reads_every_cell();
     neighbour_search_factor_ = std::max(neighbour_search_factor_, m->neighbour_search_factor());
     h_growth_bound_ = std::max(h_growth_bound_, m->smoothing_length_growth_bound());
   }
@@ -668,6 +665,13 @@ void Engine::start() {
        << (deterministic_ ? "; deterministic" : "");
   if (!log_preamble_.empty()) run_log_ << log_preamble_ << (log_preamble_.back() == '\n' ? "" : "\n");
   log(head.str());
+  if (comm_ != MPI_COMM_NULL)
+    log("  MPI ranks " + std::to_string(ranks_) +
+        (proxies_everywhere_
+             ? ": every rank holds a copy of every particle (a module reads every cell: the gravity tree; exchanging "
+               "only the top cells' multipoles and the subtrees a walk opens is not implemented), memory per rank as "
+               "on one rank"
+             : ": each rank holds its top cells and copies of their foreign neighbours"));
   for (const auto& change : restart_changes_) log("  changed on restart: " + change);
   if (!resumed_)
     for (auto& store : particles_.species) {

@@ -211,6 +211,8 @@ class Engine {
   std::vector<std::int32_t> owner_;
   space::TopGeometry owner_grid_;
   domain::ProxyPlan proxies_;
+  /// A module reads every cell (PhysicsModule::reads_every_cell): every top cell is a proxy.
+  bool proxies_everywhere_ = false;
   /// statistics_at()'s copy of the fields it reads, kept between rows.
   mutable particles::Particles statistics_copy_;
   /// The fields predict() changes, kept while a snapshot is written from the predicted particles.

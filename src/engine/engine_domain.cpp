@@ -141,9 +141,9 @@ void Engine::rebuild_space(IntegerTime ti) {
   // 4. Migration to the owners, then the proxies.
   const auto tg = top_grid_from(space_.settings(), grid);
   const auto moved = domain::exchange_particles(particles_, domain::owner_of_particles(particles_, tg, owner_), comm_);
-  proxies_ = domain::proxy_plan(tg, owner_, rank_);
+  proxies_ = domain::proxy_plan(tg, owner_, rank_, proxies_everywhere_);
   proxies_.proxy_particles = domain::fetch_proxies(particles_, tg, proxies_, comm_);
-  space_.rebuild(particles_, global, space::Ownership{rank_, owner_, true}, ti);
+  space_.rebuild(particles_, global, space::Ownership{rank_, owner_, true, proxies_everywhere_}, ti);
   const long long migrated = sum_over_ranks(moved.sent), proxies = sum_over_ranks(proxies_.proxy_particles);
   if (space_.rebuild_count() > 1)
     log("rebuild at step " + std::to_string(state_.step) + ": " + std::to_string(migrated) +

@@ -122,11 +122,11 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
   std::vector<std::int32_t> owner = ownership.owner;
   if (owner.empty()) owner.assign(ntop, ownership.rank);
 
-  // Foreign top cells that may hold proxies: those in the pair stencil of a local one.
+  // Foreign top cells that may hold proxies: those in the pair stencil of a local one (or all).
   std::vector<std::uint8_t> proxy_cell;
   if (ownership.proxies) {
     cdim_ = grid.dims;
-    proxy_cell.assign(ntop, 0);
+    proxy_cell.assign(ntop, ownership.every_cell ? 1 : 0);
     for (int k = 0; k < cdim_[2]; ++k)
       for (int j = 0; j < cdim_[1]; ++j)
         for (int i = 0; i < cdim_[0]; ++i) {

@@ -71,6 +71,9 @@ struct Ownership {
   /// cells of this rank's pair stencil (foreign_neighbours()): those cells are then split as
   /// their owner splits them. Without it every particle must lie in a top cell of this rank.
   bool proxies = false;
+  /// With proxies: every foreign top cell may hold them (a module reads every cell: the
+  /// gravity tree), not only the stencil's.
+  bool every_cell = false;
 };
 
 class Space {

@@ -100,7 +100,7 @@ BOOST_AUTO_TEST_CASE(hydrodynamics_on_2_and_3_ranks_writes_the_one_rank_snapshot
   // top cell in ID order, pairs oriented by top cell, and proxies kept equal to their owners'
   // particles (engine_domain.cpp), every sum is added in the same order on any number of
   // ranks: the snapshots are the same bits, which h5diff checks dataset by dataset.
-  // Sedov: a blast (time-step hierarchy 4 bins deep, the limiter waking neighbours across rank
+  // Sedov: a blast (a time-step hierarchy several bins deep, the limiter waking neighbours across rank
   // boundaries, a rebuild nearly every step); Gresho: a vortex with velocities from the start
   // (the first step's predicted velocities of proxies); Sod in 1D (a slab decomposition).
   struct Case {
@@ -110,6 +110,10 @@ BOOST_AUTO_TEST_CASE(hydrodynamics_on_2_and_3_ranks_writes_the_one_rank_snapshot
       {"inputs/sedov_3d.yml", "-P InitialConditions:n:16 -P TimeIntegration:time_end:0.01 -P Snapshots:delta_time:0.005"},
       {"inputs/gresho_2d.yml", "-P InitialConditions:n:32 -P TimeIntegration:time_end:0.05 -P Snapshots:delta_time:0.025"},
       {"inputs/sod_1d.yml", "-P TimeIntegration:time_end:0.05 -P Snapshots:delta_time:0.025"},
+      // Self-gravity: the tree of every top cell on every rank (proxies of every cell), the walk
+      // of each rank's active leaves; Evrard with SPH, Plummer collisionless.
+      {"inputs/evrard.yml", "-P InitialConditions:n:2000 -P TimeIntegration:time_end:0.2 -P Snapshots:delta_time:0.1"},
+      {"inputs/plummer.yml", "-P InitialConditions:n:1000 -P TimeIntegration:time_end:0.5 -P Snapshots:delta_time:0.25"},
   };
   auto dir = scratch_dir("mpi_bitwise");
   for (std::size_t k = 0; k < cases.size(); ++k) {
@@ -237,9 +241,6 @@ BOOST_AUTO_TEST_CASE(what_several_ranks_do_not_do_yet_is_refused_once_with_exit_
   auto dir = scratch_dir("mpi_refused");
   const std::string sedov = source_path("inputs/sedov_3d.yml").string() + " -P InitialConditions:n:8";
   const std::vector<std::pair<std::string, std::string>> refused = {
-      // Gravity across ranks (multipoles of the top cells, proxies of opened subtrees).
-      {source_path("inputs/evrard.yml").string() + " -P InitialConditions:n:500 -P Restarts:enable:false",
-       "Scene:self_gravity on 2 MPI ranks: gravity across ranks is not implemented yet"},
       // Checkpoints over ranks: Restarts:enable is true by default.
       {sedov, "Restarts:enable on 2 MPI ranks: checkpoints of a run on several ranks are not implemented yet"},
       {sedov + " -P Restarts:enable:false -P TimeIntegration:global_timestep:true",
