@@ -1,6 +1,7 @@
 #include "domain/proxy.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <cstring>
 #include <stdexcept>
 #include <string>
@@ -164,31 +165,58 @@ std::int64_t fetch_proxies(Particles& local, const TopGrid& grid, const ProxyPla
   return received;
 }
 
-void sync_proxies(Particles& particles, space::Space& space, const ProxyPlan& plan, MPI_Comm comm) {
-  if (plan.links.empty()) return;
+std::size_t sync_proxies(Particles& particles, space::Space& space, const ProxyPlan& plan, MPI_Comm comm,
+                         std::span<const std::uint8_t> changed) {
+  if (plan.links.empty()) return 0;
   constexpr int kTag = 0x5052;  // "PR"
-  std::vector<std::vector<std::byte>> out(plan.links.size()), in(plan.links.size());
-  std::vector<MPI_Request> requests;
-  requests.reserve(2 * plan.links.size());
+  std::vector<std::vector<std::byte>> out(plan.links.size());
+  std::vector<MPI_Request> requests(plan.links.size());
+  std::size_t sent = 0;
   for (std::size_t l = 0; l < plan.links.size(); ++l) {
     const auto& link = plan.links[l];
-    in[l].resize(message_bytes(particles, space, link.recv));
-    if (in[l].size() > std::size_t(INT32_MAX))
-      throw ExchangeError("sync_proxies: " + std::to_string(in[l].size()) + " bytes from rank " +
+    // The message: the number of cells, their indices, then their particles and trees.
+    std::vector<std::int32_t> tops;
+    for (auto t : link.send)
+      if (changed.empty() || changed[std::size_t(t)]) tops.push_back(t);
+    const std::size_t head = sizeof(std::int32_t) * (1 + tops.size());
+    out[l].resize(head + message_bytes(particles, space, tops));
+    const auto n = std::int32_t(tops.size());
+    std::memcpy(out[l].data(), &n, sizeof n);
+    if (n) std::memcpy(out[l].data() + sizeof n, tops.data(), sizeof(std::int32_t) * tops.size());
+    transfer(particles, space, tops, out[l].data() + head, true);
+    if (out[l].size() > std::size_t(INT32_MAX))
+      throw ExchangeError("sync_proxies: " + std::to_string(out[l].size()) + " bytes to rank " +
                           std::to_string(link.rank) + " exceed one MPI message");
-    requests.emplace_back();
-    MPI_Irecv(in[l].data(), int(in[l].size()), MPI_BYTE, link.rank, kTag, comm, &requests.back());
+    MPI_Isend(out[l].data(), int(out[l].size()), MPI_BYTE, link.rank, kTag, comm, &requests[l]);
+    sent += out[l].size();
   }
-  for (std::size_t l = 0; l < plan.links.size(); ++l) {
-    const auto& link = plan.links[l];
-    out[l].resize(message_bytes(particles, space, link.send));
-    transfer(particles, space, link.send, out[l].data(), true);
-    requests.emplace_back();
-    MPI_Isend(out[l].data(), int(out[l].size()), MPI_BYTE, link.rank, kTag, comm, &requests.back());
+  std::vector<std::byte> in;
+  for (const auto& link : plan.links) {
+    MPI_Status status;
+    MPI_Probe(link.rank, kTag, comm, &status);
+    int bytes = 0;
+    MPI_Get_count(&status, MPI_BYTE, &bytes);
+    in.resize(std::size_t(bytes));
+    MPI_Recv(in.data(), bytes, MPI_BYTE, link.rank, kTag, comm, MPI_STATUS_IGNORE);
+    std::int32_t n = 0;
+    std::memcpy(&n, in.data(), sizeof n);
+    std::vector<std::int32_t> tops(std::size_t(std::max(n, 0)));
+    if (n) std::memcpy(tops.data(), in.data() + sizeof n, sizeof(std::int32_t) * tops.size());
+    // Every cell must be one this rank holds a proxy of, from that rank, with the sender's
+    // particle counts (the trees of both sides are the same): else the message would be
+    // misread.
+    for (auto t : tops)
+      if (!std::binary_search(link.recv.begin(), link.recv.end(), t))
+        throw ExchangeError("sync_proxies: rank " + std::to_string(link.rank) + " sent top cell " +
+                            std::to_string(t) + ", which is not one of its proxies here");
+    const std::size_t head = sizeof(std::int32_t) * (1 + tops.size());
+    if (head + message_bytes(particles, space, tops) != in.size())
+      throw ExchangeError("sync_proxies: " + std::to_string(in.size()) + " bytes from rank " +
+                          std::to_string(link.rank) + " do not fit the trees of its cells here");
+    transfer(particles, space, tops, in.data() + head, false);
   }
   MPI_Waitall(int(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
-  for (std::size_t l = 0; l < plan.links.size(); ++l)
-    transfer(particles, space, plan.links[l].recv, in[l].data(), false);
+  return sent;
 }
 
 }  // namespace banyan::domain

@@ -52,11 +52,14 @@ ProxyPlan proxy_plan(const TopGrid& grid, std::span<const std::int32_t> owner, i
 std::int64_t fetch_proxies(particles::Particles& local, const TopGrid& grid, const ProxyPlan& plan,
                            MPI_Comm comm);
 
-/// Copies every field of the particles of each sent top cell, and the state of each cell of its
-/// tree (bounds, drift tick, earliest step end, speeds, smoothing lengths), over each proxy of
-/// it (non-blocking point-to-point messages with the linked ranks only, then MPI_Waitall).
-/// The space must have been built with the proxies of `plan` (Space::rebuild with
+/// Copies every field of the particles of each sent top cell whose `changed` byte is set (all
+/// of them when `changed` is empty), and the state of each cell of its tree (bounds, drift
+/// tick, earliest step end, speeds, smoothing lengths), over each proxy of it: one message per
+/// linked rank (non-blocking sends; each message lists its cells, the receiver sizes it with
+/// MPI_Probe). The space must have been built with the proxies of `plan` (Space::rebuild with
 /// Ownership::proxies): sender and receiver then hold the same tree for every exchanged cell.
-void sync_proxies(particles::Particles& particles, space::Space& space, const ProxyPlan& plan, MPI_Comm comm);
+/// Returns the bytes this rank sent.
+std::size_t sync_proxies(particles::Particles& particles, space::Space& space, const ProxyPlan& plan,
+                         MPI_Comm comm, std::span<const std::uint8_t> changed = {});
 
 }  // namespace banyan::domain

@@ -221,6 +221,8 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
   drift_every_leaf_ = scene_.params.get_bool("Scheduler", "drift_all");
   dump_tasks_every_ = static_cast<int>(scene_.params.get_int("Scheduler", "dump_tasks"));
   check_finite_ = scene_.params.get_bool("Scheduler", "check_finite");
+  // (Read on one rank too: the setting of the scene; it acts on several ranks only.)
+  repartition_threshold_ = scene_.params.get_real("Scheduler", "repartition_threshold");
   try {
     simd::select_target(scene_.params.get_string("Scheduler", "simd"));
   } catch (const std::invalid_argument& e) {
@@ -331,6 +333,7 @@ void Engine::drift_cell(space::CellIndex leaf) {
   }
   for (auto& m : modules_) m->drift_cell(cell, dt, target);
   cell.ti_drift = target;
+  mark_changed(leaf);
   space_.measure_positions(particles_, leaf);
 }
 
@@ -406,6 +409,8 @@ void Engine::refresh_space(IntegerTime ti) {
   measure.h_max = max_over_ranks(measure.h_max);
   measure.top_drift = max_over_ranks(measure.top_drift);
   measure.leaf_strayed = any_rank(measure.leaf_strayed);
+  // A repartition waits for the next rebuild (SWIFT forces one): the cells are rebuilt when and
+  // as they would be without it, so that it changes who computes, not what is computed.
   if (space_.needs_rebuild(measure, space_.settings().kernel_support_factor)) {
     drift_all(ti);
     rebuild_space(ti);
@@ -440,6 +445,7 @@ void Engine::drift_leaves(IntegerTime ti, const std::vector<space::CellIndex>& l
       particles_drifted_ += static_cast<long long>(c.size());
     } else {
       c.ti_drift = ti;
+      mark_changed(leaf);
     }
   }
   if (!graph_.empty()) {
@@ -513,10 +519,21 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     run_tasks(what, true, false);
     timers_.tasks += graph_.size();
     busy_ns_ += scheduler_->stats().busy_ns;
+    task_seconds_ += 1e-9 * double(scheduler_->stats().busy_ns);
     wall_ns_ += scheduler_->stats().wall_ns * scheduler_->threads();
     const auto records = scheduler_->records();
     for (std::size_t t = 0; t < records.size(); ++t)
       last_cost_[task_key(graph_.task(TaskId(t)))] = double(records[t].end_ns - records[t].start_ns);
+    if (comm_ != MPI_COMM_NULL)  // each task's time to its local cells' top cells
+      for (std::size_t t = 0; t < records.size(); ++t) {
+        const Task& task = graph_.task(TaskId(t));
+        const double cost = 1e-9 * double(records[t].end_ns - records[t].start_ns);
+        const bool i_local = task.ci >= 0 && space_.is_local(task.ci);
+        const bool j_local = task.cj >= 0 && space_.is_local(task.cj);
+        const double share = i_local && j_local ? 0.5 : 1.0;
+        if (i_local) top_cost_[std::size_t(top_of_cell_[std::size_t(task.ci)])] += share * cost;
+        if (j_local) top_cost_[std::size_t(top_of_cell_[std::size_t(task.cj)])] += share * cost;
+      }
     if (dump) {
       auto name = task_csv_name(state_.step);
       name.insert(name.size() - 4, std::string("_") + phase + rank_suffix);
@@ -595,6 +612,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
       if (cell_changed_[c]) {
         space_.measure_leaf(particles_, space::CellIndex(c));
         cell_changed_[c] = 0;
+        mark_changed(space::CellIndex(c));
       }
     sync_proxies();
   }
@@ -705,7 +723,7 @@ void Engine::start() {
   for (auto leaf : space_.leaves())
     if (space_.cells()[leaf].size() && space_.is_local(leaf)) graph_.add_task(kick1_type_, leaf);
   run_tasks("opening kick", false, true);
-  sync_proxies();
+  sync_proxies(true);
 }
 
 void Engine::one_step() {
@@ -733,6 +751,7 @@ void Engine::one_step() {
   updated = sum_over_ranks(updated);
   last_updated_ = updated;
   run_force_graph(ti_end, false);
+  consider_repartition(double(updated) / double(std::max(1LL, total_particles())));
   check_finite("after the force tasks");
   const bool is_end = ti_end == timestep::kMaxTicks;  // the end of the run or of a segment
   const long long total = total_particles();
@@ -844,6 +863,7 @@ StopReason Engine::run() {
       write_checkpoint();
   }
   write_checkpoint();
+  log_rank_times();
   log("done: " + std::to_string(state_.step) + " steps to t=" + std::to_string(time()));
   return StopReason::finished;
 }

@@ -118,10 +118,15 @@ class Engine {
   /// dropped, the grid is computed from every rank's particles, the top cells are partitioned
   /// again when the grid changed, particles migrate to their owners and the proxies are fetched.
   void rebuild_space(timestep::IntegerTime ti);
-  /// Brings every proxy up to its owner's particles and cell state (domain::sync_proxies).
-  void sync_proxies();
-  /// Owners of the top cells of `grid` from a METIS partition of the global particle counts.
-  void partition_top_cells(const space::TopGeometry& grid);
+  /// Brings every proxy up to its owner's particles and cell state (domain::sync_proxies): the
+  /// top cells marked changed and those of the active leaves (`all`: every one).
+  void sync_proxies(bool all = false);
+  /// Owners of the top cells of `grid` from a METIS partition of the global particle counts, or
+  /// with `measured` of the task time measured per top cell since the last partition.
+  void partition_top_cells(const space::TopGeometry& grid, bool measured = false);
+  /// After a step on several ranks: its task time per rank; sets repartition_pending_ when
+  /// Scheduler:repartition_threshold says so (domain::decide_repartition).
+  void consider_repartition(double updated_fraction);
   /// True on every rank when `value` is true on some rank.
   bool any_rank(bool value) const;
   double max_over_ranks(double value) const;
@@ -133,6 +138,9 @@ class Engine {
   io::SnapshotLayout snapshot_layout() const;
   /// Particles over all ranks.
   long long total_particles() const;
+  /// Several ranks: each rank's time in tasks (summed over its threads), in proxy exchanges
+  /// (waiting for the linked ranks included) and in the rebuilds' migrations, into run.log.
+  void log_rank_times();
   void start();
   void one_step();
   /// True when the run has reached TimeIntegration:time_end (the end of its last segment).
@@ -213,6 +221,23 @@ class Engine {
   domain::ProxyPlan proxies_;
   /// A module reads every cell (PhysicsModule::reads_every_cell): every top cell is a proxy.
   bool proxies_everywhere_ = false;
+  /// Per top cell: 1 when a particle or cell of it changed since the last sync_proxies (a drift,
+  /// the tasks of an active leaf, a wake-up): only those are sent. Per cell: its top cell.
+  std::vector<std::uint8_t> changed_top_;
+  /// Scheduler:repartition_threshold, a repartition decided for the next rebuild (which comes
+  /// when the cells need it, as without repartitions: results do not change), and this
+  /// rank's task time per top cell since the last partition (its weights).
+  double repartition_threshold_ = 0;
+  bool repartition_pending_ = false;
+  std::vector<double> top_cost_;
+  int repartitions_ = 0;
+  std::vector<space::CellIndex> top_of_cell_;
+  /// Bytes this rank sent in proxy syncs (run.log).
+  double exchange_bytes_ = 0;
+  /// Marks the top cell of `c` changed (drift tasks run concurrently: an atomic store).
+  void mark_changed(space::CellIndex c) {
+    if (comm_ != MPI_COMM_NULL) std::atomic_ref<std::uint8_t>(changed_top_[std::size_t(top_of_cell_[std::size_t(c)])]).store(1, std::memory_order_relaxed);
+  }
   /// statistics_at()'s copy of the fields it reads, kept between rows.
   mutable particles::Particles statistics_copy_;
   /// The fields predict() changes, kept while a snapshot is written from the predicted particles.
@@ -268,6 +293,9 @@ class Engine {
   StepTimers timers_;
   std::vector<std::byte> restored_space_;  ///< the checkpoint's tree, used once by start()
   std::int64_t busy_ns_ = 0, wall_ns_ = 0;
+  /// Session totals: task time (all threads, the force and density graphs), time in
+  /// sync_proxies and in rebuild_space's exchanges (several ranks).
+  double task_seconds_ = 0, exchange_seconds_ = 0, migration_seconds_ = 0;
   timestep::IntegerTime drift_target_ = 0;
   /// Measured cost of each (type, ci, cj) task last time it ran: the weights of this step's.
   std::unordered_map<std::uint64_t, double> last_cost_;

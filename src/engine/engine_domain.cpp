@@ -19,6 +19,8 @@
 #include <mpi.h>
 
 #include <algorithm>
+#include <chrono>
+#include <cstdio>
 #include <cstring>
 #include <sstream>
 
@@ -76,7 +78,23 @@ long long Engine::total_particles() const {
   return sum_over_ranks(mine);
 }
 
-void Engine::partition_top_cells(const space::TopGeometry& grid) {
+void Engine::consider_repartition(double updated_fraction) {
+  if (comm_ == MPI_COMM_NULL || !(repartition_threshold_ > 0) || repartition_pending_) return;
+  // This step's task time per rank (all threads): what a slow rank makes the others wait for.
+  const double mine = 1e-9 * double(busy_ns_);
+  std::vector<double> costs(std::size_t(ranks_), 0.0);
+  MPI_Allgather(&mine, 1, MPI_DOUBLE, costs.data(), 1, MPI_DOUBLE, comm_);
+  const auto d = domain::decide_repartition(costs, repartition_threshold_, updated_fraction);
+  if (!d.repartition) return;
+  repartition_pending_ = true;
+  std::ostringstream os;
+  os.precision(3);
+  os << "repartition after step " << state_.step << ": task time per rank (max - min) / mean " << d.balance << " > "
+     << repartition_threshold_ << " (Scheduler:repartition_threshold), max / mean " << d.max_over_mean;
+  log(os.str(), false);
+}
+
+void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured) {
   // Vertex weights: the particles of each top cell over all ranks (before any step was
   // measured, as SWIFT's initial partition); edges: the pair stencil. Rank 0 partitions and
   // broadcasts (there is no ParMETIS in Debian; SWIFT does the same without it).
@@ -91,20 +109,28 @@ void Engine::partition_top_cells(const space::TopGeometry& grid) {
     for (std::size_t i = 0; i < store.size(); ++i) ++mine[std::size_t(s) * grid.cells() + tg.cell_of({x[0][i], x[1][i], x[2][i]})];
   }
   MPI_Allreduce(mine.data(), all.data(), int(all.size()), MPI_INT64_T, MPI_SUM, comm_);
+  // Measured weights: each top cell's task time, summed over the ranks that ran its tasks.
+  std::vector<double> cost;
+  if (measured) {
+    cost = top_cost_;
+    MPI_Allreduce(MPI_IN_PLACE, cost.data(), int(cost.size()), MPI_DOUBLE, MPI_SUM, comm_);
+  }
   std::vector<std::int32_t> owner(grid.cells(), 0);
   std::string error, report;
   if (rank_ == 0) {
     try {
-      const auto graph = domain::grid_graph(grid.dims, space_.settings().dimension, space_.settings().periodic,
-                                            std::span(all).first(grid.cells()), std::span(all).subspan(grid.cells()));
+      auto graph = domain::grid_graph(grid.dims, space_.settings().dimension, space_.settings().periodic,
+                                      std::span(all).first(grid.cells()), std::span(all).subspan(grid.cells()));
+      if (measured) graph.vertex_weight = cost;
       domain::PartitionOptions options;
       options.nparts = ranks_;
       auto part = domain::partition(graph, options);
       owner = part.owner;
       std::ostringstream os;
       os.precision(4);
-      os << "partition: " << grid.dims[0] << "x" << grid.dims[1] << "x" << grid.dims[2] << " top cells over "
-         << ranks_ << " ranks (METIS " << part.report.method << "), edge cut " << part.report.cut_weight << " ("
+      os << (measured ? "repartition: " : "partition: ") << grid.dims[0] << "x" << grid.dims[1] << "x" << grid.dims[2] << " top cells over "
+         << ranks_ << " ranks (METIS " << part.report.method << (measured ? ", measured task time" : ", particle counts")
+         << "), edge cut " << part.report.cut_weight << " ("
          << 100 * part.report.cut_fraction << " %), imbalance " << part.report.imbalance << ", particles per rank";
       for (auto n : part.report.part_particles) os << " " << n;
       report = os.str();
@@ -118,6 +144,7 @@ void Engine::partition_top_cells(const space::TopGeometry& grid) {
   MPI_Bcast(owner.data(), int(owner.size()), MPI_INT32_T, 0, comm_);
   owner_ = std::move(owner);
   owner_grid_ = grid;
+  top_cost_.assign(grid.cells(), 0.0);
   if (rank_ == 0) log(report);
 }
 
@@ -137,13 +164,27 @@ void Engine::rebuild_space(IntegerTime ti) {
   global.interaction_radius = max_over_ranks(in.interaction_radius);
   const auto grid = space::Space::top_grid(space_.settings(), global);
   // 3. Owners: partitioned again when the grid changed (an open box's grid follows its particles).
-  if (owner_.empty() || !same_grid(grid, owner_grid_)) partition_top_cells(grid);
+  if (owner_.empty() || !same_grid(grid, owner_grid_)) {
+    partition_top_cells(grid);
+  } else if (repartition_pending_) {
+    partition_top_cells(grid, true);
+    ++repartitions_;
+  }
+  repartition_pending_ = false;
   // 4. Migration to the owners, then the proxies.
+  const auto t0 = std::chrono::steady_clock::now();
   const auto tg = top_grid_from(space_.settings(), grid);
   const auto moved = domain::exchange_particles(particles_, domain::owner_of_particles(particles_, tg, owner_), comm_);
   proxies_ = domain::proxy_plan(tg, owner_, rank_, proxies_everywhere_);
   proxies_.proxy_particles = domain::fetch_proxies(particles_, tg, proxies_, comm_);
+  migration_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   space_.rebuild(particles_, global, space::Ownership{rank_, owner_, true, proxies_everywhere_}, ti);
+  // The proxies are fresh copies: nothing changed since.
+  const auto& cells = space_.cells();
+  top_of_cell_.resize(cells.size());
+  for (std::size_t c = 0; c < cells.size(); ++c)
+    top_of_cell_[c] = cells[c].parent == space::kNoCell ? space::CellIndex(c) : top_of_cell_[std::size_t(cells[c].parent)];
+  changed_top_.assign(space_.top_cells().size(), 0);
   const long long migrated = sum_over_ranks(moved.sent), proxies = sum_over_ranks(proxies_.proxy_particles);
   if (space_.rebuild_count() > 1)
     log("rebuild at step " + std::to_string(state_.step) + ": " + std::to_string(migrated) +
@@ -151,8 +192,28 @@ void Engine::rebuild_space(IntegerTime ti) {
         false);
 }
 
-void Engine::sync_proxies() {
-  if (comm_ != MPI_COMM_NULL) domain::sync_proxies(particles_, space_, proxies_, comm_);
+void Engine::sync_proxies(bool all) {
+  if (comm_ == MPI_COMM_NULL) return;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (auto leaf : active_leaves_) mark_changed(leaf);
+  exchange_bytes_ += double(domain::sync_proxies(particles_, space_, proxies_, comm_,
+                                                 all ? std::span<const std::uint8_t>{} : changed_top_));
+  std::fill(changed_top_.begin(), changed_top_.end(), 0);
+  exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void Engine::log_rank_times() {
+  if (comm_ == MPI_COMM_NULL) return;
+  const double mine[4] = {task_seconds_, exchange_seconds_, migration_seconds_, exchange_bytes_};
+  std::vector<double> all(4 * std::size_t(ranks_));
+  MPI_Gather(mine, 4, MPI_DOUBLE, all.data(), 4, MPI_DOUBLE, 0, comm_);
+  for (int r = 0; r < ranks_ && rank_ == 0; ++r) {
+    char line[240];
+    std::snprintf(line, sizeof line,
+                  "rank %d: tasks %.3f s (all threads), proxy exchanges %.3f s (%.1f MB sent), migrations %.3f s", r,
+                  all[4 * r], all[4 * r + 1], all[4 * r + 3] / 1e6, all[4 * r + 2]);
+    log(line, false);
+  }
 }
 
 particles::Particles Engine::local_particles(const particles::Particles& p) const {

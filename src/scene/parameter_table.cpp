@@ -125,6 +125,7 @@ constexpr ParamSpec kTable[] = {
   {"Scheduler", "cell_split_size", T::integer, "32", false, 1, 1e9, {}, "Largest number of particles in a leaf cell"},
   {"Scheduler", "deterministic", T::boolean, "false", false, 0, 0, {}, "Bitwise identical results whatever the number of threads"},
   {"Scheduler", "drift_all", T::boolean, "false", false, 0, 0, {}, "Drift every leaf each step (as GADGET; SWIFT's --drift-all), not only those the step's tasks read"},
+  {"Scheduler", "repartition_threshold", T::real, "0.05", false, 0, kHuge, {}, "Several MPI ranks: partition the top cells again, weighted by their measured task time, after a step that updated at least 95 % of the particles and whose task time per rank differs by more than this fraction of the mean ((max - min) / mean, SWIFT's DomainDecomposition:trigger); 0: never"},
   {"Scheduler", "dump_tasks", T::integer, "0", false, 0, 1e9, {}, "Write tasks_STEP.csv every N steps (0: never)"},
   {"Scheduler", "simd", T::string, "auto", false, 0, 0, {}, "SIMD target of the interaction kernels: auto, scalar, or a Highway target name"},
   {"Scheduler", "precision", T::choice, "mixed", false, 0, 0, "mixed|double", "Arithmetic of the SIMD gravity P2P loop: mixed (float on coordinates relative to the target group, scaled to its extent, summed per group, added in double) or double; M2P and the SPH loops are double in both"},

@@ -237,6 +237,31 @@ Restarts:
   BOOST_TEST(worst < 1e-9);
 }
 
+BOOST_AUTO_TEST_CASE(repartitions_by_measured_task_time_change_who_computes_not_what) {
+  // A threshold of 1e-6 repartitions after every step that updated nearly every particle (the
+  // ranks' task times are never that equal). The new owners take over at the next rebuild the
+  // cells need anyway, so the snapshots stay the one-rank ones bit for bit.
+  auto dir = scratch_dir("mpi_repartition");
+  const std::string args = source_path("inputs/sedov_3d.yml").string() +
+                           " -P InitialConditions:n:16 -P TimeIntegration:time_end:0.02 -P Snapshots:delta_time:0.01"
+                           " -P Scheduler:deterministic:true -P Restarts:enable:false"
+                           " -P Scheduler:repartition_threshold:1e-6";
+  std::string log;
+  BOOST_TEST_REQUIRE(run_command("timeout 300 " + banyan_exe() + " run " + args + " --quiet --threads 1 --output " +
+                                     (dir / "one").string(),
+                                 &log) == 0,
+                     log);
+  int st;
+  auto out = mpirun(3, "run " + args + " --quiet --threads 1 --output " + (dir / "three").string(), st);
+  BOOST_TEST_REQUIRE(st == 0, out);
+  std::ifstream in(dir / "three" / "run.log");
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  BOOST_TEST(count(text, "repartition: ") >= 1, text);
+  BOOST_TEST(count(text, "measured task time") >= 1, text);
+  std::string why;
+  BOOST_TEST(same_snapshots(dir / "one", dir / "three", why) == 3, why);
+}
+
 BOOST_AUTO_TEST_CASE(what_several_ranks_do_not_do_yet_is_refused_once_with_exit_2) {
   auto dir = scratch_dir("mpi_refused");
   const std::string sedov = source_path("inputs/sedov_3d.yml").string() + " -P InitialConditions:n:8";
