@@ -209,14 +209,8 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
     ranks_ = mpi::size();
     // What several ranks do not do yet stops here, on every rank alike (the scene is the same).
     const std::string on = "on " + std::to_string(ranks_) + " MPI ranks";
-    if (resumed_)
-      throw InputError("--restart " + on + ": checkpoints of a run on several ranks are not implemented yet");
     if (scene_.time.global_timestep)
       throw InputError("TimeIntegration:global_timestep " + on + ": not implemented yet; use hierarchical time-steps");
-    if (scene_.params.get_bool("Restarts", "enable"))
-      throw InputError("Restarts:enable " + on +
-                       ": checkpoints of a run on several ranks are not implemented yet; set Restarts:enable: "
-                       "false (-P Restarts:enable:false) or run on one rank");
   }
   drift_every_leaf_ = scene_.params.get_bool("Scheduler", "drift_all");
   dump_tasks_every_ = static_cast<int>(scene_.params.get_int("Scheduler", "dump_tasks"));
@@ -697,7 +691,12 @@ void Engine::start() {
       auto* bin = store.data<std::int8_t>(Field::time_bin);
       std::fill(bin, bin + store.size(), static_cast<std::int8_t>(timestep::kMaxTimeBins));
     }
-  if (resumed_ && !restored_space_.empty()) {
+  const bool trees = restored_space_.size() >= sizeof io::kCellTreesMagic &&
+                     std::memcmp(restored_space_.data(), io::kCellTreesMagic, sizeof io::kCellTreesMagic) == 0;
+  if (resumed_ && !restored_space_.empty() && (trees || comm_ != MPI_COMM_NULL)) {
+    // A checkpoint of several ranks, or one rank's on several: its cells given to their owners.
+    restore_space();
+  } else if (resumed_ && !restored_space_.empty()) {
     // The cells of the interrupted run: the same cells, the same sums, the same bits.
     // Every leaf's tick, bounds and measurements come back as they were written.
     space_.deserialize(restored_space_);

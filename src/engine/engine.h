@@ -123,7 +123,10 @@ class Engine {
   void sync_proxies(bool all = false);
   /// Owners of the top cells of `grid` from a METIS partition of the global particle counts, or
   /// with `measured` of the task time measured per top cell since the last partition.
-  void partition_top_cells(const space::TopGeometry& grid, bool measured = false);
+  /// `counts`: particles per top cell, gas then collisionless (2 x cells; empty: from the
+  /// positions of this rank's particles, summed over the ranks).
+  void partition_top_cells(const space::TopGeometry& grid, bool measured = false,
+                           std::vector<std::int64_t> counts = {});
   /// After a step on several ranks: its task time per rank; sets repartition_pending_ when
   /// Scheduler:repartition_threshold says so (domain::decide_repartition).
   void consider_repartition(double updated_fraction);
@@ -138,6 +141,15 @@ class Engine {
   io::SnapshotLayout snapshot_layout() const;
   /// Particles over all ranks.
   long long total_particles() const;
+  /// Several ranks: this rank's part of the checkpoint in `dir` (io::checkpoint_part_name): its
+  /// particles and the tree of each of its top cells; rank 0 then removes any other checkpoint.
+  void write_checkpoint_parts(const std::filesystem::path& dir);
+  /// On resuming: the space of the checkpoint from restored_space_ (the trees of the parts this
+  /// rank read, or a one-rank tree), each top cell sent to its new owner and to the ranks
+  /// holding it as a proxy: the cells of the checkpointed run, on any number of ranks.
+  void restore_space();
+  /// Per cell its top cell, and no top cell changed (after a rebuild or restore).
+  void index_top_cells();
   /// Several ranks: each rank's time in tasks (summed over its threads), in proxy exchanges
   /// (waiting for the linked ranks included) and in the rebuilds' migrations, into run.log.
   void log_rank_times();

@@ -25,7 +25,9 @@
 #include <sstream>
 
 #include "base/mpi.h"
+#include "domain/cell_packets.h"
 #include "domain/exchange.h"
+#include "io/checkpoint.h"
 #include "domain/partition.h"
 #include "engine/engine.h"
 
@@ -94,21 +96,25 @@ void Engine::consider_repartition(double updated_fraction) {
   log(os.str(), false);
 }
 
-void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured) {
+void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, std::vector<std::int64_t> all) {
   // Vertex weights: the particles of each top cell over all ranks (before any step was
   // measured, as SWIFT's initial partition); edges: the pair stencil. Rank 0 partitions and
   // broadcasts (there is no ParMETIS in Debian; SWIFT does the same without it).
   const auto tg = top_grid_from(space_.settings(), grid);
-  std::vector<std::int64_t> mine(2 * grid.cells(), 0), all(2 * grid.cells(), 0);
-  for (int s = 0; s < particles::kSpeciesCount; ++s) {
-    const auto& store = particles_.species[s];
-    if (store.empty()) continue;
-    const double* x[3] = {store.data<double>(particles::Field::coordinates, 0),
-                          store.data<double>(particles::Field::coordinates, 1),
-                          store.data<double>(particles::Field::coordinates, 2)};
-    for (std::size_t i = 0; i < store.size(); ++i) ++mine[std::size_t(s) * grid.cells() + tg.cell_of({x[0][i], x[1][i], x[2][i]})];
+  if (all.empty()) {
+    std::vector<std::int64_t> mine(2 * grid.cells(), 0);
+    all.assign(2 * grid.cells(), 0);
+    for (int s = 0; s < particles::kSpeciesCount; ++s) {
+      const auto& store = particles_.species[s];
+      if (store.empty()) continue;
+      const double* x[3] = {store.data<double>(particles::Field::coordinates, 0),
+                            store.data<double>(particles::Field::coordinates, 1),
+                            store.data<double>(particles::Field::coordinates, 2)};
+      for (std::size_t i = 0; i < store.size(); ++i)
+        ++mine[std::size_t(s) * grid.cells() + tg.cell_of({x[0][i], x[1][i], x[2][i]})];
+    }
+    MPI_Allreduce(mine.data(), all.data(), int(all.size()), MPI_INT64_T, MPI_SUM, comm_);
   }
-  MPI_Allreduce(mine.data(), all.data(), int(all.size()), MPI_INT64_T, MPI_SUM, comm_);
   // Measured weights: each top cell's task time, summed over the ranks that ran its tasks.
   std::vector<double> cost;
   if (measured) {
@@ -179,17 +185,167 @@ void Engine::rebuild_space(IntegerTime ti) {
   proxies_.proxy_particles = domain::fetch_proxies(particles_, tg, proxies_, comm_);
   migration_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   space_.rebuild(particles_, global, space::Ownership{rank_, owner_, true, proxies_everywhere_}, ti);
+  index_top_cells();
+  const long long migrated = sum_over_ranks(moved.sent), proxies = sum_over_ranks(proxies_.proxy_particles);
+  if (space_.rebuild_count() > 1)
+    log("rebuild at step " + std::to_string(state_.step) + ": " + std::to_string(migrated) +
+            " particles migrated to their new owners, " + std::to_string(proxies) + " proxies",
+        false);
+}
+
+void Engine::index_top_cells() {
   // The proxies are fresh copies: nothing changed since.
   const auto& cells = space_.cells();
   top_of_cell_.resize(cells.size());
   for (std::size_t c = 0; c < cells.size(); ++c)
     top_of_cell_[c] = cells[c].parent == space::kNoCell ? space::CellIndex(c) : top_of_cell_[std::size_t(cells[c].parent)];
   changed_top_.assign(space_.top_cells().size(), 0);
-  const long long migrated = sum_over_ranks(moved.sent), proxies = sum_over_ranks(proxies_.proxy_particles);
-  if (space_.rebuild_count() > 1)
-    log("rebuild at step " + std::to_string(state_.step) + ": " + std::to_string(migrated) +
-            " particles migrated to their new owners, " + std::to_string(proxies) + " proxies",
-        false);
+}
+
+namespace {
+template <class T>
+void put(std::vector<std::byte>& out, const T& v) {
+  const auto* b = reinterpret_cast<const std::byte*>(&v);
+  out.insert(out.end(), b, b + sizeof(T));
+}
+template <class T>
+T take(std::span<const std::byte>& in) {
+  if (in.size() < sizeof(T)) throw InputError("checkpoint cell trees are truncated");
+  T v;
+  std::memcpy(&v, in.data(), sizeof(T));
+  in = in.subspan(sizeof(T));
+  return v;
+}
+/// The header of a checkpoint's cell trees: the grid and the rebuild it was built by (written
+/// field by field: the same bytes on every rank, no padding).
+struct TreesHeader {
+  space::TopGeometry grid;
+  long long rebuilds = 0;
+  double rebuild_radius = 0;
+  static constexpr std::uint64_t kBytes = 3 * 4 + 6 * 8 + 8 + 8;
+  void write(std::vector<std::byte>& out) const {
+    put(out, grid.dims), put(out, grid.origin), put(out, grid.width), put(out, rebuilds), put(out, rebuild_radius);
+  }
+  void read(std::span<const std::byte>& in) {
+    grid.dims = take<std::array<int, 3>>(in), grid.origin = take<std::array<double, 3>>(in);
+    grid.width = take<std::array<double, 3>>(in), rebuilds = take<long long>(in), rebuild_radius = take<double>(in);
+  }
+};
+}  // namespace
+
+void Engine::write_checkpoint_parts(const std::filesystem::path& dir) {
+  std::vector<std::byte> trees(sizeof io::kCellTreesMagic);
+  std::memcpy(trees.data(), io::kCellTreesMagic, sizeof io::kCellTreesMagic);
+  const TreesHeader head{space_.top_geometry(), space_.rebuild_count(), space_.rebuild_radius()};
+  put(trees, TreesHeader::kBytes);
+  head.write(trees);
+  // One record per top cell of this rank, in cell order, as local_particles() orders them.
+  for (auto t : space_.top_cells()) {
+    if (!space_.is_local(t)) continue;
+    const auto& c = space_.cells()[t];
+    const auto tree = space_.tree_of(t);
+    put(trees, std::int32_t(t));
+    for (int s = 0; s < particles::kSpeciesCount; ++s) put(trees, std::uint64_t(c.count[s]));
+    put(trees, std::uint64_t(tree.size()));
+    trees.insert(trees.end(), tree.begin(), tree.end());
+  }
+  io::write_checkpoint(dir, scene_.params.to_yaml(), state_, local_particles(particles_), trees,
+                       io::checkpoint_part_name(rank_, ranks_));
+  MPI_Barrier(comm_);  // every part is in place before the older checkpoint goes
+  if (rank_ != 0) return;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    const std::string name = e.path().filename().string();
+    bool mine = false;
+    for (int r = 0; r < ranks_ && !mine; ++r) mine = name == io::checkpoint_part_name(r, ranks_);
+    if (!mine && (name == "checkpoint.bin" || (name.rfind("checkpoint_", 0) == 0 && name.size() > 4 &&
+                                               name.compare(name.size() - 4, 4, ".bin") == 0)))
+      std::filesystem::remove(e.path());
+  }
+}
+
+void Engine::restore_space() {
+  std::vector<domain::CellPacket> packets;
+  TreesHeader head;
+  std::span<const std::byte> in(restored_space_);
+  if (in.size() >= sizeof io::kCellTreesMagic && std::memcmp(in.data(), io::kCellTreesMagic, sizeof io::kCellTreesMagic) == 0) {
+    in = in.subspan(sizeof io::kCellTreesMagic);
+    if (take<std::uint64_t>(in) != TreesHeader::kBytes) throw InputError("checkpoint cell trees: unknown header");
+    head.read(in);
+    std::array<std::size_t, particles::kSpeciesCount> at{};
+    while (!in.empty()) {
+      domain::CellPacket p;
+      p.top = take<std::int32_t>(in);
+      for (auto& c : p.count) c = take<std::uint64_t>(in);
+      const auto n = take<std::uint64_t>(in);
+      if (in.size() < n) throw InputError("checkpoint cell trees are truncated");
+      p.tree.assign(in.begin(), in.begin() + std::ptrdiff_t(n));
+      in = in.subspan(n);
+      for (int s = 0; s < particles::kSpeciesCount; ++s)
+        if (at[s] + p.count[s] > particles_.species[s].size())
+          throw InputError("checkpoint cell trees hold more particles than the checkpoint");
+      p.particles = domain::particle_bytes(particles_, at, p.count);
+      for (int s = 0; s < particles::kSpeciesCount; ++s) at[s] += p.count[s];
+      packets.push_back(std::move(p));
+    }
+  } else {
+    // A one-rank checkpoint on several ranks: every rank read it whole and takes every
+    // ranks-th top cell of its tree.
+    space::Space whole(space_.settings());
+    whole.deserialize(restored_space_);
+    head = {whole.top_geometry(), whole.rebuild_count(), whole.rebuild_radius()};
+    for (auto t : whole.top_cells()) {
+      if (int(t) % ranks_ != rank_) continue;
+      const auto& c = whole.cells()[t];
+      domain::CellPacket p;
+      p.top = t;
+      for (int s = 0; s < particles::kSpeciesCount; ++s) p.count[s] = c.count[s];
+      p.tree = whole.tree_of(t);
+      p.particles = domain::particle_bytes(particles_, c.first, p.count);
+      packets.push_back(std::move(p));
+    }
+  }
+  restored_space_.clear();
+  const std::size_t ntop = head.grid.cells();
+  std::vector<domain::CellPacket> held;
+  if (comm_ == MPI_COMM_NULL) {
+    held = std::move(packets);
+    std::sort(held.begin(), held.end(), [](const auto& a, const auto& b) { return a.top < b.top; });
+    owner_.clear();
+  } else {
+    // Owners for this rank count, from the cells' particle counts; then each cell to its owner
+    // and to every rank holding it as a proxy.
+    std::vector<std::int64_t> counts(2 * ntop, 0);
+    for (const auto& p : packets)
+      for (int s = 0; s < particles::kSpeciesCount; ++s) counts[std::size_t(s) * ntop + std::size_t(p.top)] += std::int64_t(p.count[s]);
+    MPI_Allreduce(MPI_IN_PLACE, counts.data(), int(counts.size()), MPI_INT64_T, MPI_SUM, comm_);
+    partition_top_cells(head.grid, false, counts);
+    const auto tg = top_grid_from(space_.settings(), head.grid);
+    std::vector<std::vector<std::int32_t>> recipients(ntop);
+    for (std::size_t t = 0; t < ntop; ++t) recipients[t].push_back(owner_[t]);
+    for (int r = 0; r < ranks_; ++r)
+      for (const auto& link : domain::proxy_plan(tg, owner_, r, proxies_everywhere_).links)
+        for (auto t : link.recv) recipients[std::size_t(t)].push_back(r);
+    held = domain::route_packets(packets, recipients, comm_);
+    proxies_ = domain::proxy_plan(tg, owner_, rank_, proxies_everywhere_);
+  }
+  particles::Particles restored;
+  std::vector<std::vector<std::byte>> trees(ntop);
+  for (int s = 0; s < particles::kSpeciesCount; ++s)
+    restored.species[s] = particles::ParticleStore(particles_.species[s].species(), particles_.species[s].fields());
+  for (auto& p : held) {
+    if (p.top < 0 || std::size_t(p.top) >= ntop || !trees[std::size_t(p.top)].empty())
+      throw InputError("checkpoint cell trees: top cell " + std::to_string(p.top) + " twice or outside the grid");
+    domain::append_particles(restored, p.particles, p.count);
+    trees[std::size_t(p.top)] = std::move(p.tree);
+  }
+  particles_ = std::move(restored);
+  try {
+    space_.restore(particles_, head.grid, space::Ownership{rank_, owner_, comm_ != MPI_COMM_NULL, proxies_everywhere_},
+                   trees, head.rebuilds, head.rebuild_radius);
+  } catch (const std::runtime_error& e) {
+    throw InputError(std::string("checkpoint: ") + e.what());
+  }
+  index_top_cells();
 }
 
 void Engine::sync_proxies(bool all) {

@@ -212,11 +212,20 @@ void Engine::write_outputs_at(IntegerTime ti, bool is_end, bool synchronised) {
 
 void Engine::write_checkpoint() {
   if (!scene_.params.get_bool("Restarts", "enable")) return;
-  const double wall = wall_at_start_ + session_seconds();
+  double wall = wall_at_start_ + session_seconds();
   state_.wall_seconds = wall;
-  state_.statistics_bytes = std::filesystem::file_size(options_.output_dir / "statistics.csv");
-  io::write_checkpoint(options_.output_dir / scene_.params.get_string("Restarts", "subdir"),
-                       scene_.params.to_yaml(), state_, particles_, space_.serialize());
+  const auto dir = options_.output_dir / scene_.params.get_string("Restarts", "subdir");
+  if (comm_ != MPI_COMM_NULL) {
+    // Rank 0's clock and statistics.csv: every part holds the same state.
+    double head[2] = {wall, rank_ == 0 ? double(std::filesystem::file_size(options_.output_dir / "statistics.csv")) : 0};
+    MPI_Bcast(head, 2, MPI_DOUBLE, 0, comm_);
+    wall = state_.wall_seconds = head[0];
+    state_.statistics_bytes = static_cast<std::uint64_t>(head[1]);
+    write_checkpoint_parts(dir);
+  } else {
+    state_.statistics_bytes = std::filesystem::file_size(options_.output_dir / "statistics.csv");
+    io::write_checkpoint(dir, scene_.params.to_yaml(), state_, particles_, space_.serialize());
+  }
   last_checkpoint_wall_ = wall;
   log("checkpoint written at step " + std::to_string(state_.step) + ", t=" + std::to_string(time()), false);
 }

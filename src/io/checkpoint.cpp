@@ -1,5 +1,7 @@
 #include "io/checkpoint.h"
 
+#include <cstdio>
+
 #include <algorithm>
 #include <cstring>
 #include <fstream>
@@ -92,7 +94,7 @@ std::filesystem::path checkpoint_file(const std::filesystem::path& dir) { return
 
 void write_checkpoint(const std::filesystem::path& dir, const std::string& parameters_yaml,
                       const RunState& state, const particles::Particles& particles,
-                      std::span<const std::byte> space_state) {
+                      std::span<const std::byte> space_state, const std::string& file_name) {
   std::filesystem::create_directories(dir);
   Writer w;
   w.raw(kMagic, sizeof kMagic);
@@ -115,7 +117,7 @@ void write_checkpoint(const std::filesystem::path& dir, const std::string& param
   const std::uint64_t sum = fnv1a(w.bytes().data(), w.bytes().size());
   w.pod(sum);
 
-  const auto final_path = checkpoint_file(dir);
+  const auto final_path = dir / file_name;
   const auto tmp = temporary_name(final_path);
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
@@ -126,12 +128,98 @@ void write_checkpoint(const std::filesystem::path& dir, const std::string& param
   commit_file(tmp, final_path);
 }
 
+namespace {
+Checkpoint read_checkpoint_file(const std::filesystem::path& file);
+
+/// The parts of a checkpoint by several ranks in `dir`: their count N (0 when there is none);
+/// InputError when some of 0 .. N-1 are missing or parts of two rank counts are there.
+int checkpoint_parts(const std::filesystem::path& dir) {
+  int ranks = 0;
+  std::vector<int> seen;
+  if (!std::filesystem::is_directory(dir)) return 0;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    int r = -1, n = 0;
+    char tail = 0;
+    const std::string name = e.path().filename().string();
+    if (std::sscanf(name.c_str(), "checkpoint_%d_of_%d.bi%c", &r, &n, &tail) != 3 || tail != 'n' ||
+        name != checkpoint_part_name(r, n))
+      continue;
+    if (ranks && n != ranks)
+      throw InputError(dir.string() + ": parts of checkpoints of " + std::to_string(ranks) + " and " +
+                       std::to_string(n) + " ranks; remove the older");
+    ranks = n;
+    seen.push_back(r);
+  }
+  std::sort(seen.begin(), seen.end());
+  for (int r = 0; r < ranks; ++r)
+    if (r >= int(seen.size()) || seen[std::size_t(r)] != r)
+      throw InputError(dir.string() + ": " + checkpoint_part_name(r, ranks) + " is missing (a checkpoint of " +
+                       std::to_string(ranks) + " ranks)");
+  return ranks;
+}
+}  // namespace
+
+std::string checkpoint_part_name(int rank, int ranks) {
+  return "checkpoint_" + std::to_string(rank) + "_of_" + std::to_string(ranks) + ".bin";
+}
+
+Checkpoint read_checkpoint_share(const std::filesystem::path& dir_in, int rank, int ranks, const std::string& subdir) {
+  std::filesystem::path dir = dir_in;
+  if (!std::filesystem::exists(checkpoint_file(dir)) && checkpoint_parts(dir) == 0 &&
+      (std::filesystem::exists(checkpoint_file(dir / subdir)) || checkpoint_parts(dir / subdir) > 0))
+    dir = dir / subdir;
+  const int parts = checkpoint_parts(dir);
+  if (parts == 0) return read_checkpoint_file(checkpoint_file(dir));
+  if (std::filesystem::exists(checkpoint_file(dir)))
+    throw InputError(dir.string() + ": both a one-rank checkpoint (checkpoint.bin) and one of " + std::to_string(parts) +
+                     " ranks; remove the older");
+  Checkpoint out;
+  bool any = false;
+  std::size_t header_end = 0;
+  for (int k = rank; k < parts || (!any && k == rank); k += ranks) {
+    const bool keep = k < parts;
+    const auto file = dir / checkpoint_part_name(keep ? k : 0, parts);
+    Checkpoint c = read_checkpoint_file(file);
+    const auto& t = c.space_state;
+    std::uint64_t header = 0;
+    if (t.size() < sizeof kCellTreesMagic + sizeof header || std::memcmp(t.data(), kCellTreesMagic, sizeof kCellTreesMagic) != 0)
+      throw InputError(file.string() + ": not a part of a checkpoint of several ranks (no cell trees)");
+    std::memcpy(&header, t.data() + sizeof kCellTreesMagic, sizeof header);
+    const std::size_t end = sizeof kCellTreesMagic + sizeof header + header;
+    if (end > t.size()) throw InputError(file.string() + ": checkpoint is corrupt (cell trees header)");
+    if (!any) {
+      out.parameters_yaml = c.parameters_yaml;
+      out.state = c.state;
+      out.space_state.assign(t.begin(), t.begin() + std::ptrdiff_t(end));
+      header_end = end;
+      for (int s = 0; s < particles::kSpeciesCount; ++s)
+        out.particles.species[s] = particles::ParticleStore(c.particles.species[s].species(), c.particles.species[s].fields());
+      any = true;
+    } else if (c.state.step != out.state.step || c.state.ti_current != out.state.ti_current ||
+               c.parameters_yaml != out.parameters_yaml ||
+               !std::equal(t.begin(), t.begin() + std::ptrdiff_t(end), out.space_state.begin(),
+                           out.space_state.begin() + std::ptrdiff_t(header_end))) {
+      throw InputError(file.string() + ": a part of another checkpoint than " +
+                       (dir / checkpoint_part_name(rank, parts)).string() + " (step " + std::to_string(c.state.step) +
+                       " against " + std::to_string(out.state.step) + ")");
+    }
+    if (!keep) break;
+    out.space_state.insert(out.space_state.end(), t.begin() + std::ptrdiff_t(end), t.end());
+    for (int s = 0; s < particles::kSpeciesCount; ++s) out.particles.species[s].append(c.particles.species[s]);
+  }
+  return out;
+}
+
 Checkpoint read_checkpoint(const std::filesystem::path& dir_in, const std::string& subdir) {
   std::filesystem::path dir = dir_in;
   if (!std::filesystem::exists(checkpoint_file(dir)) &&
       std::filesystem::exists(checkpoint_file(dir / subdir)))
     dir = dir / subdir;
-  const auto file = checkpoint_file(dir);
+  return read_checkpoint_file(checkpoint_file(dir));
+}
+
+namespace {
+Checkpoint read_checkpoint_file(const std::filesystem::path& file) {
   std::ifstream in(file, std::ios::binary);
   if (!in) throw InputError(file.string() + ": no checkpoint found");
   in.seekg(0, std::ios::end);
@@ -198,5 +286,6 @@ Checkpoint read_checkpoint(const std::filesystem::path& dir_in, const std::strin
   r.raw(c.space_state.data(), space_bytes);
   return c;
 }
+}  // namespace
 
 }  // namespace banyan::io

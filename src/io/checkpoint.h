@@ -40,12 +40,27 @@ struct Checkpoint {
 /// Name of the checkpoint file inside a checkpoint folder.
 std::filesystem::path checkpoint_file(const std::filesystem::path& dir);
 
-/// Writes `dir/checkpoint.bin` atomically (temporary name, fsync, rename).
+/// Writes `dir/checkpoint.bin` (or `dir/file_name`) atomically (temporary name, fsync, rename).
 void write_checkpoint(const std::filesystem::path& dir, const std::string& parameters_yaml,
                       const RunState& state, const particles::Particles& particles,
-                      std::span<const std::byte> space_state = {});
+                      std::span<const std::byte> space_state = {}, const std::string& file_name = "checkpoint.bin");
 
-/// Reads and verifies a checkpoint (magic, version, sizes, checksum). A truncated or corrupt
+/// A checkpoint written by several ranks is one file per rank, `checkpoint_R_of_N.bin`, each in
+/// the format above with the rank's particles and, as space state, kCellTreesMagic, a header
+/// (its length first, as a 64-bit count) and self-delimiting records, one per top cell: the
+/// parts of one checkpoint are joined by keeping one header and every part's records.
+inline constexpr char kCellTreesMagic[8] = {'B', 'N', 'Y', 'T', 'R', 'E', 'E', '1'};
+std::string checkpoint_part_name(int rank, int ranks);
+
+/// What a rank of `ranks` reads to resume: a one-rank checkpoint whole, or of a checkpoint of
+/// N parts the parts rank, rank + ranks, ... joined (none: part 0's parameters and state
+/// alone). `dir`: the checkpoint folder or the output folder holding it. InputError when there
+/// is none, when parts are missing or belong to different checkpoints, or when both kinds are
+/// there.
+Checkpoint read_checkpoint_share(const std::filesystem::path& dir, int rank, int ranks,
+                                 const std::string& subdir = "checkpoint");
+
+/// Reads and verifies a one-rank checkpoint (magic, version, sizes, checksum). A truncated or corrupt
 /// file is refused with InputError naming it. `dir` may be the checkpoint folder or the run's
 /// output folder holding it.
 Checkpoint read_checkpoint(const std::filesystem::path& dir, const std::string& subdir = "checkpoint");

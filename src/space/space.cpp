@@ -482,6 +482,93 @@ void Space::deserialize(std::span<const std::byte> in) {
   apply_ownership();
 }
 
+std::vector<std::byte> Space::tree_of(CellIndex top) const {
+  const auto list = subtree(top);
+  std::vector<CellIndex> position(cells_.size(), kNoCell);
+  for (std::size_t k = 0; k < list.size(); ++k) position[std::size_t(list[k])] = CellIndex(k);
+  std::vector<Cell> out;
+  out.reserve(list.size());
+  const Cell& t = cells_[top];
+  for (CellIndex c : list) {
+    Cell cell = cells_[c];
+    for (int s = 0; s < particles::kSpeciesCount; ++s) cell.first[s] -= t.first[s];
+    cell.parent = cell.parent == kNoCell || c == top ? kNoCell : position[std::size_t(cell.parent)];
+    for (auto& k : cell.children) k = k == kNoCell ? kNoCell : position[std::size_t(k)];
+    out.push_back(cell);
+  }
+  std::vector<std::byte> bytes;
+  put_vector(bytes, out);
+  return bytes;
+}
+
+void Space::restore(const particles::Particles& particles, const TopGeometry& geometry, const Ownership& ownership,
+                    const std::vector<std::vector<std::byte>>& trees, long long rebuilds, double rebuild_radius) {
+  const std::size_t ntop = geometry.cells();
+  if (trees.size() != ntop || (!ownership.owner.empty() && ownership.owner.size() != ntop))
+    throw std::runtime_error("space trees do not fit the grid of " + std::to_string(ntop) + " top cells");
+  cdim_ = geometry.dims;
+  origin_ = geometry.origin;
+  top_width_ = geometry.width;
+  rank_ = ownership.rank;
+  owner_ = ownership.owner.empty() ? std::vector<std::int32_t>(ntop, ownership.rank) : ownership.owner;
+  rebuilds_ = rebuilds;
+  rebuild_radius_ = rebuild_radius;
+  std::vector<std::vector<Cell>> tree(ntop);
+  for (std::size_t t = 0; t < ntop; ++t) {
+    if (trees[t].empty()) continue;
+    std::span<const std::byte> in(trees[t]);
+    get_vector(in, tree[t]);
+    if (tree[t].empty() || !in.empty()) throw std::runtime_error("space tree of top cell " + std::to_string(t) + " is malformed");
+  }
+  // Top cells first (as rebuild numbers them), then each one's tree in top-cell order.
+  cells_.assign(ntop, Cell{});
+  top_.resize(ntop);
+  std::array<std::size_t, particles::kSpeciesCount> next{};
+  for (std::size_t t = 0; t < ntop; ++t) {
+    top_[t] = CellIndex(t);
+    if (tree[t].empty()) {
+      // A top cell this rank holds nothing of: an empty leaf, as rebuild leaves it.
+      Cell& c = cells_[t];
+      const std::size_t ijk[3] = {t % std::size_t(cdim_[0]), (t / std::size_t(cdim_[0])) % std::size_t(cdim_[1]),
+                                  t / (std::size_t(cdim_[0]) * std::size_t(cdim_[1]))};
+      for (int d = 0; d < 3; ++d) {
+        c.loc[d] = d < settings_.dimension ? origin_[d] + double(ijk[d]) * top_width_[d] : 0;
+        c.width[d] = d < settings_.dimension ? top_width_[d] : 0;
+      }
+      for (int s = 0; s < particles::kSpeciesCount; ++s) c.first[s] = next[s];
+      continue;
+    }
+    const auto& list = tree[t];
+    std::vector<CellIndex> index(list.size());
+    index[0] = CellIndex(t);
+    for (std::size_t k = 1; k < list.size(); ++k) index[k] = CellIndex(cells_.size() + k - 1);
+    cells_.resize(cells_.size() + list.size() - 1);
+    for (std::size_t k = 0; k < list.size(); ++k) {
+      Cell c = list[k];
+      if ((k == 0) != (c.parent == kNoCell) || (k > 0 && (c.parent < 0 || std::size_t(c.parent) >= k)))
+        throw std::runtime_error("space tree of top cell " + std::to_string(t) + " is malformed");
+      for (int s = 0; s < particles::kSpeciesCount; ++s) c.first[s] += next[s];
+      c.parent = k == 0 ? kNoCell : index[std::size_t(c.parent)];
+      for (auto& ch : c.children) {
+        if (ch == kNoCell) continue;
+        if (ch <= 0 || std::size_t(ch) >= list.size())
+          throw std::runtime_error("space tree of top cell " + std::to_string(t) + " is malformed");
+        ch = index[std::size_t(ch)];
+      }
+      cells_[std::size_t(index[k])] = c;
+    }
+    for (int s = 0; s < particles::kSpeciesCount; ++s) next[s] += list[0].count[s];
+  }
+  for (int s = 0; s < particles::kSpeciesCount; ++s)
+    if (next[s] != particles.species[s].size())
+      throw std::runtime_error("space trees hold " + std::to_string(next[s]) + " PartType" + std::to_string(s) +
+                               " particles, the stores " + std::to_string(particles.species[s].size()));
+  leaves_.clear();
+  for (std::size_t c = 0; c < cells_.size(); ++c)
+    if (cells_[c].is_leaf()) leaves_.push_back(CellIndex(c));
+  apply_ownership();
+}
+
 void Space::apply_ownership() {
   // Children come after their parents: a forward sweep gives every cell its top cell's flag.
   for (std::size_t c = 0; c < cells_.size(); ++c) {

@@ -184,6 +184,20 @@ class Space {
   std::vector<std::byte> serialize() const;
   /// Restores a tree written by serialize(); throws std::runtime_error when it does not fit.
   void deserialize(std::span<const std::byte> bytes);
+  /// The tree of top cell `top` (subtree() order) as bytes: every cell whole, its particle
+  /// ranges relative to the top cell's, its parent and children as positions in that order.
+  /// With the top cell's particles (in store order) it is all a checkpoint over several ranks
+  /// needs of the cell: restore() rebuilds the same cells on any rank.
+  std::vector<std::byte> tree_of(CellIndex top) const;
+  /// The space of the last rebuild restored from its top cells' trees: the grid `geometry`,
+  /// owned as `ownership` says, `trees[t]` for each top cell this rank holds (its own and its
+  /// proxies; empty for the others). The particles must be sorted by top cell, each top cell's
+  /// in its tree's order. `rebuilds`, `rebuild_radius`: as rebuild_count() and
+  /// rebuild_radius() of the space written. Throws std::runtime_error when a tree does not fit.
+  void restore(const particles::Particles& particles, const TopGeometry& geometry, const Ownership& ownership,
+               const std::vector<std::vector<std::byte>>& trees, long long rebuilds, double rebuild_radius);
+  /// The interaction radius of the last rebuild.
+  double rebuild_radius() const { return rebuild_radius_; }
   /// Minimal distance between the bounding boxes of two cells, cj shifted by `shift`.
   double box_distance(const Cell& a, const Cell& b, const std::array<double, 3>& shift) const;
 

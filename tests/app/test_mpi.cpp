@@ -64,7 +64,7 @@ int run_one(const std::string& scene, const std::string& args, const fs::path& o
 
 /// The snapshots of two output folders compared by h5diff (exit 0: every dataset and attribute
 /// equal); returns how many there were, 0 when the folders' snapshot lists differ.
-int same_snapshots(const fs::path& a, const fs::path& b, std::string& why) {
+int same_snapshots(const fs::path& a, const fs::path& b, std::string& why, bool except_parameters = false) {
   std::vector<std::string> names;
   for (const auto& e : fs::directory_iterator(a))
     if (e.path().extension() == ".hdf5") names.push_back(e.path().filename().string());
@@ -75,7 +75,9 @@ int same_snapshots(const fs::path& a, const fs::path& b, std::string& why) {
       return 0;
     }
     std::string out;
-    if (run_command("h5diff " + (a / n).string() + " " + (b / n).string(), &out) != 0) {
+    // (A restarted run's /Parameters differ in Restarts:* only.)
+    const std::string exclude = except_parameters ? "--exclude-path /Parameters " : "";
+    if (run_command("h5diff " + exclude + (a / n).string() + " " + (b / n).string(), &out) != 0) {
       why = n + " differs: " + out.substr(0, 2000);
       return 0;
     }
@@ -262,12 +264,57 @@ BOOST_AUTO_TEST_CASE(repartitions_by_measured_task_time_change_who_computes_not_
   BOOST_TEST(same_snapshots(dir / "one", dir / "three", why) == 3, why);
 }
 
+BOOST_AUTO_TEST_CASE(a_checkpoint_resumes_on_any_number_of_ranks_as_if_the_run_had_not_stopped) {
+  // Restarts:max_run_hours 1e-9 stops the run after its first step with a checkpoint (one part
+  // per rank: each rank's particles and the tree of each of its top cells); the restart gives
+  // every top cell, with its tree, to its owner under the new rank count and to the ranks that
+  // hold it as a proxy. The cells, and so every sum, are those of the uninterrupted run: its
+  // snapshots are the same bits (deterministic mode), whatever the rank counts before and after.
+  auto dir = scratch_dir("mpi_restart");
+  struct Case {
+    std::string scene, args;
+    int before, after;
+  };
+  const std::string sedov = "-P InitialConditions:n:16 -P TimeIntegration:time_end:0.02 -P Snapshots:delta_time:0.01";
+  const std::vector<Case> cases = {
+      {"inputs/sedov_3d.yml", sedov, 2, 3},
+      {"inputs/sedov_3d.yml", sedov, 3, 1},
+      {"inputs/sedov_3d.yml", sedov, 1, 2},  // a one-rank checkpoint (checkpoint.bin) on two ranks
+      {"inputs/evrard.yml",
+       "-P InitialConditions:n:2000 -P TimeIntegration:time_end:0.2 -P Snapshots:delta_time:0.1", 2, 3},
+  };
+  auto launch = [&](int ranks, const std::string& args, int& st) {
+    if (ranks == 1) {
+      std::string out;
+      st = run_command("timeout 300 " + banyan_exe() + " " + args, &out);
+      return out;
+    }
+    return mpirun(ranks, args, st);
+  };
+  for (std::size_t k = 0; k < cases.size(); ++k) {
+    const auto& c = cases[k];
+    const std::string scene = source_path(c.scene).string();
+    const std::string args = c.args + " -P Scheduler:deterministic:true --quiet --threads 1";
+    const auto ref = dir / ("ref_" + std::to_string(k)), run = dir / ("run_" + std::to_string(k));
+    std::string log;
+    BOOST_TEST_REQUIRE(run_one(scene, c.args + " -P Scheduler:deterministic:true -P Restarts:enable:false", ref, log) == 0,
+                       log);
+    int st;
+    auto out = launch(c.before, "run " + scene + " " + args + " -P Restarts:max_run_hours:1e-9 --output " + run.string(), st);
+    BOOST_TEST_REQUIRE(st == 0, out);
+    BOOST_TEST_REQUIRE(!fs::exists(run / "snapshot_0001.hdf5"), "the first part should stop after one step");
+    out = launch(c.after, "run " + scene + " " + args + " -P Restarts:max_run_hours:0 --restart " + run.string(), st);
+    BOOST_TEST_REQUIRE(st == 0, out);
+    std::string why;
+    BOOST_TEST(same_snapshots(ref, run, why, true) == 3,
+               c.scene << " " << c.before << " -> " << c.after << " ranks: " << why);
+  }
+}
+
 BOOST_AUTO_TEST_CASE(what_several_ranks_do_not_do_yet_is_refused_once_with_exit_2) {
   auto dir = scratch_dir("mpi_refused");
   const std::string sedov = source_path("inputs/sedov_3d.yml").string() + " -P InitialConditions:n:8";
   const std::vector<std::pair<std::string, std::string>> refused = {
-      // Checkpoints over ranks: Restarts:enable is true by default.
-      {sedov, "Restarts:enable on 2 MPI ranks: checkpoints of a run on several ranks are not implemented yet"},
       {sedov + " -P Restarts:enable:false -P TimeIntegration:global_timestep:true",
        "TimeIntegration:global_timestep on 2 MPI ranks: not implemented yet"},
   };

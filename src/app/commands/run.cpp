@@ -127,10 +127,19 @@ int command_run(const std::vector<std::string>& args) {
     // change takes effect (a later time_end extends the run), any other that differs is
     // refused (Engine::from_checkpoint); keys they leave out keep the checkpoint's values.
     const auto requested = scene::Scene::load(scene_file, overrides);
-    auto checkpoint = io::read_checkpoint(restart);
+    // This rank's share: a one-rank checkpoint whole, or its parts of one of several ranks (any
+    // number of ranks resumes any checkpoint).
+    auto checkpoint = io::read_checkpoint_share(restart, mpi::rank(), mpi::size());
     if (output.empty()) {
       std::filesystem::path dir = restart;
-      options.output_dir = std::filesystem::exists(io::checkpoint_file(dir)) ? dir.parent_path() : dir;
+      const bool in_checkpoint_folder = std::filesystem::exists(io::checkpoint_file(dir)) ||
+                                        std::filesystem::exists(dir / io::checkpoint_part_name(0, 1)) ||
+                                        [&] {
+                                          for (const auto& e : std::filesystem::directory_iterator(dir))
+                                            if (e.path().filename().string().rfind("checkpoint_0_of_", 0) == 0) return true;
+                                          return false;
+                                        }();
+      options.output_dir = in_checkpoint_folder ? dir.parent_path() : dir;
     }
     {
       auto engine = engine::Engine::from_checkpoint(std::move(checkpoint), options, requested.params);

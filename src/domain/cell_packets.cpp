@@ -1,0 +1,133 @@
+#include "domain/cell_packets.h"
+
+#include <algorithm>
+#include <climits>
+#include <cstring>
+#include <stdexcept>
+#include <string>
+
+#include "domain/exchange.h"
+
+namespace banyan::domain {
+
+using particles::Field;
+
+std::vector<std::byte> particle_bytes(const particles::Particles& p,
+                                      const std::array<std::size_t, particles::kSpeciesCount>& first,
+                                      const std::array<std::uint64_t, particles::kSpeciesCount>& count) {
+  std::vector<std::byte> out;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    const auto& store = p.species[s];
+    if (count[s] == 0) continue;
+    for (Field f : store.fields()) {
+      const auto& fi = particles::info(f);
+      const std::size_t elem = particles::size_of(fi.type);
+      const std::byte* base = store.bytes(f).data();
+      for (int c = 0; c < fi.components; ++c) {
+        const std::byte* from = base + (std::size_t(c) * store.size() + first[s]) * elem;
+        out.insert(out.end(), from, from + count[s] * elem);
+      }
+    }
+  }
+  return out;
+}
+
+void append_particles(particles::Particles& p, std::span<const std::byte> bytes,
+                      const std::array<std::uint64_t, particles::kSpeciesCount>& count) {
+  std::size_t at = 0;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    auto& store = p.species[s];
+    if (count[s] == 0) continue;
+    if (bytes.size() - at < count[s] * store.bytes_per_particle())
+      throw std::runtime_error("a cell's particles do not fit their message");
+    const std::size_t n0 = store.size();
+    store.resize(n0 + count[s]);
+    for (Field f : store.fields()) {
+      const auto& fi = particles::info(f);
+      const std::size_t elem = particles::size_of(fi.type);
+      std::byte* base = store.bytes(f).data();
+      for (int c = 0; c < fi.components; ++c) {
+        std::memcpy(base + (std::size_t(c) * store.size() + n0) * elem, bytes.data() + at, count[s] * elem);
+        at += count[s] * elem;
+      }
+    }
+  }
+  if (at != bytes.size()) throw std::runtime_error("a cell's message has bytes beyond its particles");
+}
+
+namespace {
+template <class T>
+void put(std::vector<std::byte>& out, const T& v) {
+  const auto* b = reinterpret_cast<const std::byte*>(&v);
+  out.insert(out.end(), b, b + sizeof(T));
+}
+template <class T>
+T take(std::span<const std::byte>& in) {
+  if (in.size() < sizeof(T)) throw std::runtime_error("a cell message is truncated");
+  T v;
+  std::memcpy(&v, in.data(), sizeof(T));
+  in = in.subspan(sizeof(T));
+  return v;
+}
+}  // namespace
+
+std::vector<CellPacket> route_packets(const std::vector<CellPacket>& mine,
+                                      const std::vector<std::vector<std::int32_t>>& recipients, MPI_Comm comm) {
+  int size = 1;
+  MPI_Comm_size(comm, &size);
+  std::vector<std::vector<std::byte>> to(static_cast<std::size_t>(size));
+  for (const auto& p : mine) {
+    if (p.top < 0 || std::size_t(p.top) >= recipients.size())
+      throw ExchangeError("route_packets: top cell " + std::to_string(p.top) + " outside the grid");
+    for (auto r : recipients[std::size_t(p.top)]) {
+      auto& out = to[std::size_t(r)];
+      put(out, p.top);
+      for (auto c : p.count) put(out, c);
+      put(out, std::uint64_t(p.tree.size()));
+      put(out, std::uint64_t(p.particles.size()));
+      out.insert(out.end(), p.tree.begin(), p.tree.end());
+      out.insert(out.end(), p.particles.begin(), p.particles.end());
+    }
+  }
+  const auto n_ranks = static_cast<std::size_t>(size);
+  std::vector<long long> send_counts(n_ranks), recv_counts(n_ranks);
+  for (int r = 0; r < size; ++r) send_counts[std::size_t(r)] = static_cast<long long>(to[std::size_t(r)].size());
+  MPI_Alltoall(send_counts.data(), 1, MPI_LONG_LONG, recv_counts.data(), 1, MPI_LONG_LONG, comm);
+  std::vector<int> sc(n_ranks), sd(n_ranks), rc(n_ranks), rd(n_ranks);
+  long long s_total = 0, r_total = 0;
+  for (int r = 0; r < size; ++r) {
+    sc[std::size_t(r)] = int(send_counts[std::size_t(r)]);
+    sd[std::size_t(r)] = int(s_total);
+    rc[std::size_t(r)] = int(recv_counts[std::size_t(r)]);
+    rd[std::size_t(r)] = int(r_total);
+    s_total += send_counts[std::size_t(r)];
+    r_total += recv_counts[std::size_t(r)];
+  }
+  // The same on every rank: one MPI call's counts and displacements are int.
+  long long largest = std::max(s_total, r_total);
+  MPI_Allreduce(MPI_IN_PLACE, &largest, 1, MPI_LONG_LONG, MPI_MAX, comm);
+  if (largest > INT_MAX)
+    throw ExchangeError("route_packets: " + std::to_string(largest) + " bytes for one rank exceed one MPI_Alltoallv");
+  std::vector<std::byte> send, recv(static_cast<std::size_t>(r_total));
+  send.reserve(std::size_t(s_total));
+  for (const auto& v : to) send.insert(send.end(), v.begin(), v.end());
+  MPI_Alltoallv(send.data(), sc.data(), sd.data(), MPI_BYTE, recv.data(), rc.data(), rd.data(), MPI_BYTE, comm);
+  std::vector<CellPacket> out;
+  std::span<const std::byte> in(recv);
+  while (!in.empty()) {
+    CellPacket p;
+    p.top = take<std::int32_t>(in);
+    for (auto& c : p.count) c = take<std::uint64_t>(in);
+    const auto tree_bytes = take<std::uint64_t>(in), particle_bytes_n = take<std::uint64_t>(in);
+    if (in.size() < tree_bytes + particle_bytes_n) throw std::runtime_error("a cell message is truncated");
+    p.tree.assign(in.begin(), in.begin() + std::ptrdiff_t(tree_bytes));
+    in = in.subspan(tree_bytes);
+    p.particles.assign(in.begin(), in.begin() + std::ptrdiff_t(particle_bytes_n));
+    in = in.subspan(particle_bytes_n);
+    out.push_back(std::move(p));
+  }
+  std::sort(out.begin(), out.end(), [](const CellPacket& a, const CellPacket& b) { return a.top < b.top; });
+  return out;
+}
+
+}  // namespace banyan::domain

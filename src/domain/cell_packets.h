@@ -1,0 +1,41 @@
+// Whole top cells as messages: a cell's tree (Space::tree_of) and its particles, every field.
+// What a checkpoint written by several ranks holds per top cell, and how a restart on any
+// number of ranks gives each cell to its new owner and to the ranks that hold it as a proxy,
+// with the very tree it had: the run goes on as if it had not stopped.
+#pragma once
+
+#include <mpi.h>
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "particles/particle_store.h"
+
+namespace banyan::domain {
+
+struct CellPacket {
+  std::int32_t top = 0;
+  std::array<std::uint64_t, particles::kSpeciesCount> count{};  ///< particles per species
+  std::vector<std::byte> tree;                                    ///< Space::tree_of(top)
+  std::vector<std::byte> particles;                               ///< particle_bytes()
+};
+
+/// Every field (all components) of particles [first[s], first[s] + count[s]) of each species,
+/// species by species, field by field in store order.
+std::vector<std::byte> particle_bytes(const particles::Particles& p,
+                                      const std::array<std::size_t, particles::kSpeciesCount>& first,
+                                      const std::array<std::uint64_t, particles::kSpeciesCount>& count);
+
+/// Appends the particles of `bytes` (particle_bytes of `count` particles with p's fields) to p.
+/// Throws std::runtime_error when the sizes do not fit.
+void append_particles(particles::Particles& p, std::span<const std::byte> bytes,
+                      const std::array<std::uint64_t, particles::kSpeciesCount>& count);
+
+/// Sends each packet to the ranks `recipients[packet.top]` (collective: MPI_Alltoallv of
+/// bytes) and returns the packets this rank received, by increasing top cell.
+std::vector<CellPacket> route_packets(const std::vector<CellPacket>& mine,
+                                      const std::vector<std::vector<std::int32_t>>& recipients, MPI_Comm comm);
+
+}  // namespace banyan::domain
