@@ -672,9 +672,8 @@ void Engine::start() {
   for (const auto& m : scene_.module_names()) head << " [" << m << "]";
   head << "\n  tasks:";
   for (const auto& t : task_type_names()) head << " " << t;
-  head << "\n  particles: " << particles_.gas().size() << " gas, " << particles_.collisionless().size()
-       << " collisionless; threads " << options_.threads << "; SIMD " << simd::dispatched_target()
-       << (deterministic_ ? "; deterministic" : "");
+  head << "\n  threads " << options_.threads << (comm_ != MPI_COMM_NULL ? " per rank" : "") << "; SIMD "
+       << simd::dispatched_target() << (deterministic_ ? "; deterministic" : "");
   if (!log_preamble_.empty()) run_log_ << log_preamble_ << (log_preamble_.back() == '\n' ? "" : "\n");
   log(head.str());
   if (comm_ != MPI_COMM_NULL)
@@ -702,13 +701,20 @@ void Engine::start() {
     space_.deserialize(restored_space_);
     restored_space_.clear();
   } else {
-    // Several ranks: each holds the whole set here (every rank read or generated it); it keeps
-    // a slab, which goes to the owners of its top cells.
-    if (comm_ != MPI_COMM_NULL) particles_ = domain::slab_of(particles_, rank_, ranks_);
+    // Several ranks: each holds its slab of the initial conditions (ics::load_initial_conditions),
+    // which goes to the owners of its top cells.
     rebuild_space(state_.ti_current);
   }
   for (auto& m : modules_) m->on_rebuild(space_);
   last_cost_.clear();
+  {
+    long long n[2] = {0, 0};
+    for (auto t : space_.top_cells())
+      if (space_.is_local(t))
+        for (int s = 0; s < 2; ++s) n[s] += static_cast<long long>(space_.cells()[t].count[s]);
+    log("  particles: " + std::to_string(sum_over_ranks(n[0])) + " gas, " + std::to_string(sum_over_ranks(n[1])) +
+        " collisionless");
+  }
   if (resumed_) return;
   // Forces at time_begin for every particle (all are active at tick 0), then snapshot_0000 and
   // the first statistics row with the initial velocities, then the first half kick.

@@ -1,5 +1,7 @@
 #include "ics/initial_conditions.h"
 
+#include "domain/exchange.h"
+
 #include <cmath>
 
 #include "base/error.h"
@@ -11,7 +13,8 @@ namespace banyan::ics {
 
 using particles::Field;
 
-particles::Particles load_initial_conditions(scene::Scene& scene, std::vector<std::string>* warnings) {
+particles::Particles load_initial_conditions(scene::Scene& scene, std::vector<std::string>* warnings,
+                                             MPI_Comm comm) {
   auto particles = particles::Particles::for_modules(scene.modules);
   const bool box_given = scene.params.given("Scene", "box_size");
   std::string source;
@@ -24,7 +27,9 @@ particles::Particles load_initial_conditions(scene::Scene& scene, std::vector<st
                                  scene.dimension)
                   .support_factor
             : 0.0;
-    const auto header = io::read_initial_conditions(*file, particles, support_over_h);
+    const auto header = comm == MPI_COMM_NULL
+                            ? io::read_initial_conditions(*file, particles, support_over_h)
+                            : io::read_initial_conditions_slab(*file, particles, support_over_h, comm).header;
     if (header.smoothing_length_convention == io::SmoothingLengthConvention::support_radius &&
         header.smoothing_length_origin.starts_with("GADGET") && warnings)
       warnings->push_back(*file + ": " + header.smoothing_length_origin +
@@ -47,8 +52,16 @@ particles::Particles load_initial_conditions(scene::Scene& scene, std::vector<st
     source = "generator " + problem;
     const auto box = generate(problem, scene.params, particles);
     if (!box_given) scene.set_box(box.box_size);
+    if (comm != MPI_COMM_NULL) {
+      int rank = 0, size = 1;
+      MPI_Comm_rank(comm, &rank);
+      MPI_Comm_size(comm, &size);
+      particles = domain::slab_of(particles, rank, size);
+    }
   }
-  if (particles.total() == 0) throw InputError(source + ": no particles");
+  unsigned long long total = particles.total();
+  if (comm != MPI_COMM_NULL) MPI_Allreduce(MPI_IN_PLACE, &total, 1, MPI_UNSIGNED_LONG_LONG, MPI_SUM, comm);
+  if (total == 0) throw InputError(source + ": no particles");
 
   if (scene.boundary == scene::Boundary::periodic) {
     std::size_t wrapped = 0;
@@ -65,6 +78,9 @@ particles::Particles load_initial_conditions(scene::Scene& scene, std::vector<st
         }
       }
     }
+    unsigned long long all = wrapped;
+    if (comm != MPI_COMM_NULL) MPI_Allreduce(MPI_IN_PLACE, &all, 1, MPI_UNSIGNED_LONG_LONG, MPI_SUM, comm);
+    wrapped = all;
     if (wrapped && warnings)
       warnings->push_back(source + ": " + std::to_string(wrapped) +
                           " coordinates outside the periodic box [0, BoxSize) were wrapped back in");

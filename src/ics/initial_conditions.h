@@ -4,6 +4,8 @@
 #include <string>
 #include <vector>
 
+#include <mpi.h>
+
 #include "particles/particle_store.h"
 #include "scene/scene.h"
 
@@ -14,6 +16,11 @@ namespace banyan::ics {
 /// file's BoxSize or the generator unless Scene:box_size is given; refuses a file whose
 /// Dimension differs from Scene:dimension. In a periodic box, particles outside [0, L) are
 /// wrapped back in and counted in `warnings`. Throws InputError naming file and dataset.
-particles::Particles load_initial_conditions(scene::Scene& scene, std::vector<std::string>* warnings = nullptr);
+/// With `comm` (several ranks; collective): this rank's slab, rows [N r / P, N (r + 1) / P) of
+/// each species: read by each rank from the file (io::read_initial_conditions_slab), or taken
+/// from the generator's set (built whole, identically, on every rank); the slabs then go to the
+/// owners of their top cells (the engine's first rebuild).
+particles::Particles load_initial_conditions(scene::Scene& scene, std::vector<std::string>* warnings = nullptr,
+                                             MPI_Comm comm = MPI_COMM_NULL);
 
 }  // namespace banyan::ics

@@ -1,6 +1,7 @@
 #include <omp.h>
 
 #include <cmath>
+#include <cstring>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -64,6 +65,15 @@ void report_peak_memory(const engine::RunOptions& options) {
 }  // namespace
 
 namespace {
+/// Particles per species over the ranks (`shares`: each rank holds its own; else each holds all).
+std::array<std::uint64_t, particles::kSpeciesCount> particle_counts(const particles::Particles& p, bool shares) {
+  std::array<std::uint64_t, particles::kSpeciesCount> n{};
+  for (int s = 0; s < particles::kSpeciesCount; ++s) n[s] = p.species[s].size();
+  if (shares && mpi::size() > 1)
+    MPI_Allreduce(MPI_IN_PLACE, n.data(), particles::kSpeciesCount, MPI_UINT64_T, MPI_SUM, MPI_COMM_WORLD);
+  return n;
+}
+
 /// Runs the engine. On several ranks a failure inside the run (a NaN, a time-step below dt_min)
 /// may be found by one rank while the others wait for it in an exchange: it ends every rank
 /// (MPI_Abort) with the exit code of its kind, after the failing rank printed the message.
@@ -130,6 +140,9 @@ int command_run(const std::vector<std::string>& args) {
     // This rank's share: a one-rank checkpoint whole, or its parts of one of several ranks (any
     // number of ranks resumes any checkpoint).
     auto checkpoint = io::read_checkpoint_share(restart, mpi::rank(), mpi::size());
+    const bool checkpoint_whole = checkpoint.space_state.size() < sizeof io::kCellTreesMagic ||
+                                  std::memcmp(checkpoint.space_state.data(), io::kCellTreesMagic,
+                                              sizeof io::kCellTreesMagic) != 0;
     if (output.empty()) {
       std::filesystem::path dir = restart;
       const bool in_checkpoint_folder = std::filesystem::exists(io::checkpoint_file(dir)) ||
@@ -143,8 +156,10 @@ int command_run(const std::vector<std::string>& args) {
     }
     {
       auto engine = engine::Engine::from_checkpoint(std::move(checkpoint), options, requested.params);
+      // (Parts of a checkpoint of several ranks: their sum; a one-rank one is whole on each rank.)
+      const auto counts = particle_counts(engine.particles(), !checkpoint_whole);
       engine.set_log_preamble(
-          scene_summary(scene_file, engine.scene(), engine.particles(), engine.task_type_names()));
+          scene_summary(scene_file, engine.scene(), engine.particles(), engine.task_type_names(), &counts));
       run_engine(engine);
     }
     report_peak_memory(options);
@@ -154,12 +169,14 @@ int command_run(const std::vector<std::string>& args) {
   {
     auto scene = scene::Scene::load(scene_file, overrides);
     std::vector<std::string> warnings;
-    auto particles = ics::load_initial_conditions(scene, &warnings);
+    // Several ranks: each its slab (read in parallel from a file), then to the owners.
+    auto particles = ics::load_initial_conditions(scene, &warnings, mpi::size() > 1 ? MPI_COMM_WORLD : MPI_COMM_NULL);
     if (mpi::rank() == 0)
       for (const auto& w : warnings) std::cerr << "banyan run: warning: " << w << "\n";
     engine::Engine engine(std::move(scene), std::move(particles), options);
+    const auto counts = particle_counts(engine.particles(), true);
     engine.set_log_preamble(
-        scene_summary(scene_file, engine.scene(), engine.particles(), engine.task_type_names()));
+        scene_summary(scene_file, engine.scene(), engine.particles(), engine.task_type_names(), &counts));
     run_engine(engine);
   }
   report_peak_memory(options);

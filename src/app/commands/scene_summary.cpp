@@ -5,7 +5,8 @@
 namespace banyan::app {
 
 std::string scene_summary(const std::string& scene_file, const scene::Scene& scene,
-                          const particles::Particles& particles, const std::vector<std::string>& task_types) {
+                          const particles::Particles& particles, const std::vector<std::string>& task_types,
+                          const std::array<std::uint64_t, particles::kSpeciesCount>* counts) {
   std::ostringstream os;
   os << "scene " << scene_file << "\n";
   os << "  dimension " << scene.dimension << ", boundary "
@@ -29,13 +30,14 @@ std::string scene_summary(const std::string& scene_file, const scene::Scene& sce
   static const char* names[] = {"gas", "collisionless"};
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     const auto& store = particles.species[s];
-    os << "  PartType" << s << " (" << names[s] << "): " << store.size() << " particles";
-    if (!store.empty()) {
+    const double n = counts ? double((*counts)[s]) : double(store.size());
+    os << "  PartType" << s << " (" << names[s] << "): " << (counts ? (*counts)[s] : store.size()) << " particles";
+    if (n > 0) {
       os << ", " << store.bytes_per_particle() << " bytes/particle:";
       for (auto f : store.fields()) os << " " << particles::info(f).name;
     }
     os << "\n";
-    bytes += double(store.bytes_per_particle()) * double(store.size());
+    bytes += double(store.bytes_per_particle()) * n;
   }
   os << "  memory estimate: " << bytes / (1024.0 * 1024.0) << " MiB of particle fields\n";
   os << "  task types:";
