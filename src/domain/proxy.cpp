@@ -52,21 +52,25 @@ void set_state(space::Cell& c, const CellState& s) {
   c.ti_drift = s.ti_drift, c.ti_end_min = s.ti_end_min;
 }
 
-/// Bytes of the particles and cell states of `tops`, in message order.
-std::size_t message_bytes(const Particles& p, const space::Space& space, const std::vector<std::int32_t>& tops) {
+/// A leaf in a message: its top cell and its place in that top cell's list of leaves.
+struct LeafRef {
+  std::int32_t top, position;
+};
+
+/// Bytes of the particles and states of `leaves` (cell indices), in message order.
+std::size_t message_bytes(const Particles& p, const space::Space& space, const std::vector<space::CellIndex>& leaves) {
   std::size_t bytes = 0;
-  for (auto t : tops) {
-    const auto& c = space.cells()[t];
-    for (int s = 0; s < particles::kSpeciesCount; ++s)
-      bytes += c.count[s] * p.species[s].bytes_per_particle();
-    bytes += space.subtree(t).size() * sizeof(CellState);
+  for (auto l : leaves) {
+    const auto& c = space.cells()[l];
+    for (int s = 0; s < particles::kSpeciesCount; ++s) bytes += c.count[s] * p.species[s].bytes_per_particle();
+    bytes += sizeof(CellState);
   }
   return bytes;
 }
 
-/// Packs (to = true: into `buf`) or unpacks (from `buf`) the cells `tops`: per top cell, per
-/// species, per field, per component, the cell's range of particles; then its tree's states.
-void transfer(Particles& p, space::Space& space, const std::vector<std::int32_t>& tops, std::byte* buf,
+/// Packs (pack = true: into `buf`) or unpacks (from `buf`) the leaves: per leaf, per species,
+/// per field, per component, its range of particles; then its state.
+void transfer(Particles& p, space::Space& space, const std::vector<space::CellIndex>& leaves, std::byte* buf,
               bool pack) {
   std::size_t at = 0;
   auto copy = [&](void* data, std::size_t n) {
@@ -74,24 +78,22 @@ void transfer(Particles& p, space::Space& space, const std::vector<std::int32_t>
     else std::memcpy(data, buf + at, n);
     at += n;
   };
-  for (auto t : tops) {
-    const space::Cell& top = space.cells()[t];
+  for (auto l : leaves) {
+    space::Cell& leaf = space.cells()[l];
     for (int s = 0; s < particles::kSpeciesCount; ++s) {
       auto& store = p.species[s];
-      if (top.count[s] == 0) continue;
+      if (leaf.count[s] == 0) continue;
       for (Field f : store.fields()) {
         const auto& fi = particles::info(f);
         const std::size_t elem = particles::size_of(fi.type);
         std::byte* base = store.bytes(f).data();
         for (int comp = 0; comp < fi.components; ++comp)
-          copy(base + (std::size_t(comp) * store.size() + top.first[s]) * elem, top.count[s] * elem);
+          copy(base + (std::size_t(comp) * store.size() + leaf.first[s]) * elem, leaf.count[s] * elem);
       }
     }
-    for (auto c : space.subtree(t)) {
-      CellState st = state_of(space.cells()[c]);
-      copy(&st, sizeof st);
-      if (!pack) set_state(space.cells()[c], st);
-    }
+    CellState st = state_of(leaf);
+    copy(&st, sizeof st);
+    if (!pack) set_state(leaf, st);
   }
 }
 
@@ -165,8 +167,20 @@ std::int64_t fetch_proxies(Particles& local, const TopGrid& grid, const ProxyPla
   return received;
 }
 
+void index_proxy_cells(ProxyPlan& plan, const space::Space& space) {
+  plan.leaves.assign(space.top_cells().size(), {});
+  for (const auto& link : plan.links)
+    for (const auto* list : {&link.send, &link.recv})
+      for (auto t : *list) {
+        auto& leaves = plan.leaves[std::size_t(t)];
+        if (!leaves.empty()) continue;
+        for (auto c : space.subtree(t))
+          if (space.cells()[c].is_leaf()) leaves.push_back(c);
+      }
+}
+
 std::size_t sync_proxies(Particles& particles, space::Space& space, const ProxyPlan& plan, MPI_Comm comm,
-                         std::span<const std::uint8_t> changed) {
+                         std::span<const std::uint8_t> changed, double* waited) {
   if (plan.links.empty()) return 0;
   constexpr int kTag = 0x5052;  // "PR"
   std::vector<std::vector<std::byte>> out(plan.links.size());
@@ -174,16 +188,23 @@ std::size_t sync_proxies(Particles& particles, space::Space& space, const ProxyP
   std::size_t sent = 0;
   for (std::size_t l = 0; l < plan.links.size(); ++l) {
     const auto& link = plan.links[l];
-    // The message: the number of cells, their indices, then their particles and trees.
-    std::vector<std::int32_t> tops;
-    for (auto t : link.send)
-      if (changed.empty() || changed[std::size_t(t)]) tops.push_back(t);
-    const std::size_t head = sizeof(std::int32_t) * (1 + tops.size());
-    out[l].resize(head + message_bytes(particles, space, tops));
-    const auto n = std::int32_t(tops.size());
+    // The message: the number of leaves, their references, then their particles and states.
+    std::vector<LeafRef> refs;
+    std::vector<space::CellIndex> leaves;
+    for (auto t : link.send) {
+      const auto& list = plan.leaves[std::size_t(t)];
+      for (std::size_t k = 0; k < list.size(); ++k)
+        if (changed.empty() || changed[std::size_t(list[k])]) {
+          refs.push_back({t, std::int32_t(k)});
+          leaves.push_back(list[k]);
+        }
+    }
+    const std::size_t head = sizeof(std::int32_t) + sizeof(LeafRef) * refs.size();
+    out[l].resize(head + message_bytes(particles, space, leaves));
+    const auto n = std::int32_t(refs.size());
     std::memcpy(out[l].data(), &n, sizeof n);
-    if (n) std::memcpy(out[l].data() + sizeof n, tops.data(), sizeof(std::int32_t) * tops.size());
-    transfer(particles, space, tops, out[l].data() + head, true);
+    if (n) std::memcpy(out[l].data() + sizeof n, refs.data(), sizeof(LeafRef) * refs.size());
+    transfer(particles, space, leaves, out[l].data() + head, true);
     if (out[l].size() > std::size_t(INT32_MAX))
       throw ExchangeError("sync_proxies: " + std::to_string(out[l].size()) + " bytes to rank " +
                           std::to_string(link.rank) + " exceed one MPI message");
@@ -193,27 +214,34 @@ std::size_t sync_proxies(Particles& particles, space::Space& space, const ProxyP
   std::vector<std::byte> in;
   for (const auto& link : plan.links) {
     MPI_Status status;
+    const double t0 = MPI_Wtime();
     MPI_Probe(link.rank, kTag, comm, &status);
+    if (waited) *waited += MPI_Wtime() - t0;
     int bytes = 0;
     MPI_Get_count(&status, MPI_BYTE, &bytes);
     in.resize(std::size_t(bytes));
     MPI_Recv(in.data(), bytes, MPI_BYTE, link.rank, kTag, comm, MPI_STATUS_IGNORE);
     std::int32_t n = 0;
     std::memcpy(&n, in.data(), sizeof n);
-    std::vector<std::int32_t> tops(std::size_t(std::max(n, 0)));
-    if (n) std::memcpy(tops.data(), in.data() + sizeof n, sizeof(std::int32_t) * tops.size());
-    // Every cell must be one this rank holds a proxy of, from that rank, with the sender's
-    // particle counts (the trees of both sides are the same): else the message would be
-    // misread.
-    for (auto t : tops)
-      if (!std::binary_search(link.recv.begin(), link.recv.end(), t))
-        throw ExchangeError("sync_proxies: rank " + std::to_string(link.rank) + " sent top cell " +
-                            std::to_string(t) + ", which is not one of its proxies here");
-    const std::size_t head = sizeof(std::int32_t) * (1 + tops.size());
-    if (head + message_bytes(particles, space, tops) != in.size())
+    std::vector<LeafRef> refs(std::size_t(std::max(n, 0)));
+    if (n) std::memcpy(refs.data(), in.data() + sizeof n, sizeof(LeafRef) * refs.size());
+    // Every leaf must be of a top cell this rank holds a proxy of, from that rank (the trees of
+    // both sides are the same): else the message would be misread.
+    std::vector<space::CellIndex> leaves;
+    leaves.reserve(refs.size());
+    for (const auto& r : refs) {
+      if (!std::binary_search(link.recv.begin(), link.recv.end(), r.top) || r.position < 0 ||
+          std::size_t(r.position) >= plan.leaves[std::size_t(r.top)].size())
+        throw ExchangeError("sync_proxies: rank " + std::to_string(link.rank) + " sent leaf " +
+                            std::to_string(r.position) + " of top cell " + std::to_string(r.top) +
+                            ", which is not one of its proxies here");
+      leaves.push_back(plan.leaves[std::size_t(r.top)][std::size_t(r.position)]);
+    }
+    const std::size_t head = sizeof(std::int32_t) + sizeof(LeafRef) * refs.size();
+    if (head + message_bytes(particles, space, leaves) != in.size())
       throw ExchangeError("sync_proxies: " + std::to_string(in.size()) + " bytes from rank " +
-                          std::to_string(link.rank) + " do not fit the trees of its cells here");
-    transfer(particles, space, tops, in.data() + head, false);
+                          std::to_string(link.rank) + " do not fit the leaves they name here");
+    transfer(particles, space, leaves, in.data() + head, false);
   }
   MPI_Waitall(int(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
   return sent;

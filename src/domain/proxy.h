@@ -37,7 +37,14 @@ struct ProxyPlan {
   std::vector<Link> links;  ///< by increasing rank; only ranks with something to exchange
   /// Particles this rank received as proxies at the last fetch.
   std::int64_t proxy_particles = 0;
+  /// Per top cell sent or received: its leaves in Space::subtree order (index_proxy_cells),
+  /// which both sides of a link share (the same tree): a message names a leaf by its top cell
+  /// and its place in this list.
+  std::vector<std::vector<std::int32_t>> leaves;
 };
+
+/// Fills plan.leaves from the space built with the plan's proxies (after each rebuild). Local.
+void index_proxy_cells(ProxyPlan& plan, const space::Space& space);
 
 /// The plan of `rank` for a grid and its owners (one entry per top cell). Local. With
 /// `every_cell` (a module reads every cell each step: the gravity tree), every top cell goes
@@ -52,14 +59,16 @@ ProxyPlan proxy_plan(const TopGrid& grid, std::span<const std::int32_t> owner, i
 std::int64_t fetch_proxies(particles::Particles& local, const TopGrid& grid, const ProxyPlan& plan,
                            MPI_Comm comm);
 
-/// Copies every field of the particles of each sent top cell whose `changed` byte is set (all
-/// of them when `changed` is empty), and the state of each cell of its tree (bounds, drift
-/// tick, earliest step end, speeds, smoothing lengths), over each proxy of it: one message per
-/// linked rank (non-blocking sends; each message lists its cells, the receiver sizes it with
-/// MPI_Probe). The space must have been built with the proxies of `plan` (Space::rebuild with
-/// Ownership::proxies): sender and receiver then hold the same tree for every exchanged cell.
-/// Returns the bytes this rank sent.
+/// Copies every field of the particles of each leaf of the sent top cells whose `changed` byte
+/// (per cell index) is set (every leaf when `changed` is empty), and the leaf's state (bounds,
+/// drift tick, earliest step end, speed, smoothing lengths), over its proxy: one message per
+/// linked rank (non-blocking sends; each message lists its leaves, the receiver sizes it with
+/// MPI_Probe). The parents' bounds follow from their leaves (Space::bounds_at). The space must
+/// have been built with the proxies of `plan` (Space::rebuild with Ownership::proxies) and
+/// index_proxy_cells called: sender and receiver then hold the same tree for every cell.
+/// Returns the bytes this rank sent; adds to `waited` (when given) the seconds spent waiting for
+/// the linked ranks' messages to arrive (MPI_Probe).
 std::size_t sync_proxies(particles::Particles& particles, space::Space& space, const ProxyPlan& plan,
-                         MPI_Comm comm, std::span<const std::uint8_t> changed = {});
+                         MPI_Comm comm, std::span<const std::uint8_t> changed = {}, double* waited = nullptr);
 
 }  // namespace banyan::domain

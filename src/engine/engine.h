@@ -233,9 +233,9 @@ class Engine {
   domain::ProxyPlan proxies_;
   /// A module reads every cell (PhysicsModule::reads_every_cell): every top cell is a proxy.
   bool proxies_everywhere_ = false;
-  /// Per top cell: 1 when a particle or cell of it changed since the last sync_proxies (a drift,
-  /// the tasks of an active leaf, a wake-up): only those are sent. Per cell: its top cell.
-  std::vector<std::uint8_t> changed_top_;
+  /// Per cell: 1 for a leaf whose particles or state changed since the last sync_proxies (a
+  /// drift, the tasks of an active leaf, a wake-up): only those are sent. Per cell: its top cell.
+  std::vector<std::uint8_t> changed_cell_;
   /// Scheduler:repartition_threshold, a repartition decided for the next rebuild (which comes
   /// when the cells need it, as without repartitions: results do not change), and this
   /// rank's task time per top cell since the last partition (its weights).
@@ -246,9 +246,9 @@ class Engine {
   std::vector<space::CellIndex> top_of_cell_;
   /// Bytes this rank sent in proxy syncs (run.log).
   double exchange_bytes_ = 0;
-  /// Marks the top cell of `c` changed (drift tasks run concurrently: an atomic store).
+  /// Marks leaf `c` changed (drift tasks run concurrently: an atomic store).
   void mark_changed(space::CellIndex c) {
-    if (comm_ != MPI_COMM_NULL) std::atomic_ref<std::uint8_t>(changed_top_[std::size_t(top_of_cell_[std::size_t(c)])]).store(1, std::memory_order_relaxed);
+    if (comm_ != MPI_COMM_NULL) std::atomic_ref<std::uint8_t>(changed_cell_[std::size_t(c)]).store(1, std::memory_order_relaxed);
   }
   /// statistics_at()'s copy of the fields it reads, kept between rows.
   mutable particles::Particles statistics_copy_;
@@ -307,7 +307,7 @@ class Engine {
   std::int64_t busy_ns_ = 0, wall_ns_ = 0;
   /// Session totals: task time (all threads, the force and density graphs), time in
   /// sync_proxies and in rebuild_space's exchanges (several ranks).
-  double task_seconds_ = 0, exchange_seconds_ = 0, migration_seconds_ = 0;
+  double task_seconds_ = 0, exchange_seconds_ = 0, migration_seconds_ = 0, exchange_wait_seconds_ = 0;
   timestep::IntegerTime drift_target_ = 0;
   /// Measured cost of each (type, ci, cj) task last time it ran: the weights of this step's.
   std::unordered_map<std::uint64_t, double> last_cost_;

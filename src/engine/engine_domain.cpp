@@ -199,7 +199,8 @@ void Engine::index_top_cells() {
   top_of_cell_.resize(cells.size());
   for (std::size_t c = 0; c < cells.size(); ++c)
     top_of_cell_[c] = cells[c].parent == space::kNoCell ? space::CellIndex(c) : top_of_cell_[std::size_t(cells[c].parent)];
-  changed_top_.assign(space_.top_cells().size(), 0);
+  changed_cell_.assign(cells.size(), 0);
+  if (comm_ != MPI_COMM_NULL) domain::index_proxy_cells(proxies_, space_);
 }
 
 namespace {
@@ -353,21 +354,23 @@ void Engine::sync_proxies(bool all) {
   const auto t0 = std::chrono::steady_clock::now();
   for (auto leaf : active_leaves_) mark_changed(leaf);
   exchange_bytes_ += double(domain::sync_proxies(particles_, space_, proxies_, comm_,
-                                                 all ? std::span<const std::uint8_t>{} : changed_top_));
-  std::fill(changed_top_.begin(), changed_top_.end(), 0);
+                                                 all ? std::span<const std::uint8_t>{} : changed_cell_,
+                                                 &exchange_wait_seconds_));
+  std::fill(changed_cell_.begin(), changed_cell_.end(), 0);
   exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
 void Engine::log_rank_times() {
   if (comm_ == MPI_COMM_NULL) return;
-  const double mine[4] = {task_seconds_, exchange_seconds_, migration_seconds_, exchange_bytes_};
-  std::vector<double> all(4 * std::size_t(ranks_));
-  MPI_Gather(mine, 4, MPI_DOUBLE, all.data(), 4, MPI_DOUBLE, 0, comm_);
+  const double mine[5] = {task_seconds_, exchange_seconds_, migration_seconds_, exchange_bytes_, exchange_wait_seconds_};
+  std::vector<double> all(5 * std::size_t(ranks_));
+  MPI_Gather(mine, 5, MPI_DOUBLE, all.data(), 5, MPI_DOUBLE, 0, comm_);
   for (int r = 0; r < ranks_ && rank_ == 0; ++r) {
-    char line[240];
+    char line[300];
     std::snprintf(line, sizeof line,
-                  "rank %d: tasks %.3f s (all threads), proxy exchanges %.3f s (%.1f MB sent), migrations %.3f s", r,
-                  all[4 * r], all[4 * r + 1], all[4 * r + 3] / 1e6, all[4 * r + 2]);
+                  "rank %d: tasks %.3f s (all threads), proxy exchanges %.3f s (%.3f s of it waiting for the "
+                  "neighbours' messages; %.1f MB sent), migrations %.3f s",
+                  r, all[5 * r], all[5 * r + 1], all[5 * r + 4], all[5 * r + 3] / 1e6, all[5 * r + 2]);
     log(line, false);
   }
 }
