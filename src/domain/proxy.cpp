@@ -57,12 +57,26 @@ struct LeafRef {
   std::int32_t top, position;
 };
 
+/// The fields sent of each species: `wanted` that the store has, in store order (all: empty).
+using FieldLists = std::array<std::vector<Field>, particles::kSpeciesCount>;
+FieldLists fields_sent(const Particles& p, std::span<const Field> wanted) {
+  FieldLists out;
+  for (int s = 0; s < particles::kSpeciesCount; ++s)
+    for (Field f : p.species[s].fields())
+      if (wanted.empty() || std::find(wanted.begin(), wanted.end(), f) != wanted.end()) out[s].push_back(f);
+  return out;
+}
+
 /// Bytes of the particles and states of `leaves` (cell indices), in message order.
-std::size_t message_bytes(const Particles& p, const space::Space& space, const std::vector<space::CellIndex>& leaves) {
+std::size_t message_bytes(const space::Space& space, const std::vector<space::CellIndex>& leaves,
+                          const FieldLists& fields) {
+  std::array<std::size_t, particles::kSpeciesCount> per{};
+  for (int s = 0; s < particles::kSpeciesCount; ++s)
+    for (Field f : fields[s]) per[s] += particles::size_of(particles::info(f).type) * particles::info(f).components;
   std::size_t bytes = 0;
   for (auto l : leaves) {
     const auto& c = space.cells()[l];
-    for (int s = 0; s < particles::kSpeciesCount; ++s) bytes += c.count[s] * p.species[s].bytes_per_particle();
+    for (int s = 0; s < particles::kSpeciesCount; ++s) bytes += c.count[s] * per[s];
     bytes += sizeof(CellState);
   }
   return bytes;
@@ -71,7 +85,7 @@ std::size_t message_bytes(const Particles& p, const space::Space& space, const s
 /// Packs (pack = true: into `buf`) or unpacks (from `buf`) the leaves: per leaf, per species,
 /// per field, per component, its range of particles; then its state.
 void transfer(Particles& p, space::Space& space, const std::vector<space::CellIndex>& leaves, std::byte* buf,
-              bool pack) {
+              bool pack, const FieldLists& fields) {
   std::size_t at = 0;
   auto copy = [&](void* data, std::size_t n) {
     if (pack) std::memcpy(buf + at, data, n);
@@ -83,7 +97,7 @@ void transfer(Particles& p, space::Space& space, const std::vector<space::CellIn
     for (int s = 0; s < particles::kSpeciesCount; ++s) {
       auto& store = p.species[s];
       if (leaf.count[s] == 0) continue;
-      for (Field f : store.fields()) {
+      for (Field f : fields[s]) {
         const auto& fi = particles::info(f);
         const std::size_t elem = particles::size_of(fi.type);
         std::byte* base = store.bytes(f).data();
@@ -180,8 +194,9 @@ void index_proxy_cells(ProxyPlan& plan, const space::Space& space) {
 }
 
 std::size_t sync_proxies(Particles& particles, space::Space& space, const ProxyPlan& plan, MPI_Comm comm,
-                         std::span<const std::uint8_t> changed, double* waited) {
+                         std::span<const std::uint8_t> changed, double* waited, std::span<const Field> wanted) {
   if (plan.links.empty()) return 0;
+  const FieldLists fields = fields_sent(particles, wanted);
   constexpr int kTag = 0x5052;  // "PR"
   std::vector<std::vector<std::byte>> out(plan.links.size());
   std::vector<MPI_Request> requests(plan.links.size());
@@ -200,11 +215,11 @@ std::size_t sync_proxies(Particles& particles, space::Space& space, const ProxyP
         }
     }
     const std::size_t head = sizeof(std::int32_t) + sizeof(LeafRef) * refs.size();
-    out[l].resize(head + message_bytes(particles, space, leaves));
+    out[l].resize(head + message_bytes(space, leaves, fields));
     const auto n = std::int32_t(refs.size());
     std::memcpy(out[l].data(), &n, sizeof n);
     if (n) std::memcpy(out[l].data() + sizeof n, refs.data(), sizeof(LeafRef) * refs.size());
-    transfer(particles, space, leaves, out[l].data() + head, true);
+    transfer(particles, space, leaves, out[l].data() + head, true, fields);
     if (out[l].size() > std::size_t(INT32_MAX))
       throw ExchangeError("sync_proxies: " + std::to_string(out[l].size()) + " bytes to rank " +
                           std::to_string(link.rank) + " exceed one MPI message");
@@ -238,10 +253,10 @@ std::size_t sync_proxies(Particles& particles, space::Space& space, const ProxyP
       leaves.push_back(plan.leaves[std::size_t(r.top)][std::size_t(r.position)]);
     }
     const std::size_t head = sizeof(std::int32_t) + sizeof(LeafRef) * refs.size();
-    if (head + message_bytes(particles, space, leaves) != in.size())
+    if (head + message_bytes(space, leaves, fields) != in.size())
       throw ExchangeError("sync_proxies: " + std::to_string(in.size()) + " bytes from rank " +
                           std::to_string(link.rank) + " do not fit the leaves they name here");
-    transfer(particles, space, leaves, in.data() + head, false);
+    transfer(particles, space, leaves, in.data() + head, false, fields);
   }
   MPI_Waitall(int(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
   return sent;

@@ -66,9 +66,11 @@ std::int64_t fetch_proxies(particles::Particles& local, const TopGrid& grid, con
 /// MPI_Probe). The parents' bounds follow from their leaves (Space::bounds_at). The space must
 /// have been built with the proxies of `plan` (Space::rebuild with Ownership::proxies) and
 /// index_proxy_cells called: sender and receiver then hold the same tree for every cell.
-/// Returns the bytes this rank sent; adds to `waited` (when given) the seconds spent waiting for
-/// the linked ranks' messages to arrive (MPI_Probe).
+/// `fields`: only these (of those the stores have; empty: every field). Returns the bytes this
+/// rank sent; adds to `waited` (when given) the seconds spent waiting for the linked ranks'
+/// messages to arrive (MPI_Probe).
 std::size_t sync_proxies(particles::Particles& particles, space::Space& space, const ProxyPlan& plan,
-                         MPI_Comm comm, std::span<const std::uint8_t> changed = {}, double* waited = nullptr);
+                         MPI_Comm comm, std::span<const std::uint8_t> changed = {}, double* waited = nullptr,
+                         std::span<const particles::Field> fields = {});
 
 }  // namespace banyan::domain

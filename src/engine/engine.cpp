@@ -235,6 +235,9 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
     settings.kernel_support_factor = std::max(settings.kernel_support_factor, m->kernel_support_factor());
     drift_every_leaf_ = drift_every_leaf_ || m->reads_every_cell();
     proxies_everywhere_ = proxies_everywhere_ || m->reads_every_cell();
+    for (auto [phase, list] : {std::pair{CrossRead::forces, &force_fields_}, std::pair{CrossRead::wake_up, &wake_up_fields_}})
+      for (auto f : m->fields_read_across_cells(phase))
+        if (std::find(list->begin(), list->end(), f) == list->end()) list->push_back(f);
     neighbour_search_factor_ = std::max(neighbour_search_factor_, m->neighbour_search_factor());
     h_growth_bound_ = std::max(h_growth_bound_, m->smoothing_length_growth_bound());
   }
@@ -492,7 +495,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
   // Several ranks: the proxies then take their owners' new values (engine_domain.cpp).
   auto measure_active = [&] {
     for (auto leaf : active_leaves) space_.measure_positions(particles_, leaf);
-    sync_proxies();
+    sync_proxies(Sync::for_forces);
     space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
   };
   const bool dump = dump_tasks_every_ > 0 && state_.step % dump_tasks_every_ == 0;
@@ -589,7 +592,9 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     for (auto& m : modules_) m->add_tasks(step);
     run_graph("force", "force");
   }
-  sync_proxies();  // the new time bins, for the limiter of the neighbours on other ranks
+  // The new time bins, for the limiter of the neighbours on other ranks; everything when no
+  // opening kick follows (the step's last sync).
+  sync_proxies(opening ? Sync::for_wake_up : Sync::changed);
 
   // Phase 3: what reads the neighbours' new time bins (the limiter's wake-up), opening kick.
   if (opening) {
@@ -608,7 +613,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
         cell_changed_[c] = 0;
         mark_changed(space::CellIndex(c));
       }
-    sync_proxies();
+    sync_proxies(Sync::changed);
   }
   timers_.busy_fraction = wall_ns_ > 0 ? double(busy_ns_) / double(wall_ns_) : 0;
 }
@@ -728,7 +733,7 @@ void Engine::start() {
   for (auto leaf : space_.leaves())
     if (space_.cells()[leaf].size() && space_.is_local(leaf)) graph_.add_task(kick1_type_, leaf);
   run_tasks("opening kick", false, true);
-  sync_proxies(true);
+  sync_proxies(Sync::everything);
 }
 
 void Engine::one_step() {
@@ -833,6 +838,7 @@ void Engine::begin_segment() {
   for (auto leaf : space_.leaves())
     if (space_.cells()[leaf].size()) graph_.add_task(kick1_type_, leaf);
   run_tasks("opening kick", false, true);
+  sync_proxies(Sync::everything);  // new step ends, bins and velocities of every particle
   space_.bounds_at(0, timeline_.time_base(), h_growth_bound_);
   // Outputs after the segment's start (those at its start were the old segment's end).
   state_.ti_next_snapshot = next_output_tick(timeline_, scene_.params.get_real("Snapshots", "time_first"),

@@ -118,9 +118,12 @@ class Engine {
   /// dropped, the grid is computed from every rank's particles, the top cells are partitioned
   /// again when the grid changed, particles migrate to their owners and the proxies are fetched.
   void rebuild_space(timestep::IntegerTime ti);
-  /// Brings every proxy up to its owner's particles and cell state (domain::sync_proxies): the
-  /// top cells marked changed and those of the active leaves (`all`: every one).
-  void sync_proxies(bool all = false);
+  /// What a sync of the proxies sends: the fields the next phase reads (the leaves stay marked
+  /// changed), or every field of the changed leaves, or every field of every leaf.
+  enum class Sync { for_forces, for_wake_up, changed, everything };
+  /// Brings the proxies up to their owners' particles and cell state (domain::sync_proxies):
+  /// the leaves marked changed and the active ones.
+  void sync_proxies(Sync what);
   /// Owners of the top cells of `grid` from a METIS partition of the global particle counts, or
   /// with `measured` of the task time measured per top cell since the last partition.
   /// `counts`: particles per top cell, gas then collisionless (2 x cells; empty: from the
@@ -236,6 +239,8 @@ class Engine {
   /// Per cell: 1 for a leaf whose particles or state changed since the last sync_proxies (a
   /// drift, the tasks of an active leaf, a wake-up): only those are sent. Per cell: its top cell.
   std::vector<std::uint8_t> changed_cell_;
+  /// The fields the modules read across cells in the force graph and after it.
+  std::vector<particles::Field> force_fields_, wake_up_fields_;
   /// Scheduler:repartition_threshold, a repartition decided for the next rebuild (which comes
   /// when the cells need it, as without repartitions: results do not change), and this
   /// rank's task time per top cell since the last partition (its weights).

@@ -349,14 +349,20 @@ void Engine::restore_space() {
   index_top_cells();
 }
 
-void Engine::sync_proxies(bool all) {
+void Engine::sync_proxies(Sync what) {
   if (comm_ == MPI_COMM_NULL) return;
   const auto t0 = std::chrono::steady_clock::now();
   for (auto leaf : active_leaves_) mark_changed(leaf);
-  exchange_bytes_ += double(domain::sync_proxies(particles_, space_, proxies_, comm_,
-                                                 all ? std::span<const std::uint8_t>{} : changed_cell_,
-                                                 &exchange_wait_seconds_));
-  std::fill(changed_cell_.begin(), changed_cell_.end(), 0);
+  // Mid-step: the fields the next phase reads, of what changed since the step began; at its
+  // end every field of it, which leaves every proxy equal to its owner's particles.
+  const std::span<const particles::Field> fields = what == Sync::for_forces    ? std::span(force_fields_)
+                                                  : what == Sync::for_wake_up ? std::span(wake_up_fields_)
+                                                                              : std::span<const particles::Field>{};
+  exchange_bytes_ += double(domain::sync_proxies(
+      particles_, space_, proxies_, comm_,
+      what == Sync::everything ? std::span<const std::uint8_t>{} : std::span<const std::uint8_t>(changed_cell_),
+      &exchange_wait_seconds_, fields));
+  if (what == Sync::changed || what == Sync::everything) std::fill(changed_cell_.begin(), changed_cell_.end(), 0);
   exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 

@@ -56,6 +56,13 @@ struct StepTasks {
   std::span<std::uint8_t> particles_changed = {};
 };
 
+/// The phases of a step after which the proxies (copies of other ranks' cells) are brought up
+/// to their owners' values, by what the next phase reads of them.
+enum class CrossRead {
+  forces,   ///< the force graph, after the density pass (add_tasks' tasks)
+  wake_up,  ///< add_post_timestep_tasks' tasks, after the force graph
+};
+
 class PhysicsModule {
  public:
   virtual ~PhysicsModule() = default;
@@ -105,6 +112,15 @@ class PhysicsModule {
   virtual double neighbour_search_factor() const { return 0; }
   /// Largest factor one drift can grow a smoothing length by (bounds h in cells not drifted).
   virtual double smoothing_length_growth_bound() const { return 1; }
+  /// The fields of other cells' particles this module's tasks of `phase` read (besides their
+  /// cells' bounds): what several ranks send of the proxies before that phase. A field written
+  /// by an earlier phase of the step and read by this one must be listed (the MPI tests compare
+  /// runs on 1 and N ranks bit for bit, which finds an omission); at the end of a step every
+  /// field of what changed is sent.
+  virtual std::vector<particles::Field> fields_read_across_cells(CrossRead phase) const {
+    (void)phase;
+    return {};
+  }
   /// Called after the space was rebuilt (cells renumbered, particles re-sorted).
   virtual void on_rebuild(const space::Space& space) { (void)space; }
 };

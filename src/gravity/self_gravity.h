@@ -36,6 +36,12 @@ class SelfGravity final : public engine::PhysicsModule {
   double potential_energy(const particles::Particles& particles) const override;
   void on_rebuild(const space::Space& space) override;
   bool reads_every_cell() const override { return true; }
+  /// The walk reads the tree built in the pre-force graph from positions drifted on each rank;
+  /// positions and masses stand for it.
+  std::vector<particles::Field> fields_read_across_cells(engine::CrossRead phase) const override {
+    if (phase == engine::CrossRead::forces) return {particles::Field::coordinates, particles::Field::masses};
+    return {};
+  }
 
   /// The solver (tests, benchmarks).
   const GravityTree& tree() const { return tree_; }

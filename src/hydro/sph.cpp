@@ -646,6 +646,18 @@ void Sph::add_tasks(engine::StepTasks& step) {
   }
 }
 
+std::vector<particles::Field> Sph::fields_read_across_cells(engine::CrossRead phase) const {
+  using F = Field;
+  if (phase == engine::CrossRead::wake_up)  // limiter_cells: positions, supports, bins, step ends
+    return {F::coordinates, F::smoothing_length, F::time_bin, F::ti_end};
+  // The force loop's neighbour (force_cells, PackedCell::pack), and what an active proxy's
+  // init_particle reads to advance its viscosity switch as its owner does.
+  return {F::coordinates, F::predicted_velocity, F::masses,          F::smoothing_length,
+          F::density,     F::pressure,           F::grad_h_term,     F::sound_speed,
+          F::viscosity_alpha, F::balsara_switch, F::predicted_internal_energy, F::time_bin,
+          F::ti_begin,    F::ti_end,             F::velocity_divergence};
+}
+
 void Sph::add_post_timestep_tasks(engine::StepTasks& step) {
   if (!settings_.limiter) return;
   space_ = &step.space;

@@ -59,6 +59,7 @@ class Sph final : public engine::PhysicsModule {
   bool pre_force_needs_rerun() override;
   void add_tasks(engine::StepTasks& step) override;
   void add_post_timestep_tasks(engine::StepTasks& step) override;
+  std::vector<particles::Field> fields_read_across_cells(engine::CrossRead phase) const override;
   std::vector<std::string> task_type_names() const override;
   void init_particle(particles::ParticleStore& store, std::size_t i) const override;
   double max_timestep(const particles::ParticleStore& store, std::size_t i) const override;
