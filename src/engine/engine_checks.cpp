@@ -119,7 +119,6 @@ void Engine::fail_non_finite(const std::string& what, const std::string& where) 
     os << "; the dump snapshot " << dump.string() << " could not be written: " << e.what();
   }
   log(os.str(), false);
-  if (comm_ != MPI_COMM_NULL) os << " (rank " << rank_ << " of " << ranks_ << ")";
   throw NumericalError(os.str());
 }
 

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <fstream>
 #include <iterator>
+#include <regex>
 
 #include "io/hdf5_file.h"
 #include "io/snapshot.h"
@@ -309,6 +310,48 @@ BOOST_AUTO_TEST_CASE(a_checkpoint_resumes_on_any_number_of_ranks_as_if_the_run_h
     BOOST_TEST(same_snapshots(ref, run, why, true) == 3,
                c.scene << " " << c.before << " -> " << c.after << " ranks: " << why);
   }
+}
+
+BOOST_AUTO_TEST_CASE(a_non_finite_value_on_one_of_two_ranks_ends_the_job_with_exit_3) {
+  // Two neighbours approach at 1e154 with u = 1e300 (as in tests/extremes/test_failures.cpp):
+  // the viscous acceleration overflows in the force loop of step 0. With check_finite the rank
+  // that computes it stops, and MPI_Abort ends the other rank, which would wait for it in the
+  // next exchange, with the one-rank exit code (3) and the one-rank message; no hang (timeout
+  // 120). (A NaN in the file itself is refused by the reader, exit 2.)
+  auto dir = scratch_dir("mpi_nan");
+  std::ofstream(dir / "nan.yml") << "Scene:\n  dimension: 3\n  boundary: periodic\n  hydro: true\n"
+                                    "TimeIntegration:\n  time_end: 0.1\nScheduler:\n  check_finite: true\n"
+                                    "Restarts:\n  enable: false\n";
+  const int n = 8;
+  {
+    auto p = banyan::particles::Particles::for_modules(
+        banyan::scene::Scene::load((dir / "nan.yml").string(), {"InitialConditions:generator:uniform"}).modules);
+    auto& g = p.gas();
+    g.resize(std::size_t(n) * n * n);
+    using banyan::particles::Field;
+    for (std::size_t i = 0; i < g.size(); ++i) {
+      const std::size_t ijk[3] = {i / (n * n), (i / n) % n, i % n};
+      for (int d = 0; d < 3; ++d) g.data<double>(Field::coordinates, d)[i] = (double(ijk[d]) + 0.5) / n;
+      g.data<double>(Field::masses)[i] = 1.0 / (n * n * n);
+      g.data<double>(Field::smoothing_length)[i] = 1.2348 / n;
+      g.data<double>(Field::internal_energy)[i] = i == 300 || i == 301 ? 1e300 : 1.0;
+      if (i == 300 || i == 301) g.data<double>(Field::velocities, 2)[i] = i == 300 ? 1e154 : -1e154;
+      g.data<std::uint64_t>(Field::particle_ids)[i] = i + 1;
+    }
+    banyan::io::write_initial_conditions(dir / "nan.hdf5", p, {1, 1, 1}, 3);
+  }
+  const std::string args = "run " + (dir / "nan.yml").string() + " -P InitialConditions:file_name:" +
+                           (dir / "nan.hdf5").string() + " --quiet --threads 1 --output " + (dir / "out").string();
+  std::string one;
+  BOOST_TEST(run_command("timeout 120 " + banyan_exe() + " " + args, &one) == 3, one);
+  int st;
+  auto out = mpirun(2, args, st);
+  BOOST_TEST(st == 3, out);
+  // The rank that stopped names the value, the particle and the task, as one rank does.
+  const std::regex named("non-finite [A-Za-z]+\\[[0-2]\\]=-?(inf|nan) of particle ID 30[12] \\(PartType0\\) at step 0");
+  BOOST_TEST(std::regex_search(one, named), one);
+  BOOST_TEST(std::regex_search(out, named), out);
+  BOOST_TEST(count(out, "of 2): ") >= 1, out);
 }
 
 BOOST_AUTO_TEST_CASE(what_several_ranks_do_not_do_yet_is_refused_once_with_exit_2) {
