@@ -1,5 +1,7 @@
 #include "domain/cell_packets.h"
 
+#include "base/byte_io.h"
+
 #include <algorithm>
 #include <climits>
 #include <cstring>
@@ -55,21 +57,6 @@ void append_particles(particles::Particles& p, std::span<const std::byte> bytes,
   if (at != bytes.size()) throw std::runtime_error("a cell's message has bytes beyond its particles");
 }
 
-namespace {
-template <class T>
-void put(std::vector<std::byte>& out, const T& v) {
-  const auto* b = reinterpret_cast<const std::byte*>(&v);
-  out.insert(out.end(), b, b + sizeof(T));
-}
-template <class T>
-T take(std::span<const std::byte>& in) {
-  if (in.size() < sizeof(T)) throw std::runtime_error("a cell message is truncated");
-  T v;
-  std::memcpy(&v, in.data(), sizeof(T));
-  in = in.subspan(sizeof(T));
-  return v;
-}
-}  // namespace
 
 std::vector<CellPacket> route_packets(const std::vector<CellPacket>& mine,
                                       const std::vector<std::vector<std::int32_t>>& recipients, MPI_Comm comm) {
@@ -81,10 +68,10 @@ std::vector<CellPacket> route_packets(const std::vector<CellPacket>& mine,
       throw ExchangeError("route_packets: top cell " + std::to_string(p.top) + " outside the grid");
     for (auto r : recipients[std::size_t(p.top)]) {
       auto& out = to[std::size_t(r)];
-      put(out, p.top);
-      for (auto c : p.count) put(out, c);
-      put(out, std::uint64_t(p.tree.size()));
-      put(out, std::uint64_t(p.particles.size()));
+      put_bytes(out, p.top);
+      for (auto c : p.count) put_bytes(out, c);
+      put_bytes(out, std::uint64_t(p.tree.size()));
+      put_bytes(out, std::uint64_t(p.particles.size()));
       out.insert(out.end(), p.tree.begin(), p.tree.end());
       out.insert(out.end(), p.particles.begin(), p.particles.end());
     }
@@ -114,11 +101,13 @@ std::vector<CellPacket> route_packets(const std::vector<CellPacket>& mine,
   MPI_Alltoallv(send.data(), sc.data(), sd.data(), MPI_BYTE, recv.data(), rc.data(), rd.data(), MPI_BYTE, comm);
   std::vector<CellPacket> out;
   std::span<const std::byte> in(recv);
+  constexpr const char* kWhat = "a cell message";
   while (!in.empty()) {
     CellPacket p;
-    p.top = take<std::int32_t>(in);
-    for (auto& c : p.count) c = take<std::uint64_t>(in);
-    const auto tree_bytes = take<std::uint64_t>(in), particle_bytes_n = take<std::uint64_t>(in);
+    p.top = take_bytes<std::int32_t>(in, kWhat);
+    for (auto& c : p.count) c = take_bytes<std::uint64_t>(in, kWhat);
+    const auto tree_bytes = take_bytes<std::uint64_t>(in, kWhat);
+    const auto particle_bytes_n = take_bytes<std::uint64_t>(in, kWhat);
     if (in.size() < tree_bytes + particle_bytes_n) throw std::runtime_error("a cell message is truncated");
     p.tree.assign(in.begin(), in.begin() + std::ptrdiff_t(tree_bytes));
     in = in.subspan(tree_bytes);

@@ -185,6 +185,17 @@ TopGrid top_grid_of(const space::Space& space) {
   return g;
 }
 
+TopGrid top_grid_of(const space::SpaceSettings& settings, const space::TopGeometry& geometry) {
+  TopGrid t;
+  t.dimension = settings.dimension;
+  t.periodic = settings.periodic;
+  t.box = settings.box;
+  t.dims = geometry.dims;
+  t.origin = geometry.origin;
+  t.width = geometry.width;
+  return t;
+}
+
 Bounds global_bounds(const Particles& local, int dimension, MPI_Comm comm) {
   constexpr double inf = std::numeric_limits<double>::infinity();
   Bounds mine{{inf, inf, inf}, {-inf, -inf, -inf}}, out = mine;

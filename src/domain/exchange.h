@@ -26,6 +26,8 @@
 
 namespace banyan::space {
 class Space;
+struct SpaceSettings;
+struct TopGeometry;
 }
 
 namespace banyan::domain {
@@ -56,6 +58,8 @@ struct TopGrid {
 
 /// The grid of a built space (Space::rebuild done). Local.
 TopGrid top_grid_of(const space::Space& space);
+/// The grid a space with `settings` builds on `geometry` (Space::top_grid). Local.
+TopGrid top_grid_of(const space::SpaceSettings& settings, const space::TopGeometry& geometry);
 
 /// Smallest and largest coordinate per dimension over all ranks' particles (+inf / -inf where
 /// there are none): what an open box's grid is sized from. Exact (MPI_MIN / MPI_MAX).

@@ -24,6 +24,7 @@
 #include <cstring>
 #include <sstream>
 
+#include "base/byte_io.h"
 #include "base/mpi.h"
 #include "domain/cell_packets.h"
 #include "domain/exchange.h"
@@ -36,16 +37,6 @@ namespace banyan::engine {
 using timestep::IntegerTime;
 
 namespace {
-domain::TopGrid top_grid_from(const space::SpaceSettings& settings, const space::TopGeometry& g) {
-  domain::TopGrid t;
-  t.dimension = settings.dimension;
-  t.periodic = settings.periodic;
-  t.box = settings.box;
-  t.dims = g.dims;
-  t.origin = g.origin;
-  t.width = g.width;
-  return t;
-}
 bool same_grid(const space::TopGeometry& a, const space::TopGeometry& b) {
   return a.dims == b.dims && a.origin == b.origin && a.width == b.width;
 }
@@ -100,7 +91,7 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
   // Vertex weights: the particles of each top cell over all ranks (before any step was
   // measured, as SWIFT's initial partition); edges: the pair stencil. Rank 0 partitions and
   // broadcasts (there is no ParMETIS in Debian; SWIFT does the same without it).
-  const auto tg = top_grid_from(space_.settings(), grid);
+  const auto tg = domain::top_grid_of(space_.settings(), grid);
   if (all.empty()) {
     std::vector<std::int64_t> mine(2 * grid.cells(), 0);
     all.assign(2 * grid.cells(), 0);
@@ -179,7 +170,7 @@ void Engine::rebuild_space(IntegerTime ti) {
   repartition_pending_ = false;
   // 4. Migration to the owners, then the proxies.
   const auto t0 = std::chrono::steady_clock::now();
-  const auto tg = top_grid_from(space_.settings(), grid);
+  const auto tg = domain::top_grid_of(space_.settings(), grid);
   const auto moved = domain::exchange_particles(particles_, domain::owner_of_particles(particles_, tg, owner_), comm_);
   proxies_ = domain::proxy_plan(tg, owner_, rank_, proxies_everywhere_);
   proxies_.proxy_particles = domain::fetch_proxies(particles_, tg, proxies_, comm_);
@@ -204,19 +195,7 @@ void Engine::index_top_cells() {
 }
 
 namespace {
-template <class T>
-void put(std::vector<std::byte>& out, const T& v) {
-  const auto* b = reinterpret_cast<const std::byte*>(&v);
-  out.insert(out.end(), b, b + sizeof(T));
-}
-template <class T>
-T take(std::span<const std::byte>& in) {
-  if (in.size() < sizeof(T)) throw InputError("checkpoint cell trees are truncated");
-  T v;
-  std::memcpy(&v, in.data(), sizeof(T));
-  in = in.subspan(sizeof(T));
-  return v;
-}
+constexpr const char* kTrees = "the checkpoint cell trees";
 /// The header of a checkpoint's cell trees: the grid and the rebuild it was built by (written
 /// field by field: the same bytes on every rank, no padding).
 struct TreesHeader {
@@ -225,11 +204,15 @@ struct TreesHeader {
   double rebuild_radius = 0;
   static constexpr std::uint64_t kBytes = 3 * 4 + 6 * 8 + 8 + 8;
   void write(std::vector<std::byte>& out) const {
-    put(out, grid.dims), put(out, grid.origin), put(out, grid.width), put(out, rebuilds), put(out, rebuild_radius);
+    put_bytes(out, grid.dims), put_bytes(out, grid.origin), put_bytes(out, grid.width);
+    put_bytes(out, rebuilds), put_bytes(out, rebuild_radius);
   }
   void read(std::span<const std::byte>& in) {
-    grid.dims = take<std::array<int, 3>>(in), grid.origin = take<std::array<double, 3>>(in);
-    grid.width = take<std::array<double, 3>>(in), rebuilds = take<long long>(in), rebuild_radius = take<double>(in);
+    grid.dims = take_bytes<std::array<int, 3>>(in, kTrees);
+    grid.origin = take_bytes<std::array<double, 3>>(in, kTrees);
+    grid.width = take_bytes<std::array<double, 3>>(in, kTrees);
+    rebuilds = take_bytes<long long>(in, kTrees);
+    rebuild_radius = take_bytes<double>(in, kTrees);
   }
 };
 }  // namespace
@@ -238,16 +221,16 @@ void Engine::write_checkpoint_parts(const std::filesystem::path& dir) {
   std::vector<std::byte> trees(sizeof io::kCellTreesMagic);
   std::memcpy(trees.data(), io::kCellTreesMagic, sizeof io::kCellTreesMagic);
   const TreesHeader head{space_.top_geometry(), space_.rebuild_count(), space_.rebuild_radius()};
-  put(trees, TreesHeader::kBytes);
+  put_bytes(trees, TreesHeader::kBytes);
   head.write(trees);
   // One record per top cell of this rank, in cell order, as local_particles() orders them.
   for (auto t : space_.top_cells()) {
     if (!space_.is_local(t)) continue;
     const auto& c = space_.cells()[t];
     const auto tree = space_.tree_of(t);
-    put(trees, std::int32_t(t));
-    for (int s = 0; s < particles::kSpeciesCount; ++s) put(trees, std::uint64_t(c.count[s]));
-    put(trees, std::uint64_t(tree.size()));
+    put_bytes(trees, std::int32_t(t));
+    for (int s = 0; s < particles::kSpeciesCount; ++s) put_bytes(trees, std::uint64_t(c.count[s]));
+    put_bytes(trees, std::uint64_t(tree.size()));
     trees.insert(trees.end(), tree.begin(), tree.end());
   }
   io::write_checkpoint(dir, scene_.params.to_yaml(), state_, local_particles(particles_), trees,
@@ -270,14 +253,14 @@ void Engine::restore_space() {
   std::span<const std::byte> in(restored_space_);
   if (in.size() >= sizeof io::kCellTreesMagic && std::memcmp(in.data(), io::kCellTreesMagic, sizeof io::kCellTreesMagic) == 0) {
     in = in.subspan(sizeof io::kCellTreesMagic);
-    if (take<std::uint64_t>(in) != TreesHeader::kBytes) throw InputError("checkpoint cell trees: unknown header");
+    if (take_bytes<std::uint64_t>(in, kTrees) != TreesHeader::kBytes) throw InputError("checkpoint cell trees: unknown header");
     head.read(in);
     std::array<std::size_t, particles::kSpeciesCount> at{};
     while (!in.empty()) {
       domain::CellPacket p;
-      p.top = take<std::int32_t>(in);
-      for (auto& c : p.count) c = take<std::uint64_t>(in);
-      const auto n = take<std::uint64_t>(in);
+      p.top = take_bytes<std::int32_t>(in, kTrees);
+      for (auto& c : p.count) c = take_bytes<std::uint64_t>(in, kTrees);
+      const auto n = take_bytes<std::uint64_t>(in, kTrees);
       if (in.size() < n) throw InputError("checkpoint cell trees are truncated");
       p.tree.assign(in.begin(), in.begin() + std::ptrdiff_t(n));
       in = in.subspan(n);
@@ -320,7 +303,7 @@ void Engine::restore_space() {
       for (int s = 0; s < particles::kSpeciesCount; ++s) counts[std::size_t(s) * ntop + std::size_t(p.top)] += std::int64_t(p.count[s]);
     MPI_Allreduce(MPI_IN_PLACE, counts.data(), int(counts.size()), MPI_INT64_T, MPI_SUM, comm_);
     partition_top_cells(head.grid, false, counts);
-    const auto tg = top_grid_from(space_.settings(), head.grid);
+    const auto tg = domain::top_grid_of(space_.settings(), head.grid);
     std::vector<std::vector<std::int32_t>> recipients(ntop);
     for (std::size_t t = 0; t < ntop; ++t) recipients[t].push_back(owner_[t]);
     for (int r = 0; r < ranks_; ++r)

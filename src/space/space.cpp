@@ -7,6 +7,7 @@
 #include <stdexcept>
 #include <type_traits>
 
+#include "base/byte_io.h"
 #include "base/error.h"
 
 namespace banyan::space {
@@ -415,9 +416,7 @@ bool Space::needs_rebuild(const DriftMeasure& m, double support_factor) const {
 namespace {
 template <class T>
 void put(std::vector<std::byte>& out, const T& v) {
-  static_assert(std::is_trivially_copyable_v<T>);
-  const auto* b = reinterpret_cast<const std::byte*>(&v);
-  out.insert(out.end(), b, b + sizeof(T));
+  put_bytes(out, v);
 }
 template <class T>
 void put_vector(std::vector<std::byte>& out, const std::vector<T>& v) {
@@ -427,9 +426,7 @@ void put_vector(std::vector<std::byte>& out, const std::vector<T>& v) {
 }
 template <class T>
 void get(std::span<const std::byte>& in, T& v) {
-  if (in.size() < sizeof(T)) throw std::runtime_error("space state truncated");
-  std::memcpy(&v, in.data(), sizeof(T));
-  in = in.subspan(sizeof(T));
+  v = take_bytes<T>(in, "space state");
 }
 template <class T>
 void get_vector(std::span<const std::byte>& in, std::vector<T>& v) {
@@ -600,27 +597,16 @@ std::vector<CellIndex> Space::subtree(CellIndex top) const {
 
 template <class F>
 void Space::for_each_stencil_index(int i, int j, int k, F&& f) const {
-  const int dim = settings_.dimension;
-  const int rx = dim > 0 ? 1 : 0, ry = dim > 1 ? 1 : 0, rz = dim > 2 ? 1 : 0;
-  for (int dk = -rz; dk <= rz; ++dk)
-    for (int dj = -ry; dj <= ry; ++dj)
-      for (int di = -rx; di <= rx; ++di) {
-        int n[3] = {i + di, j + dj, k + dk};
-        bool outside = false;
-        for (int d = 0; d < 3; ++d) {
-          if (n[d] >= 0 && n[d] < cdim_[d]) continue;
-          if (!settings_.periodic) {
-            outside = true;
-            break;
-          }
-          n[d] += n[d] < 0 ? cdim_[d] : -cdim_[d];
-        }
-        if (!outside) f(std::size_t(n[0]) + std::size_t(cdim_[0]) * (std::size_t(n[1]) + std::size_t(cdim_[1]) * n[2]));
-      }
+  for_each_stencil(i, j, k, [&](std::size_t index, const std::array<double, 3>&) { f(index); });
 }
 
 template <class F>
 void Space::for_each_stencil_cell(int i, int j, int k, F&& f) const {
+  for_each_stencil(i, j, k, [&](std::size_t index, const std::array<double, 3>& shift) { f(top_[index], shift); });
+}
+
+template <class F>
+void Space::for_each_stencil(int i, int j, int k, F&& f) const {
   const int dim = settings_.dimension;
   const int rx = dim > 0 ? 1 : 0, ry = dim > 1 ? 1 : 0, rz = dim > 2 ? 1 : 0;
   for (int dk = -rz; dk <= rz; ++dk)
@@ -640,7 +626,8 @@ void Space::for_each_stencil_cell(int i, int j, int k, F&& f) const {
           shift[d] = -wrap * settings_.box[d];
         }
         if (outside) continue;
-        f(top_[n[0] + cdim_[0] * (n[1] + cdim_[1] * n[2])], shift);
+        f(std::size_t(n[0]) + std::size_t(cdim_[0]) * (std::size_t(n[1]) + std::size_t(cdim_[1]) * std::size_t(n[2])),
+          shift);
       }
 }
 

@@ -216,6 +216,9 @@ class Space {
   /// before top_ is built).
   template <class F>
   void for_each_stencil_index(int i, int j, int k, F&& f) const;
+  /// Both: f(linear index, shift) for each top cell of the stencil.
+  template <class F>
+  void for_each_stencil(int i, int j, int k, F&& f) const;
   /// Cell::foreign of every cell and foreign_neighbours() from owner_ and rank_.
   void apply_ownership();
 

@@ -181,13 +181,7 @@ void check_scene(const Scene& scene, Rule rule) {
     MPI_Allreduce(&mine, &global.interaction_radius, 1, MPI_DOUBLE, MPI_MAX, world());
   }
   const space::TopGeometry g = space::Space::top_grid(settings, global);
-  TopGrid grid;
-  grid.dimension = settings.dimension;
-  grid.periodic = settings.periodic;
-  grid.box = settings.box;
-  grid.dims = g.dims;
-  grid.origin = g.origin;
-  grid.width = g.width;
+  const TopGrid grid = top_grid_of(settings, g);
   const std::vector<std::int32_t> owner = owners(g, rule, size);
   Particles local = distribute_initial_conditions(std::move(held), grid, owner, world());
   space::Space sp(settings);
