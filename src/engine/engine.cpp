@@ -208,9 +208,6 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
     rank_ = mpi::rank();
     ranks_ = mpi::size();
     // What several ranks do not do yet stops here, on every rank alike (the scene is the same).
-    const std::string on = "on " + std::to_string(ranks_) + " MPI ranks";
-    if (scene_.time.global_timestep)
-      throw InputError("TimeIntegration:global_timestep " + on + ": not implemented yet; use hierarchical time-steps");
   }
   drift_every_leaf_ = scene_.params.get_bool("Scheduler", "drift_all");
   dump_tasks_every_ = static_cast<int>(scene_.params.get_int("Scheduler", "dump_tasks"));
@@ -288,17 +285,18 @@ void Engine::register_task_types() {
     space_.measure_leaf(particles_, t.ci);  // new velocities and step ends
   });
   global_dt_type_ = registry_.register_type("global_timestep", [this](const Task&, int) {
-    // Every particle is active with global time-steps: all take the smallest bin.
+    // Every particle is active with global time-steps: all take the smallest bin (of this
+    // rank's particles; several ranks agree on the smallest after the graph: agree_global_bin).
     int b = timestep::kMaxTimeBins;
-    for (const auto& store : particles_.species)
-      for (std::size_t i = 0; i < store.size(); ++i)
-        b = std::min<int>(b, store.data<std::int8_t>(Field::time_bin)[i]);
+    for_each_local_range([&](particles::ParticleStore& store, std::size_t first, std::size_t last) {
+      const auto* bin = store.data<std::int8_t>(Field::time_bin);
+      for (std::size_t i = first; i < last; ++i) b = std::min<int>(b, bin[i]);
+    });
     global_bin_ = b;
-    for (auto& store : particles_.species) {
-      if (store.empty()) continue;
+    for_each_local_range([&](particles::ParticleStore& store, std::size_t first, std::size_t last) {
       auto* bin = store.data<std::int8_t>(Field::time_bin);
-      std::fill(bin, bin + store.size(), static_cast<std::int8_t>(b));
-    }
+      std::fill(bin + first, bin + last, static_cast<std::int8_t>(b));
+    });
   });
   for (auto& m : modules_) m->register_task_types(registry_);
 }
@@ -592,6 +590,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     for (auto& m : modules_) m->add_tasks(step);
     run_graph("force", "force");
   }
+  if (more_steps && scene_.time.global_timestep) agree_global_bin();
   // The new time bins, for the limiter of the neighbours on other ranks; everything when no
   // opening kick follows (the step's last sync).
   sync_proxies(opening ? Sync::for_wake_up : Sync::changed);
@@ -834,6 +833,7 @@ void Engine::begin_segment() {
     for (TaskId t : tstep) graph_.add_dependency(t, global);
   }
   run_tasks("time-step", false, !scene_.time.global_timestep);
+  if (scene_.time.global_timestep) agree_global_bin();
   graph_.clear();
   for (auto leaf : space_.leaves())
     if (space_.cells()[leaf].size()) graph_.add_task(kick1_type_, leaf);

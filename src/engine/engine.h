@@ -144,6 +144,27 @@ class Engine {
   io::SnapshotLayout snapshot_layout() const;
   /// Particles over all ranks.
   long long total_particles() const;
+  /// f(store, first, last) for each species' range of particles of each local top cell (all of
+  /// the stores on one rank).
+  template <class F>
+  void for_each_local_range(F&& f) {
+    for (auto& store : particles_.species) {
+      if (store.empty()) continue;
+      if (comm_ == MPI_COMM_NULL) {
+        f(store, std::size_t(0), store.size());
+        continue;
+      }
+      const int s = static_cast<int>(store.species());
+      for (auto t : space_.top_cells())
+        if (space_.is_local(t)) {
+          const auto& c = space_.cells()[t];
+          f(store, c.first[s], c.first[s] + c.count[s]);
+        }
+    }
+  }
+  /// Global time-steps on several ranks: the smallest of the ranks' global_bin_ for every
+  /// particle (after the graph whose global_timestep task found this rank's).
+  void agree_global_bin();
   /// Several ranks: this rank's part of the checkpoint in `dir` (io::checkpoint_part_name): its
   /// particles and the tree of each of its top cells; rank 0 then removes any other checkpoint.
   void write_checkpoint_parts(const std::filesystem::path& dir);

@@ -184,6 +184,18 @@ void Engine::rebuild_space(IntegerTime ti) {
         false);
 }
 
+void Engine::agree_global_bin() {
+  if (comm_ == MPI_COMM_NULL) return;
+  int b = global_bin_;
+  MPI_Allreduce(MPI_IN_PLACE, &b, 1, MPI_INT, MPI_MIN, comm_);
+  if (b == global_bin_) return;
+  global_bin_ = b;
+  for_each_local_range([&](particles::ParticleStore& store, std::size_t first, std::size_t last) {
+    auto* bin = store.data<std::int8_t>(particles::Field::time_bin);
+    std::fill(bin + first, bin + last, static_cast<std::int8_t>(b));
+  });
+}
+
 void Engine::index_top_cells() {
   // The proxies are fresh copies: nothing changed since.
   const auto& cells = space_.cells();

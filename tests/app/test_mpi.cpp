@@ -113,6 +113,9 @@ BOOST_AUTO_TEST_CASE(hydrodynamics_on_2_and_3_ranks_writes_the_one_rank_snapshot
       {"inputs/sedov_3d.yml", "-P InitialConditions:n:16 -P TimeIntegration:time_end:0.01 -P Snapshots:delta_time:0.005"},
       {"inputs/gresho_2d.yml", "-P InitialConditions:n:32 -P TimeIntegration:time_end:0.05 -P Snapshots:delta_time:0.025"},
       {"inputs/sod_1d.yml", "-P TimeIntegration:time_end:0.05 -P Snapshots:delta_time:0.025"},
+      // Global time-steps: the ranks agree on the smallest bin.
+      {"inputs/sod_1d.yml",
+       "-P TimeIntegration:time_end:0.05 -P Snapshots:delta_time:0.025 -P TimeIntegration:global_timestep:true"},
       // Self-gravity: the tree of every top cell on every rank (proxies of every cell), the walk
       // of each rank's active leaves; Evrard with SPH, Plummer collisionless.
       {"inputs/evrard.yml", "-P InitialConditions:n:2000 -P TimeIntegration:time_end:0.2 -P Snapshots:delta_time:0.1"},
@@ -354,24 +357,13 @@ BOOST_AUTO_TEST_CASE(a_non_finite_value_on_one_of_two_ranks_ends_the_job_with_ex
   BOOST_TEST(count(out, "of 2): ") >= 1, out);
 }
 
-BOOST_AUTO_TEST_CASE(what_several_ranks_do_not_do_yet_is_refused_once_with_exit_2) {
+BOOST_AUTO_TEST_CASE(commands_other_than_run_refuse_several_ranks_once_with_exit_2) {
   auto dir = scratch_dir("mpi_refused");
-  const std::string sedov = source_path("inputs/sedov_3d.yml").string() + " -P InitialConditions:n:8";
-  const std::vector<std::pair<std::string, std::string>> refused = {
-      {sedov + " -P Restarts:enable:false -P TimeIntegration:global_timestep:true",
-       "TimeIntegration:global_timestep on 2 MPI ranks: not implemented yet"},
-  };
-  for (const auto& [args, message] : refused) {
-    int st;
-    auto out = mpirun(2, "run " + args + " --output " + (dir / "out").string(), st);
-    BOOST_TEST(st == 2, out);
-    BOOST_TEST(count(out, message) == 1, out);
-    BOOST_TEST(!fs::exists(dir / "out" / "snapshot_0000.hdf5"));
-  }
   int st;
   auto out = mpirun(2, "ic sedov -o " + (dir / "ics.hdf5").string(), st);
   BOOST_TEST(st == 2, out);
   BOOST_TEST(count(out, "runs on one process") == 1, out);
+  BOOST_TEST(!fs::exists(dir / "ics.hdf5"));
 }
 
 BOOST_AUTO_TEST_CASE(bad_input_on_two_ranks_exits_2_with_one_message) {

@@ -37,7 +37,9 @@ const char* kRunHelp =
     "  --quiet             progress only in run.log\n"
     "  --dump-graph        write the task graphs of the first step as Graphviz dot (graph_1_*.dot)\n"
     "  A file named 'stop' in the output folder, or Restarts:max_run_hours, makes the run write a\n"
-    "  checkpoint and stop cleanly (exit 0).\n";
+    "  checkpoint and stop cleanly (exit 0).\n"
+    "  Under mpirun or srun the run spans the ranks (--threads is per rank): each owns the top cells\n"
+    "  METIS gives it; snapshots are written together; a checkpoint resumes on any number of ranks.\n";
 /// Peak resident memory of this process in MiB (VmHWM of /proc/self/status); NaN without /proc.
 double peak_resident_mib() {
   std::ifstream in("/proc/self/status");
