@@ -67,9 +67,9 @@ FieldLists fields_sent(const Particles& p, std::span<const Field> wanted) {
   return out;
 }
 
-/// Bytes of the particles and states of `leaves` (cell indices), in message order.
+/// Bytes of the particles (`fields`) and, `with_state`, states of `leaves`, in message order.
 std::size_t message_bytes(const space::Space& space, const std::vector<space::CellIndex>& leaves,
-                          const FieldLists& fields) {
+                          const FieldLists& fields, bool with_state) {
   std::array<std::size_t, particles::kSpeciesCount> per{};
   for (int s = 0; s < particles::kSpeciesCount; ++s)
     for (Field f : fields[s]) per[s] += particles::size_of(particles::info(f).type) * particles::info(f).components;
@@ -77,7 +77,7 @@ std::size_t message_bytes(const space::Space& space, const std::vector<space::Ce
   for (auto l : leaves) {
     const auto& c = space.cells()[l];
     for (int s = 0; s < particles::kSpeciesCount; ++s) bytes += c.count[s] * per[s];
-    bytes += sizeof(CellState);
+    if (with_state) bytes += sizeof(CellState);
   }
   return bytes;
 }
@@ -85,7 +85,7 @@ std::size_t message_bytes(const space::Space& space, const std::vector<space::Ce
 /// Packs (pack = true: into `buf`) or unpacks (from `buf`) the leaves: per leaf, per species,
 /// per field, per component, its range of particles; then its state.
 void transfer(Particles& p, space::Space& space, const std::vector<space::CellIndex>& leaves, std::byte* buf,
-              bool pack, const FieldLists& fields) {
+              bool pack, const FieldLists& fields, bool with_state) {
   std::size_t at = 0;
   auto copy = [&](void* data, std::size_t n) {
     if (pack) std::memcpy(buf + at, data, n);
@@ -105,6 +105,7 @@ void transfer(Particles& p, space::Space& space, const std::vector<space::CellIn
           copy(base + (std::size_t(comp) * store.size() + leaf.first[s]) * elem, leaf.count[s] * elem);
       }
     }
+    if (!with_state) continue;
     CellState st = state_of(leaf);
     copy(&st, sizeof st);
     if (!pack) set_state(leaf, st);
@@ -193,73 +194,134 @@ void index_proxy_cells(ProxyPlan& plan, const space::Space& space) {
       }
 }
 
+namespace {
+constexpr int kTagSync = 0x5052, kTagFields = 0x5046;  // "PR", "PF"
+
+/// The message to `link`'s rank: the number of leaves, their references, then their particles
+/// (`fields`) and, `with_state`, their states.
+std::vector<std::byte> build_message(Particles& particles, space::Space& space, const ProxyPlan& plan,
+                                     const ProxyPlan::Link& link, std::span<const std::uint8_t> changed,
+                                     const FieldLists& fields, bool with_state) {
+  std::vector<LeafRef> refs;
+  std::vector<space::CellIndex> leaves;
+  for (auto t : link.send) {
+    const auto& list = plan.leaves[std::size_t(t)];
+    for (std::size_t k = 0; k < list.size(); ++k)
+      if (changed.empty() || changed[std::size_t(list[k])]) {
+        refs.push_back({t, std::int32_t(k)});
+        leaves.push_back(list[k]);
+      }
+  }
+  const std::size_t head = sizeof(std::int32_t) + sizeof(LeafRef) * refs.size();
+  std::vector<std::byte> out(head + message_bytes(space, leaves, fields, with_state));
+  const auto n = std::int32_t(refs.size());
+  std::memcpy(out.data(), &n, sizeof n);
+  if (n) std::memcpy(out.data() + sizeof n, refs.data(), sizeof(LeafRef) * refs.size());
+  transfer(particles, space, leaves, out.data() + head, true, fields, with_state);
+  if (out.size() > std::size_t(INT32_MAX))
+    throw ExchangeError("sync_proxies: " + std::to_string(out.size()) + " bytes to rank " + std::to_string(link.rank) +
+                        " exceed one MPI message");
+  return out;
+}
+
+/// Unpacks a message of `link`'s rank (build_message's) into the proxies.
+void read_message(Particles& particles, space::Space& space, const ProxyPlan& plan, const ProxyPlan::Link& link,
+                  const std::vector<std::byte>& in, const FieldLists& fields, bool with_state) {
+  std::int32_t n = 0;
+  if (in.size() < sizeof n) throw ExchangeError("sync_proxies: an empty message from rank " + std::to_string(link.rank));
+  std::memcpy(&n, in.data(), sizeof n);
+  std::vector<LeafRef> refs(std::size_t(std::max(n, 0)));
+  if (in.size() < sizeof n + sizeof(LeafRef) * refs.size())
+    throw ExchangeError("sync_proxies: a truncated message from rank " + std::to_string(link.rank));
+  if (n) std::memcpy(refs.data(), in.data() + sizeof n, sizeof(LeafRef) * refs.size());
+  // Every leaf must be of a top cell this rank holds a proxy of, from that rank (the trees of
+  // both sides are the same): else the message would be misread.
+  std::vector<space::CellIndex> leaves;
+  leaves.reserve(refs.size());
+  for (const auto& r : refs) {
+    if (!std::binary_search(link.recv.begin(), link.recv.end(), r.top) || r.position < 0 ||
+        std::size_t(r.position) >= plan.leaves[std::size_t(r.top)].size())
+      throw ExchangeError("sync_proxies: rank " + std::to_string(link.rank) + " sent leaf " + std::to_string(r.position) +
+                          " of top cell " + std::to_string(r.top) + ", which is not one of its proxies here");
+    leaves.push_back(plan.leaves[std::size_t(r.top)][std::size_t(r.position)]);
+  }
+  const std::size_t head = sizeof(std::int32_t) + sizeof(LeafRef) * refs.size();
+  if (head + message_bytes(space, leaves, fields, with_state) != in.size())
+    throw ExchangeError("sync_proxies: " + std::to_string(in.size()) + " bytes from rank " + std::to_string(link.rank) +
+                        " do not fit the leaves they name here");
+  transfer(particles, space, leaves, const_cast<std::byte*>(in.data()) + head, false, fields, with_state);
+}
+
+/// Receives the next message of `tag` from `rank` whole (its size from MPI_Probe).
+std::vector<std::byte> receive(int rank, int tag, MPI_Comm comm, double* waited) {
+  MPI_Status status;
+  const double t0 = MPI_Wtime();
+  MPI_Probe(rank, tag, comm, &status);
+  if (waited) *waited += MPI_Wtime() - t0;
+  int bytes = 0;
+  MPI_Get_count(&status, MPI_BYTE, &bytes);
+  std::vector<std::byte> in(static_cast<std::size_t>(bytes));
+  MPI_Recv(in.data(), bytes, MPI_BYTE, rank, tag, comm, MPI_STATUS_IGNORE);
+  return in;
+}
+}  // namespace
+
 std::size_t sync_proxies(Particles& particles, space::Space& space, const ProxyPlan& plan, MPI_Comm comm,
-                         std::span<const std::uint8_t> changed, double* waited, std::span<const Field> wanted) {
+                         std::span<const std::uint8_t> changed, double* waited, std::span<const Field> wanted,
+                         bool with_particles) {
   if (plan.links.empty()) return 0;
-  const FieldLists fields = fields_sent(particles, wanted);
-  constexpr int kTag = 0x5052;  // "PR"
+  const FieldLists fields = with_particles ? fields_sent(particles, wanted) : FieldLists{};
   std::vector<std::vector<std::byte>> out(plan.links.size());
   std::vector<MPI_Request> requests(plan.links.size());
   std::size_t sent = 0;
   for (std::size_t l = 0; l < plan.links.size(); ++l) {
-    const auto& link = plan.links[l];
-    // The message: the number of leaves, their references, then their particles and states.
-    std::vector<LeafRef> refs;
-    std::vector<space::CellIndex> leaves;
-    for (auto t : link.send) {
-      const auto& list = plan.leaves[std::size_t(t)];
-      for (std::size_t k = 0; k < list.size(); ++k)
-        if (changed.empty() || changed[std::size_t(list[k])]) {
-          refs.push_back({t, std::int32_t(k)});
-          leaves.push_back(list[k]);
-        }
-    }
-    const std::size_t head = sizeof(std::int32_t) + sizeof(LeafRef) * refs.size();
-    out[l].resize(head + message_bytes(space, leaves, fields));
-    const auto n = std::int32_t(refs.size());
-    std::memcpy(out[l].data(), &n, sizeof n);
-    if (n) std::memcpy(out[l].data() + sizeof n, refs.data(), sizeof(LeafRef) * refs.size());
-    transfer(particles, space, leaves, out[l].data() + head, true, fields);
-    if (out[l].size() > std::size_t(INT32_MAX))
-      throw ExchangeError("sync_proxies: " + std::to_string(out[l].size()) + " bytes to rank " +
-                          std::to_string(link.rank) + " exceed one MPI message");
-    MPI_Isend(out[l].data(), int(out[l].size()), MPI_BYTE, link.rank, kTag, comm, &requests[l]);
+    out[l] = build_message(particles, space, plan, plan.links[l], changed, fields, true);
+    MPI_Isend(out[l].data(), int(out[l].size()), MPI_BYTE, plan.links[l].rank, kTagSync, comm, &requests[l]);
     sent += out[l].size();
   }
-  std::vector<std::byte> in;
-  for (const auto& link : plan.links) {
-    MPI_Status status;
-    const double t0 = MPI_Wtime();
-    MPI_Probe(link.rank, kTag, comm, &status);
-    if (waited) *waited += MPI_Wtime() - t0;
-    int bytes = 0;
-    MPI_Get_count(&status, MPI_BYTE, &bytes);
-    in.resize(std::size_t(bytes));
-    MPI_Recv(in.data(), bytes, MPI_BYTE, link.rank, kTag, comm, MPI_STATUS_IGNORE);
-    std::int32_t n = 0;
-    std::memcpy(&n, in.data(), sizeof n);
-    std::vector<LeafRef> refs(std::size_t(std::max(n, 0)));
-    if (n) std::memcpy(refs.data(), in.data() + sizeof n, sizeof(LeafRef) * refs.size());
-    // Every leaf must be of a top cell this rank holds a proxy of, from that rank (the trees of
-    // both sides are the same): else the message would be misread.
-    std::vector<space::CellIndex> leaves;
-    leaves.reserve(refs.size());
-    for (const auto& r : refs) {
-      if (!std::binary_search(link.recv.begin(), link.recv.end(), r.top) || r.position < 0 ||
-          std::size_t(r.position) >= plan.leaves[std::size_t(r.top)].size())
-        throw ExchangeError("sync_proxies: rank " + std::to_string(link.rank) + " sent leaf " +
-                            std::to_string(r.position) + " of top cell " + std::to_string(r.top) +
-                            ", which is not one of its proxies here");
-      leaves.push_back(plan.leaves[std::size_t(r.top)][std::size_t(r.position)]);
-    }
-    const std::size_t head = sizeof(std::int32_t) + sizeof(LeafRef) * refs.size();
-    if (head + message_bytes(space, leaves, fields) != in.size())
-      throw ExchangeError("sync_proxies: " + std::to_string(in.size()) + " bytes from rank " +
-                          std::to_string(link.rank) + " do not fit the leaves they name here");
-    transfer(particles, space, leaves, in.data() + head, false, fields);
-  }
+  for (const auto& link : plan.links)
+    read_message(particles, space, plan, link, receive(link.rank, kTagSync, comm, waited), fields, true);
   MPI_Waitall(int(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
   return sent;
+}
+
+std::size_t ProxyFieldsInFlight::post(Particles& particles, space::Space& space, const ProxyPlan& plan,
+                                      MPI_Comm comm, std::span<const std::uint8_t> changed,
+                                      std::span<const Field> wanted) {
+  complete();
+  plan_ = &plan;
+  comm_ = comm;
+  wanted_.assign(wanted.begin(), wanted.end());
+  buffers_.assign(plan.links.size(), {});
+  requests_.assign(plan.links.size(), MPI_REQUEST_NULL);
+  received_.assign(plan.links.size(), 0);
+  const FieldLists fields = fields_sent(particles, wanted);
+  std::size_t sent = 0;
+  for (std::size_t l = 0; l < plan.links.size(); ++l) {
+    buffers_[l] = build_message(particles, space, plan, plan.links[l], changed, fields, false);
+    MPI_Isend(buffers_[l].data(), int(buffers_[l].size()), MPI_BYTE, plan.links[l].rank, kTagFields, comm,
+              &requests_[l]);
+    sent += buffers_[l].size();
+  }
+  return sent;
+}
+
+bool ProxyFieldsInFlight::try_receive(Particles& particles, space::Space& space, std::size_t link) {
+  if (received_.at(link)) return true;
+  int flag = 0;
+  MPI_Status status;
+  MPI_Iprobe(plan_->links[link].rank, kTagFields, comm_, &flag, &status);
+  if (!flag) return false;
+  const auto in = receive(plan_->links[link].rank, kTagFields, comm_, nullptr);
+  read_message(particles, space, *plan_, plan_->links[link], in, fields_sent(particles, wanted_), false);
+  received_[link] = 1;
+  return true;
+}
+
+void ProxyFieldsInFlight::complete() {
+  if (!requests_.empty()) MPI_Waitall(int(requests_.size()), requests_.data(), MPI_STATUSES_IGNORE);
+  requests_.clear();
+  buffers_.clear();
 }
 
 }  // namespace banyan::domain

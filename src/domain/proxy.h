@@ -69,8 +69,33 @@ std::int64_t fetch_proxies(particles::Particles& local, const TopGrid& grid, con
 /// `fields`: only these (of those the stores have; empty: every field). Returns the bytes this
 /// rank sent; adds to `waited` (when given) the seconds spent waiting for the linked ranks'
 /// messages to arrive (MPI_Probe).
+/// `with_particles` false: the leaves' states alone.
 std::size_t sync_proxies(particles::Particles& particles, space::Space& space, const ProxyPlan& plan,
                          MPI_Comm comm, std::span<const std::uint8_t> changed = {}, double* waited = nullptr,
-                         std::span<const particles::Field> fields = {});
+                         std::span<const particles::Field> fields = {}, bool with_particles = true);
+
+/// The particle fields of the changed leaves sent to the linked ranks without waiting (their
+/// states went before, by sync_proxies without particles): each rank's tasks go on, and a
+/// receive task of the graph (try_receive, from the scheduler's poll) takes each link's
+/// message when it is there, before the tasks that read those proxies.
+class ProxyFieldsInFlight {
+ public:
+  ~ProxyFieldsInFlight() { complete(); }
+  /// Packs and posts (MPI_Isend) the messages; returns the bytes. Completes earlier ones first.
+  std::size_t post(particles::Particles& particles, space::Space& space, const ProxyPlan& plan, MPI_Comm comm,
+                   std::span<const std::uint8_t> changed, std::span<const particles::Field> fields);
+  /// Link `link`'s message received and unpacked (MPI_Iprobe: false while it has not come).
+  bool try_receive(particles::Particles& particles, space::Space& space, std::size_t link);
+  /// Waits for this rank's sends to complete (their buffers are then free).
+  void complete();
+
+ private:
+  const ProxyPlan* plan_ = nullptr;
+  MPI_Comm comm_ = MPI_COMM_NULL;
+  std::vector<particles::Field> wanted_;
+  std::vector<std::vector<std::byte>> buffers_;
+  std::vector<MPI_Request> requests_;
+  std::vector<std::uint8_t> received_;
+};
 
 }  // namespace banyan::domain

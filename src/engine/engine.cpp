@@ -65,6 +65,7 @@ std::vector<std::unique_ptr<PhysicsModule>> make_modules(const scene::Scene& sce
 std::vector<std::string> task_types_of(const scene::Scene& scene,
                                        const std::vector<std::unique_ptr<PhysicsModule>>& modules) {
   std::vector<std::string> out = {"drift", "init_forces", "kick2", "timestep", "kick1"};
+  if (mpi::size() > 1) out.push_back("recv_proxies");
   if (scene.time.global_timestep) out.push_back("global_timestep");
   for (const auto& m : modules)
     for (auto& n : m->task_type_names()) out.push_back(n);
@@ -239,6 +240,7 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
     h_growth_bound_ = std::max(h_growth_bound_, m->smoothing_length_growth_bound());
   }
   space_ = space::Space(settings);
+  async_fields_ = comm_ != MPI_COMM_NULL && !proxies_everywhere_;
   register_task_types();
   scheduler_ = std::make_unique<Scheduler>(options_.threads);
 
@@ -298,6 +300,10 @@ void Engine::register_task_types() {
       std::fill(bin + first, bin + last, static_cast<std::int8_t>(b));
     });
   });
+  if (comm_ != MPI_COMM_NULL)
+    recv_type_ = registry_.register_type(
+        "recv_proxies", [](const Task&, int) {},
+        [this](const Task& t, int) { return fields_in_flight_.try_receive(particles_, space_, std::size_t(t.payload)); });
   for (auto& m : modules_) m->register_task_types(registry_);
 }
 
@@ -490,10 +496,14 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
   const auto& cell_active = cell_active_;
   // Smoothing lengths of the active particles change in the density loop: their leaves are
   // measured again before the next pairs are built.
-  // Several ranks: the proxies then take their owners' new values (engine_domain.cpp).
-  auto measure_active = [&] {
+  // Several ranks: the proxies then take their owners' new values (engine_domain.cpp): their
+  // cells' states now (the next pairs are built on them), the fields the force tasks read now
+  // or, after the last pass, while the force graph runs.
+  auto measure_active = [&](bool last) {
     for (auto leaf : active_leaves) space_.measure_positions(particles_, leaf);
-    sync_proxies(Sync::for_forces);
+    sync_proxies(async_fields_ ? Sync::states : Sync::for_forces);
+    if (last && async_fields_)
+      exchange_bytes_ += double(fields_in_flight_.post(particles_, space_, proxies_, comm_, changed_cell_, force_fields_));
     space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
   };
   const bool dump = dump_tasks_every_ > 0 && state_.step % dump_tasks_every_ == 0;
@@ -552,10 +562,10 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     if (attempt >= 8)
       throw NumericalError("the density loop did not settle after " + std::to_string(attempt + 1) +
                            " attempts at step " + std::to_string(state_.step));
-    measure_active();
+    measure_active(false);
     drift_for_step(ti);  // larger smoothing lengths may reach leaves not drifted yet
   }
-  measure_active();  // the force pairs are built on the new smoothing lengths
+  measure_active(true);  // the force pairs are built on the new smoothing lengths
 
   // Phase 2: forces, closing kick, new time-steps.
   graph_.clear();
@@ -584,12 +594,32 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     if (cells[leaf].foreign && cell_active[leaf] && cells[leaf].size())
       begin[leaf] = graph_.add_task(init_type_, leaf, -1, 0, double(cells[leaf].size()));
   cell_changed_.assign(cells.size(), 0);
+  // The receive task of each linked rank's fields, before the tasks reading its proxies.
+  std::vector<TaskId> proxy_ready;
+  if (async_fields_ && !proxies_.links.empty()) {
+    std::vector<TaskId> recv(proxies_.links.size());
+    std::vector<std::int32_t> link_of_rank(std::size_t(ranks_), -1);
+    for (std::size_t l = 0; l < proxies_.links.size(); ++l) {
+      recv[l] = graph_.add_task(recv_type_, -1, -1, std::int64_t(l), 0);
+      link_of_rank[std::size_t(proxies_.links[l].rank)] = std::int32_t(l);
+    }
+    proxy_ready.assign(cells.size(), -1);
+    for (auto leaf : space_.leaves()) {
+      if (!cells[leaf].foreign || !cells[leaf].size()) continue;
+      const auto l = link_of_rank[std::size_t(space_.owner(std::size_t(top_of_cell_[std::size_t(leaf)])))];
+      if (l < 0) continue;
+      proxy_ready[leaf] = recv[std::size_t(l)];
+      if (begin[leaf] >= 0) graph_.add_dependency(proxy_ready[leaf], begin[leaf]);  // an active proxy's init
+    }
+  }
   {
     StepTasks step{graph_, space_, ti,   active_leaves, cell_active, begin, end,
                    tstep,  none,   scene_.time.global_timestep,       cell_changed_};
+    step.proxy_ready = proxy_ready;
     for (auto& m : modules_) m->add_tasks(step);
     run_graph("force", "force");
   }
+  fields_in_flight_.complete();
   if (more_steps && scene_.time.global_timestep) agree_global_bin();
   // The new time bins, for the limiter of the neighbours on other ranks; everything when no
   // opening kick follows (the step's last sync).

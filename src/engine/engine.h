@@ -120,7 +120,7 @@ class Engine {
   void rebuild_space(timestep::IntegerTime ti);
   /// What a sync of the proxies sends: the fields the next phase reads (the leaves stay marked
   /// changed), or every field of the changed leaves, or every field of every leaf.
-  enum class Sync { for_forces, for_wake_up, changed, everything };
+  enum class Sync { for_forces, states, for_wake_up, changed, everything };
   /// Brings the proxies up to their owners' particles and cell state (domain::sync_proxies):
   /// the leaves marked changed and the active ones.
   void sync_proxies(Sync what);
@@ -255,6 +255,11 @@ class Engine {
   std::vector<std::int32_t> owner_;
   space::TopGeometry owner_grid_;
   domain::ProxyPlan proxies_;
+  /// Several ranks without a module reading every cell: the force loop's fields of the proxies
+  /// travel while the force graph runs (recv_proxies tasks), after their cells' states.
+  bool async_fields_ = false;
+  domain::ProxyFieldsInFlight fields_in_flight_;
+  TaskTypeId recv_type_ = 0;
   /// A module reads every cell (PhysicsModule::reads_every_cell): every top cell is a proxy.
   bool proxies_everywhere_ = false;
   /// Per cell: 1 for a leaf whose particles or state changed since the last sync_proxies (a

@@ -356,7 +356,7 @@ void Engine::sync_proxies(Sync what) {
   exchange_bytes_ += double(domain::sync_proxies(
       particles_, space_, proxies_, comm_,
       what == Sync::everything ? std::span<const std::uint8_t>{} : std::span<const std::uint8_t>(changed_cell_),
-      &exchange_wait_seconds_, fields));
+      &exchange_wait_seconds_, fields, what != Sync::states));
   if (what == Sync::changed || what == Sync::everything) std::fill(changed_cell_.begin(), changed_cell_.end(), 0);
   exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }

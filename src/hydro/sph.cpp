@@ -637,6 +637,7 @@ void Sph::add_tasks(engine::StepTasks& step) {
     const double w = double(cells[p.ci].count[0]) * double(cells[p.cj].count[0]);
     const auto t = g.add_task(t_fpair_, p.ci, p.cj, k, w);
     for (auto c : {p.ci, p.cj}) {
+      if (!step.proxy_ready.empty() && step.proxy_ready[c] >= 0) g.add_dependency(step.proxy_ready[c], t);
       if (step.forces_begin[c] < 0) continue;  // not active: nothing of it is written
       g.add_dependency(step.forces_begin[c], t);
       if (!step.space.is_local(c)) continue;  // an active proxy: read after its init, not written
