@@ -3,16 +3,23 @@
 // Each rank owns the top cells a METIS partition gives it, and stores beside its own particles
 // proxies of the foreign top cells in their pair stencil (domain/proxy.h). A rank creates tasks
 // only for its own active leaves, and its tasks write only its own cells; they read proxies
-// exactly as local cells. Proxies are made equal to their owner's particles and cells:
+// exactly as local cells. Proxies are made equal to their owner's particles and cells, each
+// time for the leaves that changed in the step (drifts, active leaves, wake-ups):
 //   - at a rebuild (fetched whole, after migration);
-//   - after each density pass (the smoothing lengths, densities, pressures and switches the
-//     force loop reads, and the measured h_max that decides the next pass's pairs and drifts);
-//   - after the force graph (the new time bins the time-step limiter reads);
-//   - after the opening kicks (velocities, step ends, wake-ups: the next step's state).
-// Between these points every rank drifts a proxy exactly as its owner drifts it: a leaf is
-// drifted when it is active or paired with an active leaf, which both ranks see alike since the
-// proxies' cell state (drift tick, step ends, bounds) is the owner's; a drift is the same
-// arithmetic on the same values. Inside a top cell the particles are in ID order (Space::rebuild),
+//   - after each density pass: the leaves' states (the measured h_max decides the next pass's
+//     pairs and drifts), and the fields the force loop reads (the modules' fields_read_across_
+//     cells) — after the last pass those travel while the force graph runs (recv_proxies);
+//   - after the force graph: the fields the limiter reads (the new time bins);
+//   - after the opening kicks: every field (velocities, step ends, wake-ups: the next step's
+//     state), which makes each proxy its owner's particles again.
+// An active proxy's init tasks (init_forces, sph_density_init) run here too, on the same values
+// as at its owner: their per-particle updates (the viscosity switch, first predicted
+// velocities) are read by local neighbours. Between the syncs every rank drifts a proxy exactly
+// as its owner drifts it: a leaf is drifted when it is active or paired with an active leaf,
+// which both ranks see alike since the proxies' cell state (drift tick, step ends, bounds) is
+// the owner's and active proxies are drifted as their owners drift them; a drift is the same
+// arithmetic on the same values. A repartition takes effect at the next rebuild the cells need
+// anyway, a checkpoint keeps each top cell's tree: neither changes the cells. Inside a top cell the particles are in ID order (Space::rebuild),
 // pairs are oriented by top-cell index, and deterministic mode orders the writers of each cell by
 // insertion: each particle's sums are added in the same order on any number of ranks, so a run
 // in Scheduler:deterministic mode gives the same bits on 1, 2 or N ranks.

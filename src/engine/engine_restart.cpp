@@ -1,0 +1,170 @@
+// The engine resumed: a run restarted from a checkpoint (which keys a restart may change, and
+// how), and a time-line extended by a later TimeIntegration:time_end (engine.h; the step loop is
+// engine.cpp).
+#include <cstdlib>
+#include <map>
+#include <sstream>
+
+#include "base/error.h"
+#include "engine/engine.h"
+
+namespace banyan::engine {
+
+using particles::Field;
+using timestep::IntegerTime;
+using timestep::next_output_tick;
+
+bool restart_may_change(std::string_view section, std::string_view key) {
+  // What only decides what is written, when and where, or what is checked: the physics and
+  // the time-line up to now stay those of the checkpoint. A later time_end appends a segment
+  // to the time-line (Engine::begin_segment); from_checkpoint refuses an earlier one.
+  return section == "Snapshots" || section == "Statistics" || section == "Restarts" ||
+         (section == "TimeIntegration" && key == "time_end") ||
+         (section == "Scheduler" && (key == "check_finite" || key == "dump_tasks"));
+}
+
+Engine Engine::from_checkpoint(io::Checkpoint checkpoint, RunOptions options,
+                               const std::vector<std::string>& overrides) {
+  const auto requested = scene::Parameters::from_string(checkpoint.parameters_yaml, "-P", overrides);
+  return from_checkpoint(std::move(checkpoint), std::move(options), requested);
+}
+
+Engine Engine::from_checkpoint(io::Checkpoint checkpoint, RunOptions options,
+                               const scene::Parameters& requested) {
+  auto params = scene::Parameters::from_string(checkpoint.parameters_yaml, "checkpoint parameters");
+  const auto as_map = [](const scene::Parameters& p) {
+    std::map<std::string, std::string> m;
+    for (auto& [k, v] : p.all()) m.emplace(k, v);
+    return m;
+  };
+  const auto old_values = as_map(params), new_values = as_map(requested);
+  const std::string where =
+      requested.origin() == "-P" ? "-P" : requested.origin() + " (the scene file or -P)";
+  // Every key the restart gives (its scene file, its -P) against the checkpoint's value.
+  std::vector<std::string> refused, changed;
+  for (const auto& spec : scene::parameter_table()) {
+    if (!requested.given(spec.section, spec.key)) continue;
+    const std::string key = std::string(spec.section) + ":" + std::string(spec.key);
+    const auto n = new_values.find(key);
+    if (n == new_values.end()) continue;
+    const auto o = old_values.find(key);
+    const bool numeric = spec.type == scene::ParamType::real || spec.type == scene::ParamType::integer;
+    if (o != old_values.end() &&
+        (numeric ? std::strtod(o->second.c_str(), nullptr) == std::strtod(n->second.c_str(), nullptr)
+                 : o->second == n->second))
+      continue;
+    const std::string was = o == old_values.end() ? "(not set)" : o->second;
+    if (restart_may_change(spec.section, spec.key)) {
+      params.set(spec.section, spec.key, n->second);
+      changed.push_back(key + ": " + was + " -> " + n->second);
+    } else {
+      refused.push_back(key + " is " + was + " in the checkpoint and " + n->second + " in " + where);
+    }
+  }
+  if (!refused.empty()) {
+    std::string msg = "--restart: ";
+    for (std::size_t k = 0; k < refused.size(); ++k) msg += (k ? "; " : "") + refused[k];
+    msg +=
+        ". A restart continues the checkpointed run and may change only TimeIntegration:time_end (later), "
+        "Snapshots:*, Statistics:*, Restarts:*, Scheduler:check_finite and Scheduler:dump_tasks; give the "
+        "checkpoint's value (see used_parameters.yml in the output folder) or start a new run";
+    throw InputError(msg);
+  }
+  auto scene = scene::Scene::from(std::move(params));
+
+  // The time-line: the checkpoint's ticks count in its current segment.
+  auto& state = checkpoint.state;
+  timestep::TimeLine segment;
+  segment.time_begin = state.segment_end > state.segment_begin
+                           ? state.segment_begin
+                           : std::strtod(old_values.at("TimeIntegration:time_begin").c_str(), nullptr);
+  segment.time_end = state.segment_end > state.segment_begin
+                         ? state.segment_end
+                         : std::strtod(old_values.at("TimeIntegration:time_end").c_str(), nullptr);
+  state.segment_begin = segment.time_begin;
+  state.segment_end = segment.time_end;
+  const double now = segment.time_of(state.ti_current), end = scene.time.time_end;
+  if (end < segment.time_end) {
+    std::ostringstream os;
+    os.precision(12);
+    os << "--restart: TimeIntegration:time_end is " << end << " in " << where
+       << ", before the end of the checkpoint's time-line, " << segment.time_end
+       << "; the checkpoint is at t=" << now;
+    if (end < now)
+      os << ": a run cannot end before the time it has reached";
+    else
+      os << ": the time-line divides [" << segment.time_begin << ", " << segment.time_end << "] into 2^"
+         << timestep::kMaxTimeBins
+         << " ticks and the particles' steps are laid out on them; ending earlier would change them. "
+         << "Resume to " << segment.time_end << " (or later), or start a new run from a snapshot";
+    throw InputError(os.str());
+  }
+  // A changed cadence: the next outputs from now on the new grid (those due now are written).
+  const auto old_real = [&](const char* key) { return std::strtod(old_values.at(key).c_str(), nullptr); };
+  const double snap_first = scene.params.get_real("Snapshots", "time_first"),
+               snap_delta = scene.params.get_real("Snapshots", "delta_time"),
+               stat_delta = scene.params.get_real("Statistics", "delta_time");
+  if (snap_first != old_real("Snapshots:time_first") || snap_delta != old_real("Snapshots:delta_time"))
+    state.ti_next_snapshot = next_output_tick(segment, snap_first, snap_delta, state.ti_current);
+  if (stat_delta != old_real("Statistics:delta_time"))
+    state.ti_next_statistics = next_output_tick(segment, scene.time.time_begin, stat_delta, state.ti_current);
+  return Engine(std::move(scene), std::move(checkpoint.particles), std::move(options), true, state,
+                std::move(checkpoint.space_state), std::move(changed));
+}
+
+void Engine::begin_segment() {
+  std::ostringstream os;
+  os.precision(12);
+  os << "TimeIntegration:time_end " << scene_.time.time_end
+     << ": the time-line goes on from t=" << timeline_.time_end
+     << " (a new segment: its own ticks, time bins from the time-step criteria)";
+  log(os.str());
+  // All particles ended their steps here (every leaf was active and drifted): the same tick
+  // 0 of the new segment, as at a run's start after its first forces.
+  drift_all(timestep::kMaxTicks);
+  state_.segment_begin = timeline_.time_end;
+  state_.segment_end = scene_.time.time_end;
+  timeline_.time_begin = state_.segment_begin;
+  timeline_.time_end = state_.segment_end;
+  max_bin_ = timeline_.bin_for_dt(scene_.time.dt_max);
+  state_.ti_current = 0;
+  for (auto& store : particles_.species) {
+    if (store.empty()) continue;
+    auto* begin = store.data<std::int64_t>(Field::ti_begin);
+    auto* end = store.data<std::int64_t>(Field::ti_end);
+    std::fill(begin, begin + store.size(), 0);
+    std::fill(end, end + store.size(), 0);
+    // The limiter's record of the neighbours' bins counts in the old ticks: none yet, as at
+    // a run's start (the next force loop records the new bins).
+    if (store.has(Field::min_neighbour_bin)) {
+      auto* b = store.data<std::int8_t>(Field::min_neighbour_bin);
+      std::fill(b, b + store.size(), static_cast<std::int8_t>(timestep::kMaxTimeBins));
+    }
+  }
+  space_.set_drifted(0);
+  // New time bins (as the first force graph's time-step tasks), then the opening kick.
+  ti_force_ = 0;
+  graph_.clear();
+  std::vector<TaskId> tstep;
+  for (auto leaf : space_.leaves())
+    if (space_.cells()[leaf].size()) tstep.push_back(graph_.add_task(timestep_type_, leaf));
+  if (scene_.time.global_timestep) {
+    const TaskId global = graph_.add_task(global_dt_type_);
+    for (TaskId t : tstep) graph_.add_dependency(t, global);
+  }
+  run_tasks("time-step", false, !scene_.time.global_timestep);
+  if (scene_.time.global_timestep) agree_global_bin();
+  graph_.clear();
+  for (auto leaf : space_.leaves())
+    if (space_.cells()[leaf].size()) graph_.add_task(kick1_type_, leaf);
+  run_tasks("opening kick", false, true);
+  sync_proxies(Sync::everything);  // new step ends, bins and velocities of every particle
+  space_.bounds_at(0, timeline_.time_base(), h_growth_bound_);
+  // Outputs after the segment's start (those at its start were the old segment's end).
+  state_.ti_next_snapshot = next_output_tick(timeline_, scene_.params.get_real("Snapshots", "time_first"),
+                                             scene_.params.get_real("Snapshots", "delta_time"), 0);
+  state_.ti_next_statistics = next_output_tick(timeline_, scene_.time.time_begin,
+                                               scene_.params.get_real("Statistics", "delta_time"), 0);
+}
+
+}  // namespace banyan::engine
