@@ -55,7 +55,8 @@ struct StepTimers {
 };
 
 /// True for a key that a restart may change (the output cadence and names, diagnostics,
-/// checkpointing, a later TimeIntegration:time_end); every other key stays the checkpoint's,
+/// checkpointing, a later TimeIntegration:time_end, when to repartition: it changes which rank
+/// computes, not what); every other key stays the checkpoint's,
 /// as changing it would make the resumed run differ from the one that was checkpointed.
 bool restart_may_change(std::string_view section, std::string_view key);
 

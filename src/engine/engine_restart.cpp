@@ -20,7 +20,7 @@ bool restart_may_change(std::string_view section, std::string_view key) {
   // to the time-line (Engine::begin_segment); from_checkpoint refuses an earlier one.
   return section == "Snapshots" || section == "Statistics" || section == "Restarts" ||
          (section == "TimeIntegration" && key == "time_end") ||
-         (section == "Scheduler" && (key == "check_finite" || key == "dump_tasks"));
+         (section == "Scheduler" && (key == "check_finite" || key == "dump_tasks" || key == "repartition_threshold"));
 }
 
 Engine Engine::from_checkpoint(io::Checkpoint checkpoint, RunOptions options,
@@ -66,7 +66,8 @@ Engine Engine::from_checkpoint(io::Checkpoint checkpoint, RunOptions options,
     for (std::size_t k = 0; k < refused.size(); ++k) msg += (k ? "; " : "") + refused[k];
     msg +=
         ". A restart continues the checkpointed run and may change only TimeIntegration:time_end (later), "
-        "Snapshots:*, Statistics:*, Restarts:*, Scheduler:check_finite and Scheduler:dump_tasks; give the "
+        "Snapshots:*, Statistics:*, Restarts:*, Scheduler:check_finite, Scheduler:dump_tasks and "
+        "Scheduler:repartition_threshold; give the "
         "checkpoint's value (see used_parameters.yml in the output folder) or start a new run";
     throw InputError(msg);
   }
