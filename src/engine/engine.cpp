@@ -404,8 +404,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
   auto measure_active = [&](bool last) {
     for (auto leaf : active_leaves) space_.measure_positions(particles_, leaf);
     sync_proxies(async_fields_ ? Sync::states : Sync::for_forces);
-    if (last && async_fields_)
-      exchange_bytes_ += double(fields_in_flight_.post(particles_, space_, proxies_, comm_, changed_cell_, force_fields_));
+    if (last && async_fields_) post_proxy_fields(force_fields_);
     space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
   };
   const bool dump = dump_tasks_every_ > 0 && state_.step % dump_tasks_every_ == 0;
@@ -497,23 +496,9 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
       begin[leaf] = graph_.add_task(init_type_, leaf, -1, 0, double(cells[leaf].size()));
   cell_changed_.assign(cells.size(), 0);
   // The receive task of each linked rank's fields, before the tasks reading its proxies.
-  std::vector<TaskId> proxy_ready;
-  if (async_fields_ && !proxies_.links.empty()) {
-    std::vector<TaskId> recv(proxies_.links.size());
-    std::vector<std::int32_t> link_of_rank(std::size_t(ranks_), -1);
-    for (std::size_t l = 0; l < proxies_.links.size(); ++l) {
-      recv[l] = graph_.add_task(recv_type_, -1, -1, std::int64_t(l), 0);
-      link_of_rank[std::size_t(proxies_.links[l].rank)] = std::int32_t(l);
-    }
-    proxy_ready.assign(cells.size(), -1);
-    for (auto leaf : space_.leaves()) {
-      if (!cells[leaf].foreign || !cells[leaf].size()) continue;
-      const auto l = link_of_rank[std::size_t(space_.owner(std::size_t(top_of_cell_[std::size_t(leaf)])))];
-      if (l < 0) continue;
-      proxy_ready[leaf] = recv[std::size_t(l)];
-      if (begin[leaf] >= 0) graph_.add_dependency(proxy_ready[leaf], begin[leaf]);  // an active proxy's init
-    }
-  }
+  const std::vector<TaskId> proxy_ready = add_proxy_receives();
+  for (std::size_t c = 0; c < proxy_ready.size(); ++c)
+    if (proxy_ready[c] >= 0 && begin[c] >= 0) graph_.add_dependency(proxy_ready[c], begin[c]);  // an active proxy's init
   {
     StepTasks step{graph_, space_, ti,   active_leaves, cell_active, begin, end,
                    tstep,  none,   scene_.time.global_timestep,       cell_changed_};
@@ -523,9 +508,15 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
   }
   fields_in_flight_.complete();
   if (more_steps && scene_.time.global_timestep) agree_global_bin();
-  // The new time bins, for the limiter of the neighbours on other ranks; everything when no
-  // opening kick follows (the step's last sync).
-  sync_proxies(opening ? Sync::for_wake_up : Sync::changed);
+  // The new time bins, for the limiter of the neighbours on other ranks (received inside the
+  // next graph where the fields travel asynchronously); everything when no opening kick
+  // follows (the step's last sync).
+  if (!opening)
+    sync_proxies(Sync::changed);
+  else if (async_fields_)
+    post_proxy_fields(wake_up_fields_);
+  else
+    sync_proxies(Sync::for_wake_up);
 
   // Phase 3: what reads the neighbours' new time bins (the limiter's wake-up), opening kick.
   if (opening) {
@@ -534,8 +525,11 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     for (auto leaf : active_leaves) kick1[leaf] = graph_.add_task(kick1_type_, leaf, -1, 0, double(cells[leaf].size()));
     StepTasks step{graph_, space_, ti,    active_leaves, cell_active, none, none,
                    none,   kick1,  scene_.time.global_timestep,        cell_changed_};
+    const std::vector<TaskId> ready = add_proxy_receives();
+    step.proxy_ready = ready;
     for (auto& m : modules_) m->add_post_timestep_tasks(step);
     run_graph("kick", "opening kick");
+    fields_in_flight_.complete();
     // Active leaves were measured by their opening kick; inactive ones whose particles a task
     // woke up are measured now, for the next step's bounds and active leaves.
     for (std::size_t c = 0; c < cell_changed_.size(); ++c)

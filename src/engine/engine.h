@@ -125,6 +125,13 @@ class Engine {
   /// Brings the proxies up to their owners' particles and cell state (domain::sync_proxies):
   /// the leaves marked changed and the active ones.
   void sync_proxies(Sync what);
+  /// Posts `fields` of the changed and active leaves to the linked ranks without waiting; the
+  /// next graph receives them (add_proxy_receives).
+  void post_proxy_fields(const std::vector<particles::Field>& fields);
+  /// Adds to graph_ the recv_proxies task of each linked rank (fields posted by
+  /// post_proxy_fields) and returns, per cell index, that of each proxy leaf (-1 elsewhere;
+  /// empty when the fields do not travel asynchronously).
+  std::vector<TaskId> add_proxy_receives();
   /// Owners of the top cells of `grid` from a METIS partition of the global particle counts, or
   /// with `measured` of the task time measured per top cell since the last partition.
   /// `counts`: particles per top cell, gas then collisionless (2 x cells; empty: from the

@@ -368,6 +368,32 @@ void Engine::sync_proxies(Sync what) {
   exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
+void Engine::post_proxy_fields(const std::vector<particles::Field>& fields) {
+  const auto t0 = std::chrono::steady_clock::now();
+  for (auto leaf : active_leaves_) mark_changed(leaf);
+  exchange_bytes_ += double(fields_in_flight_.post(particles_, space_, proxies_, comm_, changed_cell_, fields));
+  exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+std::vector<TaskId> Engine::add_proxy_receives() {
+  std::vector<TaskId> ready;
+  if (!async_fields_ || proxies_.links.empty()) return ready;
+  std::vector<TaskId> recv(proxies_.links.size());
+  std::vector<std::int32_t> link_of_rank(std::size_t(ranks_), -1);
+  for (std::size_t l = 0; l < proxies_.links.size(); ++l) {
+    recv[l] = graph_.add_task(recv_type_, -1, -1, std::uint64_t(l), 0);
+    link_of_rank[std::size_t(proxies_.links[l].rank)] = std::int32_t(l);
+  }
+  const auto& cells = space_.cells();
+  ready.assign(cells.size(), -1);
+  for (auto leaf : space_.leaves()) {
+    if (!cells[leaf].foreign || !cells[leaf].size()) continue;
+    const auto l = link_of_rank[std::size_t(space_.owner(std::size_t(top_of_cell_[std::size_t(leaf)])))];
+    if (l >= 0) ready[std::size_t(leaf)] = recv[std::size_t(l)];
+  }
+  return ready;
+}
+
 void Engine::log_rank_times() {
   if (comm_ == MPI_COMM_NULL) return;
   const double mine[5] = {task_seconds_, exchange_seconds_, migration_seconds_, exchange_bytes_, exchange_wait_seconds_};

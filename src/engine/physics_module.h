@@ -54,9 +54,9 @@ struct StepTasks {
   /// Per cell index: a task that moves, kicks or re-bins particles of a leaf that is not active
   /// (the time-step limiter's wake-up) sets the leaf's byte: the engine measures it again.
   std::span<std::uint8_t> particles_changed = {};
-  /// Per cell index (force graph, several ranks): for a proxy leaf, the task that receives its
-  /// owner's values of the fields the force tasks read (a task reading it depends on it); -1
-  /// for local cells, or when they came before the graph.
+  /// Per cell index (force and post-timestep graphs, several ranks): for a proxy leaf, the task
+  /// that receives its owner's values of the fields this graph's tasks read (a task reading it
+  /// depends on it); -1 for local cells; empty when they came before the graph.
   std::span<const TaskId> proxy_ready = {};
 };
 

@@ -146,6 +146,7 @@ void Sph::add_post_timestep_tasks(engine::StepTasks& step) {
     const auto l =
         g.add_task(t_lpair_, p.ci, p.cj, k, 0.1 * double(cells[p.ci].count[0]) * double(cells[p.cj].count[0]));
     for (auto c : {p.ci, p.cj}) {
+      if (!step.proxy_ready.empty() && step.proxy_ready[c] >= 0) g.add_dependency(step.proxy_ready[c], l);
       // Both local cells are locked: an inactive one may be woken up here.
       if (!step.space.is_local(c)) continue;
       g.add_write(l, c);
