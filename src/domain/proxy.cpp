@@ -157,7 +157,7 @@ std::int64_t fetch_proxies(Particles& local, const TopGrid& grid, const ProxyPla
   std::vector<std::vector<std::int32_t>> to(grid.cells());
   for (const auto& link : plan.links)
     for (auto c : link.send) to[std::size_t(c)].push_back(link.rank);
-  Particles copies = local;
+  Particles copies;
   Destinations dest;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     const auto& store = local.species[s];
@@ -171,7 +171,7 @@ std::int64_t fetch_proxies(Particles& local, const TopGrid& grid, const ProxyPla
           dest.rank[s].push_back(r);
         }
     }
-    copies.species[s].select(picked);
+    copies.species[s] = store.subset(picked);
   }
   exchange_particles(copies, dest, comm);
   std::int64_t received = 0;

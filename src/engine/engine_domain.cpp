@@ -410,7 +410,7 @@ void Engine::log_rank_times() {
 }
 
 particles::Particles Engine::local_particles(const particles::Particles& p) const {
-  particles::Particles out = p;
+  particles::Particles out;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     std::vector<std::size_t> keep;
     for (auto t : space_.top_cells()) {
@@ -418,7 +418,7 @@ particles::Particles Engine::local_particles(const particles::Particles& p) cons
       if (!space_.is_local(t)) continue;
       for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) keep.push_back(i);
     }
-    out.species[s].select(keep);
+    out.species[s] = p.species[s].subset(keep);
   }
   return out;
 }

@@ -67,17 +67,19 @@ void ParticleStore::permute(std::span<const std::size_t> order) {
   }
 }
 
-void ParticleStore::select(std::span<const std::size_t> order) {
+ParticleStore ParticleStore::subset(std::span<const std::size_t> order) const {
+  ParticleStore out(species_, fields_);
   const std::size_t n = order.size();
+  out.size_ = n;
   for (Field f : fields_) {
     const auto& fi = info(f);
     const std::size_t elem = size_of(fi.type);
-    auto& buf = storage_[static_cast<std::size_t>(f)];
-    AlignedVector<std::byte> next(n * elem * fi.components);
-    for (int c = 0; c < fi.components; ++c) gather(next.data() + c * n * elem, buf.data() + c * size_ * elem, order, elem);
-    buf.swap(next);
+    const auto& from = storage_[static_cast<std::size_t>(f)];
+    auto& to = out.storage_[static_cast<std::size_t>(f)];
+    to = AlignedVector<std::byte>(n * elem * fi.components);
+    for (int c = 0; c < fi.components; ++c) gather(to.data() + c * n * elem, from.data() + c * size_ * elem, order, elem);
   }
-  size_ = n;
+  return out;
 }
 
 void ParticleStore::append(const ParticleStore& other) {

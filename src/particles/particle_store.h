@@ -53,9 +53,9 @@ class ParticleStore {
 
   /// Reorders every field: new particle i is old particle order[i].
   void permute(std::span<const std::size_t> order);
-  /// Keeps the particles `order` lists, in that order (repeats allowed): new particle i is old
-  /// particle order[i], and the store has order.size() particles.
-  void select(std::span<const std::size_t> order);
+  /// A new store of this one's fields holding the particles `order` lists, in that order
+  /// (repeats allowed): its particle i is this store's order[i].
+  ParticleStore subset(std::span<const std::size_t> order) const;
   /// Appends every particle of `other`, which must have the same fields in the same order
   /// (else std::invalid_argument).
   void append(const ParticleStore& other);
