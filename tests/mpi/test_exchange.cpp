@@ -45,17 +45,6 @@ std::string sci(double x) {
   return os.str();
 }
 
-Particles generate(const std::string& generator, const std::vector<std::string>& overrides) {
-  const std::string yaml =
-      "Scene:\n  hydro: true\n  self_gravity: true\nPhysicalConstants:\n  G: 1\nTimeIntegration:\n"
-      "  time_end: 1\nInitialConditions:\n  generator: " +
-      generator + "\n";
-  const auto params = scene::Parameters::from_string(yaml, "test.yml", overrides);
-  Particles p = Particles::for_modules(all_modules());
-  ics::generate(generator, params, p);
-  return p;
-}
-
 /// `n` collisionless particles uniform in [lo, lo + side)^3 with IDs first_id, first_id + 1, ...
 void add_collisionless(Particles& p, std::size_t n, double lo, double side, std::uint64_t first_id) {
   ParticleStore& s = p.collisionless();

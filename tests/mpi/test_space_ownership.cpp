@@ -43,17 +43,6 @@ using space::CellIndex;
 namespace {
 
 
-Particles generate(const std::string& generator, const std::vector<std::string>& overrides) {
-  const std::string yaml =
-      "Scene:\n  hydro: true\n  self_gravity: true\nPhysicalConstants:\n  G: 1\nTimeIntegration:\n"
-      "  time_end: 1\nInitialConditions:\n  generator: " +
-      generator + "\n";
-  const auto params = scene::Parameters::from_string(yaml, "test.yml", overrides);
-  Particles p = Particles::for_modules(all_modules());
-  ics::generate(generator, params, p);
-  return p;
-}
-
 /// A periodic scene whose trees are deep somewhere: 16^3 gas on a lattice and 2000 collisionless
 /// particles in a cluster (no smoothing length limits their cells' splitting).
 Particles lattice_and_cluster() {

@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "ics/generators.h"
 #include "particles/particle_store.h"
 #include "scene/scene.h"
 
@@ -61,6 +62,18 @@ inline scene::ModuleSet all_modules() {
   scene::ModuleSet m;
   m.hydro = m.self_gravity = m.time_dependent_viscosity = true;
   return m;
+}
+
+/// The particles of a generator with every field (overrides: Section:key:value).
+inline particles::Particles generate(const std::string& generator, const std::vector<std::string>& overrides) {
+  const std::string yaml =
+      "Scene:\n  hydro: true\n  self_gravity: true\nPhysicalConstants:\n  G: 1\nTimeIntegration:\n"
+      "  time_end: 1\nInitialConditions:\n  generator: " +
+      generator + "\n";
+  const auto params = scene::Parameters::from_string(yaml, "test.yml", overrides);
+  auto p = particles::Particles::for_modules(all_modules());
+  ics::generate(generator, params, p);
+  return p;
 }
 
 inline const std::uint64_t* ids(const particles::ParticleStore& s) {
