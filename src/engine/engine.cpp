@@ -134,7 +134,7 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
   for (const auto& m : modules_) {
     settings.kernel_support_factor = std::max(settings.kernel_support_factor, m->kernel_support_factor());
     drift_every_leaf_ = drift_every_leaf_ || m->reads_every_cell();
-    proxies_everywhere_ = proxies_everywhere_ || m->reads_every_cell();
+    proxies_everywhere_ = proxies_everywhere_ || m->replicates_particles();
     for (auto [phase, list] : {std::pair{CrossRead::forces, &force_fields_}, std::pair{CrossRead::wake_up, &wake_up_fields_}})
       for (auto f : m->fields_read_across_cells(phase))
         if (std::find(list->begin(), list->end(), f) == list->end()) list->push_back(f);
@@ -467,6 +467,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     drift_for_step(ti);  // larger smoothing lengths may reach leaves not drifted yet
   }
   measure_active(true);  // the force pairs are built on the new smoothing lengths
+  exchange_top_cells();   // e.g. the gravity tree's multipoles and the foreign cells its walks open
 
   // Phase 2: forces, closing kick, new time-steps.
   graph_.clear();
@@ -609,9 +610,8 @@ void Engine::start() {
   if (comm_ != MPI_COMM_NULL)
     log("  MPI ranks " + std::to_string(ranks_) +
         (proxies_everywhere_
-             ? ": every rank holds a copy of every particle (a module reads every cell: the gravity tree; exchanging "
-               "only the top cells' multipoles and the subtrees a walk opens is not implemented), memory per rank as "
-               "on one rank"
+             ? ": every rank holds a copy of every particle (a module reads every particle: the direct gravity sum), "
+               "memory per rank as on one rank"
              : ": each rank holds its top cells and copies of their foreign neighbours"));
   for (const auto& change : restart_changes_) log("  changed on restart: " + change);
   if (!resumed_)

@@ -128,6 +128,8 @@ class Engine {
   /// Posts `fields` of the changed and active leaves to the linked ranks without waiting; the
   /// next graph receives them (add_proxy_receives).
   void post_proxy_fields(const std::vector<particles::Field>& fields);
+  /// The modules' per-top-cell data to the ranks that read it (PhysicsModule::top_cell_data).
+  void exchange_top_cells();
   /// Adds to graph_ the recv_proxies task of each linked rank (fields posted by
   /// post_proxy_fields) and returns, per cell index, that of each proxy leaf (-1 elsewhere;
   /// empty when the fields do not travel asynchronously).
@@ -268,7 +270,7 @@ class Engine {
   bool async_fields_ = false;
   domain::ProxyFieldsInFlight fields_in_flight_;
   TaskTypeId recv_type_ = 0;
-  /// A module reads every cell (PhysicsModule::reads_every_cell): every top cell is a proxy.
+  /// A module reads every particle (PhysicsModule::replicates_particles): every top cell is a proxy.
   bool proxies_everywhere_ = false;
   /// Per cell: 1 for a leaf whose particles or state changed since the last sync_proxies (a
   /// drift, the tasks of an active leaf, a wake-up): only those are sent. Per cell: its top cell.
@@ -285,6 +287,10 @@ class Engine {
   std::vector<space::CellIndex> top_of_cell_;
   /// Bytes this rank sent in proxy syncs (run.log).
   double exchange_bytes_ = 0;
+  /// Foreign top cells received whole by the modules' top-cell exchanges, over the run.
+  double top_cells_received_ = 0;
+  /// Foreign top cells whose summary arrived (received whole or not), over the run.
+  double top_cells_summarised_ = 0;
   /// Marks leaf `c` changed (drift tasks run concurrently: an atomic store).
   void mark_changed(space::CellIndex c) {
     if (comm_ != MPI_COMM_NULL) std::atomic_ref<std::uint8_t>(changed_cell_[std::size_t(c)]).store(1, std::memory_order_relaxed);

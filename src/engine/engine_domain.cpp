@@ -37,6 +37,7 @@
 #include "domain/exchange.h"
 #include "io/checkpoint.h"
 #include "domain/partition.h"
+#include "domain/top_exchange.h"
 #include "engine/engine.h"
 
 namespace banyan::engine {
@@ -368,6 +369,21 @@ void Engine::sync_proxies(Sync what) {
   exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
+void Engine::exchange_top_cells() {
+  if (comm_ == MPI_COMM_NULL) return;
+  for (auto& m : modules_) {
+    domain::TopCellData* data = m->top_cell_data();
+    if (!data) continue;
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto report = domain::exchange_top_cell_data(*data, space_.owners(), comm_);
+    exchange_bytes_ += double(report.bytes_sent);
+    exchange_wait_seconds_ += report.waited;
+    top_cells_received_ += double(report.cells_received);
+    top_cells_summarised_ += double(report.summaries);
+    exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+}
+
 void Engine::post_proxy_fields(const std::vector<particles::Field>& fields) {
   const auto t0 = std::chrono::steady_clock::now();
   for (auto leaf : active_leaves_) mark_changed(leaf);
@@ -396,15 +412,19 @@ std::vector<TaskId> Engine::add_proxy_receives() {
 
 void Engine::log_rank_times() {
   if (comm_ == MPI_COMM_NULL) return;
-  const double mine[5] = {task_seconds_, exchange_seconds_, migration_seconds_, exchange_bytes_, exchange_wait_seconds_};
-  std::vector<double> all(5 * std::size_t(ranks_));
-  MPI_Gather(mine, 5, MPI_DOUBLE, all.data(), 5, MPI_DOUBLE, 0, comm_);
+  constexpr int n = 7;
+  const double mine[n] = {task_seconds_,          exchange_seconds_,   migration_seconds_,   exchange_bytes_,
+                          exchange_wait_seconds_, top_cells_received_, top_cells_summarised_};
+  std::vector<double> all(n * std::size_t(ranks_));
+  MPI_Gather(mine, n, MPI_DOUBLE, all.data(), n, MPI_DOUBLE, 0, comm_);
   for (int r = 0; r < ranks_ && rank_ == 0; ++r) {
-    char line[300];
+    const double* v = all.data() + n * r;
+    char line[400];
     std::snprintf(line, sizeof line,
                   "rank %d: tasks %.3f s (all threads), proxy exchanges %.3f s (%.3f s of it waiting for the "
-                  "neighbours' messages; %.1f MB sent), migrations %.3f s",
-                  r, all[5 * r], all[5 * r + 1], all[5 * r + 4], all[5 * r + 3] / 1e6, all[5 * r + 2]);
+                  "neighbours' messages; %.1f MB sent), migrations %.3f s, foreign top cells received whole %.0f of %.0f "
+                  "summarised",
+                  r, v[0], v[1], v[4], v[3] / 1e6, v[2], v[5], v[6]);
     log(line, false);
   }
 }

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "domain/top_exchange.h"
 #include "engine/task_graph.h"
 #include "particles/particle_store.h"
 #include "space/space.h"
@@ -111,6 +112,12 @@ class PhysicsModule {
   /// True when this module's tasks read every particle each step (a gravity tree): every leaf
   /// is drifted then.
   virtual bool reads_every_cell() const { return false; }
+  /// True when this module's tasks read every particle of every rank (a direct sum): every rank
+  /// then holds a copy of every particle, brought up to date as the proxies are.
+  virtual bool replicates_particles() const { return false; }
+  /// Per-top-cell data of this module that other ranks read whole (a gravity tree), exchanged
+  /// by the engine after the pre-force graph (domain/top_exchange.h); nullptr: none.
+  virtual domain::TopCellData* top_cell_data() { return nullptr; }
   /// Radius, in units of a cell's h_max, within which this module's tasks read the particles
   /// of other cells (SPH: the density loop's search radius); 0: none beyond the active leaves.
   virtual double neighbour_search_factor() const { return 0; }

@@ -4,11 +4,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
 
+#include "base/byte_io.h"
 #include "base/error.h"
 #include "gravity/p2p.h"
 #include "simd/kernels.h"
@@ -299,13 +301,28 @@ void GravityTree::on_rebuild(const space::Space& space) {
     for (CellIndex k : cell.children)
       if (k != kNoCell) self(self, k);
   };
-  for (CellIndex t : space.top_cells()) place(place, t);
+  // The tree solver builds this rank's top cells (the foreign ones come whole from their owners
+  // where needed); the direct sum reads every particle: those of every top cell held.
+  const auto& tops = space.top_cells();
+  top_root_.assign(tops.size(), -1);
+  top_local_.assign(tops.size(), 0);
+  top_target_.assign(tops.size(), TopTarget{});
+  for (std::size_t t = 0; t < tops.size(); ++t) {
+    const CellIndex top = tops[t];
+    if (settings_.solver == Solver::tree && !space.is_local(top)) continue;
+    top_local_[t] = 1;
+    if (cells[top].size()) top_root_[t] = std::int32_t(top);
+    place(place, top);
+  }
+  local_buffer_ = offset;
   x_.resize(offset), y_.resize(offset), z_.resize(offset), m_.resize(offset);
   origin_.resize(offset);
   multipoles_.assign(cells.size(), Multipole{});
   cell_nodes_.assign(cells.size(), TreeNode{});
   sub_.resize(cells.size());
   for (auto& st : sub_) st.nodes.clear(), st.multipoles.clear();
+  foreign_.clear();
+  foreign_children_.clear();
 }
 
 void GravityTree::finish_node(TreeNode& node, const Multipole& mp, double width) const {
@@ -327,6 +344,152 @@ void GravityTree::finish_node(TreeNode& node, const Multipole& mp, double width)
 void GravityTree::build(const space::Space& space, const particles::Particles& particles, CellIndex top,
                         timestep::IntegerTime ti) {
   build_cell(space, particles, top, ti);
+  // What other ranks need to know of this cell's targets (needs()).
+  TopTarget& t = top_target_[std::size_t(top)];
+  t = TopTarget{};
+  t.lo = {kInf, kInf, kInf}, t.hi = {-kInf, -kInf, -kInf}, t.a_min = kInf;
+  const TreeNode& node = cell_nodes_[top];
+  for (std::uint32_t k = node.first; k < node.first + node.count; ++k) {
+    if (!origin_[k].active) continue;
+    const double p[3] = {x_[k], y_[k], z_[k]};
+    for (int d = 0; d < 3; ++d) t.lo[d] = std::min(t.lo[d], p[d]), t.hi[d] = std::max(t.hi[d], p[d]);
+    t.any_active = 1;
+    if (origin_[k].a_old > 0)
+      t.a_min = std::min(t.a_min, origin_[k].a_old);
+    else
+      t.unseeded = 1;
+  }
+}
+
+void GravityTree::begin_foreign() {
+  cell_nodes_.resize(cell_count_);
+  multipoles_.resize(cell_count_);
+  sub_.resize(cell_count_);
+  x_.resize(local_buffer_), y_.resize(local_buffer_), z_.resize(local_buffer_), m_.resize(local_buffer_);
+  foreign_.clear();
+  foreign_children_.clear();
+  for (std::size_t t = 0; t < top_root_.size(); ++t)
+    if (!top_local_[t]) top_root_[t] = -1, top_target_[t] = TopTarget{};
+}
+
+std::int32_t GravityTree::add_foreign_node(const TreeNode& node, const Multipole& mp, ForeignCell f) {
+  const auto index = std::int32_t(cell_nodes_.size());
+  cell_nodes_.push_back(node);
+  multipoles_.push_back(mp);
+  sub_.emplace_back();
+  foreign_.push_back(f);
+  return index;
+}
+
+bool GravityTree::pack_summary(CellIndex top, std::vector<std::byte>& out) const {
+  const std::int32_t root = top_root_[std::size_t(top)];
+  if (root < 0) return false;
+  put_bytes(out, cell_nodes_[std::size_t(root)]);
+  put_bytes(out, multipoles_[std::size_t(root)]);
+  put_bytes(out, top_target_[std::size_t(top)]);
+  return true;
+}
+
+void GravityTree::unpack_summary(CellIndex top, std::span<const std::byte> in) {
+  const auto node = take_bytes<TreeNode>(in, "a gravity summary");
+  const auto mp = take_bytes<Multipole>(in, "a gravity summary");
+  top_target_[std::size_t(top)] = take_bytes<TopTarget>(in, "a gravity summary");
+  if (!in.empty()) throw std::runtime_error("a gravity summary is longer than expected");
+  top_root_[std::size_t(top)] = add_foreign_node(node, mp, ForeignCell{});
+}
+
+bool GravityTree::needs(CellIndex source, CellIndex target) const {
+  const TopTarget& t = top_target_[std::size_t(target)];
+  const std::int32_t root = top_root_[std::size_t(source)];
+  if (!t.any_active || root < 0 || source == target) return false;
+  const bool adaptive = settings_.opening == Opening::adaptive;
+  if (adaptive && t.unseeded) return true;  // the seed's geometric walk, then the real one
+  Target tg;
+  tg.lo = t.lo, tg.hi = t.hi, tg.a_min = t.a_min;
+  // As walk_leaf sets it for a leaf whose active particles all have a previous |a|.
+  tg.adaptive = adaptive && t.a_min > 0;
+  tg.theta = adaptive ? settings_.first_step_theta : settings_.theta;
+  return !accept(cell_nodes_[std::size_t(root)], tg);
+}
+
+void GravityTree::pack_whole(const space::Space& space, CellIndex top, std::vector<std::byte>& out) const {
+  const auto& cells = space.cells();
+  const std::uint32_t base = cell_nodes_[top].first;
+  auto relative = [&](TreeNode n) {
+    n.first -= base;
+    return n;
+  };
+  // Depth-first, children in index order, the empty ones left out (as walk_leaf descends).
+  auto cell = [&](auto&& self, CellIndex c) -> void {
+    put_bytes(out, relative(cell_nodes_[c]));
+    put_bytes(out, multipoles_[c]);
+    const Cell& sc = cells[c];
+    put_bytes(out, std::uint8_t(sc.is_leaf()));
+    if (sc.is_leaf()) {
+      const SubTree& st = sub_[c];
+      put_bytes(out, std::uint32_t(st.nodes.size()));
+      for (const TreeNode& n : st.nodes) put_bytes(out, relative(n));
+      for (const Multipole& mp : st.multipoles) put_bytes(out, mp);
+      return;
+    }
+    std::uint32_t n = 0;
+    for (CellIndex k : sc.children) n += k != kNoCell && cells[k].size() ? 1 : 0;
+    put_bytes(out, n);
+    for (CellIndex k : sc.children)
+      if (k != kNoCell && cells[k].size()) self(self, k);
+  };
+  cell(cell, top);
+  const std::uint32_t count = cell_nodes_[top].count;
+  put_bytes(out, count);
+  for (const auto* array : {&x_, &y_, &z_, &m_}) {
+    const auto* b = reinterpret_cast<const std::byte*>(array->data() + base);
+    out.insert(out.end(), b, b + sizeof(double) * count);
+  }
+}
+
+void GravityTree::unpack_whole(CellIndex top, std::span<const std::byte> in) {
+  const char* what = "a gravity top cell";
+  const auto base = std::uint32_t(x_.size());
+  auto absolute = [&](TreeNode n) {
+    n.first += base;
+    return n;
+  };
+  auto cell = [&](auto&& self) -> std::int32_t {
+    const TreeNode node = absolute(take_bytes<TreeNode>(in, what));
+    const auto mp = take_bytes<Multipole>(in, what);
+    const bool leaf = take_bytes<std::uint8_t>(in, what) != 0;
+    const auto n = take_bytes<std::uint32_t>(in, what);
+    if (n > in.size()) throw std::runtime_error(std::string(what) + " is truncated");
+    const std::int32_t index = add_foreign_node(node, mp, ForeignCell{-1, 0, std::uint8_t(leaf), 1});
+    if (leaf) {
+      SubTree st;
+      st.nodes.resize(n);
+      st.multipoles.resize(n);
+      for (auto& nd : st.nodes) nd = absolute(take_bytes<TreeNode>(in, what));
+      for (auto& mpk : st.multipoles) mpk = take_bytes<Multipole>(in, what);
+      sub_[std::size_t(index)] = std::move(st);
+      return index;
+    }
+    const auto first = std::int32_t(foreign_children_.size());
+    foreign_children_.resize(foreign_children_.size() + n);
+    for (std::uint32_t j = 0; j < n; ++j) {
+      const std::int32_t child = self(self);
+      foreign_children_[std::size_t(first) + j] = child;
+    }
+    ForeignCell& f = foreign_[std::size_t(index) - cell_count_];
+    f.child_first = first, f.child_count = std::int32_t(n);
+    return index;
+  };
+  const std::int32_t root = cell(cell);
+  const auto count = take_bytes<std::uint32_t>(in, what);
+  if (count != cell_nodes_[std::size_t(root)].count || in.size() != 4 * sizeof(double) * count)
+    throw std::runtime_error(std::string(what) + " holds a particle count unlike its tree's");
+  for (auto* array : {&x_, &y_, &z_, &m_}) {
+    array->resize(base + count);
+    std::memcpy(array->data() + base, in.data(), sizeof(double) * count);
+    in = in.subspan(sizeof(double) * count);
+  }
+  top_root_[std::size_t(top)] = root;
 }
 
 void GravityTree::build_cell(const space::Space& space, const particles::Particles& particles, CellIndex c,
@@ -602,15 +765,24 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
   s.stack.clear();
   s.frontier.clear();
   s.shared.clear();
-  for (auto it = space.top_cells().rbegin(); it != space.top_cells().rend(); ++it)
-    if (cells[*it].size()) s.stack.push_back({*it, -1});
+  for (std::size_t t = top_root_.size(); t-- > 0;)
+    if (top_root_[t] >= 0) s.stack.push_back({top_root_[t], -1});
   while (!s.stack.empty()) {
     const Ref r = s.stack.back();
     s.stack.pop_back();
-    const Cell& c = cells[r.cell];
     if (accept(cell_nodes_[r.cell], tl)) {
       s.shared.push_back(&multipoles_[r.cell]);
-    } else if (!c.is_leaf()) {
+    } else if (std::size_t(r.cell) >= cell_count_) {  // a foreign top cell's node
+      const ForeignCell& f = foreign_[std::size_t(r.cell) - cell_count_];
+      if (!f.whole)
+        throw std::logic_error("gravity walk: leaf " + std::to_string(leaf) +
+                               " opens a foreign top cell that was not fetched (GravityTree::needs is wrong)");
+      if (f.leaf)
+        s.frontier.push_back({r.cell, 0});
+      else
+        for (std::int32_t k = f.child_count; k-- > 0;)
+          s.stack.push_back({foreign_children_[std::size_t(f.child_first + k)], -1});
+    } else if (const Cell& c = cells[r.cell]; !c.is_leaf()) {
       for (int k = space::kMaxChildren; k-- > 0;)
         if (c.children[k] != kNoCell && cells[c.children[k]].size()) s.stack.push_back({c.children[k], -1});
     } else {

@@ -60,6 +60,9 @@
 //    1e-5); with the next term bounded it falls with the tolerance (1.2e-4, 3e-5), and per cost it
 //    beats the geometric criterion (p99 5e-4 at ~40 us per particle, against 1e-3 at ~46 us).
 //
+// Several ranks: each builds its own top cells; the foreign ones arrive as summaries and, where
+// a local walk may open them, whole (see begin_foreign() and domain/top_exchange.h).
+//
 // Not included: periodic gravity (Ewald summation or TreePM): gravity is that of the particles as
 // an isolated system, in a periodic box too (no images). Adaptive softening. FMM (M2L) and the
 // symmetric (Newton's third law) form of P2P.
@@ -67,7 +70,9 @@
 
 #include <array>
 #include <atomic>
+#include <cstddef>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "base/aligned.h"
@@ -198,6 +203,28 @@ class GravityTree {
   /// With the seed where needs_seed() says so, as the engine does.
   void compute_all(const space::Space& space, particles::Particles& particles, timestep::IntegerTime ti);
 
+  // Several ranks (domain/top_exchange.h). The tree solver builds the local top cells only;
+  // a foreign top cell is known by its summary (top-level multipole and the box of its active
+  // particles) and, when a local walk may open it, whole (every cell, sub-tree and particle
+  // position, as its owner built them), so that walks are those of one rank, bit for bit.
+  /// Drops the foreign top cells of the previous exchange.
+  void begin_foreign();
+  /// Appends the summary of local top cell `top` (after build()); false when it is empty.
+  bool pack_summary(space::CellIndex top, std::vector<std::byte>& out) const;
+  /// Takes the summary of foreign top cell `top`.
+  void unpack_summary(space::CellIndex top, std::span<const std::byte> in);
+  /// True when a walk for some active leaf of top cell `target` may open top cell `source`: the
+  /// opening criterion fails for the box and the smallest previous |a| of all of the target's
+  /// active particles (acceptance for it implies acceptance for each leaf and group inside it),
+  /// or some target has no previous |a| (the first step of the adaptive criterion: its seed).
+  bool needs(space::CellIndex source, space::CellIndex target) const;
+  /// Appends local top cell `top` whole: its cells depth-first, their sub-trees, its particles.
+  void pack_whole(const space::Space& space, space::CellIndex top, std::vector<std::byte>& out) const;
+  /// Takes foreign top cell `top` whole (after its summary).
+  void unpack_whole(space::CellIndex top, std::span<const std::byte> in);
+  /// Particles of the foreign top cells held whole (after an exchange).
+  std::size_t foreign_particles() const { return x_.size() - local_buffer_; }
+
   /// Multipole of space cell c (after build()).
   const Multipole& multipole(space::CellIndex c) const { return multipoles_[c]; }
   /// Geometry of space cell c (after build()).
@@ -219,6 +246,20 @@ class GravityTree {
   };
   struct Target;
   struct Scratch;
+  /// What a walk must know of a top cell's active particles beyond its own rank: their box, the
+  /// smallest previous |a|, and whether one has none (needs()).
+  struct TopTarget {
+    std::array<double, 3> lo{}, hi{};
+    double a_min = 0;
+    std::uint8_t any_active = 0, unseeded = 0;
+  };
+  /// A node of a foreign top cell's tree, at index cell_count_ + k of the per-cell arrays.
+  struct ForeignCell {
+    std::int32_t child_first = -1, child_count = 0;  ///< range of foreign_children_
+    std::uint8_t leaf = 1;                           ///< a space leaf: its sub-tree is sub_[index]
+    std::uint8_t whole = 0;                          ///< 0: the summary only (a walk must accept it)
+  };
+  std::int32_t add_foreign_node(const TreeNode& node, const Multipole& mp, ForeignCell f);
 
   void build_cell(const space::Space& space, const particles::Particles& particles, space::CellIndex c,
                   timestep::IntegerTime ti);
@@ -261,6 +302,15 @@ class GravityTree {
   std::vector<Multipole> multipoles_;
   std::vector<TreeNode> cell_nodes_;
   std::vector<SubTree> sub_;  ///< leaves only
+  // Top cells.
+  std::vector<std::int32_t> top_root_;    ///< where walks enter each top cell (-1: empty or unknown)
+  std::vector<std::uint8_t> top_local_;   ///< built on this rank (all of them on one rank)
+  std::vector<TopTarget> top_target_;     ///< local: from build(); foreign: from the summaries
+  // Foreign top cells (several ranks): their nodes follow the local cells in cell_nodes_,
+  // multipoles_ and sub_, their particles the local ones in the buffer.
+  std::size_t local_buffer_ = 0;
+  std::vector<ForeignCell> foreign_;
+  std::vector<std::int32_t> foreign_children_;
   // Counters.
   std::atomic<std::uint64_t> p2p_{0}, m2p_{0}, targets_{0}, groups_{0};
 };

@@ -51,8 +51,12 @@ void SelfGravity::add_pre_force_tasks(engine::StepTasks& step) {
   ti_ = step.ti;
   if (!tree_.matches(step.space)) tree_.on_rebuild(step.space);
   const auto& cells = step.space.cells();
+  // The tree: this rank's top cells (the others' come from their owners); the direct sum's
+  // gathering: every particle held.
+  const bool all = tree_.settings().solver == Solver::direct;
   for (auto top : step.space.top_cells())
-    if (cells[top].size()) step.graph.add_task(build_type_, top, -1, 0, double(cells[top].size()));
+    if (cells[top].size() && (all || step.space.is_local(top)))
+      step.graph.add_task(build_type_, top, -1, 0, double(cells[top].size()));
 }
 
 void SelfGravity::add_tasks(engine::StepTasks& step) {

@@ -9,6 +9,9 @@
 //  - Time-step: the acceleration criterion dt = sqrt(2 eta epsilon / |a|) (Springel 2005, MNRAS 364,
 //    1105, eq. 34), Gravity:eta and epsilon = Gravity:softening_length, for both species. With
 //    epsilon = 0 the criterion has no length scale and sets no limit (TimeIntegration:dt_max does).
+// Several ranks: the tree solver builds the local top cells only and the engine exchanges the
+// rest (top_cell_data(): every top-level multipole, the foreign top cells a local walk may open
+// whole); the direct sum holds a copy of every particle on every rank.
 // Gravity is that of an isolated system, in periodic boxes too: periodic gravity (Ewald, TreePM)
 // is not included. Gravity:adaptive_softening is refused by the scene (scene::Scene::from) until it exists.
 #pragma once
@@ -36,10 +39,14 @@ class SelfGravity final : public engine::PhysicsModule {
   double potential_energy(const particles::Particles& particles) const override;
   void on_rebuild(const space::Space& space) override;
   bool reads_every_cell() const override { return true; }
-  /// The walk reads the tree built in the pre-force graph from positions drifted on each rank;
-  /// positions and masses stand for it.
+  /// The direct sum reads every particle; the tree reads the foreign top cells through
+  /// top_cell_data() instead.
+  bool replicates_particles() const override { return tree_.settings().solver == Solver::direct; }
+  domain::TopCellData* top_cell_data() override { return replicates_particles() ? nullptr : &exchange_; }
+  /// The direct sum reads the positions and masses of every particle, drifted on its owner.
   std::vector<particles::Field> fields_read_across_cells(engine::CrossRead phase) const override {
-    if (phase == engine::CrossRead::forces) return {particles::Field::coordinates, particles::Field::masses};
+    if (phase == engine::CrossRead::forces && replicates_particles())
+      return {particles::Field::coordinates, particles::Field::masses};
     return {};
   }
 
@@ -56,6 +63,27 @@ class SelfGravity final : public engine::PhysicsModule {
   /// Adaptive opening: the first step's |a| comes from a geometric walk (GravityTree::seed_leaf).
   bool seeds() const;
   engine::TaskTypeId build_type_ = 0, force_type_ = 0, seed_type_ = 0;
+  /// The tree's top cells as the engine exchanges them between ranks.
+  struct Exchange final : domain::TopCellData {
+    SelfGravity& g;
+    explicit Exchange(SelfGravity& owner) : g(owner) {}
+    void begin_exchange() override { g.tree_.begin_foreign(); }
+    bool pack_summary(std::size_t top, std::vector<std::byte>& out) const override {
+      return g.tree_.pack_summary(space::CellIndex(top), out);
+    }
+    void unpack_summary(std::size_t top, std::span<const std::byte> in) override {
+      g.tree_.unpack_summary(space::CellIndex(top), in);
+    }
+    bool needs(std::size_t source, std::size_t target) const override {
+      return g.tree_.needs(space::CellIndex(source), space::CellIndex(target));
+    }
+    void pack_whole(std::size_t top, std::vector<std::byte>& out) const override {
+      g.tree_.pack_whole(*g.space_, space::CellIndex(top), out);
+    }
+    void unpack_whole(std::size_t top, std::span<const std::byte> in) override {
+      g.tree_.unpack_whole(space::CellIndex(top), in);
+    }
+  } exchange_{*this};
 };
 
 }  // namespace banyan::gravity

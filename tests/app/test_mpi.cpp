@@ -116,10 +116,16 @@ BOOST_AUTO_TEST_CASE(hydrodynamics_on_2_and_3_ranks_writes_the_one_rank_snapshot
       // Global time-steps: the ranks agree on the smallest bin.
       {"inputs/sod_1d.yml",
        "-P TimeIntegration:time_end:0.05 -P Snapshots:delta_time:0.025 -P TimeIntegration:global_timestep:true"},
-      // Self-gravity: the tree of every top cell on every rank (proxies of every cell), the walk
-      // of each rank's active leaves; Evrard with SPH, Plummer collisionless.
+      // Self-gravity: each rank builds the tree of its top cells; the others arrive as
+      // top-level multipoles and, where a local walk may open them, whole (domain/top_exchange.h);
+      // Evrard with SPH (geometric and adaptive opening), Plummer collisionless (tree and the
+      // direct sum, which holds a copy of every particle on every rank).
       {"inputs/evrard.yml", "-P InitialConditions:n:2000 -P TimeIntegration:time_end:0.2 -P Snapshots:delta_time:0.1"},
+      {"inputs/evrard.yml", "-P InitialConditions:n:2000 -P TimeIntegration:time_end:0.1 -P Snapshots:delta_time:0.05 "
+                            "-P Gravity:opening:adaptive"},
       {"inputs/plummer.yml", "-P InitialConditions:n:1000 -P TimeIntegration:time_end:0.5 -P Snapshots:delta_time:0.25"},
+      {"inputs/plummer.yml", "-P InitialConditions:n:1000 -P TimeIntegration:time_end:0.25 -P Snapshots:delta_time:0.125 "
+                             "-P Gravity:solver:direct"},
   };
   auto dir = scratch_dir("mpi_bitwise");
   for (std::size_t k = 0; k < cases.size(); ++k) {
@@ -141,6 +147,16 @@ BOOST_AUTO_TEST_CASE(hydrodynamics_on_2_and_3_ranks_writes_the_one_rank_snapshot
       std::ifstream in(many / "run.log");
       const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
       BOOST_TEST(count(text, "partition: ") >= 1, text);
+      if (c.scene == "inputs/plummer.yml" && c.args.find("direct") == std::string::npos) {
+        // The tree solver did not copy every foreign top cell: some were accepted at the top
+        // level from their multipole alone (and the snapshots above are still the same bits).
+        const std::regex line(R"(received whole (\d+) of (\d+) summarised)");
+        long long received = 0, summarised = 0;
+        for (std::sregex_iterator it(text.begin(), text.end(), line), end; it != end; ++it)
+          received += std::stoll((*it)[1]), summarised += std::stoll((*it)[2]);
+        BOOST_TEST(summarised > 0, text);
+        BOOST_TEST(received < summarised, text);
+      }
     }
   }
 }
