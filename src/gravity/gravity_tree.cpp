@@ -305,13 +305,15 @@ void GravityTree::on_rebuild(const space::Space& space) {
   // where needed); the direct sum reads every particle: those of every top cell held.
   const auto& tops = space.top_cells();
   top_root_.assign(tops.size(), -1);
+  top_summary_.assign(tops.size(), -1);
+  fetched_.clear();
   top_local_.assign(tops.size(), 0);
   top_target_.assign(tops.size(), TopTarget{});
   for (std::size_t t = 0; t < tops.size(); ++t) {
     const CellIndex top = tops[t];
     if (settings_.solver == Solver::tree && !space.is_local(top)) continue;
     top_local_[t] = 1;
-    if (cells[top].size()) top_root_[t] = std::int32_t(top);
+    if (cells[top].size()) top_root_[t] = top_summary_[t] = std::int32_t(top);
     place(place, top);
   }
   local_buffer_ = offset;
@@ -366,10 +368,12 @@ void GravityTree::begin_foreign() {
   multipoles_.resize(cell_count_);
   sub_.resize(cell_count_);
   x_.resize(local_buffer_), y_.resize(local_buffer_), z_.resize(local_buffer_), m_.resize(local_buffer_);
+  origin_.resize(local_buffer_);
   foreign_.clear();
   foreign_children_.clear();
+  fetched_.clear();
   for (std::size_t t = 0; t < top_root_.size(); ++t)
-    if (!top_local_[t]) top_root_[t] = -1, top_target_[t] = TopTarget{};
+    if (!top_local_[t]) top_root_[t] = top_summary_[t] = -1, top_target_[t] = TopTarget{};
 }
 
 std::int32_t GravityTree::add_foreign_node(const TreeNode& node, const Multipole& mp, ForeignCell f) {
@@ -395,12 +399,12 @@ void GravityTree::unpack_summary(CellIndex top, std::span<const std::byte> in) {
   const auto mp = take_bytes<Multipole>(in, "a gravity summary");
   top_target_[std::size_t(top)] = take_bytes<TopTarget>(in, "a gravity summary");
   if (!in.empty()) throw std::runtime_error("a gravity summary is longer than expected");
-  top_root_[std::size_t(top)] = add_foreign_node(node, mp, ForeignCell{});
+  top_root_[std::size_t(top)] = top_summary_[std::size_t(top)] = add_foreign_node(node, mp, ForeignCell{});
 }
 
 bool GravityTree::needs(CellIndex source, CellIndex target) const {
   const TopTarget& t = top_target_[std::size_t(target)];
-  const std::int32_t root = top_root_[std::size_t(source)];
+  const std::int32_t root = top_summary_[std::size_t(source)];
   if (!t.any_active || root < 0 || source == target) return false;
   const bool adaptive = settings_.opening == Opening::adaptive;
   if (adaptive && t.unseeded) return true;  // the seed's geometric walk, then the real one
@@ -413,25 +417,21 @@ bool GravityTree::needs(CellIndex source, CellIndex target) const {
 }
 
 void GravityTree::pack_whole(const space::Space& space, CellIndex top, std::vector<std::byte>& out) const {
+  // The cells' shapes and the particles in tree order: the receiver builds the sub-trees and
+  // multipoles again (build_foreign), the same bits as this rank's for the same particles in
+  // the same order (the sub-trees' counting sorts are stable, so sorting a sorted range again
+  // moves nothing), at 32 bytes a particle instead of a multipole per node.
   const auto& cells = space.cells();
-  const std::uint32_t base = cell_nodes_[top].first;
-  auto relative = [&](TreeNode n) {
-    n.first -= base;
-    return n;
-  };
   // Depth-first, children in index order, the empty ones left out (as walk_leaf descends).
   auto cell = [&](auto&& self, CellIndex c) -> void {
-    put_bytes(out, relative(cell_nodes_[c]));
-    put_bytes(out, multipoles_[c]);
     const Cell& sc = cells[c];
     put_bytes(out, std::uint8_t(sc.is_leaf()));
+    put_bytes(out, std::uint32_t(sc.size()));
     if (sc.is_leaf()) {
-      const SubTree& st = sub_[c];
-      put_bytes(out, std::uint32_t(st.nodes.size()));
-      for (const TreeNode& n : st.nodes) put_bytes(out, relative(n));
-      for (const Multipole& mp : st.multipoles) put_bytes(out, mp);
+      put_bytes(out, std::uint8_t(dimensions(sc)));
       return;
     }
+    put_bytes(out, std::max({sc.width[0], sc.width[1], sc.width[2]}));
     std::uint32_t n = 0;
     for (CellIndex k : sc.children) n += k != kNoCell && cells[k].size() ? 1 : 0;
     put_bytes(out, n);
@@ -439,8 +439,7 @@ void GravityTree::pack_whole(const space::Space& space, CellIndex top, std::vect
       if (k != kNoCell && cells[k].size()) self(self, k);
   };
   cell(cell, top);
-  const std::uint32_t count = cell_nodes_[top].count;
-  put_bytes(out, count);
+  const std::uint32_t base = cell_nodes_[top].first, count = cell_nodes_[top].count;
   for (const auto* array : {&x_, &y_, &z_, &m_}) {
     const auto* b = reinterpret_cast<const std::byte*>(array->data() + base);
     out.insert(out.end(), b, b + sizeof(double) * count);
@@ -449,47 +448,71 @@ void GravityTree::pack_whole(const space::Space& space, CellIndex top, std::vect
 
 void GravityTree::unpack_whole(CellIndex top, std::span<const std::byte> in) {
   const char* what = "a gravity top cell";
-  const auto base = std::uint32_t(x_.size());
-  auto absolute = [&](TreeNode n) {
-    n.first += base;
-    return n;
-  };
+  std::uint32_t next = std::uint32_t(x_.size());  // the buffer offset of the next leaf
+  const std::uint32_t base = next;
   auto cell = [&](auto&& self) -> std::int32_t {
-    const TreeNode node = absolute(take_bytes<TreeNode>(in, what));
-    const auto mp = take_bytes<Multipole>(in, what);
     const bool leaf = take_bytes<std::uint8_t>(in, what) != 0;
-    const auto n = take_bytes<std::uint32_t>(in, what);
-    if (n > in.size()) throw std::runtime_error(std::string(what) + " is truncated");
-    const std::int32_t index = add_foreign_node(node, mp, ForeignCell{-1, 0, std::uint8_t(leaf), 1});
+    TreeNode node;
+    node.first = next;
+    node.count = take_bytes<std::uint32_t>(in, what);
+    ForeignCell f;
+    f.leaf = std::uint8_t(leaf), f.whole = 1;
     if (leaf) {
-      SubTree st;
-      st.nodes.resize(n);
-      st.multipoles.resize(n);
-      for (auto& nd : st.nodes) nd = absolute(take_bytes<TreeNode>(in, what));
-      for (auto& mpk : st.multipoles) mpk = take_bytes<Multipole>(in, what);
-      sub_[std::size_t(index)] = std::move(st);
-      return index;
+      f.dim = take_bytes<std::uint8_t>(in, what);
+      next += node.count;
+      return add_foreign_node(node, Multipole{}, f);
     }
-    const auto first = std::int32_t(foreign_children_.size());
+    f.width = take_bytes<double>(in, what);
+    const auto n = take_bytes<std::uint32_t>(in, what);
+    if (n > space::kMaxChildren) throw std::runtime_error(std::string(what) + " names a cell of " + std::to_string(n) + " children");
+    f.child_first = std::int32_t(foreign_children_.size());
+    f.child_count = std::int32_t(n);
+    const std::int32_t index = add_foreign_node(node, Multipole{}, f);
     foreign_children_.resize(foreign_children_.size() + n);
     for (std::uint32_t j = 0; j < n; ++j) {
       const std::int32_t child = self(self);
-      foreign_children_[std::size_t(first) + j] = child;
+      foreign_children_[std::size_t(f.child_first) + j] = child;
     }
-    ForeignCell& f = foreign_[std::size_t(index) - cell_count_];
-    f.child_first = first, f.child_count = std::int32_t(n);
+    if (next - node.first != node.count)
+      throw std::runtime_error(std::string(what) + "'s cells do not add up to their parent's count");
     return index;
   };
   const std::int32_t root = cell(cell);
-  const auto count = take_bytes<std::uint32_t>(in, what);
-  if (count != cell_nodes_[std::size_t(root)].count || in.size() != 4 * sizeof(double) * count)
-    throw std::runtime_error(std::string(what) + " holds a particle count unlike its tree's");
+  const std::uint32_t count = next - base;
+  if (count != top_target_count(top) || in.size() != 4 * sizeof(double) * count)
+    throw std::runtime_error(std::string(what) + " holds a particle count unlike its summary's");
   for (auto* array : {&x_, &y_, &z_, &m_}) {
     array->resize(base + count);
     std::memcpy(array->data() + base, in.data(), sizeof(double) * count);
     in = in.subspan(sizeof(double) * count);
   }
+  origin_.resize(base + count, Origin{0, 0, 0, 0.0});  // never targets
   top_root_[std::size_t(top)] = root;
+  fetched_.push_back(top);
+}
+
+void GravityTree::build_foreign(CellIndex top) {
+  const std::int32_t root = top_root_[std::size_t(top)];
+  auto cell = [&](auto&& self, std::int32_t i) -> void {
+    const ForeignCell f = foreign_[std::size_t(i) - cell_count_];
+    if (f.leaf) {
+      build_leaf(std::size_t(i), f.dim);
+      return;
+    }
+    const std::span<const std::int32_t> kids(foreign_children_.data() + f.child_first, std::size_t(f.child_count));
+    for (std::int32_t k : kids) self(self, k);
+    combine_children(std::size_t(i), kids, f.width);
+  };
+  cell(cell, root);
+  // The owner built the same cell from the same particles: its summary must be these bits.
+  const TreeNode& a = cell_nodes_[std::size_t(root)];
+  const TreeNode& b = cell_nodes_[std::size_t(top_summary_[std::size_t(top)])];
+  const Multipole& ma = multipoles_[std::size_t(root)];
+  const Multipole& mb = multipoles_[std::size_t(top_summary_[std::size_t(top)])];
+  if (a.lo != b.lo || a.hi != b.hi || a.r_max != b.r_max || ma.com != mb.com || ma.mass != mb.mass ||
+      ma.traceless != mb.traceless)
+    throw std::logic_error("gravity tree: foreign top cell " + std::to_string(top) +
+                           " built from its owner's particles differs from its owner's multipole");
 }
 
 void GravityTree::build_cell(const space::Space& space, const particles::Particles& particles, CellIndex c,
@@ -512,30 +535,49 @@ void GravityTree::build_cell(const space::Space& space, const particles::Particl
   if (cell.is_leaf()) {
     gather_leaf(cell, particles, node.first, ti);
     if (settings_.solver == Solver::direct) return;
-    build_sub_tree(cell, c);
-    multipoles_[c] = sub_[c].multipoles[0];
-    cell_nodes_[c] = sub_[c].nodes[0];
+    build_leaf(std::size_t(c), dimensions(cell));
     return;
   }
   for (CellIndex k : cell.children)
     if (k != kNoCell) build_cell(space, particles, k, ti);
   if (settings_.solver == Solver::direct) return;
+  std::array<std::int32_t, space::kMaxChildren> kids{};
+  std::size_t n = 0;
+  for (CellIndex k : cell.children)
+    if (k != kNoCell && cells[k].size()) kids[n++] = std::int32_t(k);
+  combine_children(std::size_t(c), {kids.data(), n}, std::max({cell.width[0], cell.width[1], cell.width[2]}));
+}
+
+int GravityTree::dimensions(const Cell& cell) {
+  // Dimensions that carry positions (1D/2D scenes keep the others at 0).
+  int dim = 0;
+  for (int d = 0; d < 3; ++d)
+    if (cell.width[d] > 0) dim = d + 1;
+  return dim;
+}
+
+void GravityTree::build_leaf(std::size_t c, int dim) {
+  build_sub_tree(cell_nodes_[c].first, cell_nodes_[c].count, dim, c);
+  multipoles_[c] = sub_[c].multipoles[0];
+  cell_nodes_[c] = sub_[c].nodes[0];
+}
+
+void GravityTree::combine_children(std::size_t c, std::span<const std::int32_t> kids, double width) {
   // M2M from the non-empty children; the bounding box is theirs; r_max exactly from the
   // particles (M2M's r_max is only an upper bound, and the opening criteria want it tight).
-  std::array<const Multipole*, space::kMaxChildren> kids{};
-  std::size_t n = 0;
+  std::array<const Multipole*, space::kMaxChildren> mps{};
   TreeNode& out = cell_nodes_[c];
   out.lo = {kInf, kInf, kInf};
   out.hi = {-kInf, -kInf, -kInf};
-  for (CellIndex k : cell.children) {
-    if (k == kNoCell || cells[k].size() == 0) continue;
-    kids[n++] = &multipoles_[k];
+  for (std::size_t j = 0; j < kids.size(); ++j) {
+    const auto k = std::size_t(kids[j]);
+    mps[j] = &multipoles_[k];
     for (int d = 0; d < 3; ++d) {
       out.lo[d] = std::min(out.lo[d], cell_nodes_[k].lo[d]);
       out.hi[d] = std::max(out.hi[d], cell_nodes_[k].hi[d]);
     }
   }
-  Multipole mp = m2m(std::span<const Multipole* const>(kids.data(), n));
+  Multipole mp = m2m(std::span<const Multipole* const>(mps.data(), kids.size()));
   double r2 = 0;
   for (std::uint32_t i = out.first; i < out.first + out.count; ++i) {
     const double dx = x_[i] - mp.com[0], dy = y_[i] - mp.com[1], dz = z_[i] - mp.com[2];
@@ -543,7 +585,7 @@ void GravityTree::build_cell(const space::Space& space, const particles::Particl
   }
   mp.r_max = std::sqrt(r2);
   multipoles_[c] = mp;
-  finish_node(out, mp, std::max({cell.width[0], cell.width[1], cell.width[2]}));
+  finish_node(out, mp, width);
 }
 
 void GravityTree::gather_leaf(const Cell& cell, const particles::Particles& particles, std::uint32_t offset,
@@ -569,16 +611,12 @@ void GravityTree::gather_leaf(const Cell& cell, const particles::Particles& part
   }
 }
 
-void GravityTree::build_sub_tree(const Cell& cell, CellIndex c) {
+void GravityTree::build_sub_tree(std::uint32_t first, std::uint32_t n, int dim, std::size_t c) {
   thread_local Scratch s;
   SubTree& st = sub_[c];
-  const std::uint32_t first = cell_offset_[c];
-  const auto n = static_cast<std::uint32_t>(cell.size());
+  st.nodes.clear();
+  st.multipoles.clear();
   double* coord[3] = {x_.data(), y_.data(), z_.data()};
-  // Dimensions that carry positions (1D/2D scenes keep the others at 0).
-  int dim = 0;
-  for (int d = 0; d < 3; ++d)
-    if (cell.width[d] > 0) dim = d + 1;
 
   std::array<double, 3> lo{kInf, kInf, kInf}, hi{-kInf, -kInf, -kInf};
   for (std::uint32_t i = first; i < first + n; ++i)

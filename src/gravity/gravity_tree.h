@@ -222,6 +222,13 @@ class GravityTree {
   void pack_whole(const space::Space& space, space::CellIndex top, std::vector<std::byte>& out) const;
   /// Takes foreign top cell `top` whole (after its summary).
   void unpack_whole(space::CellIndex top, std::span<const std::byte> in);
+  /// The foreign top cells received whole by the last exchange, in arrival order.
+  const std::vector<space::CellIndex>& fetched() const { return fetched_; }
+  /// One fetched top cell: its sub-trees and multipoles built from its owner's particles (as
+  /// build() built them there); walks need it. Top cells are independent: one task each.
+  void build_foreign(space::CellIndex top);
+  /// Particles of a top cell (local, or foreign after its summary arrived).
+  std::size_t particles_in(space::CellIndex top) const { return top_target_count(top); }
   /// Particles of the foreign top cells held whole (after an exchange).
   std::size_t foreign_particles() const { return x_.size() - local_buffer_; }
 
@@ -258,6 +265,8 @@ class GravityTree {
     std::int32_t child_first = -1, child_count = 0;  ///< range of foreign_children_
     std::uint8_t leaf = 1;                           ///< a space leaf: its sub-tree is sub_[index]
     std::uint8_t whole = 0;                          ///< 0: the summary only (a walk must accept it)
+    std::uint8_t dim = 3;                            ///< leaves: dimensions carrying positions
+    double width = 0;                                ///< inner cells: the largest side
   };
   std::int32_t add_foreign_node(const TreeNode& node, const Multipole& mp, ForeignCell f);
 
@@ -265,7 +274,18 @@ class GravityTree {
                   timestep::IntegerTime ti);
   void gather_leaf(const space::Cell& cell, const particles::Particles& particles, std::uint32_t offset,
                    timestep::IntegerTime ti);
-  void build_sub_tree(const space::Cell& cell, space::CellIndex c);
+  /// The sub-tree of the leaf at index c of the per-cell arrays, over buffer [first, first + n).
+  void build_sub_tree(std::uint32_t first, std::uint32_t n, int dim, std::size_t c);
+  /// A space leaf's node and multipole from its sub-tree (cell_nodes_[c].first/count set).
+  void build_leaf(std::size_t c, int dim);
+  /// An inner cell's node and multipole from its non-empty children (M2M), first/count set.
+  void combine_children(std::size_t c, std::span<const std::int32_t> kids, double width);
+  /// Dimensions that carry positions in a cell (1D and 2D scenes keep the others at 0).
+  static int dimensions(const space::Cell& cell);
+  std::uint32_t top_target_count(space::CellIndex top) const {
+    const std::int32_t s = top_summary_[std::size_t(top)];
+    return s < 0 ? 0 : cell_nodes_[std::size_t(s)].count;
+  }
   void finish_node(TreeNode& node, const Multipole& mp, double width) const;
   bool accept(const TreeNode& node, const Target& target) const;
   const TreeNode& node_of(Ref r) const { return r.sub < 0 ? cell_nodes_[r.cell] : sub_[r.cell].nodes[r.sub]; }
@@ -304,6 +324,8 @@ class GravityTree {
   std::vector<SubTree> sub_;  ///< leaves only
   // Top cells.
   std::vector<std::int32_t> top_root_;    ///< where walks enter each top cell (-1: empty or unknown)
+  std::vector<std::int32_t> top_summary_; ///< the node needs() tests (local: the cell; foreign: its summary)
+  std::vector<space::CellIndex> fetched_; ///< foreign top cells received whole
   std::vector<std::uint8_t> top_local_;   ///< built on this rank (all of them on one rank)
   std::vector<TopTarget> top_target_;     ///< local: from build(); foreign: from the summaries
   // Foreign top cells (several ranks): their nodes follow the local cells in cell_nodes_,

@@ -4,6 +4,8 @@
 #include <iostream>
 #include <limits>
 
+#include "base/mpi.h"
+
 namespace banyan::gravity {
 
 using particles::Field;
@@ -28,11 +30,20 @@ void SelfGravity::register_task_types(engine::TaskRegistry& registry) {
   force_type_ = registry.register_type(force_name(solver), [this](const engine::Task& t, int) {
     tree_.compute_leaf(*space_, particles_, t.ci);
   });
+  if (fetches_foreign()) {
+    // Several ranks: the foreign top cells fetched whole, built as their owners built them.
+    foreign_type_ = registry.register_type("grav_foreign_tree", [this](const engine::Task& t, int) {
+      tree_.build_foreign(space::CellIndex(t.payload));
+    });
+    foreign_ready_type_ = registry.register_type("grav_foreign_ready", [](const engine::Task&, int) {});
+  }
   if (seeds()) {
     seed_type_ = registry.register_type(
         "grav_seed", [this](const engine::Task& t, int) { tree_.seed_leaf(*space_, t.ci); });
   }
 }
+
+bool SelfGravity::fetches_foreign() const { return tree_.settings().solver == Solver::tree && mpi::size() > 1; }
 
 bool SelfGravity::seeds() const {
   return tree_.settings().solver == Solver::tree && tree_.settings().opening == Opening::adaptive;
@@ -40,6 +51,7 @@ bool SelfGravity::seeds() const {
 
 std::vector<std::string> SelfGravity::task_type_names() const {
   std::vector<std::string> names = {build_name(tree_.settings().solver), force_name(tree_.settings().solver)};
+  if (fetches_foreign()) names.insert(names.end(), {"grav_foreign_tree", "grav_foreign_ready"});
   if (seeds()) names.push_back("grav_seed");
   return names;
 }
@@ -65,6 +77,16 @@ void SelfGravity::add_tasks(engine::StepTasks& step) {
   const auto& cells = step.space.cells();
   const double n_total = double(particles_.total());
   const bool direct = tree_.settings().solver == Solver::direct;
+  // Several ranks: every walk may read every fetched foreign top cell, built first (one task
+  // each, joined by one empty task so that the walks need one dependency, not one per cell).
+  engine::TaskId foreign_ready = -1;
+  if (!direct && !tree_.fetched().empty() && !step.active_leaves.empty()) {
+    foreign_ready = step.graph.add_task(foreign_ready_type_);
+    for (auto top : tree_.fetched()) {
+      const auto t = step.graph.add_task(foreign_type_, -1, -1, std::uint64_t(top), 1000.0 * cells_weight(top));
+      step.graph.add_dependency(t, foreign_ready);
+    }
+  }
   for (auto leaf : step.active_leaves) {
     const double n = double(cells[leaf].size());
     const auto t = step.graph.add_task(force_type_, leaf, -1, 0, direct ? n * n_total : n * 1000.0);
@@ -72,11 +94,13 @@ void SelfGravity::add_tasks(engine::StepTasks& step) {
     step.graph.add_dependency(t, step.forces_end[leaf]);
     // Other modules (SPH force tasks) accumulate into the same particles: lock the leaf.
     step.graph.add_write(t, leaf);
+    if (foreign_ready >= 0) step.graph.add_dependency(foreign_ready, t);
     // The adaptive criterion's first step: |a| estimated by a geometric walk first (writes only
     // the tree's copy of the leaf, so it needs no lock and nothing but the builds, already run).
     if (seeds() && tree_.needs_seed(leaf)) {
       const auto s = step.graph.add_task(seed_type_, leaf, -1, 0, n * 1000.0);
       step.graph.add_dependency(s, t);
+      if (foreign_ready >= 0) step.graph.add_dependency(foreign_ready, s);
     }
   }
 }

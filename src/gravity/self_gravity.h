@@ -62,7 +62,10 @@ class SelfGravity final : public engine::PhysicsModule {
   timestep::IntegerTime ti_ = 0;
   /// Adaptive opening: the first step's |a| comes from a geometric walk (GravityTree::seed_leaf).
   bool seeds() const;
-  engine::TaskTypeId build_type_ = 0, force_type_ = 0, seed_type_ = 0;
+  /// Tree solver on several ranks: foreign top cells arrive whole and are built here.
+  bool fetches_foreign() const;
+  engine::TaskTypeId build_type_ = 0, force_type_ = 0, seed_type_ = 0, foreign_type_ = 0, foreign_ready_type_ = 0;
+  double cells_weight(space::CellIndex top) const { return double(tree_.particles_in(top)); }
   /// The tree's top cells as the engine exchanges them between ranks.
   struct Exchange final : domain::TopCellData {
     SelfGravity& g;
