@@ -9,6 +9,7 @@
 #include <fstream>
 #include <iterator>
 #include <regex>
+#include <sstream>
 
 #include "io/hdf5_file.h"
 #include "io/snapshot.h"
@@ -257,6 +258,173 @@ Restarts:
     }
   }
   BOOST_TEST(worst < 1e-9);
+}
+
+BOOST_AUTO_TEST_CASE(a_collapsing_sphere_empties_whole_top_cells_and_keeps_every_particle_once) {
+  // A cold uniform sphere of collisionless particles (radius R = 1.5, mass 1, G = 1, centre
+  // (2, 2, 2)) in an open box held at about [0, 4]^3 by 8 light particles at its corners (an
+  // open box's grid follows the particles' bounds; each corner falls by 0.07 per coordinate by
+  // the end, at |a| = G M / 12). It falls in, so the 6 x 6 x 6 top grid's outer layer of cells,
+  // which holds the sphere's edge at t = 0 (x < 2/3 or x >= 10/3 in some coordinate), is empty
+  // of it at t = 1.75. Free fall (Binney & Tremaine 2008, sec. 9.1): r / R = cos^2(b), t / t_ff
+  // = (b + sin b cos b) / (pi / 2), t_ff = pi sqrt(R^3 / (8 G M)) = 2.04; at t = 1.75 (0.86 t_ff)
+  // r / R = 0.45, so the sphere lies within [1.32, 2.68] (softening 0.02 changes it little),
+  // while the outer layer of the end's grid (from ~0.07 to ~3.93) lies outside [0.9, 3.1]. The
+  // particles cross rank boundaries on the way, ranks' cells empty, repartitions move cells:
+  // the snapshots of 2 and 3 ranks are the one-rank run's bits (deterministic mode), each
+  // holding every ID once.
+  const std::string yaml = R"(Scene:
+  dimension: 3
+  boundary: open
+  self_gravity: true
+PhysicalConstants:
+  G: 1.0
+TimeIntegration:
+  time_end: 1.75
+  dt_max: 0.05
+Snapshots:
+  delta_time: 0.875
+Statistics:
+  delta_time: 0.25
+Scheduler:
+  cell_split_size: 32
+  deterministic: true
+Gravity:
+  softening_length: 0.02
+Restarts:
+  enable: false
+)";
+  auto dir = scratch_dir("mpi_collapse");
+  std::ofstream(dir / "collapse.yml") << yaml;
+  const std::size_t n_sphere = 4000, n = n_sphere + 8;
+  const double R = 1.5, centre = 2.0;
+  {
+    banyan::particles::Particles p = banyan::particles::Particles::for_modules(
+        banyan::scene::Scene::load((dir / "collapse.yml").string(), {"InitialConditions:generator:plummer"}).modules);
+    auto& c = p.collisionless();
+    c.resize(n);
+    using banyan::particles::Field;
+    std::uint64_t state = 12345;  // splitmix64: the same points on every platform
+    auto uniform = [&] {
+      std::uint64_t z = (state += 0x9E3779B97F4A7C15ull);
+      z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+      z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+      return double((z ^ (z >> 31)) >> 11) * 0x1.0p-53;
+    };
+    for (std::size_t i = 0; i < n;) {
+      double x[3];
+      if (i < n_sphere) {
+        for (double& v : x) v = (2 * uniform() - 1) * R;
+        if (x[0] * x[0] + x[1] * x[1] + x[2] * x[2] >= R * R) continue;
+      } else {
+        for (int d = 0; d < 3; ++d) x[d] = (((i - n_sphere) >> d) & 1 ? 1 : -1) * centre;
+      }
+      for (int d = 0; d < 3; ++d) {
+        c.data<double>(Field::coordinates, d)[i] = centre + x[d];
+        c.data<double>(Field::velocities, d)[i] = 0;
+      }
+      c.data<double>(Field::masses)[i] = i < n_sphere ? 1.0 / double(n_sphere) : 1e-9;
+      c.data<std::uint64_t>(Field::particle_ids)[i] = i + 1;
+      ++i;
+    }
+    banyan::io::write_initial_conditions(dir / "collapse.hdf5", p, {4, 4, 4}, 3);
+  }
+  const std::string args = "-P InitialConditions:file_name:" + (dir / "collapse.hdf5").string();
+  // The sphere's particles outside [lo, hi]^3, and all the IDs, sorted.
+  auto outer_and_ids = [&](const fs::path& snapshot, std::vector<std::uint64_t>& ids, double lo = 0.66,
+                           double hi = 3.34) {
+    const auto file = banyan::io::H5File::open(snapshot);
+    const auto id_set = file.open_dataset("PartType1/ParticleIDs");
+    ids.resize(id_set.shape().at(0));
+    id_set.read_rows(0, ids.size(), ids.data());
+    std::sort(ids.begin(), ids.end());
+    std::vector<double> x(3 * ids.size());
+    file.open_dataset("PartType1/Coordinates").read_rows(0, ids.size(), x.data());
+    std::vector<std::uint64_t> unsorted(ids.size());
+    id_set.read_rows(0, ids.size(), unsorted.data());
+    std::size_t outer = 0;
+    for (std::size_t k = 0; k < ids.size(); ++k) {
+      if (unsorted[k] > n_sphere) continue;
+      bool out = false;
+      for (int d = 0; d < 3; ++d) out = out || x[3 * k + d] < lo || x[3 * k + d] >= hi;
+      outer += out ? 1 : 0;
+    }
+    return outer;
+  };
+  std::string log;
+  BOOST_TEST_REQUIRE(run_one((dir / "collapse.yml").string(), args, dir / "one", log) == 0, log);
+  std::vector<std::uint64_t> ids;
+  BOOST_TEST(outer_and_ids(dir / "one" / "snapshot_0000.hdf5", ids) > 100u);
+  BOOST_TEST(outer_and_ids(dir / "one" / "snapshot_0002.hdf5", ids, 0.9, 3.1) == 0u);
+  for (int ranks : {2, 3}) {
+    const auto out_dir = dir / ("ranks" + std::to_string(ranks));
+    int st;
+    auto out = mpirun(ranks, "run " + (dir / "collapse.yml").string() + " " + args + " --quiet --threads 1 --output " +
+                                 out_dir.string(), st);
+    BOOST_TEST_REQUIRE(st == 0, out);
+    std::ifstream in(out_dir / "run.log");
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    BOOST_TEST(text.find("partition: 6x6x6 top cells") != std::string::npos, text);
+    BOOST_TEST(count(text, " particles migrated") >= 1, text);
+    for (const char* snap : {"snapshot_0000.hdf5", "snapshot_0001.hdf5", "snapshot_0002.hdf5"}) {
+      outer_and_ids(out_dir / snap, ids);
+      BOOST_TEST_REQUIRE(ids.size() == n, snap);
+      for (std::size_t k = 0; k < n; ++k)
+        if (ids[k] != k + 1) {
+          BOOST_TEST(ids[k] == k + 1, snap << ": ID " << k + 1 << " missing or duplicated");
+          break;
+        }
+    }
+    std::string why;
+    BOOST_TEST(same_snapshots(dir / "one", out_dir, why) == 3, why);
+  }
+}
+
+BOOST_AUTO_TEST_CASE(without_deterministic_mode_ranks_change_only_rounding) {
+  // Without Scheduler:deterministic the sums are added in another order on 3 ranks than on
+  // one (and than on another run): results differ in the last bits, and a collapse (Evrard,
+  // 2000 particles, to t = 0.8: 145 steps, most of the way to maximum compression) amplifies
+  // the differences. The bounds lie between rounding and a real error: the total energy of the
+  // two runs agrees to 1e-9 relative (measured 5e-13; a lost, duplicated or stale particle
+  // carries ~1/2000 of the energy, 5e-4, and the integrator's own energy error by t = 0.8 is
+  // 8e-5), momenta to 1e-9 of the mass times the typical speed, and every snapshot holds every
+  // ID once.
+  auto dir = scratch_dir("mpi_nondeterministic");
+  const std::string scene = source_path("inputs/evrard.yml").string();
+  const std::string args =
+      "-P InitialConditions:n:2000 -P TimeIntegration:time_end:0.8 -P Snapshots:delta_time:0.4 -P Restarts:enable:false";
+  std::string log;
+  BOOST_TEST_REQUIRE(run_one(scene, args, dir / "one", log) == 0, log);
+  int st;
+  auto out = mpirun(3, "run " + scene + " " + args + " --quiet --threads 1 --output " + (dir / "ranks3").string(), st);
+  BOOST_TEST_REQUIRE(st == 0, out);
+  for (const char* snap : {"snapshot_0000.hdf5", "snapshot_0001.hdf5", "snapshot_0002.hdf5"}) {
+    const auto ids = gas_ids(dir / "ranks3" / snap);
+    BOOST_TEST_REQUIRE(ids.size() == 2000u, snap);
+    for (std::size_t k = 0; k < ids.size(); ++k)
+      if (ids[k] != k + 1) {
+        BOOST_TEST(ids[k] == k + 1, snap << ": ID " << k + 1 << " missing or duplicated");
+        break;
+      }
+  }
+  // The last row of statistics.csv: e_tot (column 6), mom_x..z (7..9).
+  auto last_row = [](const fs::path& csv) {
+    std::ifstream in(csv);
+    std::string line, last;
+    while (std::getline(in, line))
+      if (!line.empty()) last = line;
+    std::vector<double> v;
+    std::stringstream ss(last);
+    for (std::string cell; std::getline(ss, cell, ',');) v.push_back(std::stod(cell));
+    return v;
+  };
+  const auto a = last_row(dir / "one" / "statistics.csv"), b = last_row(dir / "ranks3" / "statistics.csv");
+  BOOST_TEST_REQUIRE(a.size() >= 10u);
+  BOOST_TEST_REQUIRE(b.size() == a.size());
+  BOOST_TEST(a[1] == b[1]);  // the same time
+  BOOST_TEST(std::fabs(a[6] - b[6]) < 1e-9 * std::fabs(a[6]), a[6] << " against " << b[6]);
+  // Speeds reach ~1 (G M / R = 1): momenta equal to 1e-9 of M v.
+  for (int k = 7; k <= 9; ++k) BOOST_TEST(std::fabs(a[k] - b[k]) < 1e-9, k << ": " << a[k] << " against " << b[k]);
 }
 
 BOOST_AUTO_TEST_CASE(repartitions_by_measured_task_time_change_who_computes_not_what) {
