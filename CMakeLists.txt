@@ -16,6 +16,11 @@ set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 
 option(BANYAN_BUILD_TESTS "Build the Boost.Test suite" ON)
 option(BANYAN_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+option(BANYAN_PYTHON "Build the Python module (pybind11-dev, python3-dev)" ON)
+# The Python module links the same libraries as the program: position-independent code.
+if(BANYAN_PYTHON)
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+endif()
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 

@@ -29,3 +29,21 @@ target_link_libraries(banyan_core PUBLIC yaml-cpp banyan_hdf5 OpenMP::OpenMP_CXX
 
 add_executable(banyan app/main.cpp)
 target_link_libraries(banyan PRIVATE banyan_core)
+
+# The Python module `banyan` (python/): its compiled part `_banyan` next to python/banyan's
+# Python files in the build tree (build/python/banyan), importable with PYTHONPATH=build/python.
+if(BANYAN_PYTHON)
+  find_package(Python3 REQUIRED COMPONENTS Interpreter Development.Module)
+  find_package(pybind11 CONFIG REQUIRED)
+  pybind11_add_module(banyan_python MODULE python/module.cpp)
+  set_target_properties(banyan_python PROPERTIES OUTPUT_NAME _banyan
+    LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/python/banyan)
+  target_link_libraries(banyan_python PRIVATE banyan_core)
+  target_compile_definitions(banyan_python PRIVATE BANYAN_EXECUTABLE="$<TARGET_FILE:banyan>")
+  add_dependencies(banyan_python banyan)
+  file(GLOB BANYAN_PYTHON_FILES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/python/banyan/*.py)
+  foreach(f ${BANYAN_PYTHON_FILES})
+    get_filename_component(name ${f} NAME)
+    configure_file(${f} ${CMAKE_BINARY_DIR}/python/banyan/${name} COPYONLY)
+  endforeach()
+endif()

@@ -690,6 +690,7 @@ void Engine::one_step() {
   check_finite("after the force tasks");
   const bool is_end = ti_end == timestep::kMaxTicks;  // the end of the run or of a segment
   const long long total = total_particles();
+  total_particles_now_ = total;
   write_outputs_at(ti_end, is_end, updated == total);
 
   timers_.step_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -718,16 +719,34 @@ double Engine::run_fraction() const {
   return (time() - scene_.time.time_begin) / (scene_.time.time_end - scene_.time.time_begin);
 }
 
-StopReason Engine::run() {
+void Engine::begin() {
+  if (begun_) return;
+  begun_ = true;
   start();
   session_start_fraction_ = run_fraction();
+}
+
+bool Engine::advance() {
+  begin();
+  if (finished()) return false;
+  if (state_.ti_current == timestep::kMaxTicks) begin_segment();
+  one_step();
+  return !finished();
+}
+
+void Engine::finish() {
+  write_checkpoint();
+  log_rank_times();
+  log("done: " + std::to_string(state_.step) + " steps to t=" + std::to_string(time()));
+}
+
+StopReason Engine::run() {
+  begin();
   const double delta_hours = scene_.params.get_real("Restarts", "delta_hours");
   const double max_hours = scene_.params.get_real("Restarts", "max_run_hours");
   const auto stop_file = options_.output_dir / "stop";
   while (!finished()) {
-    if (state_.ti_current == timestep::kMaxTicks) begin_segment();
-    one_step();
-    if (finished()) break;
+    if (!advance()) break;
     // Every rank takes the same decision (rank 0's clock and folder decide).
     const bool stop_requested = any_rank(rank_ == 0 && std::filesystem::exists(stop_file));
     const bool out_of_time = any_rank(rank_ == 0 && max_hours > 0 && session_seconds() >= max_hours * 3600.0);
@@ -744,9 +763,7 @@ StopReason Engine::run() {
     if (any_rank(rank_ == 0 && wall_at_start_ + session_seconds() - last_checkpoint_wall_ >= delta_hours * 3600.0))
       write_checkpoint();
   }
-  write_checkpoint();
-  log_rank_times();
-  log("done: " + std::to_string(state_.step) + " steps to t=" + std::to_string(time()));
+  finish();
   return StopReason::finished;
 }
 

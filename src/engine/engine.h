@@ -94,6 +94,29 @@ class Engine {
   /// NumericalError for NaN/Inf or dt < dt_min.
   StopReason run();
 
+  // One step at a time (the Python module drives the engine so); run() is begin(), advance()
+  // until finished() with the stop conditions between steps, then finish().
+  /// The first forces, snapshot_0000, the first statistics row and the opening kick (a fresh
+  /// run), or the restored cells (a resumed one). Once; later calls do nothing.
+  void begin();
+  /// One step (begin() first when it has not run); false once the run is finished().
+  bool advance();
+  /// True when the run has reached TimeIntegration:time_end (the end of its last segment).
+  bool finished() const;
+  /// True when every particle ends its step now (statistics rows and steering are taken here).
+  bool synchronised() const { return last_updated_ == total_particles_now_; }
+  /// The conserved quantities now (the particles predicted to this time), as a statistics row.
+  GlobalStatistics statistics_now() const { return statistics_at(state_.ti_current); }
+  /// A snapshot of the particles at this time into `file` (every leaf drifted here first); the
+  /// run's own snapshot numbering and cadence are not touched.
+  void write_snapshot_file(const std::filesystem::path& file);
+  /// A checkpoint now, into the run's checkpoint folder (Restarts:subdir of the output folder).
+  void checkpoint() { write_checkpoint(); }
+  /// What run() does after its last step: the last checkpoint and run.log's closing lines.
+  void finish();
+  /// The output folder.
+  const std::filesystem::path& output_dir() const { return options_.output_dir; }
+
   const particles::Particles& particles() const { return particles_; }
   const scene::Scene& scene() const { return scene_; }
   const space::Space& space() const { return space_; }
@@ -189,8 +212,6 @@ class Engine {
   void log_rank_times();
   void start();
   void one_step();
-  /// True when the run has reached TimeIntegration:time_end (the end of its last segment).
-  bool finished() const;
   /// Fraction of [time_begin, time_end] done (progress line, ETA).
   double run_fraction() const;
   /// Starts the next segment of the time-line, [end of this one, TimeIntegration:time_end],
@@ -221,6 +242,9 @@ class Engine {
   /// due and every particle is `synchronised` at ti (ends its step there); both at the end.
   void write_outputs_at(timestep::IntegerTime ti, bool is_end, bool synchronised);
   void write_snapshot(timestep::IntegerTime ti);
+  /// The snapshot of the particles predicted to ti (as they are: `as_is`, before the first
+  /// opening kick), into `file`.
+  void write_snapshot_to(timestep::IntegerTime ti, const std::filesystem::path& file, bool as_is);
   void write_statistics(timestep::IntegerTime ti);
   void write_checkpoint();
   void log(const std::string& line, bool to_stdout = true);
@@ -291,6 +315,8 @@ class Engine {
   double top_cells_received_ = 0;
   /// Foreign top cells whose summary arrived (received whole or not), over the run.
   double top_cells_summarised_ = 0;
+  bool begun_ = false;
+  long long total_particles_now_ = -1;  ///< particles over all ranks at the last step (synchronised())
   /// Marks leaf `c` changed (drift tasks run concurrently: an atomic store).
   void mark_changed(space::CellIndex c) {
     if (comm_ != MPI_COMM_NULL) std::atomic_ref<std::uint8_t>(changed_cell_[std::size_t(c)]).store(1, std::memory_order_relaxed);

@@ -128,12 +128,27 @@ io::SnapshotInfo Engine::snapshot_info(double t) const {
   return info;
 }
 
+void Engine::write_snapshot_file(const std::filesystem::path& file) {
+  begin();
+  const IntegerTime ti = state_.ti_current;
+  drift_all(ti);
+  // (After begin() even at step 0 the opening kick was given: predicted back like any step.)
+  write_snapshot_to(ti, file, false);
+}
+
 void Engine::write_snapshot(IntegerTime ti) {
-  const io::SnapshotInfo info = snapshot_info(timeline_.time_of(ti));
   char name[64];
   std::snprintf(name, sizeof name, "%s_%04d.hdf5", scene_.params.get_string("Snapshots", "basename").c_str(),
                 state_.next_snapshot_index);
-  const auto file = options_.output_dir / name;
+  write_snapshot_to(ti, options_.output_dir / name, ti == 0 && state_.step == 0);
+  log("snapshot " + std::string(name) + " at t=" + std::to_string(timeline_.time_of(ti)), false);
+  ++state_.next_snapshot_index;
+  state_.ti_next_snapshot = next_output_tick(timeline_, scene_.params.get_real("Snapshots", "time_first"),
+                                             scene_.params.get_real("Snapshots", "delta_time"), ti);
+}
+
+void Engine::write_snapshot_to(IntegerTime ti, const std::filesystem::path& file, bool as_is) {
+  const io::SnapshotInfo info = snapshot_info(timeline_.time_of(ti));
   const bool xdmf = scene_.params.get_bool("Snapshots", "xdmf");
   // Several ranks: this rank's particles (no proxies), written together in top-cell order, the
   // one-rank file (parallel_layout.h).
@@ -142,7 +157,7 @@ void Engine::write_snapshot(IntegerTime ti) {
     io::write_snapshot(file, scene_, local_particles(p), info, xdmf, snapshot_layout());
   };
   // snapshot_0000 holds the initial velocities exactly (taken before the first half kick).
-  if (ti == 0 && state_.step == 0) {
+  if (as_is) {
     write(particles_);
   } else {
     // The snapshot holds the particles predicted to ti. Rather than a copy of every field (as
@@ -178,10 +193,6 @@ void Engine::write_snapshot(IntegerTime ti) {
     }
     restore();
   }
-  log("snapshot " + std::string(name) + " at t=" + std::to_string(info.time), false);
-  ++state_.next_snapshot_index;
-  state_.ti_next_snapshot = next_output_tick(timeline_, scene_.params.get_real("Snapshots", "time_first"),
-                                             scene_.params.get_real("Snapshots", "delta_time"), ti);
 }
 
 void Engine::write_statistics(IntegerTime ti) {

@@ -59,6 +59,12 @@ particles::Particles load_initial_conditions(scene::Scene& scene, std::vector<st
       particles = domain::slab_of(particles, rank, size);
     }
   }
+  finish_initial_conditions(scene, particles, source, warnings, comm);
+  return particles;
+}
+
+void finish_initial_conditions(const scene::Scene& scene, particles::Particles& particles, const std::string& source,
+                               std::vector<std::string>* warnings, MPI_Comm comm) {
   unsigned long long total = particles.total();
   if (comm != MPI_COMM_NULL) MPI_Allreduce(MPI_IN_PLACE, &total, 1, MPI_UNSIGNED_LONG_LONG, MPI_SUM, comm);
   if (total == 0) throw InputError(source + ": no particles");
@@ -85,7 +91,6 @@ particles::Particles load_initial_conditions(scene::Scene& scene, std::vector<st
       warnings->push_back(source + ": " + std::to_string(wrapped) +
                           " coordinates outside the periodic box [0, BoxSize) were wrapped back in");
   }
-  return particles;
 }
 
 }  // namespace banyan::ics

@@ -23,4 +23,10 @@ namespace banyan::ics {
 particles::Particles load_initial_conditions(scene::Scene& scene, std::vector<std::string>* warnings = nullptr,
                                              MPI_Comm comm = MPI_COMM_NULL);
 
+/// What load_initial_conditions does after reading or generating, for particles given another
+/// way (the Python module's arrays): refuses an empty set (InputError naming `source`) and
+/// wraps periodic coordinates into the box (counted in `warnings`). Collective with `comm`.
+void finish_initial_conditions(const scene::Scene& scene, particles::Particles& particles, const std::string& source,
+                               std::vector<std::string>* warnings = nullptr, MPI_Comm comm = MPI_COMM_NULL);
+
 }  // namespace banyan::ics

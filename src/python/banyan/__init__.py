@@ -1,0 +1,153 @@
+"""Banyan from Python: load a scene, run it step by step on the engine of ``banyan run``, read
+the particles as NumPy views, start from your own arrays, checkpoint and restart.
+
+    import banyan
+    scene = banyan.Scene.load("inputs/sedov_3d.yml", overrides={"InitialConditions:n": 16})
+    sim = banyan.Simulation(scene, threads=2, output="runs/sedov_py")
+    sim.run(until=0.01)
+    rho = sim.gas["Density"]            # a read-only view of the engine's array, no copy
+    print(sim.time, sim.statistics()["e_tot"], rho.units)
+
+Field names are the snapshot's dataset names; the values are the engine's own: SmoothingLength
+is the kernel's h (a snapshot stores the kernel support, gamma_K h), positions and smoothing
+lengths of particles not active in the last step were drifted when the step needed them, and
+velocities and internal energies are the leapfrog's (half a kick ahead of the step end for the
+particles that start a new step). ``write_snapshot`` writes the values at ``time``. A view is
+valid until the next step: the cells re-sort the particles when the space is rebuilt (use
+ParticleIDs for identity).
+"""
+
+import csv
+import os
+import subprocess
+import tempfile
+
+import numpy as np
+
+from . import _banyan
+from ._banyan import InitialConditions, InputError, NumericalError, Scene
+
+__version__ = _banyan.__version__
+__all__ = ["Scene", "Simulation", "InitialConditions", "InputError", "NumericalError", "FieldArray", "tradeoff"]
+
+
+class Units:
+    """A field's units: exponents of mass, length, time and temperature, and the factor to cgs."""
+
+    def __init__(self, d):
+        self.mass, self.length, self.time, self.temperature = d["mass"], d["length"], d["time"], d["temperature"]
+        self.to_cgs = d["to_cgs"]
+        self.description = d["description"]
+
+    def __repr__(self):
+        parts = [f"{n}^{e:g}" for n, e in (("M", self.mass), ("L", self.length), ("T", self.time),
+                                              ("K", self.temperature)) if e]
+        return f"Units({' '.join(parts) or 'dimensionless'}; x {self.to_cgs:.6g} to cgs)"
+
+
+class FieldArray(np.ndarray):
+    """A NumPy array of a particle field with its ``units``."""
+
+    def __array_finalize__(self, obj):
+        self.units = getattr(obj, "units", None)
+
+
+class Species:
+    """One species' fields: ``species["Density"]`` is a read-only view (shape (N) or (N, 3))."""
+
+    def __init__(self, sim, index):
+        self._sim, self._index = sim, index
+
+    def keys(self):
+        return list(self._sim._fields(self._index))
+
+    def __contains__(self, name):
+        return name in self.keys()
+
+    def __getitem__(self, name):
+        view = self._sim._field(self._index, name).view(FieldArray)
+        view.units = Units(self._sim._units(name))
+        return view
+
+    def __len__(self):
+        return len(self["ParticleIDs"])
+
+
+class Simulation:
+    """A run of ``scene`` (a ``Scene``) on ``threads`` threads, its outputs in ``output``
+    (default runs/<scene name>), from the scene's initial conditions or from ``ics`` (an
+    ``InitialConditions`` of NumPy arrays)."""
+
+    def __init__(self, scene, threads=1, output=None, ics=None, _sim=None):
+        self._sim = _sim if _sim is not None else _banyan.Simulation(scene, threads, output or "", ics)
+        self.gas = Species(self._sim, 0)
+        self.collisionless = Species(self._sim, 1)
+
+    @classmethod
+    def restart(cls, checkpoint, threads=1, overrides=None):
+        """Resumes from a checkpoint folder (what ``checkpoint()`` or ``banyan run`` wrote), as
+        ``banyan run --restart`` does: the same bits as the run that was not interrupted."""
+        return cls(None, _sim=_banyan.Simulation.restart(str(checkpoint), threads, overrides or {}))
+
+    def step(self):
+        """One step; False once the run reached TimeIntegration:time_end."""
+        return self._sim.step()
+
+    def run(self, until=None):
+        """Whole steps until ``time`` >= ``until``, or to the end of the run (None). Ctrl-C stops
+        it between two steps with a checkpoint written (KeyboardInterrupt is raised)."""
+        self._sim.run(until)
+
+    time = property(lambda self: self._sim.time, doc="The time reached")
+    steps = property(lambda self: self._sim.steps, doc="Steps done")
+    finished = property(lambda self: self._sim.finished, doc="True at TimeIntegration:time_end")
+    synchronised = property(lambda self: self._sim.synchronised,
+                            doc="True when every particle ended its step at `time`")
+    output = property(lambda self: self._sim.output, doc="The output folder")
+    box = property(lambda self: self._sim.box, doc="The box sides (from the scene or the initial conditions)")
+    periodic = property(lambda self: self._sim.periodic, doc="True in a periodic box")
+
+    def statistics(self):
+        """The conserved quantities now, as statistics.csv's columns (a dict)."""
+        return self._sim.statistics()
+
+    def write_snapshot(self, path):
+        """A snapshot of the particles at ``time`` into ``path`` (the run's numbering untouched)."""
+        self._sim.write_snapshot(os.fspath(path))
+
+    def checkpoint(self):
+        """A checkpoint now, into the output folder's checkpoint folder; returns that folder."""
+        self._sim.checkpoint()
+        return os.path.join(os.fspath(self.output), "checkpoint")
+
+
+def tradeoff(scene_file, vary, output=None, threads=1, reference=None, overrides=None, extra=()):
+    """``banyan tradeoff`` (the same program, run as a process): ``vary`` maps Section:key to a
+    list of values. Returns the rows of tradeoff.csv as a list of dicts, or a pandas DataFrame
+    when pandas can be imported."""
+    output = output or tempfile.mkdtemp(prefix="banyan_tradeoff_")
+    args = [_banyan.executable, "tradeoff", os.fspath(scene_file), "--output", os.fspath(output),
+            "--threads", str(threads)]
+    for key, values in vary.items():
+        args += ["--vary", f"{key}=" + ",".join(str(v) for v in values)]
+    for key, value in (reference or {}).items():
+        args += ["--reference", f"{key}={value}"]
+    for key, value in (overrides or {}).items():
+        args += ["-P", f"{key}:{value}"]
+    args += list(extra)
+    done = subprocess.run(args, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise InputError(done.stderr.strip() or f"banyan tradeoff exited with {done.returncode}")
+    with open(os.path.join(output, "tradeoff.csv"), newline="") as f:
+        rows = list(csv.DictReader(f))
+    for row in rows:
+        for k, v in row.items():
+            try:
+                row[k] = float(v)
+            except (TypeError, ValueError):
+                pass
+    try:
+        import pandas
+        return pandas.DataFrame(rows)
+    except ImportError:
+        return rows

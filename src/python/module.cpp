@@ -1,0 +1,401 @@
+// The Python module `banyan` (its compiled part, `banyan._banyan`; src/python/banyan/__init__.py
+// wraps it): scenes, simulations driven step by step on the same engine as `banyan run`,
+// particle fields as NumPy views of the engine's own arrays, initial conditions from arrays.
+// The engine runs with the GIL released; Ctrl-C is seen between steps (checkpoint kept).
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+#include <pybind11/stl/filesystem.h>
+
+#include <omp.h>
+
+#include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <algorithm>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "base/error.h"
+#include "build_info.h"
+#include "engine/engine.h"
+#include "ics/initial_conditions.h"
+#include "io/checkpoint.h"
+#include "particles/fields.h"
+#include "particles/particle_store.h"
+#include "scene/scene.h"
+
+namespace py = pybind11;
+using namespace banyan;
+
+namespace {
+
+/// "Section:key" -> value given as -P Section:key:value (Python booleans as YAML's true/false).
+std::vector<std::string> override_strings(const std::map<std::string, py::object>& overrides) {
+  std::vector<std::string> out;
+  for (const auto& [key, value] : overrides) {
+    std::string text;
+    if (py::isinstance<py::bool_>(value))
+      text = value.cast<bool>() ? "true" : "false";
+    else
+      text = py::str(value).cast<std::string>();
+    out.push_back(key + ":" + text);
+  }
+  return out;
+}
+
+/// A validated scene, with what it was loaded from (for run.log's "how to resume" line).
+struct PyScene {
+  scene::Scene scene;
+  std::string file;
+  std::vector<std::string> overrides;
+};
+
+PyScene load_scene(const std::string& file, const std::map<std::string, py::object>& overrides) {
+  PyScene s{scene::Scene::load(file, override_strings(overrides)), file, override_strings(overrides)};
+  return s;
+}
+
+const particles::FieldInfo* field_named(const std::string& name) {
+  for (const auto& fi : particles::field_table())
+    if (fi.name == name) return &fi;
+  return nullptr;
+}
+
+py::dtype dtype_of(particles::DataType t) {
+  switch (t) {
+    case particles::DataType::f64: return py::dtype::of<double>();
+    case particles::DataType::f32: return py::dtype::of<float>();
+    case particles::DataType::i64: return py::dtype::of<std::int64_t>();
+    case particles::DataType::u64: return py::dtype::of<std::uint64_t>();
+    case particles::DataType::i8: return py::dtype::of<std::int8_t>();
+  }
+  throw std::logic_error("unknown field type");
+}
+
+/// Initial conditions given as arrays: fields by their snapshot names, per species.
+struct PyInitialConditions {
+  std::map<std::string, py::array> gas, collisionless;
+  std::vector<double> box;
+  py::object periodic;  // None: the scene's boundary
+};
+
+/// Fills `store` (resized) from `arrays` (each with the field's components as columns), with
+/// the checks the IC reader makes: the fields a species cannot run without, finite values,
+/// positive masses and smoothing lengths, non-negative internal energies. IDs, when not given,
+/// are numbered on from `next_id`; velocities default to 0.
+void fill_store(particles::ParticleStore& store, const std::map<std::string, py::array>& arrays, const char* species,
+                std::uint64_t& next_id) {
+  using particles::Field;
+  const std::string where = std::string("InitialConditions(") + species + "=...)";
+  if (arrays.empty()) return;
+  std::size_t n = 0;
+  bool first = true;
+  for (const auto& [name, a] : arrays) {
+    if (first) n = std::size_t(a.shape(0)), first = false;
+    if (std::size_t(a.shape(0)) != n)
+      throw InputError(where + ": field " + name + " has " + std::to_string(a.shape(0)) + " rows where another has " +
+                       std::to_string(n));
+  }
+  store.resize(n);
+  for (const auto& [name, a] : arrays) {
+    const auto* fi = field_named(name);
+    if (!fi || !fi->in_ics || !store.has(fi->id)) {
+      std::string known;
+      for (auto f : store.fields())
+        if (particles::info(f).in_ics) known += std::string(known.empty() ? "" : ", ") + std::string(particles::info(f).name);
+      throw InputError(where + ": '" + name + "' is not a field read from initial conditions in this scene (it reads: " +
+                       known + ")");
+    }
+    const int components = fi->components;
+    if (!(a.ndim() == 1 && components == 1) && !(a.ndim() == 2 && a.shape(1) == components))
+      throw InputError(where + ": " + name + " must have shape (N" +
+                       (components > 1 ? ", " + std::to_string(components) : std::string()) + ")");
+    if (fi->type == particles::DataType::u64) {
+      auto v = py::array_t<std::uint64_t, py::array::forcecast>(a);
+      std::memcpy(store.bytes(fi->id).data(), v.data(), n * sizeof(std::uint64_t));
+      continue;
+    }
+    if (fi->type != particles::DataType::f64) throw InputError(where + ": " + name + " cannot be given");
+    auto v = py::array_t<double, py::array::c_style | py::array::forcecast>(a);
+    auto* out = reinterpret_cast<double*>(store.bytes(fi->id).data());
+    const double* in = v.data();
+    for (std::size_t i = 0; i < n; ++i)
+      for (int c = 0; c < components; ++c) {
+        const double x = in[i * std::size_t(components) + std::size_t(c)];
+        const bool positive = fi->id == Field::masses || fi->id == Field::smoothing_length;
+        const bool non_negative = fi->id == Field::internal_energy;
+        if (!std::isfinite(x) || (positive && !(x > 0)) || (non_negative && !(x >= 0)))
+          throw InputError(where + ": " + name + " of particle " + std::to_string(i) + " is " + std::to_string(x) +
+                           (positive ? ", must be finite and > 0" : non_negative ? ", must be finite and >= 0"
+                                                                                 : ", must be finite"));
+        out[std::size_t(c) * n + i] = x;
+      }
+  }
+  for (Field f : {Field::coordinates, Field::masses, Field::smoothing_length, Field::internal_energy})
+    if (store.has(f) && !arrays.count(std::string(particles::info(f).name)))
+      throw InputError(where + ": missing " + std::string(particles::info(f).name));
+  if (!arrays.count("ParticleIDs")) {
+    auto* id = store.data<std::uint64_t>(Field::particle_ids);
+    for (std::size_t i = 0; i < n; ++i) id[i] = next_id++;
+  } else {
+    const auto* id = store.data<std::uint64_t>(Field::particle_ids);
+    for (std::size_t i = 0; i < n; ++i) next_id = std::max(next_id, id[i] + 1);
+  }
+  // Velocities not given: at rest (the store starts zeroed).
+}
+
+class Simulation;
+
+/// One species' fields as NumPy views of the engine's arrays.
+struct SpeciesView {
+  Simulation* sim;
+  py::object owner;  // keeps the simulation alive while a view exists
+  int species;
+};
+
+class Simulation {
+ public:
+  Simulation(PyScene scene, int threads, const std::string& output, const PyInitialConditions* ics) {
+    engine::RunOptions options;
+    options.threads = threads;
+    options.quiet = true;
+    options.scene_file = scene.file;
+    options.overrides = scene.overrides;
+    options.output_dir = output.empty() ? std::filesystem::path("runs") / std::filesystem::path(scene.file).stem()
+                                        : std::filesystem::path(output);
+    omp_set_num_threads(threads);
+    particles::Particles particles;
+    if (ics) {
+      // The boundary is the scene's (validated with it: e.g. periodic self-gravity is refused),
+      // so a `periodic` that differs loads the scene again with it.
+      if (!ics->periodic.is_none()) {
+        const bool periodic = ics->periodic.cast<bool>();
+        if (periodic != (scene.scene.boundary == scene::Boundary::periodic)) {
+          scene.overrides.push_back(std::string("Scene:boundary:") + (periodic ? "periodic" : "open"));
+          scene.scene = scene::Scene::load(scene.file, scene.overrides);
+        }
+      }
+      particles = particles::Particles::for_modules(scene.scene.modules);
+      std::uint64_t next_id = 1;
+      fill_store(particles.gas(), ics->gas, "gas", next_id);
+      fill_store(particles.collisionless(), ics->collisionless, "collisionless", next_id);
+      if (!ics->box.empty()) {
+        if (ics->box.size() != 3 || !(ics->box[0] > 0 && ics->box[1] > 0 && ics->box[2] > 0))
+          throw InputError("InitialConditions(box=...): three sides > 0");
+        if (!scene.scene.params.given("Scene", "box_size")) scene.scene.set_box({ics->box[0], ics->box[1], ics->box[2]});
+      } else if (!scene.scene.params.given("Scene", "box_size")) {
+        throw InputError("InitialConditions: no box given and the scene sets no Scene:box_size");
+      }
+      ics::finish_initial_conditions(scene.scene, particles, "InitialConditions (arrays)");
+    } else {
+      particles = ics::load_initial_conditions(scene.scene, nullptr, MPI_COMM_NULL);
+    }
+    engine_ = std::make_unique<engine::Engine>(std::move(scene.scene), std::move(particles), options);
+  }
+
+  explicit Simulation(std::unique_ptr<engine::Engine> e) : engine_(std::move(e)) {}
+
+  static std::unique_ptr<Simulation> restart(const std::string& dir, int threads,
+                                             const std::map<std::string, py::object>& overrides) {
+    engine::RunOptions options;
+    options.threads = threads;
+    options.quiet = true;
+    std::filesystem::path checkpoint_dir = dir;
+    options.output_dir = std::filesystem::exists(io::checkpoint_file(checkpoint_dir)) ? checkpoint_dir.parent_path()
+                                                                                       : checkpoint_dir;
+    omp_set_num_threads(threads);
+    auto checkpoint = io::read_checkpoint_share(dir, 0, 1);
+    // (A prvalue initialises the new object itself: the engine never moves.)
+    std::unique_ptr<engine::Engine> engine(
+        new engine::Engine(engine::Engine::from_checkpoint(std::move(checkpoint), options, override_strings(overrides))));
+    return std::make_unique<Simulation>(std::move(engine));
+  }
+
+  /// Advances one step; false once finished. KeyboardInterrupt: checkpoint, then raise.
+  bool step() {
+    bool more;
+    {
+      py::gil_scoped_release release;
+      more = engine_->advance();
+    }
+    check_signals();
+    return more;
+  }
+
+  /// Whole steps until the time reaches `until` (or the end); None: to the end.
+  void run(py::object until) {
+    const bool to_end = until.is_none();
+    const double t_stop = to_end ? 0.0 : until.cast<double>();
+    for (;;) {
+      if (engine_->finished() || (!to_end && engine_->time() >= t_stop && begun_)) break;
+      begun_ = true;
+      bool more;
+      {
+        py::gil_scoped_release release;
+        more = engine_->advance();
+      }
+      check_signals();
+      if (!more) break;
+    }
+    if (engine_->finished() && !finished_logged_) {
+      finished_logged_ = true;
+      py::gil_scoped_release release;
+      engine_->finish();
+    }
+  }
+
+  engine::Engine& engine() { return *engine_; }
+
+  py::dict statistics() {
+    engine_->begin();
+    const auto s = engine_->statistics_now();
+    py::dict d;
+    d["step"] = engine_->step();
+    d["time"] = engine_->time();
+    d["e_kin"] = s.e_kin;
+    d["e_int"] = s.e_int;
+    d["e_pot"] = s.e_pot;
+    d["e_tot"] = s.e_tot();
+    d["momentum"] = py::make_tuple(s.momentum[0], s.momentum[1], s.momentum[2]);
+    d["angular_momentum"] = py::make_tuple(s.angular_momentum[0], s.angular_momentum[1], s.angular_momentum[2]);
+    d["mass"] = s.mass;
+    d["synchronised"] = engine_->synchronised();
+    return d;
+  }
+
+  /// Read-only NumPy view of a field of `species` (no copy): shape (N) or (N, components).
+  py::array field(int species, const std::string& name, py::object owner) {
+    engine_->begin();
+    const auto* fi = field_named(name);
+    const auto& store = engine_->particles().species[species];
+    if (!fi || !store.has(fi->id)) {
+      std::string known;
+      for (auto f : store.fields()) known += std::string(known.empty() ? "" : ", ") + std::string(particles::info(f).name);
+      throw py::key_error("no field '" + name + "' in this species; it has: " + known);
+    }
+    const std::size_t n = store.size();
+    const auto dt = dtype_of(fi->type);
+    const auto elem = py::ssize_t(dt.itemsize());
+    const void* data = store.bytes(fi->id).data();
+    py::array a = fi->components == 1
+                      ? py::array(dt, {py::ssize_t(n)}, {elem}, data, owner)
+                      : py::array(dt, {py::ssize_t(n), py::ssize_t(fi->components)}, {elem, elem * py::ssize_t(n)},
+                                  data, owner);
+    py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
+    return a;
+  }
+
+ private:
+  void check_signals() {
+    if (PyErr_CheckSignals() != 0) {
+      // Ctrl-C (or another signal's exception): a checkpoint to resume from, then the exception.
+      py::error_already_set e;
+      {
+        py::gil_scoped_release release;
+        engine_->checkpoint();
+      }
+      throw e;
+    }
+  }
+
+  std::unique_ptr<engine::Engine> engine_;
+  bool begun_ = false, finished_logged_ = false;
+};
+
+}  // namespace
+
+PYBIND11_MODULE(_banyan, m) {
+  m.doc() = "Banyan: smoothed particle hydrodynamics with self-gravity (compiled part)";
+  m.attr("__version__") = BANYAN_VERSION;
+  m.attr("git_hash") = BANYAN_GIT_HASH;
+  m.attr("executable") = BANYAN_EXECUTABLE;  // the banyan program of this build (tradeoff runs it)
+  static py::exception<InputError> input_error(m, "InputError", PyExc_ValueError);
+  static py::exception<NumericalError> numerical_error(m, "NumericalError", PyExc_ArithmeticError);
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const InputError& e) {
+      PyErr_SetString(input_error.ptr(), e.what());
+    } catch (const NumericalError& e) {
+      PyErr_SetString(numerical_error.ptr(), e.what());
+    }
+  });
+
+  py::class_<PyScene>(m, "Scene")
+      .def_static("load", &load_scene, py::arg("path"), py::arg("overrides") = std::map<std::string, py::object>{},
+                  "A scene file with -P style overrides {'Section:key': value}; InputError with the command "
+                  "line's message when it is not valid")
+      .def_property_readonly("file", [](const PyScene& s) { return s.file; })
+      .def("get", [](const PyScene& s, const std::string& section,
+                     const std::string& key) { return s.scene.params.get_string(section, key); },
+           "The value of Section:key as the scene resolved it (defaults included), as text")
+      .def_property_readonly("dimension", [](const PyScene& s) { return s.scene.dimension; })
+      .def_property_readonly("periodic", [](const PyScene& s) { return s.scene.boundary == scene::Boundary::periodic; })
+      .def_property_readonly("box", [](const PyScene& s) {
+        return py::make_tuple(s.scene.box_size[0], s.scene.box_size[1], s.scene.box_size[2]);
+      });
+
+  py::class_<PyInitialConditions>(m, "InitialConditions")
+      .def(py::init([](std::map<std::string, py::array> gas, std::map<std::string, py::array> collisionless,
+                       std::vector<double> box, py::object periodic) {
+             return PyInitialConditions{std::move(gas), std::move(collisionless), std::move(box), std::move(periodic)};
+           }),
+           py::arg("gas") = std::map<std::string, py::array>{},
+           py::arg("collisionless") = std::map<std::string, py::array>{}, py::arg("box") = std::vector<double>{},
+           py::arg("periodic") = py::none());
+
+  py::class_<Simulation>(m, "Simulation")
+      .def(py::init([](PyScene scene, int threads, const std::string& output, const PyInitialConditions* ics) {
+             return std::make_unique<Simulation>(std::move(scene), threads, output, ics);
+           }),
+           py::arg("scene"), py::arg("threads") = 1, py::arg("output") = "", py::arg("ics") = nullptr)
+      .def_static("restart", &Simulation::restart, py::arg("checkpoint"), py::arg("threads") = 1,
+                  py::arg("overrides") = std::map<std::string, py::object>{})
+      .def("step", &Simulation::step, "One step; False once the run reached its end")
+      .def("run", &Simulation::run, py::arg("until") = py::none(),
+           "Whole steps until the time reaches `until`, or to the end (None)")
+      .def_property_readonly("time", [](Simulation& s) { return s.engine().time(); })
+      .def_property_readonly("steps", [](Simulation& s) { return s.engine().step(); })
+      .def_property_readonly("finished", [](Simulation& s) { return s.engine().finished(); })
+      .def_property_readonly("synchronised", [](Simulation& s) { return s.engine().synchronised(); })
+      .def_property_readonly("output", [](Simulation& s) { return s.engine().output_dir(); })
+      .def_property_readonly("box", [](Simulation& s) {
+        const auto& b = s.engine().scene().box_size;
+        return py::make_tuple(b[0], b[1], b[2]);
+      })
+      .def_property_readonly("periodic",
+                             [](Simulation& s) { return s.engine().scene().boundary == scene::Boundary::periodic; })
+      .def("statistics", &Simulation::statistics)
+      .def("write_snapshot", [](Simulation& s, const std::filesystem::path& p) {
+        py::gil_scoped_release release;
+        s.engine().write_snapshot_file(p);
+      })
+      .def("checkpoint", [](Simulation& s) {
+        py::gil_scoped_release release;
+        s.engine().begin();
+        s.engine().checkpoint();
+      })
+      .def("_field", [](py::object self, int species, const std::string& name) {
+        return self.cast<Simulation&>().field(species, name, self);
+      })
+      .def("_fields", [](Simulation& s, int species) {
+        s.engine().begin();
+        std::vector<std::string> names;
+        for (auto f : s.engine().particles().species[species].fields()) names.emplace_back(particles::info(f).name);
+        return names;
+      })
+      .def("_units", [](Simulation& s, const std::string& name) {
+        const auto* fi = field_named(name);
+        if (!fi) throw py::key_error("no field '" + name + "'");
+        py::dict d;
+        d["mass"] = fi->units.mass, d["length"] = fi->units.length, d["time"] = fi->units.time,
+        d["temperature"] = fi->units.temperature;
+        d["to_cgs"] = s.engine().scene().units.conversion_to_cgs(fi->units);
+        d["description"] = std::string(fi->description);
+        return d;
+      });
+}

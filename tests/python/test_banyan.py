@@ -1,0 +1,215 @@
+"""The Python module against the command line: the same engine, the same bits."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+import banyan
+
+SOURCE = Path(os.environ.get("BANYAN_SOURCE_DIR", Path(__file__).resolve().parents[2]))
+SCRATCH = Path(os.environ.get("BANYAN_SCRATCH", "/tmp/banyan_python_tests"))
+EXE = banyan._banyan.executable
+SEDOV = str(SOURCE / "inputs" / "sedov_3d.yml")
+# Sedov 16^3 to t = 0.01, two snapshots after the first; deterministic: every sum in one order.
+SEDOV_KEYS = {"InitialConditions:n": 16, "TimeIntegration:time_end": 0.01, "Snapshots:delta_time": 0.005,
+              "Scheduler:deterministic": True}
+
+
+def scratch(name):
+    d = SCRATCH / name
+    shutil.rmtree(d, ignore_errors=True)
+    d.mkdir(parents=True)
+    return d
+
+
+def cli_run(scene, keys, out, *extra):
+    args = [EXE, "run", scene, "--quiet", "--threads", "1", "--output", str(out)]
+    for k, v in keys.items():
+        args += ["-P", f"{k}:{str(v).lower() if isinstance(v, bool) else v}"]
+    done = subprocess.run(args + list(extra), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    return done
+
+
+def same_snapshots(a, b, exclude_parameters=False):
+    names = sorted(p.name for p in Path(a).glob("snapshot_*.hdf5"))
+    assert names, f"no snapshots in {a}"
+    for n in names:
+        args = ["h5diff"] + (["--exclude-path", "/Parameters"] if exclude_parameters else []) + [str(Path(a) / n),
+                                                                                                  str(Path(b) / n)]
+        done = subprocess.run(args, capture_output=True, text=True)
+        assert done.returncode == 0, f"{n} differs: {done.stdout[:2000]}"
+    return len(names)
+
+
+def test_a_python_driven_run_writes_the_command_lines_snapshots_bit_for_bit():
+    d = scratch("bitwise")
+    cli_run(SEDOV, SEDOV_KEYS, d / "cli")
+    scene = banyan.Scene.load(SEDOV, overrides=SEDOV_KEYS)
+    sim = banyan.Simulation(scene, threads=1, output=str(d / "run"))
+    sim.run()
+    assert sim.finished and sim.time == pytest.approx(0.01, rel=1e-12)
+    assert same_snapshots(d / "cli", d / "run") == 3
+    # Step by step, two threads: the same bits (deterministic mode).
+    sim = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=SEDOV_KEYS), threads=2, output=str(d / "steps"))
+    steps = 0
+    while sim.step():
+        steps += 1
+    assert steps + 1 == sim.steps
+    assert same_snapshots(d / "cli", d / "steps") == 3
+
+
+def test_fields_are_read_only_views_of_the_engines_arrays_with_units():
+    d = scratch("views")
+    sim = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=SEDOV_KEYS), output=str(d))
+    rho = sim.gas["Density"]
+    again = sim.gas["Density"]
+    assert rho.shape == (16 ** 3,)
+    # No copy: both views are the same memory, which the engine's next step changes in place.
+    assert np.shares_memory(rho, again)
+    assert rho.__array_interface__["data"][0] == again.__array_interface__["data"][0]
+    x = sim.gas["Coordinates"]
+    assert x.shape == (16 ** 3, 3) and not x.flags.c_contiguous  # the engine's columns, strided
+    with pytest.raises(ValueError):
+        rho[0] = 2.0
+    assert (rho.units.mass, rho.units.length) == (1, -3)
+    before = rho.copy()
+    sim.run(until=0.005)
+    assert not np.array_equal(rho, before)  # the blast moved on: the view shows it
+    stats = sim.statistics()
+    rows = np.atleast_1d(np.genfromtxt(d / "statistics.csv", delimiter=",", names=True))
+    assert stats["mass"] == pytest.approx(rows["mass"][-1], rel=1e-15)
+    # Energy is conserved to the scheme's accuracy (its own test bounds it at 24^3; here the
+    # row at t = 0 against the state at 0.005, 10 steps in).
+    assert abs(stats["e_tot"] - rows["e_tot"][0]) < 1e-2 * rows["e_tot"][0]
+    with pytest.raises(KeyError, match="no field 'Dens'"):
+        sim.gas["Dens"]
+
+
+def test_initial_conditions_from_arrays_equal_the_same_from_an_hdf5_file():
+    # A 12^3 lattice of gas in a periodic unit box, a hot centre (a small Sedov blast), given
+    # as arrays and as an IC file (h5py; SmoothingLength as h: /Header Dimension marks a SWIFT
+    # file, whose SmoothingLength is h): the same bits.
+    d = scratch("ics")
+    n = 12
+    g = (np.arange(n) + 0.5) / n
+    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    N = len(x)
+    m = np.full(N, 1.0 / N)
+    h = np.full(N, 1.2348 / n)
+    u = np.full(N, 1e-5)
+    u[np.argmin(np.linalg.norm(x - 0.5, axis=1))] = 100.0
+    ids = np.arange(1, N + 1, dtype=np.uint64)
+    keys = {"TimeIntegration:time_end": 0.002, "Snapshots:delta_time": 0.001, "Scheduler:deterministic": True}
+    ic = d / "ic.hdf5"
+    with h5py.File(ic, "w") as f:
+        hd = f.create_group("Header")
+        hd.attrs["BoxSize"] = [1.0, 1.0, 1.0]
+        hd.attrs["NumPart_ThisFile"] = np.array([N, 0, 0, 0, 0, 0], dtype=np.uint64)
+        hd.attrs["NumPart_Total"] = np.array([N, 0, 0, 0, 0, 0], dtype=np.uint64)
+        hd.attrs["Dimension"] = 3
+        p = f.create_group("PartType0")
+        for name, a in (("Coordinates", x), ("Velocities", np.zeros_like(x)), ("Masses", m),
+                        ("SmoothingLength", h), ("InternalEnergy", u), ("ParticleIDs", ids)):
+            p.create_dataset(name, data=a)
+    cli_run(SEDOV, dict(keys, **{"InitialConditions:file_name": str(ic)}), d / "file")
+    scene = banyan.Scene.load(SEDOV, overrides=keys)
+    ics = banyan.InitialConditions(gas={"Coordinates": x, "Masses": m, "SmoothingLength": h, "InternalEnergy": u,
+                                        "ParticleIDs": ids}, box=[1, 1, 1])
+    sim = banyan.Simulation(scene, output=str(d / "arrays"), ics=ics)
+    sim.run()
+    # (/Parameters differ: one run names the file, the other the generator.)
+    assert same_snapshots(d / "file", d / "arrays", exclude_parameters=True) == 3
+    # Bad arrays: the field and the particle named.
+    bad = u.copy()
+    bad[7] = np.nan
+    with pytest.raises(banyan.InputError, match="InternalEnergy of particle 7"):
+        banyan.Simulation(scene, output=str(d / "bad"), ics=banyan.InitialConditions(
+            gas={"Coordinates": x, "Masses": m, "SmoothingLength": h, "InternalEnergy": bad}, box=[1, 1, 1]))
+    with pytest.raises(banyan.InputError, match="missing SmoothingLength"):
+        banyan.Simulation(scene, output=str(d / "bad"), ics=banyan.InitialConditions(
+            gas={"Coordinates": x, "Masses": m, "InternalEnergy": u}, box=[1, 1, 1]))
+
+
+def test_scene_errors_raise_with_the_command_lines_message():
+    done = subprocess.run([EXE, "check", SEDOV, "-P", "SPH:CFL_condition:-1"], capture_output=True, text=True)
+    assert done.returncode == 2
+    with pytest.raises(banyan.InputError) as e:
+        banyan.Scene.load(SEDOV, overrides={"SPH:CFL_condition": -1})
+    assert str(e.value) and str(e.value) in done.stderr
+    with pytest.raises(banyan.InputError, match="Scene:nonsense"):
+        banyan.Scene.load(SEDOV, overrides={"Scene:nonsense": 1})
+    with pytest.raises(banyan.InputError):
+        banyan.Scene.load(str(SOURCE / "inputs" / "no_such_scene.yml"))
+
+
+def test_a_restart_from_python_continues_bit_for_bit():
+    d = scratch("restart")
+    cli_run(SEDOV, SEDOV_KEYS, d / "cli")
+    sim = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=SEDOV_KEYS), output=str(d / "run"))
+    for _ in range(7):
+        sim.step()
+    folder = sim.checkpoint()
+    del sim
+    resumed = banyan.Simulation.restart(folder)
+    assert resumed.steps == 7
+    resumed.run()
+    assert same_snapshots(d / "cli", d / "run") == 3
+
+
+CHILD = r"""
+import sys, banyan
+scene = banyan.Scene.load(sys.argv[1], overrides={"InitialConditions:n": 32, "TimeIntegration:time_end": 1.0,
+                                                  "Restarts:delta_hours": 100})
+sim = banyan.Simulation(scene, threads=1, output=sys.argv[2])
+sim.step()
+print("started", flush=True)
+try:
+    sim.run()
+except KeyboardInterrupt:
+    print("interrupted at step", sim.steps, flush=True)
+    sys.exit(130)
+"""
+
+
+def test_ctrl_c_stops_between_steps_and_leaves_a_checkpoint_that_resumes():
+    d = scratch("sigint")
+    child = subprocess.Popen([sys.executable, "-c", CHILD, SEDOV, str(d / "run")], stdout=subprocess.PIPE, text=True,
+                             env=dict(os.environ))
+    assert child.stdout.readline().strip() == "started"
+    time.sleep(1.0)
+    child.send_signal(signal.SIGINT)
+    out, _ = child.communicate(timeout=120)
+    assert child.returncode == 130, out
+    step = int(out.split("interrupted at step")[1])
+    assert step > 1
+    # The checkpoint is of that step: the command line resumes from it.
+    done = subprocess.run([EXE, "run", SEDOV, "--restart", str(d / "run" / "checkpoint"), "--quiet",
+                           "-P", "TimeIntegration:time_end:1.0", "-P", "InitialConditions:n:32",
+                           "-P", "Restarts:delta_hours:100", "-P", "Restarts:max_run_hours:1e-9"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    log = (d / "run" / "run.log").read_text()
+    assert f"resuming" in log and f"checkpoint written at step {step}" in log
+
+
+def test_the_sedov_example_runs_and_draws_its_profile():
+    d = scratch("example")
+    done = subprocess.run([sys.executable, str(SOURCE / "jobscripts" / "examples" / "sedov.py"), "--n", "16",
+                           "--threads", "1", "--output", str(d)], capture_output=True, text=True, timeout=300,
+                          env=dict(os.environ))
+    assert done.returncode == 0, done.stderr
+    png = d / "sedov_profile.png"
+    assert png.exists() and png.stat().st_size > 10_000
+    # The blast's energy (1 in the scene) is kept to the scheme's accuracy at 16^3 (the SPH
+    # tests bound the drift at 2e-3 for finer runs; 1 % here).
+    energy = float(done.stdout.split("energy ")[1].split()[0])
+    assert abs(energy - 1.0) < 1e-2, done.stdout
