@@ -16,6 +16,7 @@ packages=(
   libyaml-cpp-dev                     # scene files
   libbenchmark-dev                    # benchmarks in tests/bench
   python3-h5py python3-numpy python3-matplotlib python3-yt   # plots, yt/h5py tests
+  pybind11-dev python3-dev python3-pytest                    # the Python module and its tests
 )
 missing=()
 for p in "${packages[@]}"; do

@@ -99,6 +99,14 @@ class Engine {
   /// The first forces, snapshot_0000, the first statistics row and the opening kick (a fresh
   /// run), or the restored cells (a resumed one). Once; later calls do nothing.
   void begin();
+  /// True once begin() ran.
+  bool begun() const { return begun_; }
+  /// The particles before begin() (the initial conditions, which a caller may still change);
+  /// std::logic_error after it.
+  particles::Particles& initial_particles() {
+    if (begun_) throw std::logic_error("Engine::initial_particles after the run began");
+    return particles_;
+  }
   /// One step (begin() first when it has not run); false once the run is finished().
   bool advance();
   /// True when the run has reached TimeIntegration:time_end (the end of its last segment).

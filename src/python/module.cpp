@@ -250,6 +250,36 @@ class Simulation {
 
   engine::Engine& engine() { return *engine_; }
 
+  /// Sets Velocities or InternalEnergy of every particle of `species` before the first step
+  /// (the set-up of a scene from Python: e.g. a blast's energy), with the IC reader's checks.
+  void set_field(int species, const std::string& name, py::array values) {
+    using particles::Field;
+    const auto* fi = field_named(name);
+    if (!fi || (fi->id != Field::velocities && fi->id != Field::internal_energy))
+      throw InputError("only Velocities and InternalEnergy can be set (" + name + " cannot)");
+    if (engine_->begun())
+      throw InputError(name + " can be set before the first step only: changing particles mid-run is not "
+                       "implemented");
+    auto& store = engine_->initial_particles().species[species];
+    if (!store.has(fi->id)) throw InputError("this species has no " + name);
+    const std::size_t n = store.size();
+    const int components = fi->components;
+    auto v = py::array_t<double, py::array::c_style | py::array::forcecast>(values);
+    const bool shape_ok = components == 1 ? (v.ndim() == 1 && std::size_t(v.shape(0)) == n)
+                                          : (v.ndim() == 2 && std::size_t(v.shape(0)) == n && v.shape(1) == components);
+    if (!shape_ok)
+      throw InputError(name + " must have shape (" + std::to_string(n) +
+                       (components > 1 ? ", " + std::to_string(components) : std::string()) + ")");
+    const double* in = v.data();
+    for (std::size_t i = 0; i < n * std::size_t(components); ++i)
+      if (!std::isfinite(in[i]) || (fi->id == Field::internal_energy && !(in[i] >= 0)))
+        throw InputError(name + " of particle " + std::to_string(i / std::size_t(components)) + " is " +
+                         std::to_string(in[i]) + (fi->id == Field::internal_energy ? ", must be finite and >= 0" : ", must be finite"));
+    double* out = store.data<double>(fi->id, 0);
+    for (std::size_t i = 0; i < n; ++i)
+      for (int c = 0; c < components; ++c) out[std::size_t(c) * n + i] = in[i * std::size_t(components) + std::size_t(c)];
+  }
+
   py::dict statistics() {
     engine_->begin();
     const auto s = engine_->statistics_now();
@@ -268,9 +298,11 @@ class Simulation {
   }
 
   /// Read-only NumPy view of a field of `species` (no copy): shape (N) or (N, components).
+  /// Before the first step the fields of the initial conditions are those given; any other
+  /// field is computed first (the first forces: the run begins).
   py::array field(int species, const std::string& name, py::object owner) {
-    engine_->begin();
     const auto* fi = field_named(name);
+    if (!fi || !fi->in_ics) engine_->begin();
     const auto& store = engine_->particles().species[species];
     if (!fi || !store.has(fi->id)) {
       std::string known;
@@ -382,8 +414,9 @@ PYBIND11_MODULE(_banyan, m) {
       .def("_field", [](py::object self, int species, const std::string& name) {
         return self.cast<Simulation&>().field(species, name, self);
       })
+      .def("_set_field", &Simulation::set_field)
+      .def_property_readonly("begun", [](Simulation& s) { return s.engine().begun(); })
       .def("_fields", [](Simulation& s, int species) {
-        s.engine().begin();
         std::vector<std::string> names;
         for (auto f : s.engine().particles().species[species].fields()) names.emplace_back(particles::info(f).name);
         return names;

@@ -213,3 +213,56 @@ def test_the_sedov_example_runs_and_draws_its_profile():
     # tests bound the drift at 2e-3 for finer runs; 1 % here).
     energy = float(done.stdout.split("energy ")[1].split()[0])
     assert abs(energy - 1.0) < 1e-2, done.stdout
+
+
+def test_tradeoff_returns_the_table_of_the_command():
+    # Sod 1D, 200 particles, two Courant factors and the reference (a quarter of the scene's):
+    # the rows banyan tradeoff writes, the error columns equal to those of the command run
+    # alone (deterministic mode; the cost columns are wall-clock times and differ).
+    d = scratch("tradeoff")
+    scene = str(SOURCE / "inputs" / "sod_1d.yml")
+    keys = {"InitialConditions:n": 200, "Scheduler:deterministic": "true"}
+    rows = banyan.tradeoff(scene, {"SPH:CFL_condition": [0.1, 0.4]}, output=str(d / "py"), overrides=keys)
+    if not isinstance(rows, list):
+        rows = rows.to_dict("records")
+    assert [r["SPH:CFL_condition"] for r in rows] == [0.025, 0.1, 0.4]
+    done = subprocess.run([EXE, "tradeoff", scene, "-P", "InitialConditions:n:200", "-P", "Scheduler:deterministic:true",
+                           "--vary", "SPH:CFL_condition=0.1,0.4", "--output", str(d / "cli")],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    import csv
+    with open(d / "cli" / "tradeoff.csv", newline="") as f:
+        cli = list(csv.DictReader(f))
+    assert len(cli) == len(rows)
+    for a, b in zip(rows, cli):
+        for k in b:
+            if k.startswith(("acc_err", "energy_drift", "l1_", "ref_l1")):
+                assert a[k] == float(b[k]), k
+    with pytest.raises(banyan.InputError, match="SPH:CFL_conditio"):
+        banyan.tradeoff(scene, {"SPH:CFL_conditio": [0.1]}, output=str(d / "bad"))
+
+
+def test_internal_energy_set_before_the_first_step_sets_the_first_pressures():
+    # P = (gamma - 1) rho u (ideal gas): four times the internal energy of one particle gives it
+    # exactly four times the pressure (a product by 4 is exact), everything else equal.
+    d = scratch("set_u")
+    keys = dict(SEDOV_KEYS)
+    plain = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=keys), output=str(d / "plain"))
+    sim = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=keys), output=str(d / "set"))
+    ids = np.array(sim.gas["ParticleIDs"])  # the initial conditions' order (the run has not begun)
+    u = np.array(sim.gas["InternalEnergy"])
+    k = 5
+    u[k] *= 4
+    sim.gas["InternalEnergy"] = u
+    assert sim.gas["InternalEnergy"][k] == u[k]
+    p_set = dict(zip(sim.gas["ParticleIDs"], sim.gas["Pressure"]))  # the first forces: the run begins
+    p_plain = dict(zip(plain.gas["ParticleIDs"], plain.gas["Pressure"]))
+    assert p_set[ids[k]] == 4 * p_plain[ids[k]]
+    assert sum(p_set[i] != p_plain[i] for i in ids) == 1
+    with pytest.raises(banyan.InputError, match="before the first step only"):
+        sim.gas["InternalEnergy"] = u
+    bad = u.copy()
+    bad[3] = -1
+    fresh = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=keys), output=str(d / "bad"))
+    with pytest.raises(banyan.InputError, match="InternalEnergy of particle 3"):
+        fresh.gas["InternalEnergy"] = bad

@@ -8,6 +8,9 @@ the particles as NumPy views, start from your own arrays, checkpoint and restart
     rho = sim.gas["Density"]            # a read-only view of the engine's array, no copy
     print(sim.time, sim.statistics()["e_tot"], rho.units)
 
+Before the first step, ``sim.gas["InternalEnergy"] = u`` (or Velocities) changes the initial
+conditions (a blast's energy, a velocity field), and the views of the initial conditions'
+fields show them as given; reading any other field computes the first forces (the run begins).
 Field names are the snapshot's dataset names; the values are the engine's own: SmoothingLength
 is the kernel's h (a snapshot stores the kernel support, gamma_K h), positions and smoothing
 lengths of particles not active in the last step were drifted when the step needed them, and
@@ -68,6 +71,11 @@ class Species:
         view = self._sim._field(self._index, name).view(FieldArray)
         view.units = Units(self._sim._units(name))
         return view
+
+    def __setitem__(self, name, values):
+        """Velocities or InternalEnergy of every particle, before the first step only (the
+        order is that of the views taken then, the initial conditions' order)."""
+        self._sim._set_field(self._index, name, np.asarray(values, dtype=float))
 
     def __len__(self):
         return len(self["ParticleIDs"])
