@@ -59,6 +59,10 @@ struct StepTimers {
 /// computes, not what); every other key stays the checkpoint's,
 /// as changing it would make the resumed run differ from the one that was checkpointed.
 bool restart_may_change(std::string_view section, std::string_view key);
+/// True for a physics key that may change between steps because it only steers what comes next
+/// (Engine::change_parameters): the Courant factor (the next time-steps) and the gravity
+/// tree's opening (the next walks).
+bool mid_run_may_change(std::string_view section, std::string_view key);
 
 /// Names of every task type a run of `scene` creates (the engine's, then its modules'), found
 /// without running it or allocating particles: for `banyan check`'s scene summary.
@@ -120,6 +124,12 @@ class Engine {
   void write_snapshot_file(const std::filesystem::path& file);
   /// A checkpoint now, into the run's checkpoint folder (Restarts:subdir of the output folder).
   void checkpoint() { write_checkpoint(); }
+  /// Changes parameters between steps (`Section:key:value`, as -P): those a restart may change
+  /// (restart_may_change) and those that only steer what comes next (mid_run_may_change); the
+  /// modules re-read theirs, the output cadence restarts from now. InputError naming the key
+  /// for any other, for a value the parameter table or the scene refuses, and for a
+  /// TimeIntegration:time_end before the end of the current time-line; nothing changes then.
+  void change_parameters(const std::vector<std::string>& overrides);
   /// What run() does after its last step: the last checkpoint and run.log's closing lines.
   void finish();
   /// The output folder.

@@ -23,6 +23,55 @@ bool restart_may_change(std::string_view section, std::string_view key) {
          (section == "Scheduler" && (key == "check_finite" || key == "dump_tasks" || key == "repartition_threshold"));
 }
 
+bool mid_run_may_change(std::string_view section, std::string_view key) {
+  return (section == "SPH" && key == "CFL_condition") ||
+         (section == "Gravity" && (key == "theta" || key == "max_relative_error"));
+}
+
+void Engine::change_parameters(const std::vector<std::string>& overrides) {
+  // Validated as a whole first (types, ranges, the scene's cross-key rules): a refusal changes
+  // nothing.
+  auto params = scene::Parameters::from_string(scene_.params.to_yaml(), "-P", overrides);
+  std::vector<std::string> keys;
+  for (const auto& o : overrides) {
+    const auto first = o.find(':'), second = first == std::string::npos ? first : o.find(':', first + 1);
+    if (second == std::string::npos) throw InputError("-P " + o + ": expected Section:key:value");
+    const std::string section = o.substr(0, first), key = o.substr(first + 1, second - first - 1);
+    if (!restart_may_change(section, key) && !mid_run_may_change(section, key))
+      throw InputError(section + ":" + key + " cannot change during a run (it is part of the physics or of the "
+                       "time-line laid out so far); between steps only Snapshots:*, Statistics:*, Restarts:*, a "
+                       "later TimeIntegration:time_end, Scheduler:check_finite, Scheduler:dump_tasks, "
+                       "Scheduler:repartition_threshold, SPH:CFL_condition, Gravity:theta and "
+                       "Gravity:max_relative_error may");
+    keys.push_back(section + ":" + key);
+  }
+  auto scene = scene::Scene::from(std::move(params));
+  if (scene.time.time_end < timeline_.time_end) {
+    std::ostringstream os;
+    os.precision(12);
+    os << "TimeIntegration:time_end " << scene.time.time_end << " is before the end of the time-line laid out, "
+       << timeline_.time_end << " (the run is at t=" << time() << ")";
+    throw InputError(os.str());
+  }
+  const double snap_first = scene_.params.get_real("Snapshots", "time_first"),
+               snap_delta = scene_.params.get_real("Snapshots", "delta_time"),
+               stat_delta = scene_.params.get_real("Statistics", "delta_time");
+  scene_ = std::move(scene);
+  for (auto& m : modules_) m->on_parameters_changed(scene_);
+  check_finite_ = scene_.params.get_bool("Scheduler", "check_finite");
+  dump_tasks_every_ = static_cast<int>(scene_.params.get_int("Scheduler", "dump_tasks"));
+  repartition_threshold_ = scene_.params.get_real("Scheduler", "repartition_threshold");
+  // A changed cadence: the next outputs on the new grid, from now on (as a restart).
+  if (scene_.params.get_real("Snapshots", "time_first") != snap_first ||
+      scene_.params.get_real("Snapshots", "delta_time") != snap_delta)
+    state_.ti_next_snapshot = next_output_tick(timeline_, scene_.params.get_real("Snapshots", "time_first"),
+                                               scene_.params.get_real("Snapshots", "delta_time"), state_.ti_current);
+  if (scene_.params.get_real("Statistics", "delta_time") != stat_delta)
+    state_.ti_next_statistics = next_output_tick(timeline_, scene_.time.time_begin,
+                                                 scene_.params.get_real("Statistics", "delta_time"), state_.ti_current);
+  for (const auto& k : keys) log("changed between steps at step " + std::to_string(state_.step) + ": " + k, false);
+}
+
 Engine Engine::from_checkpoint(io::Checkpoint checkpoint, RunOptions options,
                                const std::vector<std::string>& overrides) {
   const auto requested = scene::Parameters::from_string(checkpoint.parameters_yaml, "-P", overrides);

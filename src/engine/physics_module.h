@@ -132,6 +132,9 @@ class PhysicsModule {
     (void)phase;
     return {};
   }
+  /// The scene's parameters changed between steps (Engine::change_parameters: only keys that
+  /// may change mid-run): re-read what this module keeps of them.
+  virtual void on_parameters_changed(const scene::Scene& scene) { (void)scene; }
   /// Called after the space was rebuilt (cells renumbered, particles re-sorted).
   virtual void on_rebuild(const space::Space& space) { (void)space; }
 };

@@ -39,6 +39,9 @@ class SelfGravity final : public engine::PhysicsModule {
   double potential_energy(const particles::Particles& particles) const override;
   void on_rebuild(const space::Space& space) override;
   bool reads_every_cell() const override { return true; }
+  /// Gravity:theta and Gravity:max_relative_error may change between steps: the next walks
+  /// use them (the tree is laid out again at the next step).
+  void on_parameters_changed(const scene::Scene& scene) override { tree_.set_settings(GravitySettings::from(scene)); }
   /// The direct sum reads every particle; the tree reads the foreign top cells through
   /// top_cell_data() instead.
   bool replicates_particles() const override { return tree_.settings().solver == Solver::direct; }

@@ -68,6 +68,8 @@ class Sph final : public engine::PhysicsModule {
   void kick_particle(particles::ParticleStore& store, std::size_t i, double half_dt) const override;
 
   const SphSettings& settings() const { return settings_; }
+  /// SPH:CFL_condition may change between steps: the next time-steps use it.
+  void on_parameters_changed(const scene::Scene& scene) override { settings_.cfl = SphSettings::from(scene).cfl; }
   const KernelInfo& kernel() const { return info_; }
 
  private:

@@ -414,6 +414,10 @@ PYBIND11_MODULE(_banyan, m) {
       .def("_field", [](py::object self, int species, const std::string& name) {
         return self.cast<Simulation&>().field(species, name, self);
       })
+      .def("set", [](Simulation& s, const std::map<std::string, py::object>& changes) {
+        s.engine().begin();
+        s.engine().change_parameters(override_strings(changes));
+      }, "Changes parameters between steps: {'Section:key': value}")
       .def("_set_field", &Simulation::set_field)
       .def_property_readonly("begun", [](Simulation& s) { return s.engine().begun(); })
       .def("_fields", [](Simulation& s, int species) {

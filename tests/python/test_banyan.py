@@ -266,3 +266,86 @@ def test_internal_energy_set_before_the_first_step_sets_the_first_pressures():
     fresh = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=keys), output=str(d / "bad"))
     with pytest.raises(banyan.InputError, match="InternalEnergy of particle 3"):
         fresh.gas["InternalEnergy"] = bad
+
+
+def test_a_changed_output_cadence_mid_run_equals_a_restart_that_changes_it():
+    # Snapshots:delta_time changed between two steps from Python, against the command line
+    # resuming the checkpoint of that very step with the new value: the same snapshots, bit for
+    # bit (deterministic mode).
+    d = scratch("cadence")
+    sim = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=SEDOV_KEYS), output=str(d / "py"))
+    for _ in range(7):
+        sim.step()
+    sim.checkpoint()
+    shutil.copytree(d / "py", d / "cli")
+    sim.set({"Snapshots:delta_time": 0.0025})
+    sim.run()
+    args = [EXE, "run", SEDOV, "--restart", str(d / "cli" / "checkpoint"), "--quiet", "--threads", "1",
+            "-P", "Snapshots:delta_time:0.0025"]
+    for k, v in SEDOV_KEYS.items():
+        if k != "Snapshots:delta_time":
+            args += ["-P", f"{k}:{str(v).lower() if isinstance(v, bool) else v}"]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert same_snapshots(d / "py", d / "cli") == 4  # t = 0, then (step 7 is past 0.0025) 0.005, 0.0075, 0.01
+    assert "changed between steps at step 7: Snapshots:delta_time" in (d / "py" / "run.log").read_text()
+
+
+def test_the_courant_factor_changed_mid_run_sets_the_next_time_steps():
+    # Sedov's steps are set by the Courant condition (dt = 2 gamma_K C h / v_sig; the blast's
+    # particles are on the smallest bins): halving C puts every particle that starts a step
+    # one bin lower, so the second half of the run takes about twice the steps (at least 1.8x:
+    # the time bins are powers of two and the limiter's wake-ups are the same in both).
+    d = scratch("cfl")
+    counts = []
+    for cfl in (None, 0.05):
+        sim = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=SEDOV_KEYS), output=str(d / str(cfl)))
+        sim.run(until=0.005)
+        at = sim.steps
+        if cfl:
+            sim.set({"SPH:CFL_condition": cfl})
+        sim.run()
+        counts.append(sim.steps - at)
+    assert counts[1] >= 1.8 * counts[0], counts
+
+
+def test_the_opening_angle_changed_mid_run_changes_the_next_walk():
+    # Plummer, 1000 particles: the same first step; then theta 0.5 -> 0.9 for the second. The
+    # accelerations differ (the change took effect) by no more than the tree's own error at
+    # theta 0.9 allows (p99 ~2e-3 of |a| against direct summation, tests/bench/README.md; 2e-2
+    # here for the largest of 1000).
+    d = scratch("theta")
+    keys = {"InitialConditions:n": 1000, "TimeIntegration:time_end": 0.5, "Scheduler:deterministic": True,
+            "Restarts:enable": False}
+    plummer = str(SOURCE / "inputs" / "plummer.yml")
+    runs = []
+    for theta in (None, 0.9):
+        sim = banyan.Simulation(banyan.Scene.load(plummer, overrides=keys), output=str(d / str(theta)))
+        sim.step()
+        if theta:
+            sim.set({"Gravity:theta": theta})
+        sim.step()
+        order = np.argsort(sim.collisionless["ParticleIDs"])
+        runs.append(np.array(sim.collisionless["Acceleration"])[order])
+    a, b = runs
+    rel = np.linalg.norm(a - b, axis=1) / np.linalg.norm(a, axis=1)
+    assert np.count_nonzero(rel) > 0
+    assert rel.max() < 2e-2
+
+
+def test_keys_that_cannot_change_mid_run_are_refused_by_name():
+    d = scratch("refused")
+    sim = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=SEDOV_KEYS), output=str(d))
+    sim.step()
+    with pytest.raises(banyan.InputError, match="SPH:gamma cannot change during a run"):
+        sim.set({"SPH:gamma": 1.4})
+    with pytest.raises(banyan.InputError, match="CFL_condition"):
+        sim.set({"SPH:CFL_condition": -1})
+    with pytest.raises(banyan.InputError, match="before the end of the time-line"):
+        sim.set({"TimeIntegration:time_end": 0.005})
+    # A later end extends the run (a new segment of the time-line, as a restart does).
+    sim.run()
+    sim.set({"TimeIntegration:time_end": 0.012})
+    assert not sim.finished
+    sim.run()
+    assert sim.finished and sim.time == pytest.approx(0.012, rel=1e-12)

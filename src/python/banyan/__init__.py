@@ -115,6 +115,13 @@ class Simulation:
     box = property(lambda self: self._sim.box, doc="The box sides (from the scene or the initial conditions)")
     periodic = property(lambda self: self._sim.periodic, doc="True in a periodic box")
 
+    def set(self, changes):
+        """Changes parameters between steps, ``{"Section:key": value}``: SPH:CFL_condition,
+        Gravity:theta and Gravity:max_relative_error (the next time-steps and walks use them),
+        and what a restart may change (Snapshots:*, Statistics:*, Restarts:*, a later
+        TimeIntegration:time_end, ...). Any other key raises InputError naming it."""
+        self._sim.set(changes)
+
     def statistics(self):
         """The conserved quantities now, as statistics.csv's columns (a dict)."""
         return self._sim.statistics()
