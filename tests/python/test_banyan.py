@@ -349,3 +349,34 @@ def test_keys_that_cannot_change_mid_run_are_refused_by_name():
     assert not sim.finished
     sim.run()
     assert sim.finished and sim.time == pytest.approx(0.012, rel=1e-12)
+
+
+def test_the_engine_runs_with_the_gil_released():
+    # A Python thread counts while run() steps the engine: it gets the interpreter only if the
+    # engine lets the GIL go. Its rate alone is measured first; during a run of ~0.5 s that holds
+    # the GIL it would count only within one switch interval (5 ms) at the start, so a count of
+    # at least a third of rate x run time shows the GIL released.
+    import threading
+    d = scratch("gil")
+    sim = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=dict(SEDOV_KEYS, **{"TimeIntegration:time_end": 0.05})),
+                            output=str(d))
+    sim.step()
+    ticks, stop = [0], threading.Event()
+
+    def count():
+        while not stop.is_set():
+            ticks[0] += 1
+
+    worker = threading.Thread(target=count)
+    worker.start()
+    time.sleep(0.2)
+    rate = ticks[0] / 0.2
+    start = ticks[0]
+    t0 = time.perf_counter()
+    sim.run()
+    elapsed = time.perf_counter() - t0
+    counted = ticks[0] - start
+    stop.set()
+    worker.join()
+    assert elapsed > 0.2
+    assert counted > rate * elapsed / 3, (counted, rate, elapsed)
