@@ -9,12 +9,16 @@ import glob
 import os
 import sys
 
-import h5py
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+# The banyan module of this checkout's build (jobscripts/setup.sh builds it), for its reader.
+sys.path.insert(0, os.environ.get("BANYAN_PYTHONPATH", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..",
+                                                                    "build", "python")))
+import banyan  # noqa: E402
 
 
 def plot_energy(run_dir, out):
@@ -38,33 +42,18 @@ def plot_energy(run_dir, out):
     print(f"wrote {out}")
 
 
-def support_over_h(f):
-    """What SmoothingLength is divided by to give h: /Code's "Kernel support over h" when the
-    file holds the support radius (Banyan's snapshots), else 1 (IC files, older snapshots)."""
-    code = f["Code"].attrs if "Code" in f else {}
-    if code.get("SmoothingLength convention", b"h") in (b"support radius", "support radius"):
-        return float(code["Kernel support over h"])
-    return 1.0
-
-
 def plot_density(snapshot, out):
-    with h5py.File(snapshot, "r") as f:
-        box = np.array(f["Header"].attrs["BoxSize"], dtype=float).ravel()
-        if box.size == 1:
-            box = np.repeat(box, 3)
-        dim = int(f["Header"].attrs.get("Dimension", 3))
-        time = float(f["Header"].attrs["Time"])
-        groups = [g for g in ("PartType0", "PartType1") if g in f and "Coordinates" in f[g]]
-        if not groups:
-            print(f"plot.py: {snapshot} has no particles", file=sys.stderr)
-            return
-        g = f[groups[0]]
-        x = g["Coordinates"][:]
-        m = g["Masses"][:]
-        rho = g["Density"][:] if "Density" in g else None
-        g_h = g["SmoothingLength"][:] if "SmoothingLength" in g else None
-        if g_h is not None:
-            g_h = g_h / support_over_h(f)
+    snap = banyan.Snapshot(snapshot)
+    box, dim, time = np.array(snap.box), snap.dimension, snap.time
+    species = [sp for sp in (snap.gas, snap.collisionless) if "Coordinates" in sp]
+    if not species:
+        print(f"plot.py: {snapshot} has no particles", file=sys.stderr)
+        return
+    g = species[0]
+    x = g["Coordinates"]
+    m = g["Masses"]
+    rho = g["Density"] if "Density" in g else None
+    g_h = g["SmoothingLength"] if "SmoothingLength" in g else None  # h (the reader divides out the support)
     fig, ax = plt.subplots(figsize=(5.5, 4.5))
     if dim == 1:
         y = rho if rho is not None else np.ones_like(x[:, 0])

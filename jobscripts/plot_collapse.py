@@ -8,14 +8,19 @@ of mass, from a Banyan snapshot (GADGET units: positions in kpc, densities in 1e
 as /Units states), in g/cm^3; t in free-fall times of the initial cloud (1.07e12 s).
 """
 import glob
+import os
 import sys
 
-import h5py
 import matplotlib
 import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+# The banyan module of this checkout's build (jobscripts/setup.sh builds it), for its reader.
+sys.path.insert(0, os.environ.get("BANYAN_PYTHONPATH", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..",
+                                                                    "build", "python")))
+import banyan  # noqa: E402
 
 run = sys.argv[1]
 snaps = sorted(glob.glob(run + "/snapshot_*.hdf5"))
@@ -24,15 +29,13 @@ out = sys.argv[3] if len(sys.argv) > 3 else run + "/collapse_density.png"
 half = float(sys.argv[4]) if len(sys.argv) > 4 else 0.6
 T_FF = 1.07e12
 
-with h5py.File(snap, "r") as h:
-    units = h["Units"].attrs
-    length = float(units["UnitLength_in_cm"])
-    density = float(units["UnitMass_in_g"]) / length**3
-    g = h["PartType0"]
-    x = g["Coordinates"][:] * length / 1e16
-    rho = g["Density"][:] * density
-    m = g["Masses"][:]
-    t = float(h["Header"].attrs["Time"]) * float(units["UnitTime_in_s"]) / T_FF
+s = banyan.Snapshot(snap)
+length = s.units["UnitLength_in_cm"]
+density = s.units["UnitMass_in_g"] / length**3
+x = s.gas["Coordinates"] * length / 1e16
+rho = s.gas["Density"] * density
+m = s.gas["Masses"]
+t = s.time * s.units["UnitTime_in_s"] / T_FF
 
 com = (x * m[:, None]).sum(0) / m.sum()
 sel = np.abs(x[:, 2] - com[2]) < 0.3

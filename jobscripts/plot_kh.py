@@ -15,13 +15,18 @@ prints M(t) of each run and the e-folding rates fitted over 0.6 <= t <= 1.
 import argparse
 import glob
 import os
+import sys
 
-import h5py
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+# The banyan module of this checkout's build (jobscripts/setup.sh builds it), for its reader.
+sys.path.insert(0, os.environ.get("BANYAN_PYTHONPATH", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..",
+                                                                    "build", "python")))
+import banyan  # noqa: E402
 
 # McNally et al. (2012), fig. 4: the Pencil Code reference at 4096^2, t = 0, 0.1, ..., 1.5.
 REFERENCE_T = np.arange(16) * 0.1
@@ -75,12 +80,12 @@ def linear_solution(times, n=512):
 
 def mode_amplitude(snapshot):
     """(t, M) of one snapshot, McNally et al. (2012) eqs. 6-9."""
-    with h5py.File(snapshot, "r") as f:
-        g = f["PartType0"]
-        x, y = g["Coordinates"][:, 0], g["Coordinates"][:, 1]
-        vy, h = g["Velocities"][:, 1], g["SmoothingLength"][:]
-        t = float(f["Header"].attrs["Time"])
-    w = h * h * interface_weight(y)  # SmoothingLength's convention (h or support) cancels in the ratio
+    snap = banyan.Snapshot(snapshot)
+    xy = snap.gas["Coordinates"]
+    x, y = xy[:, 0], xy[:, 1]
+    vy, h = snap.gas["Velocities"][:, 1], snap.gas["SmoothingLength"]
+    t = snap.time
+    w = h * h * interface_weight(y)
     s, c = np.sum(vy * w * np.sin(K * x)), np.sum(vy * w * np.cos(K * x))
     return t, 2 * np.hypot(s, c) / np.sum(w)
 
@@ -91,11 +96,9 @@ def growth_rate(t, m, t0=0.6, t1=1.0):
 
 
 def run_label(run_dir, snapshot):
-    with h5py.File(snapshot, "r") as f:
-        p = f["Parameters"].attrs
-        get = lambda key: p[key].decode() if isinstance(p[key], bytes) else str(p[key])  # noqa: E731
-        return "%s: n=%s, %s, eta=%s" % (os.path.basename(os.path.normpath(run_dir)), get("InitialConditions:n"),
-                                          get("SPH:kernel"), get("SPH:resolution_eta"))
+    p = banyan.Snapshot(snapshot).parameters
+    return "%s: n=%s, %s, eta=%s" % (os.path.basename(os.path.normpath(run_dir)), p["InitialConditions:n"],
+                                      p["SPH:kernel"], p["SPH:resolution_eta"])
 
 
 def main():

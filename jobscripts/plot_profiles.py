@@ -8,14 +8,19 @@ parametric form of Landau & Lifshitz (section 106); Noh (1987); Gresho & Chan (1
 """
 import argparse
 import math
+import os
 import sys
 
-import h5py
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+
+# The banyan module of this checkout's build (jobscripts/setup.sh builds it), for its reader.
+sys.path.insert(0, os.environ.get("BANYAN_PYTHONPATH", os.path.join(os.path.dirname(os.path.abspath(__file__)), "..",
+                                                                    "build", "python")))
+import banyan  # noqa: E402
 
 
 def riemann(left, right, gamma, s):
@@ -89,13 +94,11 @@ def sedov(gamma):
 
 
 def load(path):
-    with h5py.File(path, "r") as f:
-        g = f["PartType0"]
-        d = {k: g[k][:] for k in ("Coordinates", "Velocities", "Density", "Pressure") if k in g}
-        d["time"] = float(f["Header"].attrs["Time"])
-        box = np.array(f["Header"].attrs["BoxSize"], dtype=float).ravel()
-        d["box"] = np.repeat(box, 3) if box.size == 1 else box
-        d["gamma"] = float(f["Parameters"].attrs["SPH:gamma"])
+    snap = banyan.Snapshot(path)
+    d = {k: snap.gas[k] for k in ("Coordinates", "Velocities", "Density", "Pressure") if k in snap.gas}
+    d["time"] = snap.time
+    d["box"] = np.array(snap.box)
+    d["gamma"] = snap.parameter("SPH:gamma")
     return d
 
 

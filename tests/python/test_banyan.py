@@ -380,3 +380,23 @@ def test_the_engine_runs_with_the_gil_released():
     worker.join()
     assert elapsed > 0.2
     assert counted > rate * elapsed / 3, (counted, rate, elapsed)
+
+
+def test_a_snapshot_reads_back_what_the_engine_holds():
+    # At the end of a run every particle is synchronised: the last snapshot holds the engine's
+    # values, bit for bit (SmoothingLength as h: the reader divides out the support the file
+    # states; the product and the quotient by gamma_K round back to h within 1 ulp).
+    d = scratch("snapshot")
+    sim = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=SEDOV_KEYS), output=str(d))
+    sim.run()
+    snap = banyan.Snapshot(d / "snapshot_0002.hdf5")
+    assert snap.time == sim.time and snap.box == sim.box and snap.dimension == 3
+    assert snap.parameter("SPH:gamma") == pytest.approx(5 / 3, rel=1e-15)
+    order_view, order_file = np.argsort(sim.gas["ParticleIDs"]), np.argsort(snap.gas["ParticleIDs"])
+    assert np.array_equal(np.array(sim.gas["Density"])[order_view], snap.gas["Density"][order_file])
+    h_view, h_file = np.array(sim.gas["SmoothingLength"])[order_view], snap.gas["SmoothingLength"][order_file]
+    assert np.all(np.abs(h_view - h_file) <= 2.3e-16 * h_view)
+    assert (snap.gas["Density"].units.mass, snap.gas["Density"].units.length) == (1, -3)
+    assert len(snap.gas) == 16 ** 3 and len(snap.collisionless) == 0
+    with pytest.raises(KeyError, match="PartType0/Dens"):
+        snap.gas["Dens"]

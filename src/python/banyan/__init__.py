@@ -31,7 +31,8 @@ from . import _banyan
 from ._banyan import InitialConditions, InputError, NumericalError, Scene
 
 __version__ = _banyan.__version__
-__all__ = ["Scene", "Simulation", "InitialConditions", "InputError", "NumericalError", "FieldArray", "tradeoff"]
+__all__ = ["Scene", "Simulation", "InitialConditions", "InputError", "NumericalError", "FieldArray", "Snapshot",
+           "tradeoff"]
 
 
 class Units:
@@ -166,3 +167,6 @@ def tradeoff(scene_file, vary, output=None, threads=1, reference=None, overrides
         return pandas.DataFrame(rows)
     except ImportError:
         return rows
+
+
+from .snapshot import Snapshot  # noqa: E402  (it uses FieldArray, defined above)
