@@ -10,6 +10,7 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <memory>
 #include <string>
 #include <string_view>
@@ -124,6 +125,15 @@ class Engine {
   void write_snapshot_file(const std::filesystem::path& file);
   /// A checkpoint now, into the run's checkpoint folder (Restarts:subdir of the output folder).
   void checkpoint() { write_checkpoint(); }
+  /// Changes particles at a step end where every particle ends its step (synchronised(), not
+  /// the end of the time-line; one process): the particles are taken back to time() (their
+  /// opening kick undone: v and u at t), `change` sets what it sets, and the step begins again
+  /// from them as a run begins: forces and time-steps of every particle, the opening kick.
+  /// std::logic_error when not at such a step end.
+  void change_particles(const std::function<void(particles::Particles&)>& change);
+  /// A field of `species` at time() (velocities and internal energies predicted from their
+  /// mid-step values, positions drifted), as a copy: components one after the other.
+  std::vector<double> values_at_time(int species, particles::Field field) const;
   /// Changes parameters between steps (`Section:key:value`, as -P): those a restart may change
   /// (restart_may_change) and those that only steer what comes next (mid_run_may_change); the
   /// modules re-read theirs, the output cadence restarts from now. InputError naming the key

@@ -73,6 +73,23 @@ void Engine::predict(IntegerTime ti, particles::Particles& p) const {
   }
 }
 
+std::vector<double> Engine::values_at_time(int species, Field field) const {
+  const auto& from = particles_.species[species];
+  // predict() predicts u beside v: the copy holds both (and the field asked for).
+  std::vector<Field> fields = {field};
+  for (Field f : {Field::velocities, Field::internal_energy})
+    if (f != field && from.has(f) && from.has(field)) fields.push_back(f);
+  particles::Particles copy;
+  copy.species[species] = particles::ParticleStore(from.species(), fields);
+  copy.species[species].resize(from.size());
+  for (Field f : fields) std::memcpy(copy.species[species].bytes(f).data(), from.bytes(f).data(), from.bytes(f).size());
+  predict(state_.ti_current, copy);
+  const auto bytes = copy.species[species].bytes(field);
+  std::vector<double> out(bytes.size() / sizeof(double));
+  std::memcpy(out.data(), bytes.data(), bytes.size());
+  return out;
+}
+
 GlobalStatistics Engine::statistics_at(IntegerTime ti) const {
   auto statistics_of = [&](const particles::Particles& p) {
     if (comm_ != MPI_COMM_NULL) {

@@ -28,6 +28,44 @@ bool mid_run_may_change(std::string_view section, std::string_view key) {
          (section == "Gravity" && (key == "theta" || key == "max_relative_error"));
 }
 
+void Engine::change_particles(const std::function<void(particles::Particles&)>& change) {
+  const IntegerTime ti = state_.ti_current;
+  if (!begun_ || !synchronised() || ti == timestep::kMaxTicks || comm_ != MPI_COMM_NULL)
+    throw std::logic_error("Engine::change_particles: only at a step end where every particle ends its step, "
+                           "before the end of the time-line, on one process");
+  // Every particle's step began at ti (its opening kick given): back to v(t), u(t).
+  drift_all(ti);
+  predict(ti, particles_);
+  change(particles_);
+  // As at a run's start: every particle's step ends now; no neighbour's bin recorded yet.
+  for (auto& store : particles_.species) {
+    if (store.empty()) continue;
+    auto* begin = store.data<std::int64_t>(Field::ti_begin);
+    auto* end = store.data<std::int64_t>(Field::ti_end);
+    std::fill(begin, begin + store.size(), ti);
+    std::fill(end, end + store.size(), ti);
+    if (store.has(Field::min_neighbour_bin)) {
+      auto* b = store.data<std::int8_t>(Field::min_neighbour_bin);
+      std::fill(b, b + store.size(), static_cast<std::int8_t>(timestep::kMaxTimeBins));
+    }
+  }
+  for (auto leaf : space_.leaves()) {
+    space_.measure_leaf(particles_, leaf);
+    mark_changed(leaf);
+  }
+  log("particles changed between steps at step " + std::to_string(state_.step) + ", t=" + std::to_string(time()) +
+          ": forces and time-steps of every particle computed again",
+      false);
+  find_active(ti);
+  run_force_graph(ti, true);
+  check_finite("after the forces of the changed particles");
+  graph_.clear();
+  for (auto leaf : space_.leaves())
+    if (space_.cells()[leaf].size() && space_.is_local(leaf)) graph_.add_task(kick1_type_, leaf);
+  run_tasks("opening kick", false, true);
+  space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
+}
+
 void Engine::change_parameters(const std::vector<std::string>& overrides) {
   // Validated as a whole first (types, ranges, the scene's cross-key rules): a refusal changes
   // nothing.

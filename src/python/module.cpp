@@ -226,12 +226,15 @@ class Simulation {
     return more;
   }
 
-  /// Whole steps until the time reaches `until` (or the end); None: to the end.
-  void run(py::object until) {
+  /// Whole steps until the time reaches `until` (or the end); None: to the end. With
+  /// `synchronise`, on until a step end where every particle ends its step.
+  void run(py::object until, bool synchronise) {
     const bool to_end = until.is_none();
     const double t_stop = to_end ? 0.0 : until.cast<double>();
     for (;;) {
-      if (engine_->finished() || (!to_end && engine_->time() >= t_stop && begun_)) break;
+      if (engine_->finished() ||
+          (!to_end && engine_->time() >= t_stop && begun_ && (!synchronise || engine_->synchronised())))
+        break;
       begun_ = true;
       bool more;
       {
@@ -257,10 +260,10 @@ class Simulation {
     const auto* fi = field_named(name);
     if (!fi || (fi->id != Field::velocities && fi->id != Field::internal_energy))
       throw InputError("only Velocities and InternalEnergy can be set (" + name + " cannot)");
-    if (engine_->begun())
-      throw InputError(name + " can be set before the first step only: changing particles mid-run is not "
-                       "implemented");
-    auto& store = engine_->initial_particles().species[species];
+    if (engine_->begun() && (!engine_->synchronised() || engine_->finished()))
+      throw InputError(name + " can be set before the first step, or at a step end where every particle ends its "
+                       "step (sim.synchronised; run(until=t, synchronise=True) stops at one), before the run's end");
+    const auto& store = engine_->particles().species[species];
     if (!store.has(fi->id)) throw InputError("this species has no " + name);
     const std::size_t n = store.size();
     const int components = fi->components;
@@ -275,9 +278,36 @@ class Simulation {
       if (!std::isfinite(in[i]) || (fi->id == Field::internal_energy && !(in[i] >= 0)))
         throw InputError(name + " of particle " + std::to_string(i / std::size_t(components)) + " is " +
                          std::to_string(in[i]) + (fi->id == Field::internal_energy ? ", must be finite and >= 0" : ", must be finite"));
-    double* out = store.data<double>(fi->id, 0);
-    for (std::size_t i = 0; i < n; ++i)
-      for (int c = 0; c < components; ++c) out[std::size_t(c) * n + i] = in[i * std::size_t(components) + std::size_t(c)];
+    auto write = [&](particles::Particles& p) {
+      double* out = p.species[species].data<double>(fi->id, 0);
+      for (std::size_t i = 0; i < n; ++i)
+        for (int c = 0; c < components; ++c)
+          out[std::size_t(c) * n + i] = in[i * std::size_t(components) + std::size_t(c)];
+    };
+    if (!engine_->begun()) {
+      write(engine_->initial_particles());
+    } else {
+      py::gil_scoped_release release;
+      engine_->change_particles(write);
+    }
+  }
+
+  /// A field at the current time, as a copy (velocities and energies predicted, see Engine).
+  py::array at_time(int species, const std::string& name) {
+    const auto* fi = field_named(name);
+    const auto& store = engine_->particles().species[species];
+    if (!fi || !store.has(fi->id) || fi->type != particles::DataType::f64)
+      throw py::key_error("no real-valued field '" + name + "' in this species");
+    engine_->begin();
+    auto values = engine_->values_at_time(species, fi->id);
+    const auto n = py::ssize_t(store.size());
+    const std::vector<py::ssize_t> shape =
+        fi->components == 1 ? std::vector<py::ssize_t>{n} : std::vector<py::ssize_t>{n, py::ssize_t(fi->components)};
+    py::array_t<double> out(shape);
+    double* o = out.mutable_data();
+    for (py::ssize_t i = 0; i < n; ++i)
+      for (int c = 0; c < fi->components; ++c) o[i * fi->components + c] = values[std::size_t(c) * std::size_t(n) + std::size_t(i)];
+    return out;
   }
 
   py::dict statistics() {
@@ -388,8 +418,10 @@ PYBIND11_MODULE(_banyan, m) {
       .def_static("restart", &Simulation::restart, py::arg("checkpoint"), py::arg("threads") = 1,
                   py::arg("overrides") = std::map<std::string, py::object>{})
       .def("step", &Simulation::step, "One step; False once the run reached its end")
-      .def("run", &Simulation::run, py::arg("until") = py::none(),
-           "Whole steps until the time reaches `until`, or to the end (None)")
+      .def("run", &Simulation::run, py::arg("until") = py::none(), py::arg("synchronise") = false,
+           "Whole steps until the time reaches `until`, or to the end (None); with synchronise, on until "
+           "every particle ends its step")
+      .def("_at_time", &Simulation::at_time)
       .def_property_readonly("time", [](Simulation& s) { return s.engine().time(); })
       .def_property_readonly("steps", [](Simulation& s) { return s.engine().step(); })
       .def_property_readonly("finished", [](Simulation& s) { return s.engine().finished(); })

@@ -259,7 +259,7 @@ def test_internal_energy_set_before_the_first_step_sets_the_first_pressures():
     p_plain = dict(zip(plain.gas["ParticleIDs"], plain.gas["Pressure"]))
     assert p_set[ids[k]] == 4 * p_plain[ids[k]]
     assert sum(p_set[i] != p_plain[i] for i in ids) == 1
-    with pytest.raises(banyan.InputError, match="before the first step only"):
+    with pytest.raises(banyan.InputError, match="before the first step, or at a step end"):
         sim.gas["InternalEnergy"] = u
     bad = u.copy()
     bad[3] = -1
@@ -400,3 +400,46 @@ def test_a_snapshot_reads_back_what_the_engine_holds():
     assert len(snap.gas) == 16 ** 3 and len(snap.collisionless) == 0
     with pytest.raises(KeyError, match="PartType0/Dens"):
         snap.gas["Dens"]
+
+
+def test_internal_energy_changed_at_a_synchronised_step_end_sets_the_next_pressures_and_energy():
+    # At a step end where every particle ends its step, four times the internal energy of one
+    # ambient particle: the step begins again from it (forces of every particle at that time),
+    # so its pressure is (gamma - 1) rho u with the new u, four times its pressure before (the
+    # density, from the same positions, is the same to the smoothing-length iteration's
+    # tolerance: 1e-6), the total energy grows by exactly m du (to rounding), and the run goes
+    # on conserving it as the scheme does (the Sedov drift over the same time, 1e-2).
+    d = scratch("sync_change")
+    # (dt_max 1e-3: every particle ends a step at least that often.)
+    keys = dict(SEDOV_KEYS, **{"TimeIntegration:dt_max": 1e-3})
+    sim = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=keys), output=str(d))
+    with pytest.raises(banyan.InputError, match="every particle ends its step"):
+        sim.step()
+        while sim.synchronised:
+            sim.step()
+        sim.gas["InternalEnergy"] = sim.gas.at_time("InternalEnergy")
+    sim.run(until=0.004, synchronise=True)
+    assert sim.synchronised and sim.time >= 0.004
+    gamma = 5 / 3
+    ids = np.array(sim.gas["ParticleIDs"])
+    rho = np.array(sim.gas["Density"])
+    u = sim.gas.at_time("InternalEnergy")
+    p_before = np.array(sim.gas["Pressure"])
+    k = int(np.argmin(u))  # an ambient particle, far from the blast
+    assert p_before[k] == pytest.approx((gamma - 1) * rho[k] * u[k], rel=1e-12)
+    e_before = sim.statistics()["e_tot"]
+    m = np.array(sim.gas["Masses"])
+    u_new = np.array(u)
+    du = 3 * u_new[k]
+    u_new[k] += du
+    sim.gas["InternalEnergy"] = u_new
+    assert np.array_equal(np.array(sim.gas["ParticleIDs"]), ids)
+    p_after = np.array(sim.gas["Pressure"])
+    assert p_after[k] == pytest.approx(4 * p_before[k], rel=1e-6)
+    assert p_after[k] == pytest.approx((gamma - 1) * sim.gas["Density"][k] * u_new[k], rel=1e-12)
+    e_after = sim.statistics()["e_tot"]
+    assert e_after - e_before == pytest.approx(m[k] * du, rel=1e-6)
+    sim.run()
+    rows = np.atleast_1d(np.genfromtxt(d / "statistics.csv", delimiter=",", names=True))
+    assert abs(rows["e_tot"][-1] - e_after) < 1e-2 * e_after
+    assert "particles changed between steps" in (d / "run.log").read_text()

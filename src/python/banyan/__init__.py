@@ -11,6 +11,9 @@ the particles as NumPy views, start from your own arrays, checkpoint and restart
 Before the first step, ``sim.gas["InternalEnergy"] = u`` (or Velocities) changes the initial
 conditions (a blast's energy, a velocity field), and the views of the initial conditions'
 fields show them as given; reading any other field computes the first forces (the run begins).
+At a step end where every particle ends its step (``run(until=t, synchronise=True)``) the same
+assignment sets their values at that time (``sim.gas.at_time(name)`` gives them) and the step
+begins again from them.
 Field names are the snapshot's dataset names; the values are the engine's own: SmoothingLength
 is the kernel's h (a snapshot stores the kernel support, gamma_K h), positions and smoothing
 lengths of particles not active in the last step were drifted when the step needed them, and
@@ -74,9 +77,19 @@ class Species:
         return view
 
     def __setitem__(self, name, values):
-        """Velocities or InternalEnergy of every particle, before the first step only (the
-        order is that of the views taken then, the initial conditions' order)."""
+        """Velocities or InternalEnergy of every particle: before the first step (the initial
+        conditions, in their order), or at a step end where every particle ends its step
+        (``sim.synchronised``), as their values at ``sim.time`` (take them from ``at_time``, in
+        the views' order): every particle's forces and time-step are then computed again from
+        them, as at a run's start."""
         self._sim._set_field(self._index, name, np.asarray(values, dtype=float))
+
+    def at_time(self, name):
+        """A real field's values at ``sim.time``, as a copy: velocities and internal energies
+        predicted from the leapfrog's mid-step values, positions drifted (what a snapshot writes)."""
+        a = self._sim._at_time(self._index, name).view(FieldArray)
+        a.units = Units(self._sim._units(name))
+        return a
 
     def __len__(self):
         return len(self["ParticleIDs"])
@@ -102,10 +115,11 @@ class Simulation:
         """One step; False once the run reached TimeIntegration:time_end."""
         return self._sim.step()
 
-    def run(self, until=None):
-        """Whole steps until ``time`` >= ``until``, or to the end of the run (None). Ctrl-C stops
-        it between two steps with a checkpoint written (KeyboardInterrupt is raised)."""
-        self._sim.run(until)
+    def run(self, until=None, synchronise=False):
+        """Whole steps until ``time`` >= ``until``, or to the end of the run (None); with
+        ``synchronise``, on until every particle ends its step (there particles may be changed).
+        Ctrl-C stops it between two steps with a checkpoint written (KeyboardInterrupt)."""
+        self._sim.run(until, synchronise)
 
     time = property(lambda self: self._sim.time, doc="The time reached")
     steps = property(lambda self: self._sim.steps, doc="Steps done")
