@@ -443,3 +443,39 @@ def test_internal_energy_changed_at_a_synchronised_step_end_sets_the_next_pressu
     rows = np.atleast_1d(np.genfromtxt(d / "statistics.csv", delimiter=",", names=True))
     assert abs(rows["e_tot"][-1] - e_after) < 1e-2 * e_after
     assert "particles changed between steps" in (d / "run.log").read_text()
+
+
+def test_internal_energy_written_in_place_between_steps_changes_the_next_pressures():
+    # The same change written into the array: at a synchronised step end InternalEnergy is a
+    # writable array of the values at that time; the next read of another field applies it
+    # (the step begins again), so the pressure of the particle is four times what it was (the
+    # density to the smoothing-length iteration's tolerance, 1e-6). The array is read-only
+    # afterwards, and between steps that are not synchronised the field is a read-only view.
+    d = scratch("in_place")
+    keys = dict(SEDOV_KEYS, **{"TimeIntegration:dt_max": 1e-3})
+    sim = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=keys), output=str(d))
+    sim.step()
+    while sim.synchronised:
+        sim.step()
+    with pytest.raises(ValueError):
+        sim.gas["InternalEnergy"][0] = 1.0
+    sim.run(until=0.004, synchronise=True)
+    p_before = np.array(sim.gas["Pressure"])
+    u = sim.gas["InternalEnergy"]
+    assert u.flags.writeable
+    k = int(np.argmin(u))
+    u_k = float(u[k])
+    u[k] *= 4
+    p_after = np.array(sim.gas["Pressure"])  # applied here
+    assert p_after[k] == pytest.approx(4 * p_before[k], rel=1e-6)
+    assert sim.gas.at_time("InternalEnergy")[k] == pytest.approx(4 * u_k, rel=1e-12)
+    with pytest.raises(ValueError):
+        u[k] = 0.0
+    # Read without a change: nothing is computed again (the run stays the same bits).
+    plain = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=SEDOV_KEYS), output=str(d / "read"))
+    plain.run(until=0.005, synchronise=True)
+    np.array(plain.gas["InternalEnergy"])
+    plain.run()
+    cli_run(SEDOV, SEDOV_KEYS, d / "cli")
+    assert same_snapshots(d / "cli", d / "read") == 3
+    assert "particles changed" not in (d / "read" / "run.log").read_text()

@@ -8,12 +8,14 @@ the particles as NumPy views, start from your own arrays, checkpoint and restart
     rho = sim.gas["Density"]            # a read-only view of the engine's array, no copy
     print(sim.time, sim.statistics()["e_tot"], rho.units)
 
-Before the first step, ``sim.gas["InternalEnergy"] = u`` (or Velocities) changes the initial
-conditions (a blast's energy, a velocity field), and the views of the initial conditions'
-fields show them as given; reading any other field computes the first forces (the run begins).
-At a step end where every particle ends its step (``run(until=t, synchronise=True)``) the same
-assignment sets their values at that time (``sim.gas.at_time(name)`` gives them) and the step
-begins again from them.
+Velocities and InternalEnergy may change where the engine can take a change: before the first
+step (the initial conditions) and at a step end where every particle ends its step
+(``run(until=t, synchronise=True)`` stops at one). There ``sim.gas["InternalEnergy"]`` is a
+writable array of the values at that time (a copy: the engine's are half a kick ahead), e.g.
+``u = sim.gas["InternalEnergy"]; u[hot] += e / m``; before the engine next computes anything
+(a step, another field, statistics, a snapshot) what was changed is applied, and the step
+begins again from it as a run begins (forces and time-steps of every particle); the array is
+read-only from then on. Elsewhere these fields are read-only views like the others.
 Field names are the snapshot's dataset names; the values are the engine's own: SmoothingLength
 is the kernel's h (a snapshot stores the kernel support, gamma_K h), positions and smoothing
 lengths of particles not active in the last step were drifted when the step needed them, and
@@ -59,11 +61,34 @@ class FieldArray(np.ndarray):
         self.units = getattr(obj, "units", None)
 
 
-class Species:
-    """One species' fields: ``species["Density"]`` is a read-only view (shape (N) or (N, 3))."""
+EDITABLE = ("Velocities", "InternalEnergy")
 
-    def __init__(self, sim, index):
-        self._sim, self._index = sim, index
+
+class _Edits:
+    """The writable arrays handed out for the fields a user may change (EDITABLE), applied to
+    the engine before it next moves or computes anything (Species, Simulation)."""
+
+    def __init__(self, sim):
+        self._sim, self.pending = sim, {}
+
+    def editable(self):
+        return not self._sim.begun or (self._sim.synchronised and not self._sim.finished)
+
+    def apply(self):
+        for (species, name), (edit, original) in list(self.pending.items()):
+            edit.flags.writeable = False  # stale from now on: further writes raise
+            if not np.array_equal(edit, original):
+                self._sim._set_field(species, name, np.asarray(edit, dtype=float))
+        self.pending.clear()
+
+
+class Species:
+    """One species' fields: ``species["Density"]`` is a read-only view of the engine's array
+    (shape (N) or (N, 3)); Velocities and InternalEnergy are writable where a change is allowed
+    (see the module's comment)."""
+
+    def __init__(self, sim, index, edits):
+        self._sim, self._index, self._edits = sim, index, edits
 
     def keys(self):
         return list(self._sim._fields(self._index))
@@ -71,28 +96,39 @@ class Species:
     def __contains__(self, name):
         return name in self.keys()
 
+    def _units(self, a, name):
+        a = a.view(FieldArray)
+        a.units = Units(self._sim._units(name))
+        return a
+
     def __getitem__(self, name):
-        view = self._sim._field(self._index, name).view(FieldArray)
-        view.units = Units(self._sim._units(name))
-        return view
+        if name in EDITABLE and self._edits.editable() and name in self.keys():
+            key = (self._index, name)
+            if key not in self._edits.pending:
+                # Before the first step: the initial conditions as given; at a synchronised step
+                # end: the values at that time (the engine's are half a kick ahead).
+                values = (np.array(self._sim._field(self._index, name)) if not self._sim.begun
+                          else np.array(self._sim._at_time(self._index, name)))
+                edit = self._units(values, name)
+                self._edits.pending[key] = (edit, values.copy())
+            return self._edits.pending[key][0]
+        self._edits.apply()
+        return self._units(self._sim._field(self._index, name), name)
 
     def __setitem__(self, name, values):
-        """Velocities or InternalEnergy of every particle: before the first step (the initial
-        conditions, in their order), or at a step end where every particle ends its step
-        (``sim.synchronised``), as their values at ``sim.time`` (take them from ``at_time``, in
-        the views' order): every particle's forces and time-step are then computed again from
-        them, as at a run's start."""
+        """Velocities or InternalEnergy of every particle, where a change is allowed (as
+        writing into ``species[name]``)."""
+        self._edits.apply()
         self._sim._set_field(self._index, name, np.asarray(values, dtype=float))
 
     def at_time(self, name):
         """A real field's values at ``sim.time``, as a copy: velocities and internal energies
         predicted from the leapfrog's mid-step values, positions drifted (what a snapshot writes)."""
-        a = self._sim._at_time(self._index, name).view(FieldArray)
-        a.units = Units(self._sim._units(name))
-        return a
+        self._edits.apply()
+        return self._units(self._sim._at_time(self._index, name), name)
 
     def __len__(self):
-        return len(self["ParticleIDs"])
+        return len(self._sim._field(self._index, "ParticleIDs"))
 
 
 class Simulation:
@@ -102,8 +138,9 @@ class Simulation:
 
     def __init__(self, scene, threads=1, output=None, ics=None, _sim=None):
         self._sim = _sim if _sim is not None else _banyan.Simulation(scene, threads, output or "", ics)
-        self.gas = Species(self._sim, 0)
-        self.collisionless = Species(self._sim, 1)
+        self._edits = _Edits(self._sim)
+        self.gas = Species(self._sim, 0, self._edits)
+        self.collisionless = Species(self._sim, 1, self._edits)
 
     @classmethod
     def restart(cls, checkpoint, threads=1, overrides=None):
@@ -113,12 +150,14 @@ class Simulation:
 
     def step(self):
         """One step; False once the run reached TimeIntegration:time_end."""
+        self._edits.apply()
         return self._sim.step()
 
     def run(self, until=None, synchronise=False):
         """Whole steps until ``time`` >= ``until``, or to the end of the run (None); with
         ``synchronise``, on until every particle ends its step (there particles may be changed).
         Ctrl-C stops it between two steps with a checkpoint written (KeyboardInterrupt)."""
+        self._edits.apply()
         self._sim.run(until, synchronise)
 
     time = property(lambda self: self._sim.time, doc="The time reached")
@@ -135,18 +174,22 @@ class Simulation:
         Gravity:theta and Gravity:max_relative_error (the next time-steps and walks use them),
         and what a restart may change (Snapshots:*, Statistics:*, Restarts:*, a later
         TimeIntegration:time_end, ...). Any other key raises InputError naming it."""
+        self._edits.apply()
         self._sim.set(changes)
 
     def statistics(self):
         """The conserved quantities now, as statistics.csv's columns (a dict)."""
+        self._edits.apply()
         return self._sim.statistics()
 
     def write_snapshot(self, path):
         """A snapshot of the particles at ``time`` into ``path`` (the run's numbering untouched)."""
+        self._edits.apply()
         self._sim.write_snapshot(os.fspath(path))
 
     def checkpoint(self):
         """A checkpoint now, into the output folder's checkpoint folder; returns that folder."""
+        self._edits.apply()
         self._sim.checkpoint()
         return os.path.join(os.fspath(self.output), "checkpoint")
 
