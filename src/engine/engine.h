@@ -123,8 +123,14 @@ class Engine {
   /// A snapshot of the particles at this time into `file` (every leaf drifted here first); the
   /// run's own snapshot numbering and cadence are not touched.
   void write_snapshot_file(const std::filesystem::path& file);
-  /// A checkpoint now, into the run's checkpoint folder (Restarts:subdir of the output folder).
+  /// A checkpoint now, into the run's checkpoint folder (Restarts:subdir of the output folder),
+  /// when Restarts:enable.
   void checkpoint() { write_checkpoint(); }
+  /// A checkpoint now into `dir`, whatever Restarts:enable says (asked for explicitly).
+  void checkpoint_to(const std::filesystem::path& dir) {
+    begin();
+    write_checkpoint_to(dir);
+  }
   /// Changes particles at a step end where every particle ends its step (synchronised(), not
   /// the end of the time-line; one process): the particles are taken back to time() (their
   /// opening kick undone: v and u at t), `change` sets what it sets, and the step begins again
@@ -275,6 +281,7 @@ class Engine {
   void write_snapshot_to(timestep::IntegerTime ti, const std::filesystem::path& file, bool as_is);
   void write_statistics(timestep::IntegerTime ti);
   void write_checkpoint();
+  void write_checkpoint_to(const std::filesystem::path& dir);
   void log(const std::string& line, bool to_stdout = true);
   GlobalStatistics statistics_at(timestep::IntegerTime ti) const;
   /// Predicts p (copies of some of particles_' fields, or particles_ itself) to tick ti.

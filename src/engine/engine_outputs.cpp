@@ -240,9 +240,12 @@ void Engine::write_outputs_at(IntegerTime ti, bool is_end, bool synchronised) {
 
 void Engine::write_checkpoint() {
   if (!scene_.params.get_bool("Restarts", "enable")) return;
+  write_checkpoint_to(options_.output_dir / scene_.params.get_string("Restarts", "subdir"));
+}
+
+void Engine::write_checkpoint_to(const std::filesystem::path& dir) {
   double wall = wall_at_start_ + session_seconds();
   state_.wall_seconds = wall;
-  const auto dir = options_.output_dir / scene_.params.get_string("Restarts", "subdir");
   if (comm_ != MPI_COMM_NULL) {
     // Rank 0's clock and statistics.csv: every part holds the same state.
     double head[2] = {wall, rank_ == 0 ? double(std::filesystem::file_size(options_.output_dir / "statistics.csv")) : 0};

@@ -200,13 +200,17 @@ class Simulation {
   explicit Simulation(std::unique_ptr<engine::Engine> e) : engine_(std::move(e)) {}
 
   static std::unique_ptr<Simulation> restart(const std::string& dir, int threads,
-                                             const std::map<std::string, py::object>& overrides) {
+                                             const std::map<std::string, py::object>& overrides,
+                                             const std::string& output) {
     engine::RunOptions options;
     options.threads = threads;
     options.quiet = true;
+    // The outputs go on in `output`, by default the folder the checkpoint folder is in (where
+    // the checkpointed run wrote; its statistics.csv is cut back to the checkpoint's rows).
     std::filesystem::path checkpoint_dir = dir;
-    options.output_dir = std::filesystem::exists(io::checkpoint_file(checkpoint_dir)) ? checkpoint_dir.parent_path()
-                                                                                       : checkpoint_dir;
+    options.output_dir = !output.empty() ? std::filesystem::path(output)
+                         : std::filesystem::exists(io::checkpoint_file(checkpoint_dir)) ? checkpoint_dir.parent_path()
+                                                                                         : checkpoint_dir;
     omp_set_num_threads(threads);
     auto checkpoint = io::read_checkpoint_share(dir, 0, 1);
     // (A prvalue initialises the new object itself: the engine never moves.)
@@ -416,7 +420,7 @@ PYBIND11_MODULE(_banyan, m) {
            }),
            py::arg("scene"), py::arg("threads") = 1, py::arg("output") = "", py::arg("ics") = nullptr)
       .def_static("restart", &Simulation::restart, py::arg("checkpoint"), py::arg("threads") = 1,
-                  py::arg("overrides") = std::map<std::string, py::object>{})
+                  py::arg("overrides") = std::map<std::string, py::object>{}, py::arg("output") = "")
       .def("step", &Simulation::step, "One step; False once the run reached its end")
       .def("run", &Simulation::run, py::arg("until") = py::none(), py::arg("synchronise") = false,
            "Whole steps until the time reaches `until`, or to the end (None); with synchronise, on until "
@@ -438,10 +442,9 @@ PYBIND11_MODULE(_banyan, m) {
         py::gil_scoped_release release;
         s.engine().write_snapshot_file(p);
       })
-      .def("checkpoint", [](Simulation& s) {
+      .def("checkpoint", [](Simulation& s, const std::filesystem::path& dir) {
         py::gil_scoped_release release;
-        s.engine().begin();
-        s.engine().checkpoint();
+        s.engine().checkpoint_to(dir);
       })
       .def("_field", [](py::object self, int species, const std::string& name) {
         return self.cast<Simulation&>().field(species, name, self);
@@ -450,6 +453,9 @@ PYBIND11_MODULE(_banyan, m) {
         s.engine().begin();
         s.engine().change_parameters(override_strings(changes));
       }, "Changes parameters between steps: {'Section:key': value}")
+      .def("_parameter", [](Simulation& s, const std::string& section, const std::string& key) {
+        return s.engine().scene().params.get_string(section, key);
+      })
       .def("_set_field", &Simulation::set_field)
       .def_property_readonly("begun", [](Simulation& s) { return s.engine().begun(); })
       .def("_fields", [](Simulation& s, int species) {

@@ -479,3 +479,49 @@ def test_internal_energy_written_in_place_between_steps_changes_the_next_pressur
     cli_run(SEDOV, SEDOV_KEYS, d / "cli")
     assert same_snapshots(d / "cli", d / "read") == 3
     assert "particles changed" not in (d / "read" / "run.log").read_text()
+
+
+def test_a_checkpoint_anywhere_resumes_into_another_folder_and_snapshots_on_demand():
+    # checkpoint(dir) writes even with Restarts:enable false; restart(dir, output=...) goes on
+    # there: its snapshots are the uninterrupted run's (deterministic mode). write_snapshot at
+    # the end holds the particles of the run's last snapshot (every particle synchronised).
+    d = scratch("checkpoint_dir")
+    keys = dict(SEDOV_KEYS, **{"Restarts:enable": False})
+    cli_run(SEDOV, keys, d / "cli")
+    sim = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=keys), output=str(d / "first"))
+    for _ in range(12):  # past t = 0.005: the second half's snapshot is written after the restart
+        sim.step()
+    assert sim.time > 0.005
+    assert sim.checkpoint(d / "elsewhere") == str(d / "elsewhere")
+    assert not (d / "first" / "checkpoint").exists()
+    resumed = banyan.Simulation.restart(d / "elsewhere", output=d / "second")
+    resumed.run()
+    names = sorted(p.name for p in (d / "second").glob("snapshot_*.hdf5"))
+    assert names == ["snapshot_0002.hdf5"]
+    done = subprocess.run(["h5diff", str(d / "cli" / names[0]), str(d / "second" / names[0])], capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stdout[:2000]
+    resumed.write_snapshot(d / "now.hdf5")
+    for group in ("/PartType0/Coordinates", "/PartType0/Density", "/PartType0/Velocities", "/PartType0/InternalEnergy"):
+        done = subprocess.run(["h5diff", str(d / "cli" / names[0]), str(d / "now.hdf5"), group, group],
+                              capture_output=True, text=True)
+        assert done.returncode == 0, group + ": " + done.stdout[:2000]
+
+
+def test_initial_conditions_may_set_the_boundary_and_the_scene_still_refuses_what_it_refuses():
+    n = 8
+    g = (np.arange(n) + 0.5) / n
+    x = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+    gas = {"Coordinates": x, "Masses": np.full(len(x), 1.0 / len(x)), "SmoothingLength": np.full(len(x), 1.2348 / n),
+           "InternalEnergy": np.full(len(x), 1.0)}
+    d = scratch("boundary")
+    scene = banyan.Scene.load(SEDOV, overrides=SEDOV_KEYS)
+    assert scene.periodic
+    sim = banyan.Simulation(scene, output=str(d / "open"),
+                            ics=banyan.InitialConditions(gas=gas, box=[1, 1, 1], periodic=False))
+    assert not sim.periodic
+    # Self-gravity in a periodic box is refused (not implemented), whichever way it is asked.
+    evrard = banyan.Scene.load(str(SOURCE / "inputs" / "evrard.yml"))
+    with pytest.raises(banyan.InputError, match="periodic self-gravity"):
+        banyan.Simulation(evrard, output=str(d / "evrard"),
+                          ics=banyan.InitialConditions(gas=gas, box=[1, 1, 1], periodic=True))

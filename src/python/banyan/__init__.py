@@ -143,10 +143,12 @@ class Simulation:
         self.collisionless = Species(self._sim, 1, self._edits)
 
     @classmethod
-    def restart(cls, checkpoint, threads=1, overrides=None):
+    def restart(cls, checkpoint, threads=1, overrides=None, output=None):
         """Resumes from a checkpoint folder (what ``checkpoint()`` or ``banyan run`` wrote), as
-        ``banyan run --restart`` does: the same bits as the run that was not interrupted."""
-        return cls(None, _sim=_banyan.Simulation.restart(str(checkpoint), threads, overrides or {}))
+        ``banyan run --restart`` does: the same bits as the run that was not interrupted. The
+        outputs go on in ``output`` (default: the folder holding the checkpoint folder)."""
+        return cls(None, _sim=_banyan.Simulation.restart(os.fspath(checkpoint), threads, overrides or {},
+                                                         os.fspath(output) if output else ""))
 
     def step(self):
         """One step; False once the run reached TimeIntegration:time_end."""
@@ -187,11 +189,17 @@ class Simulation:
         self._edits.apply()
         self._sim.write_snapshot(os.fspath(path))
 
-    def checkpoint(self):
-        """A checkpoint now, into the output folder's checkpoint folder; returns that folder."""
+    def checkpoint(self, directory=None):
+        """A checkpoint now, into ``directory`` (default: the run's checkpoint folder,
+        Restarts:subdir of the output folder), whatever Restarts:enable says; returns the folder."""
         self._edits.apply()
-        self._sim.checkpoint()
-        return os.path.join(os.fspath(self.output), "checkpoint")
+        if directory is None:
+            directory = os.path.join(os.fspath(self.output), self._scene_get("Restarts", "subdir"))
+        self._sim.checkpoint(os.fspath(directory))
+        return os.fspath(directory)
+
+    def _scene_get(self, section, key):
+        return self._sim._parameter(section, key)
 
 
 def tradeoff(scene_file, vary, output=None, threads=1, reference=None, overrides=None, extra=()):
