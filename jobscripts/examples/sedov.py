@@ -1,7 +1,8 @@
 #!/usr/bin/python3
-"""A Sedov-Taylor blast driven from Python: load the scene, run it, read the density as a NumPy
-view, and draw its radial profile against the Sedov-Taylor solution (Landau & Lifshitz, eqs.
-106.6-106.9) into a PNG.
+"""A Sedov-Taylor blast set up and driven from Python: the scene's cold lattice, the blast's
+energy put in from Python before the first step (as the scene's generator does it), the run,
+the density read as a NumPy view, and its radial profile drawn against the Sedov-Taylor solution
+(Landau & Lifshitz, eqs. 106.6-106.9) into a PNG.
 
     PYTHONPATH=build/python jobscripts/examples/sedov.py [--n 16] [--time 0.05] [--output runs/sedov_py]
 """
@@ -24,6 +25,20 @@ sys.path.insert(0, os.path.dirname(here))
 from plot_profiles import sedov  # noqa: E402  (the solution jobscripts/plot_profiles.py draws)
 
 
+def put_blast(sim, n, energy=1.0):
+    """The blast energy into the particles within 2 lattice spacings of the box centre, weighted
+    by the cubic spline's shape of r / R (what src/ics/sedov.cpp does, in the same order of
+    operations, the weights summed one after the other: the same bits)."""
+    x = np.array(sim.gas["Coordinates"])
+    m = np.array(sim.gas["Masses"])
+    u = sim.gas["InternalEnergy"]  # writable before the first step
+    d = x - 0.5 * np.array(sim.box)
+    r = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+    q = r / (2 * (1.0 / n))
+    w = np.where(q < 0.5, 1 - 6 * q * q + 6 * q * q * q, np.where(q < 1, 2 * (1 - q) * (1 - q) * (1 - q), 0.0))
+    u[:] = u + energy * w / (np.cumsum(w)[-1] * m)
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--n", type=int, default=16, help="particles per side")
@@ -33,9 +48,12 @@ def main():
     a = p.parse_args()
 
     root = os.path.dirname(os.path.dirname(here))
+    # The lattice without the generator's blast (energy 0); the blast from here.
     scene = banyan.Scene.load(os.path.join(root, "inputs", "sedov_3d.yml"),
-                              overrides={"InitialConditions:n": a.n, "TimeIntegration:time_end": a.time})
+                              overrides={"InitialConditions:n": a.n, "TimeIntegration:time_end": a.time,
+                                         "InitialConditions:energy": 0})
     sim = banyan.Simulation(scene, threads=a.threads, output=a.output)
+    put_blast(sim, a.n, energy=1.0)
     sim.run()
     stats = sim.statistics()
     print(f"t = {sim.time:g} after {sim.steps} steps; energy {stats['e_tot']:.6f}")

@@ -525,3 +525,18 @@ def test_initial_conditions_may_set_the_boundary_and_the_scene_still_refuses_wha
     with pytest.raises(banyan.InputError, match="periodic self-gravity"):
         banyan.Simulation(evrard, output=str(d / "evrard"),
                           ics=banyan.InitialConditions(gas=gas, box=[1, 1, 1], periodic=True))
+
+
+def test_the_sedov_set_up_done_from_python_runs_as_the_generators_bit_for_bit():
+    # The scene's cold lattice without the blast (InitialConditions:energy 0), the energy put in
+    # from Python before the first step: the same snapshots as the generator's blast.
+    d = scratch("sedov_setup")
+    cli_run(SEDOV, SEDOV_KEYS, d / "cli")
+    sim = banyan.Simulation(banyan.Scene.load(SEDOV, overrides=dict(SEDOV_KEYS, **{"InitialConditions:energy": 0})),
+                            output=str(d / "py"))
+    sys.path.insert(0, str(SOURCE / "jobscripts" / "examples"))
+    from sedov import put_blast  # the example's set-up (as src/ics/sedov.cpp, the same bits)
+    put_blast(sim, 16)
+    sim.run()
+    # (/Parameters differ in InitialConditions:energy.)
+    assert same_snapshots(d / "cli", d / "py", exclude_parameters=True) == 3
