@@ -15,7 +15,6 @@
 #include <algorithm>
 #include <map>
 #include <memory>
-#include <sstream>
 #include <string>
 #include <vector>
 
@@ -55,8 +54,9 @@ struct PyScene {
 };
 
 PyScene load_scene(const std::string& file, const std::map<std::string, py::object>& overrides) {
-  PyScene s{scene::Scene::load(file, override_strings(overrides)), file, override_strings(overrides)};
-  return s;
+  auto strings = override_strings(overrides);
+  auto scene = scene::Scene::load(file, strings);
+  return PyScene{std::move(scene), file, std::move(strings)};
 }
 
 const particles::FieldInfo* field_named(const std::string& name) {
@@ -147,15 +147,6 @@ void fill_store(particles::ParticleStore& store, const std::map<std::string, py:
   }
   // Velocities not given: at rest (the store starts zeroed).
 }
-
-class Simulation;
-
-/// One species' fields as NumPy views of the engine's arrays.
-struct SpeciesView {
-  Simulation* sim;
-  py::object owner;  // keeps the simulation alive while a view exists
-  int species;
-};
 
 class Simulation {
  public:

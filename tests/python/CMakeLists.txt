@@ -5,5 +5,4 @@ if(BANYAN_PYTHON)
            COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR})
   set_tests_properties(test_python PROPERTIES LABELS python TIMEOUT 600
     ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;BANYAN_SOURCE_DIR=${CMAKE_SOURCE_DIR};BANYAN_SCRATCH=${CMAKE_BINARY_DIR}/test_scratch/python")
-  add_dependencies(banyan_python banyan)
 endif()
