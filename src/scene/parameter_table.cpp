@@ -129,7 +129,7 @@ constexpr ParamSpec kTable[] = {
   {"Scheduler", "dump_tasks", T::integer, "0", false, 0, 1e9, {}, "Write tasks_STEP.csv every N steps (0: never)"},
   {"Scheduler", "simd", T::string, "auto", false, 0, 0, {}, "SIMD target of the interaction kernels: auto, scalar, or a Highway target name"},
   {"Scheduler", "precision", T::choice, "mixed", false, 0, 0, "mixed|double", "Arithmetic of the SIMD gravity P2P loop: mixed (float on coordinates relative to the target group, scaled to its extent, summed per group, added in double) or double; M2P and the SPH loops are double in both"},
-  {"Scheduler", "sph_precision", T::choice, "double", false, 0, 0, "double|mixed", "Arithmetic of the SIMD SPH density and force loops: double, or mixed (float lanes on values made dimensionless per task: positions relative to the targets in units of their support, velocities relative to a target in units of the largest speed or sound speed, masses, densities and pressures in their scales; sums added in double)"},
+  {"Scheduler", "sph_precision", T::choice, "mixed", false, 0, 0, "mixed|double", "Arithmetic of the SIMD SPH density and force loops: mixed (float lanes on values made dimensionless per task: positions relative to the targets in units of their support, velocities relative to a target in units of the largest speed or sound speed, masses, densities and pressures in their scales; sums added in double; SWIFT's float loops, and the tradeoff tool finds the same errors as double, README) or double"},
   {"Scheduler", "check_finite", T::boolean, "false", false, 0, 0, {}, "Stop at the first non-finite value (exit 3) naming particle, field, step and task"},
 
   // --- Offload ---

@@ -209,8 +209,9 @@ Restarts:
         }
     banyan::io::write_initial_conditions(dir / "bulk.hdf5", p, {1, 1, 1}, 3);
   }
+  // (The SPH loops in double: the lattice's forces cancel to double's rounding, see the end.)
   const std::string args = "-P InitialConditions:file_name:" + (dir / "bulk.hdf5").string() +
-                           " -P Scheduler:deterministic:true";
+                           " -P Scheduler:deterministic:true -P Scheduler:sph_precision:double";
   std::string log;
   BOOST_TEST_REQUIRE(run_one((dir / "bulk.yml").string(), args, dir / "one", log) == 0, log);
   for (int ranks : {2, 3}) {

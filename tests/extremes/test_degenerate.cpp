@@ -16,10 +16,14 @@ using particles::Field;
 namespace {
 
 /// Gas in a periodic unit box (uniform generator: a cubic lattice of n^3 particles, rho = 1).
+/// The SPH loops in double: the momentum checks below are at double's rounding (the float
+/// loops conserve momentum to float's, tests/sph/test_conservation.cpp).
 const char* kPeriodicGas = R"(Scene:
   boundary: periodic
   hydro: true
   box_size: 1
+Scheduler:
+  sph_precision: double
 TimeIntegration:
   time_end: 0.05
   dt_max: 0.01

@@ -214,7 +214,8 @@ struct ContactResult {
 /// table 4.3). The window ends 0.04 short of the rarefaction's tail (x = 0.986) and of the shock
 /// (x = 1.350), each smeared over ~3 h, so the exact pressure in it is p* throughout.
 ContactResult sod_contact(bool conduction) {
-  std::vector<std::string> o = {"InitialConditions:n:400",
+  // (The SPH loops in double: the momentum check is at double's rounding, test_conservation.)
+  std::vector<std::string> o = {"InitialConditions:n:400", "Scheduler:sph_precision:double",
                                 std::string("SPH:conduction:") + (conduction ? "true" : "false")};
   auto scene = scene::Scene::load(testing::source_path("inputs/sod_1d.yml").string(), o);
   const auto s0 = engine::compute_statistics(ics::load_initial_conditions(scene));
