@@ -218,6 +218,7 @@ class Simulation {
       more = engine_->advance();
     }
     check_signals();
+    if (!more) finish_once();
     return more;
   }
 
@@ -226,24 +227,28 @@ class Simulation {
   void run(py::object until, bool synchronise) {
     const bool to_end = until.is_none();
     const double t_stop = to_end ? 0.0 : until.cast<double>();
-    for (;;) {
-      if (engine_->finished() ||
-          (!to_end && engine_->time() >= t_stop && begun_ && (!synchronise || engine_->synchronised())))
-        break;
-      begun_ = true;
-      bool more;
+    {
+      py::gil_scoped_release release;
+      engine_->begin();
+    }
+    while (!engine_->finished()) {
+      if (!to_end && engine_->time() >= t_stop && (!synchronise || engine_->synchronised())) break;
       {
         py::gil_scoped_release release;
-        more = engine_->advance();
+        engine_->advance();
       }
       check_signals();
-      if (!more) break;
     }
-    if (engine_->finished() && !finished_logged_) {
-      finished_logged_ = true;
-      py::gil_scoped_release release;
-      engine_->finish();
-    }
+    if (engine_->finished()) finish_once();
+  }
+
+  /// At the end of the run, once: what `banyan run` does after its last step (the last
+  /// checkpoint, run.log's closing lines).
+  void finish_once() {
+    if (finished_logged_) return;
+    finished_logged_ = true;
+    py::gil_scoped_release release;
+    engine_->finish();
   }
 
   engine::Engine& engine() { return *engine_; }
@@ -360,7 +365,7 @@ class Simulation {
   }
 
   std::unique_ptr<engine::Engine> engine_;
-  bool begun_ = false, finished_logged_ = false;
+  bool finished_logged_ = false;
 };
 
 }  // namespace

@@ -65,6 +65,9 @@ def test_a_python_driven_run_writes_the_command_lines_snapshots_bit_for_bit():
         steps += 1
     assert steps + 1 == sim.steps
     assert same_snapshots(d / "cli", d / "steps") == 3
+    # The last step ends the run as `banyan run` does: its closing lines and last checkpoint.
+    assert "done: " in (d / "steps" / "run.log").read_text()
+    assert (d / "steps" / "checkpoint").is_dir()
 
 
 def test_fields_are_read_only_views_of_the_engines_arrays_with_units():
