@@ -389,15 +389,31 @@ bool GravityTree::pack_summary(CellIndex top, std::vector<std::byte>& out) const
   const std::int32_t root = top_root_[std::size_t(top)];
   if (root < 0) return false;
   put_bytes(out, cell_nodes_[std::size_t(root)]);
-  put_bytes(out, multipoles_[std::size_t(root)]);
+  // Of the multipole what a walk reads of a cell it accepts (M2P: mass, centre, the traceless
+  // moments to order p + 1; the node holds the rest): a fifth of the whole at order 2.
+  const Multipole& mp = multipoles_[std::size_t(root)];
+  put_bytes(out, std::int32_t(mp.order));
+  put_bytes(out, mp.mass);
+  put_bytes(out, mp.com);
+  put_bytes(out, mp.r_max);
+  for (int k = 0; k < moment_count(mp.order + 1); ++k) put_bytes(out, mp.traceless[std::size_t(k)]);
   put_bytes(out, top_target_[std::size_t(top)]);
   return true;
 }
 
 void GravityTree::unpack_summary(CellIndex top, std::span<const std::byte> in) {
-  const auto node = take_bytes<TreeNode>(in, "a gravity summary");
-  const auto mp = take_bytes<Multipole>(in, "a gravity summary");
-  top_target_[std::size_t(top)] = take_bytes<TopTarget>(in, "a gravity summary");
+  const char* what = "a gravity summary";
+  const auto node = take_bytes<TreeNode>(in, what);
+  Multipole mp;
+  mp.order = take_bytes<std::int32_t>(in, what);
+  if (mp.order != settings_.order) throw std::runtime_error("a gravity summary of multipole order " +
+                                                            std::to_string(mp.order) + " where this rank's is " +
+                                                            std::to_string(settings_.order));
+  mp.mass = take_bytes<double>(in, what);
+  mp.com = take_bytes<std::array<double, 3>>(in, what);
+  mp.r_max = take_bytes<double>(in, what);
+  for (int k = 0; k < moment_count(mp.order + 1); ++k) mp.traceless[std::size_t(k)] = take_bytes<double>(in, what);
+  top_target_[std::size_t(top)] = take_bytes<TopTarget>(in, what);
   if (!in.empty()) throw std::runtime_error("a gravity summary is longer than expected");
   top_root_[std::size_t(top)] = top_summary_[std::size_t(top)] = add_foreign_node(node, mp, ForeignCell{});
 }
