@@ -282,6 +282,9 @@ class Engine {
   void write_statistics(timestep::IntegerTime ti);
   void write_checkpoint();
   void write_checkpoint_to(const std::filesystem::path& dir);
+  /// Every particle's step begins and ends at tick ti, no neighbour's bin recorded (a run's
+  /// start, a new segment, particles changed between steps).
+  void end_every_step_at(timestep::IntegerTime ti);
   void log(const std::string& line, bool to_stdout = true);
   GlobalStatistics statistics_at(timestep::IntegerTime ti) const;
   /// Predicts p (copies of some of particles_' fields, or particles_ itself) to tick ti.

@@ -28,6 +28,21 @@ bool mid_run_may_change(std::string_view section, std::string_view key) {
          (section == "Gravity" && (key == "theta" || key == "max_relative_error"));
 }
 
+void Engine::end_every_step_at(IntegerTime ti) {
+  for (auto& store : particles_.species) {
+    if (store.empty()) continue;
+    auto* begin = store.data<std::int64_t>(Field::ti_begin);
+    auto* end = store.data<std::int64_t>(Field::ti_end);
+    std::fill(begin, begin + store.size(), ti);
+    std::fill(end, end + store.size(), ti);
+    // As at a run's start: no neighbour's bin recorded yet (the next force loop records them).
+    if (store.has(Field::min_neighbour_bin)) {
+      auto* b = store.data<std::int8_t>(Field::min_neighbour_bin);
+      std::fill(b, b + store.size(), static_cast<std::int8_t>(timestep::kMaxTimeBins));
+    }
+  }
+}
+
 void Engine::change_particles(const std::function<void(particles::Particles&)>& change) {
   const IntegerTime ti = state_.ti_current;
   if (!begun_ || !synchronised() || ti == timestep::kMaxTicks || comm_ != MPI_COMM_NULL)
@@ -38,17 +53,7 @@ void Engine::change_particles(const std::function<void(particles::Particles&)>& 
   predict(ti, particles_);
   change(particles_);
   // As at a run's start: every particle's step ends now; no neighbour's bin recorded yet.
-  for (auto& store : particles_.species) {
-    if (store.empty()) continue;
-    auto* begin = store.data<std::int64_t>(Field::ti_begin);
-    auto* end = store.data<std::int64_t>(Field::ti_end);
-    std::fill(begin, begin + store.size(), ti);
-    std::fill(end, end + store.size(), ti);
-    if (store.has(Field::min_neighbour_bin)) {
-      auto* b = store.data<std::int8_t>(Field::min_neighbour_bin);
-      std::fill(b, b + store.size(), static_cast<std::int8_t>(timestep::kMaxTimeBins));
-    }
-  }
+  end_every_step_at(ti);
   for (auto leaf : space_.leaves()) {
     space_.measure_leaf(particles_, leaf);
     mark_changed(leaf);
@@ -216,19 +221,8 @@ void Engine::begin_segment() {
   timeline_.time_end = state_.segment_end;
   max_bin_ = timeline_.bin_for_dt(scene_.time.dt_max);
   state_.ti_current = 0;
-  for (auto& store : particles_.species) {
-    if (store.empty()) continue;
-    auto* begin = store.data<std::int64_t>(Field::ti_begin);
-    auto* end = store.data<std::int64_t>(Field::ti_end);
-    std::fill(begin, begin + store.size(), 0);
-    std::fill(end, end + store.size(), 0);
-    // The limiter's record of the neighbours' bins counts in the old ticks: none yet, as at
-    // a run's start (the next force loop records the new bins).
-    if (store.has(Field::min_neighbour_bin)) {
-      auto* b = store.data<std::int8_t>(Field::min_neighbour_bin);
-      std::fill(b, b + store.size(), static_cast<std::int8_t>(timestep::kMaxTimeBins));
-    }
-  }
+  // (The limiter's record of the neighbours' bins counts in the old ticks: none yet.)
+  end_every_step_at(0);
   space_.set_drifted(0);
   // New time bins (as the first force graph's time-step tasks), then the opening kick.
   ti_force_ = 0;

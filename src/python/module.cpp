@@ -83,6 +83,30 @@ struct PyInitialConditions {
   py::object periodic;  // None: the scene's boundary
 };
 
+/// The IC reader's checks of n rows of a field (row-major, as NumPy gives them): finite, and
+/// > 0 (masses, smoothing lengths) or >= 0 (internal energies); InputError naming the field
+/// and the particle, after `where`.
+void check_values(const std::string& where, const particles::FieldInfo& fi, const double* in, std::size_t n) {
+  using particles::Field;
+  const auto components = std::size_t(fi.components);
+  const bool positive = fi.id == Field::masses || fi.id == Field::smoothing_length;
+  const bool non_negative = fi.id == Field::internal_energy;
+  for (std::size_t k = 0; k < n * components; ++k) {
+    const double x = in[k];
+    if (!std::isfinite(x) || (positive && !(x > 0)) || (non_negative && !(x >= 0)))
+      throw InputError(where + std::string(fi.name) + " of particle " + std::to_string(k / components) + " is " +
+                       std::to_string(x) +
+                       (positive ? ", must be finite and > 0" : non_negative ? ", must be finite and >= 0" : ", must be finite"));
+  }
+}
+
+/// n rows of `components` values (row-major) into the store's layout: component c of particle i
+/// at out[c n + i].
+void copy_rows(const double* in, std::size_t n, int components, double* out) {
+  for (std::size_t i = 0; i < n; ++i)
+    for (int c = 0; c < components; ++c) out[std::size_t(c) * n + i] = in[i * std::size_t(components) + std::size_t(c)];
+}
+
 /// Fills `store` (resized) from `arrays` (each with the field's components as columns), with
 /// the checks the IC reader makes: the fields a species cannot run without, finite values,
 /// positive masses and smoothing lengths, non-negative internal energies. IDs, when not given,
@@ -121,19 +145,8 @@ void fill_store(particles::ParticleStore& store, const std::map<std::string, py:
     }
     if (fi->type != particles::DataType::f64) throw InputError(where + ": " + name + " cannot be given");
     auto v = py::array_t<double, py::array::c_style | py::array::forcecast>(a);
-    auto* out = reinterpret_cast<double*>(store.bytes(fi->id).data());
-    const double* in = v.data();
-    for (std::size_t i = 0; i < n; ++i)
-      for (int c = 0; c < components; ++c) {
-        const double x = in[i * std::size_t(components) + std::size_t(c)];
-        const bool positive = fi->id == Field::masses || fi->id == Field::smoothing_length;
-        const bool non_negative = fi->id == Field::internal_energy;
-        if (!std::isfinite(x) || (positive && !(x > 0)) || (non_negative && !(x >= 0)))
-          throw InputError(where + ": " + name + " of particle " + std::to_string(i) + " is " + std::to_string(x) +
-                           (positive ? ", must be finite and > 0" : non_negative ? ", must be finite and >= 0"
-                                                                                 : ", must be finite"));
-        out[std::size_t(c) * n + i] = x;
-      }
+    check_values(where + ": ", *fi, v.data(), n);
+    copy_rows(v.data(), n, components, reinterpret_cast<double*>(store.bytes(fi->id).data()));
   }
   for (Field f : {Field::coordinates, Field::masses, Field::smoothing_length, Field::internal_energy})
     if (store.has(f) && !arrays.count(std::string(particles::info(f).name)))
@@ -274,16 +287,8 @@ class Simulation {
       throw InputError(name + " must have shape (" + std::to_string(n) +
                        (components > 1 ? ", " + std::to_string(components) : std::string()) + ")");
     const double* in = v.data();
-    for (std::size_t i = 0; i < n * std::size_t(components); ++i)
-      if (!std::isfinite(in[i]) || (fi->id == Field::internal_energy && !(in[i] >= 0)))
-        throw InputError(name + " of particle " + std::to_string(i / std::size_t(components)) + " is " +
-                         std::to_string(in[i]) + (fi->id == Field::internal_energy ? ", must be finite and >= 0" : ", must be finite"));
-    auto write = [&](particles::Particles& p) {
-      double* out = p.species[species].data<double>(fi->id, 0);
-      for (std::size_t i = 0; i < n; ++i)
-        for (int c = 0; c < components; ++c)
-          out[std::size_t(c) * n + i] = in[i * std::size_t(components) + std::size_t(c)];
-    };
+    check_values("", *fi, in, n);
+    auto write = [&](particles::Particles& p) { copy_rows(in, n, components, p.species[species].data<double>(fi->id, 0)); };
     if (!engine_->begun()) {
       write(engine_->initial_particles());
     } else {

@@ -97,6 +97,26 @@ std::vector<std::uint64_t> gas_ids(const fs::path& snapshot) {
   return ids;
 }
 
+/// `banyan run SCENE ARGS` on `ranks` ranks, one thread each, into `out`: requires exit 0 and
+/// returns its run.log.
+std::string run_on_ranks(int ranks, const std::string& scene, const std::string& args, const fs::path& out) {
+  int st;
+  const auto output = mpirun(ranks, "run " + scene + " " + args + " --quiet --threads 1 --output " + out.string(), st);
+  BOOST_TEST_REQUIRE(st == 0, output);
+  std::ifstream in(out / "run.log");
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+/// Sorted `ids` are 1 .. n, each once (`what`: the snapshot, for the message).
+void check_each_id_once(const std::vector<std::uint64_t>& ids, std::size_t n, const std::string& what) {
+  BOOST_TEST_REQUIRE(ids.size() == n, what);
+  for (std::size_t k = 0; k < ids.size(); ++k)
+    if (ids[k] != k + 1) {
+      BOOST_TEST(ids[k] == k + 1, what << ": ID " << k + 1 << " missing or duplicated");
+      break;
+    }
+}
+
 }  // namespace
 
 BOOST_AUTO_TEST_CASE(hydrodynamics_on_2_and_3_ranks_writes_the_one_rank_snapshots_bit_for_bit) {
@@ -137,16 +157,11 @@ BOOST_AUTO_TEST_CASE(hydrodynamics_on_2_and_3_ranks_writes_the_one_rank_snapshot
     BOOST_TEST_REQUIRE(run_one(source_path(c.scene).string(), args, one, log) == 0, log);
     for (int ranks : {2, 3}) {
       const auto many = dir / ("ranks" + std::to_string(ranks) + "_" + std::to_string(k));
-      int st;
-      auto out = mpirun(ranks, "run " + source_path(c.scene).string() + " " + args +
-                                   " --quiet --threads 1 --output " + many.string(), st);
-      BOOST_TEST_REQUIRE(st == 0, out);
+      const std::string text = run_on_ranks(ranks, source_path(c.scene).string(), args, many);
       std::string why;
       const int n = same_snapshots(one, many, why);
       BOOST_TEST(n >= 3, c.scene << " on " << ranks << " ranks: " << why);
       // The partition is in run.log: every rank got particles.
-      std::ifstream in(many / "run.log");
-      const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
       BOOST_TEST(count(text, "partition: ") >= 1, text);
       if (c.scene == "inputs/plummer.yml" && c.args.find("direct") == std::string::npos) {
         // The tree solver did not copy every foreign top cell: some were accepted at the top
@@ -216,24 +231,12 @@ Restarts:
   BOOST_TEST_REQUIRE(run_one((dir / "bulk.yml").string(), args, dir / "one", log) == 0, log);
   for (int ranks : {2, 3}) {
     const auto out_dir = dir / ("ranks" + std::to_string(ranks));
-    int st;
-    auto out = mpirun(ranks, "run " + (dir / "bulk.yml").string() + " " + args + " --quiet --threads 1 --output " +
-                                 out_dir.string(), st);
-    BOOST_TEST_REQUIRE(st == 0, out);
-    std::ifstream in(out_dir / "run.log");
-    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const std::string text = run_on_ranks(ranks, (dir / "bulk.yml").string(), args, out_dir);
     // Migration happened, more than once.
     BOOST_TEST(count(text, " particles migrated") >= 2, text);
     BOOST_TEST(text.find("rebuild at step 1: 0 particles migrated") == std::string::npos, text);
-    for (const char* snap : {"snapshot_0001.hdf5", "snapshot_0002.hdf5"}) {
-      const auto ids = gas_ids(out_dir / snap);
-      BOOST_TEST_REQUIRE(ids.size() == std::size_t(n) * n * n, snap);
-      for (std::size_t k = 0; k < ids.size(); ++k)
-        if (ids[k] != k + 1) {
-          BOOST_TEST(ids[k] == k + 1, snap << ": ID " << k + 1 << " missing or duplicated");
-          break;
-        }
-    }
+    for (const char* snap : {"snapshot_0001.hdf5", "snapshot_0002.hdf5"})
+      check_each_id_once(gas_ids(out_dir / snap), std::size_t(n) * n * n, snap);
     std::string why;
     BOOST_TEST(same_snapshots(dir / "one", out_dir, why) == 3, why);
   }
@@ -359,22 +362,12 @@ Restarts:
   BOOST_TEST(outer_and_ids(dir / "one" / "snapshot_0002.hdf5", ids, 0.9, 3.1) == 0u);
   for (int ranks : {2, 3}) {
     const auto out_dir = dir / ("ranks" + std::to_string(ranks));
-    int st;
-    auto out = mpirun(ranks, "run " + (dir / "collapse.yml").string() + " " + args + " --quiet --threads 1 --output " +
-                                 out_dir.string(), st);
-    BOOST_TEST_REQUIRE(st == 0, out);
-    std::ifstream in(out_dir / "run.log");
-    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    const std::string text = run_on_ranks(ranks, (dir / "collapse.yml").string(), args, out_dir);
     BOOST_TEST(text.find("partition: 6x6x6 top cells") != std::string::npos, text);
     BOOST_TEST(count(text, " particles migrated") >= 1, text);
     for (const char* snap : {"snapshot_0000.hdf5", "snapshot_0001.hdf5", "snapshot_0002.hdf5"}) {
       outer_and_ids(out_dir / snap, ids);
-      BOOST_TEST_REQUIRE(ids.size() == n, snap);
-      for (std::size_t k = 0; k < n; ++k)
-        if (ids[k] != k + 1) {
-          BOOST_TEST(ids[k] == k + 1, snap << ": ID " << k + 1 << " missing or duplicated");
-          break;
-        }
+      check_each_id_once(ids, n, snap);
     }
     std::string why;
     BOOST_TEST(same_snapshots(dir / "one", out_dir, why) == 3, why);
@@ -396,18 +389,9 @@ BOOST_AUTO_TEST_CASE(without_deterministic_mode_ranks_change_only_rounding) {
       "-P InitialConditions:n:2000 -P TimeIntegration:time_end:0.8 -P Snapshots:delta_time:0.4 -P Restarts:enable:false";
   std::string log;
   BOOST_TEST_REQUIRE(run_one(scene, args, dir / "one", log) == 0, log);
-  int st;
-  auto out = mpirun(3, "run " + scene + " " + args + " --quiet --threads 1 --output " + (dir / "ranks3").string(), st);
-  BOOST_TEST_REQUIRE(st == 0, out);
-  for (const char* snap : {"snapshot_0000.hdf5", "snapshot_0001.hdf5", "snapshot_0002.hdf5"}) {
-    const auto ids = gas_ids(dir / "ranks3" / snap);
-    BOOST_TEST_REQUIRE(ids.size() == 2000u, snap);
-    for (std::size_t k = 0; k < ids.size(); ++k)
-      if (ids[k] != k + 1) {
-        BOOST_TEST(ids[k] == k + 1, snap << ": ID " << k + 1 << " missing or duplicated");
-        break;
-      }
-  }
+  run_on_ranks(3, scene, args, dir / "ranks3");
+  for (const char* snap : {"snapshot_0000.hdf5", "snapshot_0001.hdf5", "snapshot_0002.hdf5"})
+    check_each_id_once(gas_ids(dir / "ranks3" / snap), 2000, snap);
   // The last row of statistics.csv: e_tot (column 6), mom_x..z (7..9).
   auto last_row = [](const fs::path& csv) {
     std::ifstream in(csv);
@@ -433,20 +417,13 @@ BOOST_AUTO_TEST_CASE(repartitions_by_measured_task_time_change_who_computes_not_
   // ranks' task times are never that equal). The new owners take over at the next rebuild the
   // cells need anyway, so the snapshots stay the one-rank ones bit for bit.
   auto dir = scratch_dir("mpi_repartition");
-  const std::string args = source_path("inputs/sedov_3d.yml").string() +
-                           " -P InitialConditions:n:16 -P TimeIntegration:time_end:0.02 -P Snapshots:delta_time:0.01"
+  const std::string scene = source_path("inputs/sedov_3d.yml").string();
+  const std::string args = "-P InitialConditions:n:16 -P TimeIntegration:time_end:0.02 -P Snapshots:delta_time:0.01"
                            " -P Scheduler:deterministic:true -P Restarts:enable:false"
                            " -P Scheduler:repartition_threshold:1e-6";
   std::string log;
-  BOOST_TEST_REQUIRE(run_command("timeout 300 " + banyan_exe() + " run " + args + " --quiet --threads 1 --output " +
-                                     (dir / "one").string(),
-                                 &log) == 0,
-                     log);
-  int st;
-  auto out = mpirun(3, "run " + args + " --quiet --threads 1 --output " + (dir / "three").string(), st);
-  BOOST_TEST_REQUIRE(st == 0, out);
-  std::ifstream in(dir / "three" / "run.log");
-  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  BOOST_TEST_REQUIRE(run_one(scene, args, dir / "one", log) == 0, log);
+  const std::string text = run_on_ranks(3, scene, args, dir / "three");
   BOOST_TEST(count(text, "repartition: ") >= 1, text);
   BOOST_TEST(count(text, "measured task time") >= 1, text);
   std::string why;
