@@ -13,24 +13,21 @@ stores the kernel support gamma_K h (/Code "SmoothingLength convention"), which 
 import h5py
 import numpy as np
 
+from . import FieldArray, Units  # (defined before the package imports this module)
+
 
 def _text(v):
     return v.decode() if isinstance(v, bytes) else v
 
 
-class SnapshotUnits:
+class SnapshotUnits(Units):
     """A field's units as the snapshot states them (SWIFT's attribute names)."""
 
     def __init__(self, attrs):
         e = {k: float(attrs.get(f"{k} exponent", 0.0)) for k in ("U_M", "U_L", "U_t", "U_T")}
-        self.mass, self.length, self.time, self.temperature = e["U_M"], e["U_L"], e["U_t"], e["U_T"]
-        self.to_cgs = float(attrs.get("Conversion factor to CGS (not including cosmology)", 1.0))
-        self.description = _text(attrs.get("Description", ""))
-
-    def __repr__(self):
-        parts = [f"{n}^{e:g}" for n, e in (("M", self.mass), ("L", self.length), ("T", self.time),
-                                              ("K", self.temperature)) if e]
-        return f"Units({' '.join(parts) or 'dimensionless'}; x {self.to_cgs:.6g} to cgs)"
+        super().__init__({"mass": e["U_M"], "length": e["U_L"], "time": e["U_t"], "temperature": e["U_T"],
+                          "to_cgs": float(attrs.get("Conversion factor to CGS (not including cosmology)", 1.0)),
+                          "description": _text(attrs.get("Description", ""))})
 
 
 class SnapshotSpecies:
@@ -50,7 +47,6 @@ class SnapshotSpecies:
         return int(self._snapshot.counts[int(self._group[-1])])
 
     def __getitem__(self, name):
-        from . import FieldArray
         with h5py.File(self._snapshot.path, "r") as f:
             if self._group not in f or name not in f[self._group]:
                 raise KeyError(f"{self._snapshot.path}: no dataset /{self._group}/{name}")
