@@ -41,6 +41,9 @@ target_link_libraries(banyan_hdf5 INTERFACE ${HDF5_C_LIBRARY} MPI::MPI_C)
 
 find_path(METIS_INCLUDE_DIR metis.h REQUIRED)
 find_library(METIS_LIBRARY metis REQUIRED)
+# FFTW3 (double): the particle mesh of periodic self-gravity.
+find_path(FFTW3_INCLUDE_DIR fftw3.h REQUIRED)
+find_library(FFTW3_LIBRARY fftw3 REQUIRED)
 
 # Provenance written into --version and every snapshot.
 execute_process(COMMAND git rev-parse --short=12 HEAD

@@ -12,6 +12,7 @@ packages=(
   libhdf5-openmpi-dev hdf5-tools      # parallel HDF5 (+ h5dump for inspection)
   libmetis-dev                        # graph partitioning of the top-level cells
   libhwy-dev                          # Google Highway SIMD kernels
+  libfftw3-dev                        # the particle mesh of periodic self-gravity (TreePM)
   libboost-test-dev                   # test suite
   libyaml-cpp-dev                     # scene files
   libbenchmark-dev                    # benchmarks in tests/bench

@@ -17,13 +17,14 @@ HWY_BEFORE_NAMESPACE();
 namespace banyan::simd {
 namespace HWY_NAMESPACE {
 
-template <class T, class Kernel>
+template <class T, class Kernel, bool Short>
 HWY_FLATTEN void p2p_loop(const P2PBatch<T>& b) {
   const hn::ScalableTag<T> d;
   using O = HwyOps<hn::ScalableTag<T>>;
   static_assert(gravity::GravityOps<O>);
   const std::size_t N = hn::Lanes(d);
   const auto h = hn::Set(d, static_cast<T>(b.h)), h_inv = hn::Set(d, static_cast<T>(b.h_inv));
+  const auto inv_2rs = hn::Set(d, static_cast<T>(b.inv_2rs));
   for (std::size_t t = 0; t < b.n_targets; ++t) {
     const auto xi = hn::Set(d, b.tx[t]), yi = hn::Set(d, b.ty[t]), zi = hn::Set(d, b.tz[t]);
     auto ax = hn::Zero(d), ay = hn::Zero(d), az = hn::Zero(d), pot = hn::Zero(d);
@@ -31,7 +32,10 @@ HWY_FLATTEN void p2p_loop(const P2PBatch<T>& b) {
       const auto dx = hn::Sub(xi, hn::Load(d, b.sx + j));
       const auto dy = hn::Sub(yi, hn::Load(d, b.sy + j));
       const auto dz = hn::Sub(zi, hn::Load(d, b.sz + j));
-      gravity::p2p<O, Kernel>(dx, dy, dz, hn::Load(d, b.sm + j), h, h_inv, ax, ay, az, pot);
+      if constexpr (Short)
+        gravity::p2p_short<O, Kernel>(dx, dy, dz, hn::Load(d, b.sm + j), h, h_inv, inv_2rs, ax, ay, az, pot);
+      else
+        gravity::p2p<O, Kernel>(dx, dy, dz, hn::Load(d, b.sm + j), h, h_inv, ax, ay, az, pot);
     }
     b.ax[t] += hn::GetLane(hn::SumOfLanes(d, ax));
     b.ay[t] += hn::GetLane(hn::SumOfLanes(d, ay));
@@ -40,55 +44,77 @@ HWY_FLATTEN void p2p_loop(const P2PBatch<T>& b) {
   }
 }
 
-template <class T>
-void p2p_any(const P2PBatch<T>& b) {
+template <class T, bool Short>
+void p2p_kernel(const P2PBatch<T>& b) {
   switch (b.softening) {
     case gravity::SofteningKind::spline:
-      return p2p_loop<T, gravity::CubicSpline>(b);
+      return p2p_loop<T, gravity::CubicSpline, Short>(b);
     case gravity::SofteningKind::wendland_c2:
-      return p2p_loop<T, gravity::WendlandC2>(b);
+      return p2p_loop<T, gravity::WendlandC2, Short>(b);
     case gravity::SofteningKind::plummer:
-      return p2p_loop<T, gravity::Plummer>(b);
+      return p2p_loop<T, gravity::Plummer, Short>(b);
   }
+}
+
+template <class T>
+void p2p_any(const P2PBatch<T>& b) {
+  if (b.inv_2rs > 0)
+    p2p_kernel<T, true>(b);
+  else
+    p2p_kernel<T, false>(b);
 }
 
 void p2p_double(const P2PBatch<double>& b) { p2p_any(b); }
 void p2p_float(const P2PBatch<float>& b) { p2p_any(b); }
 
-template <class T, int P>
+template <class T, int P, bool Short>
 HWY_FLATTEN void m2p_loop(const M2PBatch<T>& b) {
   const hn::ScalableTag<T> d;
   using O = HwyOps<hn::ScalableTag<T>>;
   const std::size_t N = hn::Lanes(d);
+  const auto inv_2rs = hn::Set(d, static_cast<T>(b.inv_2rs));
   for (std::size_t k = 0; k < b.n_multipoles; ++k) {
     const gravity::Multipole& mp = *b.multipoles[k];
-    // The expansion centre relative to the targets' origin, rounded once to T.
-    const auto cx = hn::Set(d, static_cast<T>(mp.com[0] - b.origin[0]));
-    const auto cy = hn::Set(d, static_cast<T>(mp.com[1] - b.origin[1]));
-    const auto cz = hn::Set(d, static_cast<T>(mp.com[2] - b.origin[2]));
+    // The expansion centre (at its image) relative to the targets' origin, rounded once to T.
+    const std::array<double, 3> shift = b.shifts ? b.shifts[k] : std::array<double, 3>{0, 0, 0};
+    const auto cx = hn::Set(d, static_cast<T>(mp.com[0] + shift[0] - b.origin[0]));
+    const auto cy = hn::Set(d, static_cast<T>(mp.com[1] + shift[1] - b.origin[1]));
+    const auto cz = hn::Set(d, static_cast<T>(mp.com[2] + shift[2] - b.origin[2]));
     for (std::size_t t = 0; t < b.n_targets; t += N) {
       auto ax = hn::Load(d, b.ax + t), ay = hn::Load(d, b.ay + t), az = hn::Load(d, b.az + t),
            pot = hn::Load(d, b.pot + t);
-      gravity::m2p<O, P>(mp, hn::Sub(hn::Load(d, b.tx + t), cx), hn::Sub(hn::Load(d, b.ty + t), cy),
-                         hn::Sub(hn::Load(d, b.tz + t), cz), ax, ay, az, pot);
+      if constexpr (Short)
+        gravity::m2p_short<O, P>(mp, hn::Sub(hn::Load(d, b.tx + t), cx), hn::Sub(hn::Load(d, b.ty + t), cy),
+                                 hn::Sub(hn::Load(d, b.tz + t), cz), inv_2rs, ax, ay, az, pot);
+      else
+        gravity::m2p<O, P>(mp, hn::Sub(hn::Load(d, b.tx + t), cx), hn::Sub(hn::Load(d, b.ty + t), cy),
+                           hn::Sub(hn::Load(d, b.tz + t), cz), ax, ay, az, pot);
       hn::Store(ax, d, b.ax + t), hn::Store(ay, d, b.ay + t), hn::Store(az, d, b.az + t);
       hn::Store(pot, d, b.pot + t);
     }
   }
 }
 
-template <class T>
-void m2p_any(const M2PBatch<T>& b) {
+template <class T, bool Short>
+void m2p_kernel(const M2PBatch<T>& b) {
   switch (b.order) {
     case 1:
-      return m2p_loop<T, 1>(b);
+      return m2p_loop<T, 1, Short>(b);
     case 2:
-      return m2p_loop<T, 2>(b);
+      return m2p_loop<T, 2, Short>(b);
     case 3:
-      return m2p_loop<T, 3>(b);
+      return m2p_loop<T, 3, Short>(b);
     default:
-      return m2p_loop<T, 4>(b);
+      return m2p_loop<T, 4, Short>(b);
   }
+}
+
+template <class T>
+void m2p_any(const M2PBatch<T>& b) {
+  if (b.inv_2rs > 0)
+    m2p_kernel<T, true>(b);
+  else
+    m2p_kernel<T, false>(b);
 }
 
 void m2p_double(const M2PBatch<double>& b) { m2p_any(b); }

@@ -7,6 +7,7 @@
 //    float lanes of the SIMD targets one Newton-Raphson
 //    step on the hardware estimate (AVX-512 rsqrt14: rel. error 2^-14 before, a few ulp after;
 //    SSE4/AVX2 rsqrtps: 1.5 * 2^-12 before, <= 4 ulp after; tests/simd measure it);
+//  - exp: Highway's contrib Exp, <= 1 ulp;
 //  - mul_add / neg_mul_add: fused on targets with FMA (one rounding), separate otherwise.
 //
 // Loops that call the formulas are HWY_FLATTEN: the formula templates are defined outside the
@@ -21,6 +22,7 @@
 #define BANYAN_SIMD_HWY_OPS_INL_H_
 #endif
 
+#include <hwy/contrib/math/math-inl.h>
 #include <hwy/highway.h>
 
 #include <type_traits>
@@ -63,6 +65,8 @@ struct HwyOps {
     return hn::Div(hn::Set(D(), T(1)), hn::Sqrt(a));
   }
   static V abs(V a) { return hn::Abs(a); }
+  /// e^a, <= 1 ulp (Highway's contrib Exp; 0 below its range, as std::exp underflows)
+  static V exp(V a) { return hn::Exp(D(), a); }
   static V min(V a, V b) { return hn::Min(a, b); }
   static V max(V a, V b) { return hn::Max(a, b); }
   static M lt(V a, V b) { return hn::Lt(a, b); }

@@ -10,6 +10,7 @@
 // far outside every support), so they add exactly zero.
 #pragma once
 
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <string>
@@ -52,6 +53,7 @@ struct P2PBatch {
   std::size_t n_sources;  ///< a multiple of padding(), zero-mass padding
   gravity::SofteningKind softening;
   double h, h_inv;  ///< softening_length()
+  double inv_2rs;   ///< periodic TreePM: 1/(2 r_s) in these coordinates (p2p_short); 0: p2p
   T *ax, *ay, *az, *pot;
 };
 void gravity_p2p(const P2PBatch<double>& b);
@@ -68,6 +70,8 @@ struct M2PBatch {
   std::size_t n_multipoles;
   int order;
   double origin[3];
+  const std::array<double, 3>* shifts;  ///< periodic: each multipole's image shift (null: none)
+  double inv_2rs;                       ///< periodic TreePM: 1/(2 r_s) (m2p_short); 0: m2p
   T *ax, *ay, *az, *pot;
 };
 void gravity_m2p(const M2PBatch<double>& b);

@@ -38,6 +38,8 @@ struct ScalarOps {
   /// 1 / sqrt(a), full precision
   static V rsqrt(V a) { return T(1) / std::sqrt(a); }
   static V abs(V a) { return std::fabs(a); }
+  /// e^a (Highway's Exp on the SIMD targets: <= 1 ulp)
+  static V exp(V a) { return std::exp(a); }
   static V min(V a, V b) { return std::fmin(a, b); }
   static V max(V a, V b) { return std::fmax(a, b); }
   static M lt(V a, V b) { return a < b; }

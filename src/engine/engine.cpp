@@ -111,6 +111,9 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
     rank_ = mpi::rank();
     ranks_ = mpi::size();
     // What several ranks do not do yet stops here, on every rank alike (the scene is the same).
+    if (scene_.modules.self_gravity && scene_.boundary == scene::Boundary::periodic)
+      throw InputError(scene_.params.origin() + ": periodic self-gravity (TreePM) runs on one rank only as yet; run "
+                       "with one rank (threads: --threads) or Scene:boundary: open");
   }
   drift_every_leaf_ = scene_.params.get_bool("Scheduler", "drift_all");
   dump_tasks_every_ = static_cast<int>(scene_.params.get_int("Scheduler", "dump_tasks"));

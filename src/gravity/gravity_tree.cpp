@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <numbers>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
@@ -45,6 +46,8 @@ struct Interactions {
   AlignedVector<double> sx, sy, sz, sm;
   // M2P: multipoles accepted for the whole leaf, and for this group.
   std::vector<const Multipole*> shared, own, all;
+  // Periodic runs: the image shift of each (parallel to shared, own, all; empty otherwise).
+  std::vector<std::array<double, 3>> shared_shift, own_shift, all_shift;
   // The SIMD loops' padded copies (simd/kernels.h), in double or float (mixed precision).
   template <class T>
   struct Packed {
@@ -73,28 +76,45 @@ struct Sources {
 /// P with every accepted multipole, then the self term m_i phi(0) (the target is one of the P2P
 /// sources: p2p gives it zero force and m_i phi(0) potential) is taken out. Accumulators are
 /// overwritten. These are the loops the SIMD back end vectorises: P2P over sources, M2P over targets.
+/// Periodic runs (inv_2rs > 0): the short-range forms p2p_short and m2p_short, each multipole at
+/// its image shift.
 template <class Kernel, int P>
-void apply(Interactions& b, const Sources& src, SofteningLength len, double phi_self) {
+void apply(Interactions& b, const Sources& src, SofteningLength len, double phi_self, double inv_2rs) {
   const std::size_t nt = b.tx.size();
   b.ax.assign(nt, 0.0), b.ay.assign(nt, 0.0), b.az.assign(nt, 0.0), b.pot.assign(nt, 0.0);
   for (std::size_t t = 0; t < nt; ++t) {
     const double xi = b.tx[t], yi = b.ty[t], zi = b.tz[t];
     double ax = 0, ay = 0, az = 0, pot = 0;
-    for (std::size_t j = 0; j < src.n; ++j)
-      p2p<O, Kernel>(xi - src.x[j], yi - src.y[j], zi - src.z[j], src.m[j], len.h, len.h_inv, ax, ay, az,
-                     pot);
+    if (inv_2rs > 0)
+      for (std::size_t j = 0; j < src.n; ++j)
+        p2p_short<O, Kernel>(xi - src.x[j], yi - src.y[j], zi - src.z[j], src.m[j], len.h, len.h_inv, inv_2rs,
+                             ax, ay, az, pot);
+    else
+      for (std::size_t j = 0; j < src.n; ++j)
+        p2p<O, Kernel>(xi - src.x[j], yi - src.y[j], zi - src.z[j], src.m[j], len.h, len.h_inv, ax, ay, az,
+                       pot);
     b.ax[t] = ax, b.ay[t] = ay, b.az[t] = az;
     b.pot[t] = pot - b.tm[t] * phi_self;
   }
-  for (const auto* list : {&b.shared, &b.own})
-    for (const Multipole* mp : *list) {
-      const double cx = mp->com[0], cy = mp->com[1], cz = mp->com[2];
-      for (std::size_t t = 0; t < nt; ++t)
-        m2p<O, P>(*mp, b.tx[t] - cx, b.ty[t] - cy, b.tz[t] - cz, b.ax[t], b.ay[t], b.az[t], b.pot[t]);
+  for (int l = 0; l < 2; ++l) {
+    const auto& list = l == 0 ? b.shared : b.own;
+    const auto& shifts = l == 0 ? b.shared_shift : b.own_shift;
+    for (std::size_t k = 0; k < list.size(); ++k) {
+      const Multipole* mp = list[k];
+      double cx = mp->com[0], cy = mp->com[1], cz = mp->com[2];
+      if (!shifts.empty()) cx += shifts[k][0], cy += shifts[k][1], cz += shifts[k][2];
+      for (std::size_t t = 0; t < nt; ++t) {
+        if (inv_2rs > 0)
+          m2p_short<O, P>(*mp, b.tx[t] - cx, b.ty[t] - cy, b.tz[t] - cz, inv_2rs, b.ax[t], b.ay[t], b.az[t],
+                          b.pot[t]);
+        else
+          m2p<O, P>(*mp, b.tx[t] - cx, b.ty[t] - cy, b.tz[t] - cz, b.ax[t], b.ay[t], b.az[t], b.pot[t]);
+      }
     }
+  }
 }
 
-using ApplyFn = void (*)(Interactions&, const Sources&, SofteningLength, double);
+using ApplyFn = void (*)(Interactions&, const Sources&, SofteningLength, double, double);
 ApplyFn apply_for(SofteningKind kind, int order);
 
 using simd::padded;
@@ -108,7 +128,7 @@ using simd::padded;
 /// modes: its moments M s^k reach 1e100 in cgs.
 template <class T>
 void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src, SofteningKind kind,
-                int order, SofteningLength len, double phi_self) {
+                int order, SofteningLength len, double phi_self, double inv_2rs) {
   const std::size_t nt = b.tx.size(), nt_pad = padded(nt), ns_pad = padded(src.n);
   constexpr bool scaled = std::is_same_v<T, float>;
   const double ox = scaled ? b.tx[0] : 0.0, oy = scaled ? b.ty[0] : 0.0, oz = scaled ? b.tz[0] : 0.0;
@@ -139,7 +159,7 @@ void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src,
   for (auto* v : {&p.ax, &p.ay, &p.az, &p.pot}) v->assign(nt_pad, T(0));
   simd::gravity_p2p(simd::P2PBatch<T>{p.tx.data(), p.ty.data(), p.tz.data(), nt, p.sx.data(), p.sy.data(),
                                       p.sz.data(), p.sm.data(), ns_pad, kind, len.h * L_inv, len.h_inv * L,
-                                      p.ax.data(), p.ay.data(), p.az.data(), p.pot.data()});
+                                      inv_2rs * L, p.ax.data(), p.ay.data(), p.az.data(), p.pot.data()});
   const double a_scale = M * L_inv * L_inv, p_scale = M * L_inv;
   b.ax.resize(nt), b.ay.resize(nt), b.az.resize(nt), b.pot.resize(nt);
   for (std::size_t t = 0; t < nt; ++t) {
@@ -149,6 +169,8 @@ void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src,
   }
   b.all.assign(b.shared.begin(), b.shared.end());
   b.all.insert(b.all.end(), b.own.begin(), b.own.end());
+  b.all_shift.assign(b.shared_shift.begin(), b.shared_shift.end());
+  b.all_shift.insert(b.all_shift.end(), b.own_shift.begin(), b.own_shift.end());
   if (b.all.empty()) return;
   auto& q = b.packed_double;
   auto copy = [nt_pad](AlignedVector<double>& v, const AlignedVector<double>& from) {
@@ -167,6 +189,8 @@ void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src,
                                            b.all.size(),
                                            order,
                                            {0, 0, 0},
+                                           b.all_shift.empty() ? nullptr : b.all_shift.data(),
+                                           inv_2rs,
                                            q.ax.data(),
                                            q.ay.data(),
                                            q.az.data(),
@@ -176,13 +200,14 @@ void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src,
 }
 
 /// The interaction loops of one group on the back end the run chose (Scheduler:simd, precision).
+/// inv_2rs: 1/(2 r_s) of a periodic run's short-range forms, 0 for the Newtonian ones.
 void run_interactions(Interactions& b, const Sources& src, const GravitySettings& set, int order,
-                      SofteningLength len, double phi_self) {
-  if (!simd::enabled()) return apply_for(set.softening, order)(b, src, len, phi_self);
+                      SofteningLength len, double phi_self, double inv_2rs) {
+  if (!simd::enabled()) return apply_for(set.softening, order)(b, src, len, phi_self, inv_2rs);
   if (set.mixed_precision)
-    apply_simd<float>(b, b.packed_float, src, set.softening, order, len, phi_self);
+    apply_simd<float>(b, b.packed_float, src, set.softening, order, len, phi_self, inv_2rs);
   else
-    apply_simd<double>(b, b.packed_double, src, set.softening, order, len, phi_self);
+    apply_simd<double>(b, b.packed_double, src, set.softening, order, len, phi_self, inv_2rs);
 }
 
 template <class Kernel>
@@ -221,7 +246,14 @@ struct GravityTree::Target {
 struct GravityTree::Scratch : Interactions {
   std::vector<Ref> stack, frontier;
   std::vector<std::int32_t> groups, group_stack;
-  std::vector<std::pair<std::uint32_t, std::uint32_t>> p2p;  ///< buffer ranges (first, count)
+  /// P2P sources: buffer ranges and, periodic runs, their image shift.
+  struct Range {
+    std::uint32_t first, count;
+    std::array<double, 3> shift;
+  };
+  std::vector<Range> p2p;
+  /// Periodic runs: sub-tree leaves summed with the nearest image of every pair.
+  std::vector<Range> wrapped;
   // Sub-tree building.
   struct Box {
     std::array<double, 3> centre;
@@ -251,6 +283,26 @@ GravitySettings GravitySettings::from(const scene::Scene& scene) {
   s.epsilon = p.get_real("Gravity", "softening_length");
   s.G = scene.constants.G;
   s.mixed_precision = p.get_string("Scheduler", "precision") == "mixed";
+  s.periodic = scene.boundary == scene::Boundary::periodic;
+  s.mesh_side = static_cast<int>(p.get_int("Gravity", "mesh_side_length"));
+  s.a_smooth = p.get_real("Gravity", "a_smooth");
+  s.r_cut_max = p.get_real("Gravity", "r_cut_max");
+  try {
+    s.mesh_assignment = mesh_assignment_from_name(p.get_string("Gravity", "mesh_assignment"));
+  } catch (const std::invalid_argument& e) {
+    throw InputError(std::string("Gravity:mesh_assignment: ") + e.what());
+  }
+  if (s.periodic) {
+    const auto& b = scene.box_size;
+    if (b[0] > 0 && (scene.dimension != 3 || b[1] != b[0] || b[2] != b[0]))
+      throw InputError(p.origin() + ": Scene:boundary periodic with Scene:self_gravity needs a cube in 3 dimensions (TreePM's "
+                       "mesh is cubic); the box is " + std::to_string(b[0]) + " x " + std::to_string(b[1]) + " x " +
+                       std::to_string(b[2]) + " in " + std::to_string(scene.dimension) + " dimension(s)");
+    s.box = b[0];
+    if (s.solver == Solver::direct)
+      throw InputError("Gravity:solver: direct sums isolated gravity; a periodic box needs the tree (TreePM): "
+                       "set Gravity:solver: tree or Scene:boundary: open");
+  }
   return s;
 }
 
@@ -262,6 +314,20 @@ void GravityTree::set_settings(const GravitySettings& s) {
   if (!(s.theta >= 0) || !(s.first_step_theta >= 0) || !(s.max_relative_error > 0) || !(s.epsilon >= 0) ||
       s.group_size < 1 || s.leaf_size < 1)
     throw InputError("Gravity: theta, max_relative_error, softening_length or the group size out of range");
+  if (s.periodic && s.box > 0) {
+    // Only one image of a node may lie within r_cut of a target (see the file comment).
+    if (!(2 * s.r_cut() < s.box))
+      throw InputError("Gravity: r_cut = r_cut_max * a_smooth * L / mesh_side_length = " + std::to_string(s.r_cut()) +
+                       " must be below half the box (" + std::to_string(0.5 * s.box) +
+                       "): raise Gravity:mesh_side_length (now " + std::to_string(s.mesh_side) + ")");
+    if (!(s.a_smooth > 0) || !(s.r_cut_max > 0))
+      throw InputError("Gravity:a_smooth and Gravity:r_cut_max must be positive");
+    const bool same = mesh_ && mesh_->settings().side == s.mesh_side && mesh_->settings().box == s.box &&
+                      mesh_->settings().r_s == s.r_s() && mesh_->settings().assignment == s.mesh_assignment;
+    if (!same) mesh_ = std::make_unique<PeriodicMesh>(MeshSettings{s.mesh_side, s.box, s.r_s(), s.mesh_assignment});
+  } else {
+    mesh_.reset();
+  }
   settings_ = s;
   if (s.epsilon == 0)
     newtonian_radius_ = 0;
@@ -777,6 +843,67 @@ bool GravityTree::accept(const TreeNode& node, const Target& t) const {
   return settings_.G * error < settings_.max_relative_error * t.a_min;
 }
 
+GravityTree::Images GravityTree::images(const TreeNode& node, const Target& t, std::array<double, 3>& shift) const {
+  const double L = settings_.box, r_cut = settings_.r_cut();
+  double gap2 = 0;
+  bool one = true;
+  for (int k = 0; k < 3; ++k) {
+    const double nh = 0.5 * (node.hi[k] - node.lo[k]), th = 0.5 * (t.hi[k] - t.lo[k]);
+    const double d = 0.5 * (node.lo[k] + node.hi[k]) - 0.5 * (t.lo[k] + t.hi[k]);
+    shift[k] = -L * std::nearbyint(d / L);
+    const double gap = std::max(0.0, std::fabs(d + shift[k]) - nh - th);
+    gap2 += gap * gap;
+    // The next image is at least L - |d| - nh - th >= L/2 - nh - th away.
+    one = one && nh + th + r_cut < 0.5 * L;
+  }
+  if (gap2 > r_cut * r_cut) return Images::beyond_cut;
+  return one ? Images::one_image : Images::several;
+}
+
+bool GravityTree::accept_shifted(const TreeNode& node, const Target& t, const std::array<double, 3>& shift) const {
+  if (shift[0] == 0 && shift[1] == 0 && shift[2] == 0) return accept(node, t);
+  TreeNode moved = node;
+  for (int k = 0; k < 3; ++k) moved.lo[k] += shift[k], moved.hi[k] += shift[k], moved.com[k] += shift[k];
+  return accept(moved, t);
+}
+
+void GravityTree::solve_mesh() {
+  if (!mesh_) return;
+  mesh_->clear();
+  mesh_->assign({x_.data(), local_buffer_}, {y_.data(), local_buffer_}, {z_.data(), local_buffer_},
+                {m_.data(), local_buffer_});
+  mesh_mass_ = mesh_->total_mass();
+  mesh_->solve();
+}
+
+void GravityTree::add_mesh(Scratch& s) const {
+  const double r_s = settings_.r_s();
+  const double self = 1 / (std::sqrt(std::numbers::pi) * r_s);
+  const double background = mesh_mass_ * 4 * std::numbers::pi * r_s * r_s / (settings_.box * settings_.box * settings_.box);
+  for (std::size_t t = 0; t < s.slot.size(); ++t) {
+    const MeshField f = mesh_->interpolate(s.tx[t], s.ty[t], s.tz[t]);
+    s.ax[t] += f.ax, s.ay[t] += f.ay, s.az[t] += f.az;
+    s.pot[t] += f.pot + s.tm[t] * self + background;
+  }
+}
+
+void GravityTree::add_wrapped(Scratch& s, SofteningLength len, double inv_2rs) const {
+  const double L = settings_.box;
+  with_softening(settings_.softening, [&](auto kernel) {
+    using Kernel = decltype(kernel);
+    for (std::size_t t = 0; t < s.slot.size(); ++t) {
+      double ax = 0, ay = 0, az = 0, pot = 0;
+      for (const auto& rg : s.wrapped)
+        for (std::uint32_t j = rg.first; j < rg.first + rg.count; ++j) {
+          double d[3] = {s.tx[t] - x_[j], s.ty[t] - y_[j], s.tz[t] - z_[j]};
+          for (double& c : d) c -= L * std::nearbyint(c / L);
+          p2p_short<O, Kernel>(d[0], d[1], d[2], m_[j], len.h, len.h_inv, inv_2rs, ax, ay, az, pot);
+        }
+      s.ax[t] += ax, s.ay[t] += ay, s.az[t] += az, s.pot[t] += pot;
+    }
+  });
+}
+
 void GravityTree::compute_leaf(const space::Space& space, particles::Particles& particles, CellIndex leaf) {
   thread_local Scratch s;
   if (space.cells()[leaf].size() == 0) return;
@@ -816,16 +943,23 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
   tl.theta = settings_.opening == Opening::adaptive ? settings_.first_step_theta : settings_.theta;
 
   // Walk 1, space cells, for the whole leaf.
+  const bool periodic = mesh_ != nullptr;
+  std::array<double, 3> shift{0, 0, 0};
   s.stack.clear();
   s.frontier.clear();
   s.shared.clear();
+  s.shared_shift.clear();
   for (std::size_t t = top_root_.size(); t-- > 0;)
     if (top_root_[t] >= 0) s.stack.push_back({top_root_[t], -1});
   while (!s.stack.empty()) {
     const Ref r = s.stack.back();
     s.stack.pop_back();
-    if (accept(cell_nodes_[r.cell], tl)) {
+    Images im = Images::one_image;
+    if (periodic && (im = images(cell_nodes_[r.cell], tl, shift)) == Images::beyond_cut) continue;
+    if (im == Images::one_image && (periodic ? accept_shifted(cell_nodes_[r.cell], tl, shift)
+                                             : accept(cell_nodes_[r.cell], tl))) {
       s.shared.push_back(&multipoles_[r.cell]);
+      if (periodic) s.shared_shift.push_back(shift);
     } else if (std::size_t(r.cell) >= cell_count_) {  // a foreign top cell's node
       const ForeignCell& f = foreign_[std::size_t(r.cell) - cell_count_];
       if (!f.whole)
@@ -874,35 +1008,55 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
       }
     if (s.slot.empty()) continue;
     s.own.clear();
+    s.own_shift.clear();
     s.p2p.clear();
+    s.wrapped.clear();
     s.stack.assign(s.frontier.rbegin(), s.frontier.rend());
     while (!s.stack.empty()) {
       const Ref r = s.stack.back();
       s.stack.pop_back();
       const SubTree& sub = sub_[r.cell];
       const TreeNode& nd = sub.nodes[r.sub];
-      if (accept(nd, tg)) {
+      Images im = Images::one_image;
+      if (periodic && (im = images(nd, tg, shift)) == Images::beyond_cut) continue;
+      if (im == Images::one_image && (periodic ? accept_shifted(nd, tg, shift) : accept(nd, tg))) {
         s.own.push_back(&sub.multipoles[r.sub]);
+        if (periodic) s.own_shift.push_back(shift);
       } else if (nd.child_count == 0) {
-        s.p2p.push_back({nd.first, nd.count});
+        if (im == Images::one_image)
+          s.p2p.push_back({nd.first, nd.count, periodic ? shift : std::array<double, 3>{0, 0, 0}});
+        else
+          s.wrapped.push_back({nd.first, nd.count, {0, 0, 0}});
       } else {
         for (int k = nd.child_count; k-- > 0;) s.stack.push_back({r.cell, nd.child_first + k});
       }
     }
-    // Gather the P2P sources into one contiguous run.
+    // Gather the P2P sources into one contiguous run (at their images).
     std::size_t ns = 0;
-    for (auto [f, n] : s.p2p) ns += n;
+    for (const auto& rg : s.p2p) ns += rg.count;
     s.sx.resize(ns), s.sy.resize(ns), s.sz.resize(ns), s.sm.resize(ns);
     std::size_t j = 0;
-    for (auto [f, n] : s.p2p) {
-      std::copy_n(x_.data() + f, n, s.sx.data() + j);
-      std::copy_n(y_.data() + f, n, s.sy.data() + j);
-      std::copy_n(z_.data() + f, n, s.sz.data() + j);
+    for (const auto& rg : s.p2p) {
+      const std::uint32_t f = rg.first, n = rg.count;
+      if (rg.shift[0] == 0 && rg.shift[1] == 0 && rg.shift[2] == 0) {
+        std::copy_n(x_.data() + f, n, s.sx.data() + j);
+        std::copy_n(y_.data() + f, n, s.sy.data() + j);
+        std::copy_n(z_.data() + f, n, s.sz.data() + j);
+      } else {
+        for (std::uint32_t q = 0; q < n; ++q)
+          s.sx[j + q] = x_[f + q] + rg.shift[0], s.sy[j + q] = y_[f + q] + rg.shift[1],
+                  s.sz[j + q] = z_[f + q] + rg.shift[2];
+      }
       std::copy_n(m_.data() + f, n, s.sm.data() + j);
       j += n;
     }
+    const double inv_2rs = periodic ? 0.5 / settings_.r_s() : 0.0;
     run_interactions(s, {s.sx.data(), s.sy.data(), s.sz.data(), s.sm.data(), ns}, settings_, settings_.order,
-                     len, phi_self);
+                     len, phi_self, inv_2rs);
+    if (periodic) {
+      if (!s.wrapped.empty()) add_wrapped(s, len, inv_2rs);
+      add_mesh(s);
+    }
     if (seed) {
       // Only the particles without a previous |a| take the estimate (the others' are better).
       for (std::size_t t = 0; t < s.slot.size(); ++t) {
@@ -914,6 +1068,7 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
       scatter(*particles, s);
     }
     const std::uint64_t nt = s.slot.size();
+    for (const auto& rg : s.wrapped) ns += rg.count;
     counted.p2p += nt * ns;
     counted.m2p += nt * (s.shared.size() + s.own.size());
     counted.targets += nt;
@@ -935,7 +1090,7 @@ void GravityTree::direct_leaf(CellIndex leaf, particles::Particles& particles, S
   // The direct sum is the accuracy reference: double whatever Scheduler:precision says.
   GravitySettings exact = settings_;
   exact.mixed_precision = false;
-  run_interactions(s, {x_.data(), y_.data(), z_.data(), m_.data(), x_.size()}, exact, 1, len, phi_self);
+  run_interactions(s, {x_.data(), y_.data(), z_.data(), m_.data(), x_.size()}, exact, 1, len, phi_self, 0.0);
   scatter(particles, s);
   WalkCounters counted;
   counted.p2p = s.slot.size() * x_.size();
@@ -973,6 +1128,7 @@ void GravityTree::compute_all(const space::Space& space, particles::Particles& p
                               timestep::IntegerTime ti) {
   if (!matches(space)) on_rebuild(space);
   for (CellIndex t : space.top_cells()) build(space, particles, t, ti);
+  solve_mesh();
   // As the engine's init_forces: the active particles' accumulators start from zero (after
   // build(), which read their previous accelerations).
   for (auto& store : particles.species)

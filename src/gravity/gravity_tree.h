@@ -63,19 +63,28 @@
 // Several ranks: each builds its own top cells; the foreign ones arrive as summaries and, where
 // a local walk may open them, whole (see begin_foreign() and domain/top_exchange.h).
 //
-// Not included: periodic gravity (Ewald summation or TreePM): gravity is that of the particles as
-// an isolated system, in a periodic box too (no images). Adaptive softening. FMM (M2L) and the
-// symmetric (Newton's third law) form of P2P.
+// Periodic boxes (TreePM; Scene:boundary periodic): the walks sum the short-range force
+// (gravity/short_range.h) over the nearest image of every node within r_cut of the target (the
+// particle box's periodic gap; nodes beyond are skipped whole), the mesh (gravity/mesh.h) adds the
+// long-range force. A node is accepted, or its particles taken as P2P sources, with one image
+// shift (a multiple of L) only when no other image can lie within r_cut (its half-width, the
+// target's and r_cut below L/2); a sub-tree leaf that is not so small (sparse scenes) is summed
+// with the nearest image of every pair instead.
+//
+// Not included: Ewald summation (periodic gravity is TreePM). Adaptive softening. FMM (M2L) and
+// the symmetric (Newton's third law) form of P2P.
 #pragma once
 
 #include <array>
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <vector>
 
 #include "base/aligned.h"
+#include "gravity/mesh.h"
 #include "gravity/multipole.h"
 #include "gravity/softening.h"
 #include "particles/particle_store.h"
@@ -136,6 +145,17 @@ struct GravitySettings {
   double first_step_theta = 0.5;
   /// No key: Plummer softening is treated as Newtonian beyond this many epsilon.
   double plummer_newtonian_radius = 10;
+  /// Periodic TreePM (Scene:boundary periodic): the cube's side L (0 while the box is unknown).
+  bool periodic = false;
+  double box = 0;
+  /// Gravity:mesh_side_length, Gravity:a_smooth (r_s = a_smooth L / N), Gravity:r_cut_max (r_cut
+  /// = r_cut_max r_s), Gravity:mesh_assignment.
+  int mesh_side = 64;
+  double a_smooth = 1.25;
+  double r_cut_max = 6;
+  MeshAssignment mesh_assignment = MeshAssignment::tsc;
+  double r_s() const { return a_smooth * box / mesh_side; }
+  double r_cut() const { return r_cut_max * r_s(); }
 
   /// From the scene's Gravity section and constants; throws InputError on a bad choice.
   static GravitySettings from(const scene::Scene& scene);
@@ -200,7 +220,7 @@ class GravityTree {
   /// build() of every top-level cell, the active particles' acceleration and potential zeroed
   /// (the engine's init_forces), compute_leaf() of every leaf. The previous accelerations in the
   /// store are the adaptive criterion's |a_old|.
-  /// With the seed where needs_seed() says so, as the engine does.
+  /// With the seed where needs_seed() says so, and the mesh of a periodic run, as the engine does.
   void compute_all(const space::Space& space, particles::Particles& particles, timestep::IntegerTime ti);
 
   // Several ranks (domain/top_exchange.h). The tree solver builds the local top cells only;
@@ -231,6 +251,12 @@ class GravityTree {
   std::size_t particles_in(space::CellIndex top) const { return top_target_count(top); }
   /// Particles of the foreign top cells held whole (after an exchange).
   std::size_t foreign_particles() const { return x_.size() - local_buffer_; }
+
+  /// Periodic runs: the mesh part (the "grav_mesh" task): assigns every gathered local particle
+  /// and solves. Needs build() of every local top cell. (Several ranks: not yet.)
+  void solve_mesh();
+  /// The mesh of a periodic run (null otherwise).
+  const PeriodicMesh* mesh() const { return mesh_.get(); }
 
   /// Multipole of space cell c (after build()).
   const Multipole& multipole(space::CellIndex c) const { return multipoles_[c]; }
@@ -288,6 +314,11 @@ class GravityTree {
   }
   void finish_node(TreeNode& node, const Multipole& mp, double width) const;
   bool accept(const TreeNode& node, const Target& target) const;
+  /// Periodic runs: how the images of `node` lie about the target (beyond_cut: none within
+  /// r_cut; one_image: one, at node + shift; several: more may be, the node must be opened).
+  enum class Images { beyond_cut, one_image, several };
+  Images images(const TreeNode& node, const Target& target, std::array<double, 3>& shift) const;
+  bool accept_shifted(const TreeNode& node, const Target& target, const std::array<double, 3>& shift) const;
   const TreeNode& node_of(Ref r) const { return r.sub < 0 ? cell_nodes_[r.cell] : sub_[r.cell].nodes[r.sub]; }
   const Multipole& multipole_of(Ref r) const {
     return r.sub < 0 ? multipoles_[r.cell] : sub_[r.cell].multipoles[r.sub];
@@ -333,6 +364,14 @@ class GravityTree {
   std::size_t local_buffer_ = 0;
   std::vector<ForeignCell> foreign_;
   std::vector<std::int32_t> foreign_children_;
+  // Periodic runs.
+  std::unique_ptr<PeriodicMesh> mesh_;
+  double mesh_mass_ = 0;
+  /// The walks' additions to a target's potential beyond the mesh's: its own Gaussian
+  /// (+m/(sqrt(pi) r_s)) and the background's (+M 4 pi r_s^2 / L^3) (Hernquist et al. 1991).
+  void add_mesh(Scratch& s) const;
+  /// Adds the short-range P2P of the sub-tree leaves in s.wrapped, nearest image per pair.
+  void add_wrapped(Scratch& s, SofteningLength len, double inv_2rs) const;
   // Counters.
   std::atomic<std::uint64_t> p2p_{0}, m2p_{0}, targets_{0}, groups_{0};
 };

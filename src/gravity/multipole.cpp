@@ -129,6 +129,21 @@ void finish(Multipole& mp) {
         factorial(n) / (factorial(e.a) * factorial(e.b) * factorial(e.c)) * mp.traceless[i] * mp.traceless[i];
   }
   for (double& p : mp.power) p = std::sqrt(p);
+  // Traces (the short-range M2P): (Tr M)_k = sum_i M_{k + 2 e_i}, ranks 2..min(order, 4).
+  mp.traces.fill(0.0);
+  auto trace = [&](int a, int b, int c) {
+    return mp.moments[moment_index(a + 2, b, c)] + mp.moments[moment_index(a, b + 2, c)] +
+           mp.moments[moment_index(a, b, c + 2)];
+  };
+  if (mp.order >= 2) mp.traces[0] = trace(0, 0, 0);
+  if (mp.order >= 3) mp.traces[1] = trace(1, 0, 0), mp.traces[2] = trace(0, 1, 0), mp.traces[3] = trace(0, 0, 1);
+  if (mp.order >= 4) {
+    for (int i = 0; i < 6; ++i) {
+      const Exponents e = kExponents[moment_count(1) + i];
+      mp.traces[std::size_t(4 + i)] = trace(e.a, e.b, e.c);
+    }
+    mp.traces[10] = mp.traces[4] + mp.traces[7] + mp.traces[9];  // Tr of the rank-2 trace: xx + yy + zz
+  }
 }
 
 }  // namespace

@@ -38,6 +38,7 @@
 #include <utility>
 
 #include "base/scalar_ops.h"
+#include "gravity/short_range.h"
 #include "gravity/softening.h"
 
 namespace banyan::gravity {
@@ -71,7 +72,14 @@ struct Multipole {
   std::array<double, kMaxMomentRank + 2> abs_moments{};
   /// |T^(n)| (Frobenius norm of the full tensor), n = 0..order+1, for the error estimate.
   std::array<double, kMaxMomentRank + 1> power{};
+  /// Traces of the trace-full moments, what the short-range M2P of TreePM reads (its kernel is
+  /// not harmonic, so the traceless moments do not suffice): Tr M^(2) [0], Tr M^(3) [1..3],
+  /// Tr M^(4) [4..9] (compact rank 2), Tr Tr M^(4) [10]; ranks above the order are zero.
+  std::array<double, 11> traces{};
 };
+
+/// Offset in Multipole::traces of the j-fold trace of the rank-n moments (j >= 1, n <= 4).
+constexpr int trace_offset(int n, int j) { return n == 2 ? 0 : n == 3 ? 1 : j == 1 ? 4 : 10; }
 
 /// P2M: multipole of order 1..4 of particles (positions, masses) about their centre of mass.
 /// Throws std::invalid_argument for an order out of range. (Dehnen 2002.)
@@ -225,6 +233,121 @@ inline void m2p(const Multipole& mp, typename Ops::V dx, typename Ops::V dy, typ
   ay = Ops::mul_add(r_inv2, vy, ay);
   az = Ops::mul_add(r_inv2, vz, az);
   pot = Ops::neg_mul_add(r_inv, q, pot);
+}
+
+namespace detail {
+
+/// One term of the vector G_i = sum_{|k|=m-1} (m-1)!/k! A_{k+e_i} r^^k of a rank-m tensor A
+/// (compact, within its rank), for the rank-(m-1) component `flat` (in the compact array).
+template <class Ops, int m, int flat>
+inline void contract_any_term(const double* A, typename Ops::V x, typename Ops::V y, typename Ops::V z,
+                              typename Ops::V& gx, typename Ops::V& gy, typename Ops::V& gz) {
+  constexpr Exponents k = exponents_of(flat);
+  constexpr double w = factorial(m - 1) / (factorial(k.a) * factorial(k.b) * factorial(k.c));
+  constexpr int base = moment_count(m - 1);
+  constexpr int ix = moment_index(k.a + 1, k.b, k.c) - base, iy = moment_index(k.a, k.b + 1, k.c) - base,
+                iz = moment_index(k.a, k.b, k.c + 1) - base;
+  if constexpr (m == 1) {
+    gx = Ops::add(gx, Ops::set(A[ix])), gy = Ops::add(gy, Ops::set(A[iy])), gz = Ops::add(gz, Ops::set(A[iz]));
+  } else {
+    const auto mono = monomial<Ops, k.a, k.b, k.c>(x, y, z);
+    gx = Ops::mul_add(Ops::set(w * A[ix]), mono, gx);
+    gy = Ops::mul_add(Ops::set(w * A[iy]), mono, gy);
+    gz = Ops::mul_add(Ops::set(w * A[iz]), mono, gz);
+  }
+}
+
+template <class Ops, int m, std::size_t... J>
+inline void contract_any(const double* A, typename Ops::V x, typename Ops::V y, typename Ops::V z,
+                         typename Ops::V& gx, typename Ops::V& gy, typename Ops::V& gz, std::index_sequence<J...>) {
+  constexpr int first = moment_count(m - 2);
+  (contract_any_term<Ops, m, first + static_cast<int>(J)>(A, x, y, z, gx, gy, gz), ...);
+}
+
+/// (-1)^(l+1) (2l-1)!!: the g_l of gravity/short_range.h without chi_l and the power of r.
+constexpr double radial_coefficient(int l) { return (l % 2 ? 1.0 : -1.0) * odd_factorial(l); }
+
+/// The (n, j) term of the short-range M2P: the j-fold trace A (rank m = n - 2j) of M^(n) with
+/// N(n, j) = n! / (2^j j! m!) pairings of the derivative D^(n) of a radial function:
+///   phi += (-1)^n/n! N g_{n-j} A.r^m,    a -= (-1)^n/n! N (g_{n-j+1} A.r^m r + m g_{n-j} A.r^(m-1)).
+template <class Ops, int n, int j>
+inline void m2p_short_term(const double* A, typename Ops::V x, typename Ops::V y, typename Ops::V z,
+                           typename Ops::V r_inv, const ErfcGauss<Ops>& e, typename Ops::V u,
+                           typename Ops::V& ax, typename Ops::V& ay, typename Ops::V& az, typename Ops::V& pot) {
+  constexpr int m = n - 2 * j, l = n - j;
+  constexpr double K = (n % 2 ? -1.0 : 1.0) / factorial(n) * factorial(n) /
+                       (factorial(j) * factorial(m) * (j == 0 ? 1.0 : j == 1 ? 2.0 : 4.0));
+  auto s = Ops::zero(), gx = Ops::zero(), gy = Ops::zero(), gz = Ops::zero();
+  if constexpr (m == 0) {
+    s = Ops::set(A[0]);
+  } else {
+    contract_any<Ops, m>(A, x, y, z, gx, gy, gz, std::make_index_sequence<m*(m + 1) / 2>{});
+    s = Ops::mul_add(x, gx, Ops::mul_add(y, gy, Ops::mul(z, gz)));
+  }
+  // r_inv^(n+1), r_inv^(n+2)
+  auto rp = r_inv;
+  for (int k = 0; k < n; ++k) rp = Ops::mul(rp, r_inv);
+  const auto rp2 = Ops::mul(rp, r_inv);
+  const auto chi_l = short_range_chi<Ops, l>(e, u), chi_next = short_range_chi<Ops, l + 1>(e, u);
+  pot = Ops::mul_add(Ops::mul(Ops::set(K * radial_coefficient(l)), Ops::mul(chi_l, rp)), s, pot);
+  const auto radial = Ops::mul(Ops::set(-K * radial_coefficient(l + 1)), Ops::mul(Ops::mul(chi_next, s), rp2));
+  ax = Ops::mul_add(radial, x, ax), ay = Ops::mul_add(radial, y, ay), az = Ops::mul_add(radial, z, az);
+  if constexpr (m > 0) {
+    const auto tangent = Ops::mul(Ops::set(-K * radial_coefficient(l) * m), Ops::mul(chi_l, rp2));
+    ax = Ops::mul_add(tangent, gx, ax), ay = Ops::mul_add(tangent, gy, ay), az = Ops::mul_add(tangent, gz, az);
+  }
+}
+
+template <class Ops, int n>
+inline void m2p_short_rank(const Multipole& mp, typename Ops::V x, typename Ops::V y, typename Ops::V z,
+                           typename Ops::V r_inv, const ErfcGauss<Ops>& e, typename Ops::V u,
+                           typename Ops::V& ax, typename Ops::V& ay, typename Ops::V& az, typename Ops::V& pot) {
+  m2p_short_term<Ops, n, 0>(mp.moments.data() + moment_count(n - 1), x, y, z, r_inv, e, u, ax, ay, az, pot);
+  if constexpr (n >= 2)
+    m2p_short_term<Ops, n, 1>(mp.traces.data() + trace_offset(n, 1), x, y, z, r_inv, e, u, ax, ay, az, pot);
+  if constexpr (n >= 4)
+    m2p_short_term<Ops, n, 2>(mp.traces.data() + trace_offset(n, 2), x, y, z, r_inv, e, u, ax, ay, az, pot);
+}
+
+}  // namespace detail
+
+/// M2P of the short-range part of TreePM (gravity/short_range.h), order P, at the targets
+/// dx = x_target - com: the Taylor series of phi_short(|x - s|) about the centre of mass with the
+/// trace-full moments, D^(n) = sum_j N(n, j) g_{n-j} Sym(delta^j r^(n-2j)) (the derivatives of a
+/// radial function; for the Newtonian kernel the trace terms vanish and this is m2p()).
+/// As m2p(), a target at com adds 0.
+template <class Ops, int P>
+inline void m2p_short(const Multipole& mp, typename Ops::V dx, typename Ops::V dy, typename Ops::V dz,
+                      typename Ops::V inv_2rs, typename Ops::V& ax, typename Ops::V& ay, typename Ops::V& az,
+                      typename Ops::V& pot) {
+  static_assert(GravityOps<Ops>);
+  static_assert(P >= 1 && P <= kMaxMultipoleOrder, "multipole order 1..4");
+  const auto r2 = Ops::mul_add(dx, dx, Ops::mul_add(dy, dy, Ops::mul(dz, dz)));
+  const auto r_inv = detail::safe_rsqrt<Ops>(r2);
+  const auto x = Ops::mul(dx, r_inv), y = Ops::mul(dy, r_inv), z = Ops::mul(dz, r_inv);
+  const auto u = Ops::mul(Ops::mul(r2, r_inv), inv_2rs);
+  const ErfcGauss<Ops> e = erfc_gauss<Ops>(u);
+  detail::m2p_short_term<Ops, 0, 0>(mp.moments.data(), x, y, z, r_inv, e, u, ax, ay, az, pot);
+  if constexpr (P >= 2) detail::m2p_short_rank<Ops, 2>(mp, x, y, z, r_inv, e, u, ax, ay, az, pot);
+  if constexpr (P >= 3) detail::m2p_short_rank<Ops, 3>(mp, x, y, z, r_inv, e, u, ax, ay, az, pot);
+  if constexpr (P >= 4) detail::m2p_short_rank<Ops, 4>(mp, x, y, z, r_inv, e, u, ax, ay, az, pot);
+}
+
+/// m2p_short() with the order chosen at run time.
+template <class Ops>
+inline void m2p_short(int order, const Multipole& mp, typename Ops::V dx, typename Ops::V dy, typename Ops::V dz,
+                      typename Ops::V inv_2rs, typename Ops::V& ax, typename Ops::V& ay, typename Ops::V& az,
+                      typename Ops::V& pot) {
+  switch (order) {
+    case 1:
+      return m2p_short<Ops, 1>(mp, dx, dy, dz, inv_2rs, ax, ay, az, pot);
+    case 2:
+      return m2p_short<Ops, 2>(mp, dx, dy, dz, inv_2rs, ax, ay, az, pot);
+    case 3:
+      return m2p_short<Ops, 3>(mp, dx, dy, dz, inv_2rs, ax, ay, az, pot);
+    default:
+      return m2p_short<Ops, 4>(mp, dx, dy, dz, inv_2rs, ax, ay, az, pot);
+  }
 }
 
 /// m2p() with the order chosen at run time (scalar reference path and tests).

@@ -11,6 +11,7 @@
 #include <span>
 
 #include "base/scalar_ops.h"
+#include "gravity/short_range.h"
 #include "gravity/softening.h"
 
 namespace banyan::gravity {
@@ -28,6 +29,31 @@ inline void p2p(typename Ops::V dx, typename Ops::V dy, typename Ops::V dz, type
   auto phi = Ops::zero();
   auto f = Ops::zero();
   softened_kernel<Ops>(Kernel{}, r2, h, h_inv, phi, f);
+  const auto mf = Ops::mul(mass_j, f);
+  ax = Ops::neg_mul_add(mf, dx, ax);
+  ay = Ops::neg_mul_add(mf, dy, ay);
+  az = Ops::neg_mul_add(mf, dz, az);
+  pot = Ops::mul_add(mass_j, phi, pot);
+}
+
+/// p2p() of the short-range (tree) part of a periodic TreePM run (gravity/short_range.h): the
+/// softened potential times chi_0(u) and the softened force times chi_1(u), u = r / (2 r_s), as
+/// GADGET-2 does (Springel 2005, eq. 8): exact beyond the softening support and, inside it,
+/// different from the split of the softened pair by (1 - chi) ~ (r / r_s)^3, far below 1e-3 for
+/// softening lengths below r_s / 10. At r = 0 it is p2p() (chi(0) = 1).
+template <class Ops, class Kernel>
+inline void p2p_short(typename Ops::V dx, typename Ops::V dy, typename Ops::V dz, typename Ops::V mass_j,
+                      typename Ops::V h, typename Ops::V h_inv, typename Ops::V inv_2rs, typename Ops::V& ax,
+                      typename Ops::V& ay, typename Ops::V& az, typename Ops::V& pot) {
+  static_assert(GravityOps<Ops>);
+  const auto r2 = Ops::mul_add(dx, dx, Ops::mul_add(dy, dy, Ops::mul(dz, dz)));
+  auto phi = Ops::zero();
+  auto f = Ops::zero();
+  softened_kernel<Ops>(Kernel{}, r2, h, h_inv, phi, f);
+  const auto u = Ops::mul(Ops::mul(r2, detail::safe_rsqrt<Ops>(r2)), inv_2rs);
+  const ErfcGauss<Ops> e = erfc_gauss<Ops>(u);
+  phi = Ops::mul(phi, short_range_chi<Ops, 0>(e, u));
+  f = Ops::mul(f, short_range_chi<Ops, 1>(e, u));
   const auto mf = Ops::mul(mass_j, f);
   ax = Ops::neg_mul_add(mf, dx, ax);
   ay = Ops::neg_mul_add(mf, dy, ay);

@@ -37,6 +37,9 @@ void SelfGravity::register_task_types(engine::TaskRegistry& registry) {
     });
     foreign_ready_type_ = registry.register_type("grav_foreign_ready", [](const engine::Task&, int) {});
   }
+  if (tree_.settings().periodic) {
+    mesh_type_ = registry.register_type("grav_mesh", [this](const engine::Task&, int) { tree_.solve_mesh(); });
+  }
   if (seeds()) {
     seed_type_ = registry.register_type(
         "grav_seed", [this](const engine::Task& t, int) { tree_.seed_leaf(*space_, t.ci); });
@@ -52,6 +55,7 @@ bool SelfGravity::seeds() const {
 std::vector<std::string> SelfGravity::task_type_names() const {
   std::vector<std::string> names = {build_name(tree_.settings().solver), force_name(tree_.settings().solver)};
   if (fetches_foreign()) names.insert(names.end(), {"grav_foreign_tree", "grav_foreign_ready"});
+  if (tree_.settings().periodic) names.push_back("grav_mesh");
   if (seeds()) names.push_back("grav_seed");
   return names;
 }
@@ -66,9 +70,15 @@ void SelfGravity::add_pre_force_tasks(engine::StepTasks& step) {
   // The tree: this rank's top cells (the others' come from their owners); the direct sum's
   // gathering: every particle held.
   const bool all = tree_.settings().solver == Solver::direct;
+  // Periodic runs: the mesh (assignment of every gathered particle, FFTs) after every build.
+  const bool periodic = tree_.settings().periodic;
+  const engine::TaskId mesh =
+      periodic ? step.graph.add_task(mesh_type_, -1, -1, 0, 10.0 * double(particles_.total())) : -1;
   for (auto top : step.space.top_cells())
-    if (cells[top].size() && (all || step.space.is_local(top)))
-      step.graph.add_task(build_type_, top, -1, 0, double(cells[top].size()));
+    if (cells[top].size() && (all || step.space.is_local(top))) {
+      const auto t = step.graph.add_task(build_type_, top, -1, 0, double(cells[top].size()));
+      if (periodic) step.graph.add_dependency(t, mesh);
+    }
 }
 
 void SelfGravity::add_tasks(engine::StepTasks& step) {

@@ -12,8 +12,10 @@
 // Several ranks: the tree solver builds the local top cells only and the engine exchanges the
 // rest (top_cell_data(): every top-level multipole, the foreign top cells a local walk may open
 // whole); the direct sum holds a copy of every particle on every rank.
-// Gravity is that of an isolated system, in periodic boxes too: periodic gravity (Ewald, TreePM)
-// is not included. Gravity:adaptive_softening is refused by the scene (scene::Scene::from) until it exists.
+// Periodic boxes (Scene:boundary periodic): TreePM. Phase 1 adds one "grav_mesh" task after the
+// builds (gravity/mesh.h: assignment, FFTs); the walks of phase 2 sum the short-range force and
+// add the mesh's long-range one (gravity/gravity_tree.h). One rank only, as yet (the engine
+// refuses several). Gravity:adaptive_softening is refused by the scene (scene::Scene::from) until it exists.
 #pragma once
 
 #include "engine/physics_module.h"
@@ -67,7 +69,8 @@ class SelfGravity final : public engine::PhysicsModule {
   bool seeds() const;
   /// Tree solver on several ranks: foreign top cells arrive whole and are built here.
   bool fetches_foreign() const;
-  engine::TaskTypeId build_type_ = 0, force_type_ = 0, seed_type_ = 0, foreign_type_ = 0, foreign_ready_type_ = 0;
+  engine::TaskTypeId build_type_ = 0, force_type_ = 0, seed_type_ = 0, foreign_type_ = 0, foreign_ready_type_ = 0,
+                     mesh_type_ = 0;
   double cells_weight(space::CellIndex top) const { return double(tree_.particles_in(top)); }
   /// The tree's top cells as the engine exchanges them between ranks.
   struct Exchange final : domain::TopCellData {

@@ -13,7 +13,7 @@ namespace banyan::ics {
 namespace {
 
 // clang-format off
-constexpr std::array<GeneratorInfo, 10> kGenerators{{
+constexpr std::array<GeneratorInfo, 11> kGenerators{{
   {"sod", "1|3",
    "Sod (1978) shock tube in a periodic box [0,2) along x with two interfaces (x=0 and x=1): "
    "rho=1, P=1 in [0,1); rho=0.125, P=0.1 in [1,2); v=0; u=P/((gamma-1) rho), gamma = "
@@ -63,6 +63,12 @@ constexpr std::array<GeneratorInfo, 10> kGenerators{{
   {"uniform", "1|2|3",
    "Uniform gas at rest: periodic box of side Scene:box_size (default 1), rho=1, u=background_u. "
    "n = particles per dimension (n^dim); lattice cubic, glass (2D, 3D) or random."},
+  {"jeans", "3",
+   "Jeans (1902) instability: periodic cube of side Scene:box_size (default 1), rho = 1 + A cos(2 pi x/L) "
+   "(A = InitialConditions:amplitude) by shifting a cubic lattice along x, x = x0 - A L/(2 pi) "
+   "sin(2 pi x0/L), at rest, u = c_s^2/(gamma-1) (c_s = SPH:isothermal_sound_speed, default 1; "
+   "gamma = InitialConditions:gamma). Linear theory (self-gravity on): omega^2 = c_s^2 k^2 - 4 pi G rho, "
+   "k = 2 pi/L. n = particles per dimension (n^3); lattice cubic|glass."},
   {"kepler", "3",
    "Two point masses m1=m2=0.5 (G=M=1; G: the scene's, see evrard), semi-major axis 1, eccentricity "
    "InitialConditions:eccentricity, at apocentre on the x axis moving along y, centre of mass at "
@@ -152,6 +158,7 @@ Options Options::from(std::string_view problem, const scene::Parameters& p) {
   o.energy = p.get_real("InitialConditions", "energy");
   o.background_u = p.get_real("InitialConditions", "background_u");
   o.eccentricity = p.get_real("InitialConditions", "eccentricity");
+  o.amplitude = p.get_real("InitialConditions", "amplitude");
   o.dimension = static_cast<int>(p.get_int("Scene", "dimension"));
   o.hydro = p.get_bool("Scene", "hydro");
   o.box_size = p.get_real_opt("Scene", "box_size");
@@ -253,6 +260,7 @@ Problem make_problem(std::string_view problem, const Options& o) {
   if (problem == "plummer") return make_plummer(o);
   if (problem == "boss_bodenheimer") return make_boss_bodenheimer(o);
   if (problem == "uniform") return make_uniform(o);
+  if (problem == "jeans") return make_jeans(o);
   return make_kepler(o);
 }
 

@@ -29,6 +29,7 @@ struct Options {
   double energy = 1;                             ///< InitialConditions:energy
   double background_u = 1e-6;                    ///< InitialConditions:background_u
   double eccentricity = 0.5;                     ///< InitialConditions:eccentricity
+  double amplitude = 0.01;                       ///< InitialConditions:amplitude
   int dimension = 3;                             ///< Scene:dimension
   bool hydro = false;                            ///< Scene:hydro
   std::optional<double> box_size;                ///< Scene:box_size when the scene gives it
@@ -68,6 +69,7 @@ Problem make_evrard(const Options& o);
 Problem make_plummer(const Options& o);
 Problem make_boss_bodenheimer(const Options& o);
 Problem make_uniform(const Options& o);
+Problem make_jeans(const Options& o);
 Problem make_kepler(const Options& o);
 
 /// Runs generator `problem` (InputError if unknown or its dimension is unsupported).

@@ -44,7 +44,7 @@ constexpr ParamSpec kTable[] = {
   // --- InitialConditions ---
   {"InitialConditions", "file_name", T::string, "", false, 0, 0, {}, "HDF5 initial conditions in the SWIFT/GADGET layout (replaces the generator)"},
   {"InitialConditions", "generator", T::choice, "none", false, 0, 0,
-   "none|sod|sedov|noh|gresho|kelvin_helmholtz|evrard|plummer|boss_bodenheimer|uniform|kepler",
+   "none|sod|sedov|noh|gresho|kelvin_helmholtz|evrard|plummer|boss_bodenheimer|uniform|jeans|kepler",
    "Built-in initial conditions (banyan ic PROBLEM)"},
   {"InitialConditions", "n", T::integer, "32", false, 1, 1e12, {}, "Resolution: particles in total (evrard, plummer, boss_bodenheimer), or per dimension for the lattice generators (see banyan ic --help)"},
   {"InitialConditions", "seed", T::integer, "1", false, 0, 4294967295.0, {}, "Random seed of the generator (deterministic for a given seed)"},
@@ -52,12 +52,13 @@ constexpr ParamSpec kTable[] = {
   {"InitialConditions", "gamma", T::real, "1.6666666666666667", false, 1.0000001, 10, {}, "Adiabatic index used to set internal energies from pressures"},
   {"InitialConditions", "energy", T::real, "1", false, 0, kHuge, {}, "Blast energy (sedov)"},
   {"InitialConditions", "background_u", T::real, "1e-6", false, 0, kHuge, {}, "Specific internal energy of cold backgrounds (sedov, noh, uniform; plummer and kepler when they are gas)"},
+  {"InitialConditions", "amplitude", T::real, "0.01", false, 0, 0.5, {}, "Relative density amplitude of the sinusoidal perturbation (jeans)"},
   {"InitialConditions", "eccentricity", T::real, "0.5", false, 0, 0.999, {}, "Orbital eccentricity (kepler)"},
   {"InitialConditions", "cleanup_h_factor", T::real, "1", false, 0, kHuge, {}, "Factor applied to smoothing lengths read from the file"},
 
   // --- Scene ---
   {"Scene", "dimension", T::integer, "3", false, 1, 3, {}, "Number of spatial dimensions"},
-  {"Scene", "boundary", T::choice, "periodic", false, 0, 0, "periodic|open", "Box boundary: periodic, or open (vacuum) where the domain follows the particles; self-gravity needs open (periodic self-gravity is not implemented)"},
+  {"Scene", "boundary", T::choice, "periodic", false, 0, 0, "periodic|open", "Box boundary: periodic, or open (vacuum) where the domain follows the particles; periodic self-gravity is TreePM (a cube, one rank)"},
   {"Scene", "box_size", T::real, "", false, 1e-300, kHuge, {}, "Box side length; taken from the IC file's BoxSize or the generator when absent"},
   {"Scene", "hydro", T::boolean, "false", false, 0, 0, {}, "Smoothed particle hydrodynamics on (gas particles)"},
   {"Scene", "self_gravity", T::boolean, "false", false, 0, 0, {}, "Self-gravity on (all particles)"},
@@ -98,6 +99,10 @@ constexpr ParamSpec kTable[] = {
   {"Gravity", "softening", T::choice, "wendland_c2", false, 0, 0, "plummer|spline|wendland_c2", "Softening kernel"},
   {"Gravity", "softening_length", T::real, "0.01", false, 0, kHuge, {}, "Plummer-equivalent softening length"},
   {"Gravity", "adaptive_softening", T::boolean, "false", false, 0, 0, {}, "Gas softening tied to the SPH smoothing length: not implemented, true is refused"},
+  {"Gravity", "mesh_side_length", T::integer, "64", false, 8, 1024, {}, "Periodic boxes (TreePM): mesh points per side of the long-range particle mesh"},
+  {"Gravity", "a_smooth", T::real, "1.25", false, 0.1, 10, {}, "Periodic boxes (TreePM): split scale r_s in mesh cells (r_s = a_smooth L / mesh_side_length)"},
+  {"Gravity", "r_cut_max", T::real, "6", false, 1, 20, {}, "Periodic boxes (TreePM): the tree's short-range force is cut beyond r_cut_max r_s"},
+  {"Gravity", "mesh_assignment", T::choice, "tsc", false, 0, 0, "cic|tsc", "Periodic boxes (TreePM): mass assignment and interpolation (cloud-in-cell or triangular-shaped cloud)"},
   {"Gravity", "eta", T::real, "0.025", false, 1e-9, 10, {}, "Time-step factor of the acceleration criterion dt = sqrt(2 eta softening / |a|)"},
 
   // --- ExternalPotential ---

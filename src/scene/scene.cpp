@@ -45,11 +45,6 @@ Scene Scene::from(Parameters params) {
   if (!has_file && !has_generator)
     errors.push_back("InitialConditions: give file_name or a generator (one of the choices of InitialConditions:generator)");
   // Options whose feature does not exist yet refuse to run rather than change nothing.
-  if (s.modules.self_gravity && s.boundary == Boundary::periodic)
-    errors.push_back(
-        "Scene:boundary is periodic and Scene:self_gravity is on, but periodic self-gravity (Ewald or "
-        "TreePM) is not implemented: the tree would compute isolated gravity and the potential would jump "
-        "where particles wrap. Set Scene:boundary: open (an isolated system) or switch Scene:self_gravity off");
   if (p.get_bool("Gravity", "adaptive_softening"))
     errors.push_back(
         "Gravity:adaptive_softening: true is not implemented (softening tied to the SPH smoothing length, "

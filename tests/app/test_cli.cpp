@@ -85,9 +85,20 @@ BOOST_AUTO_TEST_CASE(bad_scene_exits_2_naming_file_line_and_key) {
   BOOST_TEST(out.find("missing.yml") != std::string::npos, out);
 }
 
+BOOST_AUTO_TEST_CASE(periodic_self_gravity_outside_a_cube_is_refused) {
+  // TreePM's mesh is a cube in 3D: a periodic square (2D) with self-gravity is refused, exit 2.
+  auto dir = scratch_dir("cli_periodic_2d");
+  const auto f = write_scene(dir, "square.yml",
+                             "Scene:\n  dimension: 2\n  hydro: true\n  self_gravity: true\nTimeIntegration:\n"
+                             "  time_end: 0.1\nInitialConditions:\n  generator: uniform\n  n: 8\n");
+  int st;
+  const auto out = run_banyan("run " + f.string() + " --output " + (dir / "out").string(), st);
+  BOOST_TEST(st == 2, out);
+  BOOST_TEST(out.find("needs a cube in 3 dimensions") != std::string::npos, out);
+}
+
 BOOST_AUTO_TEST_CASE(options_without_their_feature_are_refused_naming_the_key) {
-  // Each of these would be accepted and change nothing (or, for periodic self-gravity, give
-  // isolated gravity in a periodic box): exit 2, the key named, what is missing said.
+  // Each of these would be accepted and change nothing: exit 2, the key named, what is missing said.
   auto dir = scratch_dir("cli_refused");
   const std::string sphere = "Scene:\n  hydro: true\n  self_gravity: true\nTimeIntegration:\n  time_end: 0.1\n"
                              "InitialConditions:\n  generator: evrard\n  n: 200\n";
@@ -96,7 +107,6 @@ BOOST_AUTO_TEST_CASE(options_without_their_feature_are_refused_naming_the_key) {
     const char* key;
     const char* missing;
   } cases[] = {
-      {"", "Scene:boundary is periodic", "periodic self-gravity"},  // the default boundary
       {"-P Scene:boundary:open -P Gravity:adaptive_softening:true", "Gravity:adaptive_softening", "not implemented"},
       {"-P Scene:boundary:open -P Offload:enabled:true", "Offload:enabled", "GPU offload is not implemented"},
       {"-P Scene:boundary:open -P Offload:device:1", "Offload:device: 1", "GPU offload is not implemented"},

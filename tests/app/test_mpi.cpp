@@ -548,4 +548,10 @@ BOOST_AUTO_TEST_CASE(bad_input_on_two_ranks_exits_2_with_one_message) {
                st);
   BOOST_TEST(st == 2, out);
   BOOST_TEST(count(out, "no_ics.hdf5") == 1, out);
+  // Periodic self-gravity (TreePM) is one rank only as yet: refused on every rank, once.
+  std::ofstream(dir / "jeans.yml") << "Scene:\n  hydro: true\n  self_gravity: true\nSPH:\n  eos: isothermal\n"
+                                      "TimeIntegration:\n  time_end: 0.1\nInitialConditions:\n  generator: jeans\n  n: 8\n";
+  out = mpirun(2, "run " + (dir / "jeans.yml").string() + " --output " + (dir / "jeans").string(), st);
+  BOOST_TEST(st == 2, out);
+  BOOST_TEST(count(out, "periodic self-gravity (TreePM) runs on one rank only") == 1, out);
 }

@@ -57,7 +57,7 @@ void p2p(benchmark::State& state, const std::string& target, bool inside = false
     } else {
       simd::gravity_p2p(simd::P2PBatch<T>{t.x.data(), t.y.data(), t.z.data(), kTargets, s.x.data(),
                                           s.y.data(), s.z.data(), s.m.data(), kSources,
-                                          gravity::SofteningKind::wendland_c2, len.h, len.h_inv, ax.data(),
+                                          gravity::SofteningKind::wendland_c2, len.h, len.h_inv, 0.0, ax.data(),
                                           ay.data(), az.data(), pot.data()});
     }
     benchmark::DoNotOptimize(ax.data());
@@ -98,6 +98,8 @@ void m2p(benchmark::State& state, const std::string& target) {
                                           list.size(),
                                           P,
                                           {0, 0, 0},
+                                          nullptr,
+                                          0.0,
                                           ax.data(),
                                           ay.data(),
                                           az.data(),

@@ -533,3 +533,115 @@ BOOST_AUTO_TEST_CASE(m2p_float_matches_double) {
   BOOST_TEST_MESSAGE("M2P float vs double: worst relative |da| " << worst);
   BOOST_TEST(worst < 1e-6);  // ~10 rounding steps of 6e-8 on terms no larger than the monopole
 }
+
+// --- The short-range (TreePM) forms: gravity/short_range.h, p2p_short, m2p_short ---
+
+BOOST_AUTO_TEST_CASE(short_range_factors_are_the_split_kernel_derivatives) {
+  // chi_0 = erfc(u) to Abramowitz & Stegun 7.1.26's 1.5e-7; chi_1 = erfc(u) + 2u/sqrt(pi) e^-u^2;
+  // and every chi_{l+1} = chi_l - u chi_l'(u) / (2l+1) (central differences, step 1e-5: error
+  // ~1e-10 of the values, bound 1e-8 on top of the erfc error's derivative, itself ~1e-6).
+  for (double u = 0; u <= 4.0; u += 0.125) {
+    const auto e = erfc_gauss<D>(u);
+    BOOST_TEST(std::fabs(short_range_chi<D, 0>(e, u) - std::erfc(u)) <= 1.5e-7, "u = " << u);
+    const double chi1 = std::erfc(u) + 2 * u / std::sqrt(kPi) * std::exp(-u * u);
+    BOOST_TEST(std::fabs(short_range_chi<D, 1>(e, u) - chi1) <= 1.5e-7, "u = " << u);
+    // The derivatives of the exact functions: chi_l with std::erfc in place of the fit.
+    auto exact = [](int l, double v) {
+      const auto ev = erfc_gauss<D>(v);
+      const double shift = std::erfc(v) - ev.erfc;
+      switch (l) {
+        case 0: return short_range_chi<D, 0>(ev, v) + shift;
+        case 1: return short_range_chi<D, 1>(ev, v) + shift;
+        case 2: return short_range_chi<D, 2>(ev, v) + shift;
+        case 3: return short_range_chi<D, 3>(ev, v) + shift;
+        case 4: return short_range_chi<D, 4>(ev, v) + shift;
+        default: return short_range_chi<D, 5>(ev, v) + shift;
+      }
+    };
+    const double h = 1e-5;
+    for (int l = 0; l < 5; ++l) {
+      const double derivative = (exact(l, u + h) - exact(l, u - h)) / (2 * h);
+      const double next = exact(l, u) - u * derivative / (2 * l + 1);
+      BOOST_TEST(std::fabs(exact(l + 1, u) - next) <= 1e-8 * std::max(1.0, std::fabs(next)),
+                 "l = " << l << ", u = " << u);
+    }
+  }
+}
+
+BOOST_AUTO_TEST_CASE(m2p_short_without_split_is_m2p) {
+  // inv_2rs = 0: u = 0 and every chi = 1 (to the fit's 1e-9 at 0), so the trace-full expansion
+  // of the radial function must equal the traceless Newtonian M2P (round-off and the fit: 1e-8).
+  std::mt19937_64 rng(21);
+  const Cloud c = ellipsoid(rng, 40, 1.0, 0.8, 0.5, {1, 2, 3});
+  const Multipole mp = p2m_of(c, 4);
+  for (const auto& n : fibonacci_directions(12))
+    for (int order = 1; order <= 4; ++order) {
+      const double dx = 3 * n[0], dy = 3 * n[1], dz = 3 * n[2];
+      PointField a, b;
+      m2p<D>(order, mp, dx, dy, dz, a.ax, a.ay, a.az, a.pot);
+      m2p_short<D>(order, mp, dx, dy, dz, 0.0, b.ax, b.ay, b.az, b.pot);
+      BOOST_TEST(force_difference(a, b) <= 1e-8 * norm(a), "order " << order);
+      BOOST_TEST(std::fabs(a.pot - b.pot) <= 1e-8 * std::fabs(a.pot), "order " << order);
+    }
+}
+
+BOOST_AUTO_TEST_CASE(m2p_short_converges_to_the_short_range_sum) {
+  // A cloud of extent ~1 seen from d = 3 (as the tree accepts it at theta ~0.7), with r_s from
+  // 2 d to d / 4 (where the short-range force is e^-4 of Newtonian): the order-p M2P of the split
+  // kernel against the direct sum of p2p_short (no softening). Its error must fall with the even
+  // orders (the odd ones add little where the cloud's odd moments are small) and, measured on the
+  // scale of the Newtonian force of the cloud (what the target feels in all), be no larger than
+  // 1.5 times the Newtonian M2P's own error at that order for r_s >= d/2: the split adds no
+  // error of its own beyond the Taylor series'. At r_s = d/4 the kernel varies on a scale below
+  // the cloud's size and the series converges more slowly (measured up to 2.1 times; bound 3):
+  // the opening criteria, which estimate the Newtonian error, are that much optimistic there.
+  std::mt19937_64 rng(22);
+  const Cloud c = ellipsoid(rng, 60, 1.0, 0.8, 0.5);
+  const Multipole mp = p2m_of(c, 4);
+  const SofteningLength len = softening_length(SofteningKind::wendland_c2, 0);
+  for (double r_s : {6.0, 3.0, 1.5, 0.75}) {
+    for (const auto& n : fibonacci_directions(12)) {
+      const double px = mp.com[0] + 3 * n[0], py = mp.com[1] + 3 * n[1], pz = mp.com[2] + 3 * n[2];
+      PointField ref, newton;
+      for (std::size_t a = 0; a < c.size(); ++a) {
+        p2p_short<D, WendlandC2>(px - c.x[a], py - c.y[a], pz - c.z[a], c.m[a], len.h, len.h_inv, 0.5 / r_s,
+                                 ref.ax, ref.ay, ref.az, ref.pot);
+        p2p<D, WendlandC2>(px - c.x[a], py - c.y[a], pz - c.z[a], c.m[a], len.h, len.h_inv, newton.ax, newton.ay,
+                           newton.az, newton.pot);
+      }
+      double even_before = std::numeric_limits<double>::infinity();
+      for (int order = 1; order <= 4; ++order) {
+        PointField got;
+        m2p_short<D>(order, mp, px - mp.com[0], py - mp.com[1], pz - mp.com[2], 0.5 / r_s, got.ax, got.ay, got.az,
+                     got.pot);
+        const double e = force_difference(got, ref) / norm(newton);
+        const double e_newton = force_difference(m2p_at(mp, order, px, py, pz), newton) / norm(newton);
+        if (order % 2 == 0) {
+          BOOST_TEST(e < even_before, "r_s " << r_s << " order " << order);
+          even_before = e;
+        }
+        BOOST_TEST(e <= (r_s >= 1.5 ? 1.5 : 3.0) * e_newton, "r_s " << r_s << " order " << order << ": " << e << " against Newtonian "
+                                                << e_newton);
+      }
+    }
+  }
+}
+
+BOOST_AUTO_TEST_CASE(p2p_short_force_is_minus_gradient_of_its_potential) {
+  // The split pair: a = -grad(m phi chi_0) with chi_1 from the same fit; the fit's erfc is not
+  // exactly the derivative's (1.5e-7 absolute), so the bound is 1e-6 of the Newtonian force.
+  const SofteningLength len = softening_length(SofteningKind::wendland_c2, 0.01);
+  const double inv_2rs = 0.5 / 0.1;
+  for (double r = 0.05; r < 0.8; r += 0.05) {
+    const double h = 1e-6;
+    auto pot_at = [&](double x) {
+      double ax = 0, ay = 0, az = 0, pot = 0;
+      p2p_short<D, WendlandC2>(x, 0.3 * r, 0.0, 1.0, len.h, len.h_inv, inv_2rs, ax, ay, az, pot);
+      return pot;
+    };
+    double ax = 0, ay = 0, az = 0, pot = 0;
+    p2p_short<D, WendlandC2>(r, 0.3 * r, 0.0, 1.0, len.h, len.h_inv, inv_2rs, ax, ay, az, pot);
+    const double numeric = -(pot_at(r + h) - pot_at(r - h)) / (2 * h);
+    BOOST_TEST(std::fabs(ax - numeric) <= 1e-6 / (r * r), "r = " << r);
+  }
+}

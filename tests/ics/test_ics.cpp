@@ -48,7 +48,7 @@ std::set<std::string> table_generators() {
 std::vector<std::string> small_run(const std::string& g) {
   if (g == "sod") return {"Scene:dimension:1", "InitialConditions:n:64"};
   if (g == "gresho" || g == "kelvin_helmholtz") return {"Scene:dimension:2", "InitialConditions:n:16"};
-  if (g == "sedov" || g == "noh" || g == "uniform") return {"InitialConditions:n:8"};
+  if (g == "sedov" || g == "noh" || g == "uniform" || g == "jeans") return {"InitialConditions:n:8"};
   return {"InitialConditions:n:500"};
 }
 

@@ -523,11 +523,11 @@ def test_initial_conditions_may_set_the_boundary_and_the_scene_still_refuses_wha
     sim = banyan.Simulation(scene, output=str(d / "open"),
                             ics=banyan.InitialConditions(gas=gas, box=[1, 1, 1], periodic=False))
     assert not sim.periodic
-    # Self-gravity in a periodic box is refused (not implemented), whichever way it is asked.
+    # Self-gravity in a periodic box is TreePM, whose mesh is a cube: another box is refused.
     evrard = banyan.Scene.load(str(SOURCE / "inputs" / "evrard.yml"))
-    with pytest.raises(banyan.InputError, match="periodic self-gravity"):
+    with pytest.raises(banyan.InputError, match="needs a cube"):
         banyan.Simulation(evrard, output=str(d / "evrard"),
-                          ics=banyan.InitialConditions(gas=gas, box=[1, 1, 1], periodic=True))
+                          ics=banyan.InitialConditions(gas=gas, box=[1, 1, 2], periodic=True))
 
 
 def test_the_sedov_set_up_done_from_python_runs_as_the_generators_bit_for_bit():

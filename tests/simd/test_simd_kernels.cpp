@@ -83,8 +83,10 @@ Cloud make_cloud(std::size_t n, double L, unsigned seed) {
 // ---------------------------------------------------------------------------------------
 
 /// Compares simd::gravity_p2p<T> with the scalar p2p<ScalarOps<T>> sum for targets = sources.
+/// inv_2rs > 0: the short-range form of periodic TreePM, gravity::p2p_short.
 template <class T>
-void check_p2p(const Cloud& c, gravity::SofteningKind kind, double epsilon, std::size_t n_targets) {
+void check_p2p(const Cloud& c, gravity::SofteningKind kind, double epsilon, std::size_t n_targets,
+               double inv_2rs = 0) {
   const std::size_t ns = c.m.size(), ns_pad = padded(ns);
   AlignedVector<T> sx(ns_pad, 0), sy(ns_pad, 0), sz(ns_pad, 0), sm(ns_pad, 0);
   for (std::size_t k = 0; k < ns; ++k)
@@ -92,7 +94,7 @@ void check_p2p(const Cloud& c, gravity::SofteningKind kind, double epsilon, std:
   AlignedVector<T> ax(n_targets, 0), ay(n_targets, 0), az(n_targets, 0), pot(n_targets, 0);
   const auto len = gravity::softening_length(kind, epsilon);
   simd::gravity_p2p(simd::P2PBatch<T>{sx.data(), sy.data(), sz.data(), n_targets, sx.data(), sy.data(),
-                                      sz.data(), sm.data(), ns_pad, kind, len.h, len.h_inv, ax.data(),
+                                      sz.data(), sm.data(), ns_pad, kind, len.h, len.h_inv, inv_2rs, ax.data(),
                                       ay.data(), az.data(), pot.data()});
   const double u = unit_roundoff<T>();
   gravity::with_softening(kind, [&](auto k) {
@@ -103,8 +105,12 @@ void check_p2p(const Cloud& c, gravity::SofteningKind kind, double epsilon, std:
       double sum_ax = 0, sum_ay = 0, sum_az = 0, sum_p = 0;  // S of each component
       for (std::size_t j = 0; j < ns; ++j) {
         T tx = 0, ty = 0, tz = 0, tp = 0;
-        gravity::p2p<O, K>(sx[t] - sx[j], sy[t] - sy[j], sz[t] - sz[j], sm[j], T(len.h), T(len.h_inv), tx, ty,
-                           tz, tp);
+        if (inv_2rs > 0)
+          gravity::p2p_short<O, K>(sx[t] - sx[j], sy[t] - sy[j], sz[t] - sz[j], sm[j], T(len.h), T(len.h_inv),
+                                   T(inv_2rs), tx, ty, tz, tp);
+        else
+          gravity::p2p<O, K>(sx[t] - sx[j], sy[t] - sy[j], sz[t] - sz[j], sm[j], T(len.h), T(len.h_inv), tx, ty,
+                             tz, tp);
         rx += tx, ry += ty, rz += tz, rp += tp;
         sum_ax += std::fabs(tx), sum_ay += std::fabs(ty), sum_az += std::fabs(tz), sum_p += std::fabs(tp);
       }
@@ -135,6 +141,9 @@ BOOST_AUTO_TEST_CASE(p2p_matches_scalar_on_every_target) {
       const Cloud one = make_cloud(1, 1.0, 3);
       check_p2p<double>(one, kind, 0.01, 1);
       check_p2p<double>(c, kind, 0.0, 5);
+      // The short-range form (r_s = 0.3 of the cloud's extent: pairs on both sides of r_s).
+      check_p2p<double>(c, kind, 0.02, 37, 0.5 / 0.3);
+      check_p2p<float>(c, kind, 0.02, 37, 0.5 / 0.3);
     }
   });
 }
@@ -161,6 +170,9 @@ BOOST_AUTO_TEST_CASE(p2p_coincident_and_support_edge_are_finite) {
 BOOST_AUTO_TEST_CASE(m2p_matches_scalar_on_every_target) {
   const Cloud src = make_cloud(150, 0.2, 11);
   const Cloud tgt = make_cloud(45, 0.3, 12);  // 45: not a multiple of the width
+  // Newtonian, then the short-range form of periodic TreePM (r_s = 1: the targets at ~2 r_s)
+  // with the two multipoles at image shifts.
+  for (const double inv_2rs : {0.0, 0.5})
   for (int order = 1; order <= 4; ++order) {
     const gravity::Multipole mp = gravity::p2m(src.x, src.y, src.z, src.m, order);
     // Targets about 2 units away from the multipole.
@@ -172,6 +184,7 @@ BOOST_AUTO_TEST_CASE(m2p_matches_scalar_on_every_target) {
             pot(n_pad, 0);
         for (std::size_t k = 0; k < n; ++k) tx[k] = T(tgt.x[k]), ty[k] = T(tgt.y[k]), tz[k] = T(tgt.z[k]);
         const gravity::Multipole* list[2] = {&mp, &mp};
+        const std::array<double, 3> shifts[2] = {{0.25, 0, 0}, {0, -0.25, 0.125}};
         simd::gravity_m2p(simd::M2PBatch<T>{tx.data(),
                                             ty.data(),
                                             tz.data(),
@@ -180,6 +193,8 @@ BOOST_AUTO_TEST_CASE(m2p_matches_scalar_on_every_target) {
                                             2,
                                             order,
                                             {origin[0], origin[1], origin[2]},
+                                            inv_2rs > 0 ? shifts : nullptr,
+                                            inv_2rs,
                                             ax.data(),
                                             ay.data(),
                                             az.data(),
@@ -188,7 +203,14 @@ BOOST_AUTO_TEST_CASE(m2p_matches_scalar_on_every_target) {
           double rx = 0, ry = 0, rz = 0, rp = 0;
           const double dx = origin[0] + tgt.x[k] - mp.com[0], dy = origin[1] + tgt.y[k] - mp.com[1],
                        dz = origin[2] + tgt.z[k] - mp.com[2];
-          gravity::m2p<ScalarOps<double>>(order, mp, dx, dy, dz, rx, ry, rz, rp);
+          if (inv_2rs > 0) {
+            for (const auto& sh : shifts)
+              gravity::m2p_short<ScalarOps<double>>(order, mp, dx - sh[0], dy - sh[1], dz - sh[2], inv_2rs, rx, ry,
+                                                     rz, rp);
+            rx *= 0.5, ry *= 0.5, rz *= 0.5, rp *= 0.5;  // compared with 2 r below
+          } else {
+            gravity::m2p<ScalarOps<double>>(order, mp, dx, dy, dz, rx, ry, rz, rp);
+          }
           // Two identical multipoles: twice the field. The terms of an order-p expansion are each
           // below the monopole's size; mixed precision also rounds the separations once (1 ulp
           // of T relative to |dx|), so the bound is C (number of terms) u |a_monopole|.
@@ -202,7 +224,7 @@ BOOST_AUTO_TEST_CASE(m2p_matches_scalar_on_every_target) {
           BOOST_TEST(std::fabs(double(pot[k]) - 2 * rp) <= bound * p0);
         }
       };
-      BOOST_TEST_CONTEXT("order " << order) {
+      BOOST_TEST_CONTEXT("order " << order << " inv_2rs " << inv_2rs) {
         run(double{});
         run(float{});
       }
