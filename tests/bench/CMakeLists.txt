@@ -19,3 +19,7 @@ target_compile_options(bench_gravity PRIVATE -Wall -Wextra)
 add_executable(bench_simd bench_simd.cpp)
 target_link_libraries(bench_simd PRIVATE banyan_core benchmark::benchmark)
 target_compile_options(bench_simd PRIVATE -Wall -Wextra -Wno-psabi)
+
+add_executable(bench_periodic bench_periodic.cpp)
+target_link_libraries(bench_periodic PRIVATE banyan_core OpenMP::OpenMP_CXX)
+target_compile_options(bench_periodic PRIVATE -Wall -Wextra)

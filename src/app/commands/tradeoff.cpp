@@ -580,10 +580,13 @@ const char* kHelp =
     "  jobscripts/plot_tradeoff.py when /usr/bin/python3 has matplotlib).\n"
     "  --vary S:k=v1,v2    a knob and its values (repeatable; any scene key: Gravity:theta,\n"
     "                      Gravity:multipole_order, Gravity:opening, Gravity:max_relative_error,\n"
+    "                      Gravity:mesh_side_length, Gravity:a_smooth, Gravity:r_cut_max,\n"
     "                      SPH:kernel, SPH:resolution_eta, SPH:CFL_condition,\n"
     "                      TimeIntegration:global_timestep, Scheduler:precision, Scheduler:simd, ...)\n"
     "  --reference S:k=v   a setting of the reference run (repeatable). Without any: Gravity:solver=direct\n"
-    "                      and Scheduler:precision=double with self-gravity; with hydro, when\n"
+    "                      and Scheduler:precision=double with self-gravity (periodic boxes, TreePM:\n"
+    "                      Gravity:theta=0.2, multipole_order=4, a_smooth=3, mesh_side_length twice the\n"
+    "                      finest run's, at least 48); with hydro, when\n"
     "                      SPH:CFL_condition or TimeIntegration:global_timestep is varied,\n"
     "                      SPH:CFL_condition a quarter of the smallest one. Keys the reference does not\n"
     "                      set keep the scene's values (and -P's).\n"
@@ -669,7 +672,21 @@ int command_tradeoff(const std::vector<std::string>& args) {
     // The converged end of each varied knob: exact forces with self-gravity; with hydro and a
     // varied time-step knob, a quarter of the smallest Courant factor. Kernel and neighbour
     // number have no converged end: the scene's stay (the analytic L1 columns judge them).
-    if (base.modules.self_gravity) {
+    if (base.modules.self_gravity && base.boundary == scene::Boundary::periodic) {
+      // Periodic (TreePM): no direct sum; the converged end of every TreePM knob instead: a
+      // tight geometric tree at order 4, the split 3 mesh cells from the mesh scale (its error
+      // ~1e-5, tests/gravity/test_periodic.cpp) on twice the finest mesh of the runs.
+      long long mesh = base.params.get_int("Gravity", "mesh_side_length");
+      for (const auto& k : knobs)
+        if (k.name() == "Gravity:mesh_side_length")
+          for (const auto& v : k.values) mesh = std::max(mesh, std::stoll(v));
+      reference.push_back("Gravity:opening:geometric");
+      reference.push_back("Gravity:theta:0.2");
+      reference.push_back("Gravity:multipole_order:4");
+      reference.push_back("Gravity:a_smooth:3");
+      reference.push_back("Gravity:mesh_side_length:" + std::to_string(std::max(48LL, std::min(2 * mesh, 512LL))));
+      reference.push_back("Scheduler:precision:double");
+    } else if (base.modules.self_gravity) {
       reference.push_back("Gravity:solver:direct");
       reference.push_back("Scheduler:precision:double");
     }
