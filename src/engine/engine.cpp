@@ -111,9 +111,6 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
     rank_ = mpi::rank();
     ranks_ = mpi::size();
     // What several ranks do not do yet stops here, on every rank alike (the scene is the same).
-    if (scene_.modules.self_gravity && scene_.boundary == scene::Boundary::periodic)
-      throw InputError(scene_.params.origin() + ": periodic self-gravity (TreePM) runs on one rank only as yet; run "
-                       "with one rank (threads: --threads) or Scene:boundary: open");
   }
   drift_every_leaf_ = scene_.params.get_bool("Scheduler", "drift_all");
   dump_tasks_every_ = static_cast<int>(scene_.params.get_int("Scheduler", "dump_tasks"));
@@ -320,7 +317,7 @@ void Engine::refresh_space(IntegerTime ti) {
   if (space_.needs_rebuild(measure, space_.settings().kernel_support_factor)) {
     drift_all(ti);
     rebuild_space(ti);
-    for (auto& m : modules_) m->on_rebuild(space_);
+    for (auto& m : modules_) m->on_rebuild(space_), m->prepare_across_ranks(reducer_);
     last_cost_.clear();  // cells are renumbered: last step's task costs no longer apply
     timers_.rebuilt = true;
     find_active(ti);
@@ -471,6 +468,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
   }
   measure_active(true);  // the force pairs are built on the new smoothing lengths
   exchange_top_cells();   // e.g. the gravity tree's multipoles and the foreign cells its walks open
+  for (auto& m : modules_) m->combine_across_ranks(reducer_);  // e.g. the gravity mesh
 
   // Phase 2: forces, closing kick, new time-steps.
   graph_.clear();
@@ -638,7 +636,7 @@ void Engine::start() {
     // which goes to the owners of its top cells.
     rebuild_space(state_.ti_current);
   }
-  for (auto& m : modules_) m->on_rebuild(space_);
+  for (auto& m : modules_) m->on_rebuild(space_), m->prepare_across_ranks(reducer_);
   last_cost_.clear();
   {
     long long n[2] = {0, 0};

@@ -322,6 +322,13 @@ class Engine {
   particles::Particles particles_;
   /// Several ranks: MPI_COMM_WORLD; one: MPI_COMM_NULL.
   MPI_Comm comm_ = MPI_COMM_NULL;
+  /// The modules' RankReducer: MPI_Allreduce over comm_ (nothing while it is MPI_COMM_NULL).
+  struct Reducer final : RankReducer {
+    const MPI_Comm* comm;
+    explicit Reducer(const MPI_Comm* c) : comm(c) {}
+    void sum(std::span<std::int64_t> values) const override;
+    void max(std::span<double> values) const override;
+  } reducer_{&comm_};
   int rank_ = 0, ranks_ = 1;
   /// Owners of the top cells of owner_grid_ (several ranks), and what is exchanged with whom.
   std::vector<std::int32_t> owner_;

@@ -57,6 +57,16 @@ bool Engine::any_rank(bool value) const {
   return out != 0;
 }
 
+void Engine::Reducer::sum(std::span<std::int64_t> values) const {
+  if (*comm == MPI_COMM_NULL || values.empty()) return;
+  MPI_Allreduce(MPI_IN_PLACE, values.data(), int(values.size()), MPI_INT64_T, MPI_SUM, *comm);
+}
+
+void Engine::Reducer::max(std::span<double> values) const {
+  if (*comm == MPI_COMM_NULL || values.empty()) return;
+  MPI_Allreduce(MPI_IN_PLACE, values.data(), int(values.size()), MPI_DOUBLE, MPI_MAX, *comm);
+}
+
 double Engine::max_over_ranks(double value) const {
   if (comm_ == MPI_COMM_NULL) return value;
   double out = value;

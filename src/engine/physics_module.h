@@ -10,6 +10,7 @@
 #pragma once
 
 #include <array>
+#include <cstdint>
 #include <span>
 #include <string>
 #include <vector>
@@ -66,6 +67,16 @@ struct StepTasks {
 enum class CrossRead {
   forces,   ///< the force graph, after the density pass (add_tasks' tasks)
   wake_up,  ///< add_post_timestep_tasks' tasks, after the force graph
+};
+
+/// What the engine gives a module to combine values over the ranks of a run (MPI_Allreduce in
+/// place; nothing on one rank). Collective: every rank makes the same calls in the same order.
+class RankReducer {
+ public:
+  virtual ~RankReducer() = default;
+  /// Integer sums: exact, so the same bits whatever the number of ranks.
+  virtual void sum(std::span<std::int64_t> values) const = 0;
+  virtual void max(std::span<double> values) const = 0;
 };
 
 class PhysicsModule {
@@ -137,6 +148,12 @@ class PhysicsModule {
   virtual void on_parameters_changed(const scene::Scene& scene) { (void)scene; }
   /// Called after the space was rebuilt (cells renumbered, particles re-sorted).
   virtual void on_rebuild(const space::Space& space) { (void)space; }
+  /// After on_rebuild, on every rank: values over all ranks a module keeps until the next
+  /// rebuild (e.g. the largest particle mass).
+  virtual void prepare_across_ranks(const RankReducer& reducer) { (void)reducer; }
+  /// After the pre-force graph, before the force graph, on every rank: what the force tasks
+  /// read summed over the ranks (e.g. the gravity mesh's density).
+  virtual void combine_across_ranks(const RankReducer& reducer) { (void)reducer; }
 };
 
 }  // namespace banyan::engine

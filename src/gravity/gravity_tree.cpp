@@ -463,6 +463,11 @@ bool GravityTree::pack_summary(CellIndex top, std::vector<std::byte>& out) const
   put_bytes(out, mp.com);
   put_bytes(out, mp.r_max);
   for (int k = 0; k < moment_count(mp.order + 1); ++k) put_bytes(out, mp.traceless[std::size_t(k)]);
+  // Periodic runs: the short-range M2P reads the trace-full moments and their traces.
+  if (mesh_) {
+    for (int k = 0; k < moment_count(mp.order); ++k) put_bytes(out, mp.moments[std::size_t(k)]);
+    put_bytes(out, mp.traces);
+  }
   put_bytes(out, top_target_[std::size_t(top)]);
   return true;
 }
@@ -479,6 +484,10 @@ void GravityTree::unpack_summary(CellIndex top, std::span<const std::byte> in) {
   mp.com = take_bytes<std::array<double, 3>>(in, what);
   mp.r_max = take_bytes<double>(in, what);
   for (int k = 0; k < moment_count(mp.order + 1); ++k) mp.traceless[std::size_t(k)] = take_bytes<double>(in, what);
+  if (mesh_) {
+    for (int k = 0; k < moment_count(mp.order); ++k) mp.moments[std::size_t(k)] = take_bytes<double>(in, what);
+    mp.traces = take_bytes<decltype(mp.traces)>(in, what);
+  }
   top_target_[std::size_t(top)] = take_bytes<TopTarget>(in, what);
   if (!in.empty()) throw std::runtime_error("a gravity summary is longer than expected");
   top_root_[std::size_t(top)] = top_summary_[std::size_t(top)] = add_foreign_node(node, mp, ForeignCell{});
@@ -495,7 +504,19 @@ bool GravityTree::needs(CellIndex source, CellIndex target) const {
   // As walk_leaf sets it for a leaf whose active particles all have a previous |a|.
   tg.adaptive = adaptive && t.a_min > 0;
   tg.theta = adaptive ? settings_.first_step_theta : settings_.theta;
-  return !accept(cell_nodes_[std::size_t(root)], tg);
+  const TreeNode& node = cell_nodes_[std::size_t(root)];
+  if (!mesh_) return !accept(node, tg);
+  // Periodic: as the walk decides at the top (beyond r_cut: never read; several images
+  // within r_cut: opened; one: accepted or opened at its image).
+  std::array<double, 3> shift{};
+  switch (images(node, tg, shift)) {
+    case Images::beyond_cut:
+      return false;
+    case Images::several:
+      return true;
+    default:
+      return !accept_shifted(node, tg, shift);
+  }
 }
 
 void GravityTree::pack_whole(const space::Space& space, CellIndex top, std::vector<std::byte>& out) const {
@@ -867,11 +888,23 @@ bool GravityTree::accept_shifted(const TreeNode& node, const Target& t, const st
   return accept(moved, t);
 }
 
-void GravityTree::solve_mesh() {
+void GravityTree::prepare_mesh(double m_max, std::int64_t n) {
+  if (mesh_) mesh_->set_mass_unit(m_max, n);
+}
+
+void GravityTree::assign_mesh() {
   if (!mesh_) return;
   mesh_->clear();
   mesh_->assign({x_.data(), local_buffer_}, {y_.data(), local_buffer_}, {z_.data(), local_buffer_},
                 {m_.data(), local_buffer_});
+}
+
+std::span<std::int64_t> GravityTree::mesh_sums() {
+  return mesh_ ? mesh_->mass_sums() : std::span<std::int64_t>{};
+}
+
+void GravityTree::solve_mesh() {
+  if (!mesh_) return;
   mesh_mass_ = mesh_->total_mass();
   mesh_->solve();
 }
@@ -1128,7 +1161,13 @@ void GravityTree::compute_all(const space::Space& space, particles::Particles& p
                               timestep::IntegerTime ti) {
   if (!matches(space)) on_rebuild(space);
   for (CellIndex t : space.top_cells()) build(space, particles, t, ti);
-  solve_mesh();
+  if (mesh_) {
+    double m_max = 0;
+    for (std::size_t k = 0; k < local_buffer_; ++k) m_max = std::max(m_max, m_[k]);
+    prepare_mesh(m_max, std::int64_t(local_buffer_));
+    assign_mesh();
+    solve_mesh();
+  }
   // As the engine's init_forces: the active particles' accumulators start from zero (after
   // build(), which read their previous accelerations).
   for (auto& store : particles.species)

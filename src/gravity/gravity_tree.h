@@ -252,8 +252,15 @@ class GravityTree {
   /// Particles of the foreign top cells held whole (after an exchange).
   std::size_t foreign_particles() const { return x_.size() - local_buffer_; }
 
-  /// Periodic runs: the mesh part (the "grav_mesh" task): assigns every gathered local particle
-  /// and solves. Needs build() of every local top cell. (Several ranks: not yet.)
+  // Periodic runs: the mesh part (gravity/mesh.h).
+  /// The mesh's fixed-point mass unit for particles of mass at most m_max, n in all (of every rank).
+  void prepare_mesh(double m_max, std::int64_t n);
+  /// The "grav_mesh_assign" task: every gathered local particle onto the mesh (after build() of
+  /// every local top cell).
+  void assign_mesh();
+  /// The mass mesh in fixed point, to be summed over ranks between assign_mesh and solve_mesh.
+  std::span<std::int64_t> mesh_sums();
+  /// The "grav_mesh" task: the potential and accelerations of the (summed) mass mesh.
   void solve_mesh();
   /// The mesh of a periodic run (null otherwise).
   const PeriodicMesh* mesh() const { return mesh_.get(); }

@@ -103,35 +103,49 @@ PeriodicMesh::~PeriodicMesh() {
   fftw_free(work_k_);
 }
 
-void PeriodicMesh::clear() { std::memset(density_, 0, sizeof(double) * std::size_t(n3_)); }
+void PeriodicMesh::set_mass_unit(double m_max, std::int64_t n) {
+  if (!(m_max > 0) || n < 1) {
+    unit_ = 1;  // nothing to assign
+    return;
+  }
+  // 2^e >= 64 m_max n: every sum of n masses fits in 2^56 units, 2^63 holds 128 times that.
+  const int e = static_cast<int>(std::ceil(std::log2(m_max * static_cast<double>(n)))) + 6;
+  unit_ = std::ldexp(1.0, e - 62);
+}
+
+void PeriodicMesh::clear() { mass_.assign(std::size_t(n3_), 0); }
 
 void PeriodicMesh::assign(std::span<const double> x, std::span<const double> y, std::span<const double> z,
                           std::span<const double> m) {
-  const double rho_per_mass = cell_inv_ * cell_inv_ * cell_inv_;
+  if (!(unit_ > 0)) throw std::logic_error("PeriodicMesh::assign before set_mass_unit");
+  const double per_unit = 1 / unit_;  // a power of two: exact
   const int w = settings_.assignment == MeshAssignment::cic ? 2 : 3;
   for (std::size_t a = 0; a < m.size(); ++a) {
     const Weights wx = weights(settings_.assignment, x[a] * cell_inv_);
     const Weights wy = weights(settings_.assignment, y[a] * cell_inv_);
     const Weights wz = weights(settings_.assignment, z[a] * cell_inv_);
-    const double rho = m[a] * rho_per_mass;
+    const double units = m[a] * per_unit;
     for (int i = 0; i < w; ++i) {
       const int ii = wrap(wx.first + i, n_);
       for (int j = 0; j < w; ++j) {
         const int jj = wrap(wy.first + j, n_);
-        const double wij = rho * wx.w[i] * wy.w[j];
-        for (int k = 0; k < w; ++k) density_[index(ii, jj, wrap(wz.first + k, n_))] += wij * wz.w[k];
+        const double wij = units * wx.w[i] * wy.w[j];
+        for (int k = 0; k < w; ++k)
+          mass_[std::size_t(index(ii, jj, wrap(wz.first + k, n_)))] += std::llround(wij * wz.w[k]);
       }
     }
   }
 }
 
 double PeriodicMesh::total_mass() const {
-  double s = 0;
-  for (long long i = 0; i < n3_; ++i) s += density_[i];
-  return s * cell_ * cell_ * cell_;
+  std::int64_t s = 0;
+  for (const std::int64_t v : mass_) s += v;
+  return static_cast<double>(s) * unit_;
 }
 
 void PeriodicMesh::solve() {
+  const double rho_per_unit = unit_ * cell_inv_ * cell_inv_ * cell_inv_;
+  for (long long i = 0; i < n3_; ++i) density_[i] = static_cast<double>(mass_[std::size_t(i)]) * rho_per_unit;
   fftw_execute_dft_r2c(static_cast<fftw_plan>(forward_), density_, reinterpret_cast<fftw_complex*>(density_k_));
   const int nz = n_ / 2 + 1;
   const double k_unit = 2 * std::numbers::pi / settings_.box;

@@ -13,12 +13,19 @@
 // G is not applied (as every gravity formula here). The zero mode is dropped: the mean density
 // is neutralised by a uniform background, as in Ewald summation (Hernquist et al. 1991).
 //
+// The masses are summed on the mesh in fixed point (int64 multiples of a mass unit, a power of
+// two from the largest particle mass and the particle count, with 64x headroom, so 2^-56 of the
+// total mass: ~1e-11 of a particle's mass at 10^6 particles): integer sums do not depend on
+// their order, so one rank's mesh and the sum of several ranks' are the same bits
+// (Scheduler:deterministic) and threads may assign in any order.
+//
 // Engine-free: the SelfGravity module runs solve() as the "grav_mesh" task once the tree has
 // gathered the particles, and the walks add interpolate() for their targets.
 #pragma once
 
 #include <complex>
 #include <cstddef>
+#include <cstdint>
 #include <span>
 #include <string>
 #include <vector>
@@ -51,18 +58,20 @@ class PeriodicMesh {
 
   const MeshSettings& settings() const { return settings_; }
 
-  /// Begins a solve: the density mesh set to zero.
+  /// The fixed-point mass unit for particles of mass at most m_max, n of them in all.
+  void set_mass_unit(double m_max, std::int64_t n);
+  /// Begins a solve: the mass mesh set to zero.
   void clear();
   /// Assigns masses at positions inside the box (periodic images for the others).
   void assign(std::span<const double> x, std::span<const double> y, std::span<const double> z,
               std::span<const double> m);
-  /// The density mesh (N^3, row-major: x slowest), e.g. to sum it over ranks before solve().
-  std::span<double> density() { return {density_, std::size_t(n3_)}; }
-  /// The potential and acceleration meshes from the density mesh.
+  /// The mass mesh in fixed point (N^3, row-major: x slowest), to sum over ranks before solve().
+  std::span<std::int64_t> mass_sums() { return {mass_.data(), mass_.size()}; }
+  /// The potential and acceleration meshes from the mass mesh.
   void solve();
   /// Long-range field at a point, interpolated with the assignment's weights (after solve()).
   MeshField interpolate(double x, double y, double z) const;
-  /// Total mass assigned since clear().
+  /// Total mass on the mesh (assigned since clear(), summed over ranks where that was done).
   double total_mass() const;
 
  private:
@@ -70,6 +79,8 @@ class PeriodicMesh {
   int n_ = 0;
   long long n3_ = 0, nk_ = 0;
   double cell_ = 0, cell_inv_ = 0;
+  double unit_ = 0;                   ///< fixed-point mass unit
+  std::vector<std::int64_t> mass_;    ///< assigned mass / unit_ per mesh point
   double* density_ = nullptr;
   double* fields_[4] = {nullptr, nullptr, nullptr, nullptr};  ///< phi, ax, ay, az
   std::complex<double>* density_k_ = nullptr;

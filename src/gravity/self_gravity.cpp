@@ -1,5 +1,6 @@
 #include "gravity/self_gravity.h"
 
+#include <algorithm>
 #include <cmath>
 #include <iostream>
 #include <limits>
@@ -38,6 +39,8 @@ void SelfGravity::register_task_types(engine::TaskRegistry& registry) {
     foreign_ready_type_ = registry.register_type("grav_foreign_ready", [](const engine::Task&, int) {});
   }
   if (tree_.settings().periodic) {
+    mesh_assign_type_ =
+        registry.register_type("grav_mesh_assign", [this](const engine::Task&, int) { tree_.assign_mesh(); });
     mesh_type_ = registry.register_type("grav_mesh", [this](const engine::Task&, int) { tree_.solve_mesh(); });
   }
   if (seeds()) {
@@ -55,12 +58,44 @@ bool SelfGravity::seeds() const {
 std::vector<std::string> SelfGravity::task_type_names() const {
   std::vector<std::string> names = {build_name(tree_.settings().solver), force_name(tree_.settings().solver)};
   if (fetches_foreign()) names.insert(names.end(), {"grav_foreign_tree", "grav_foreign_ready"});
-  if (tree_.settings().periodic) names.push_back("grav_mesh");
+  if (tree_.settings().periodic) names.insert(names.end(), {"grav_mesh_assign", "grav_mesh"});
   if (seeds()) names.push_back("grav_seed");
   return names;
 }
 
-void SelfGravity::on_rebuild(const space::Space& space) { tree_.on_rebuild(space); }
+void SelfGravity::on_rebuild(const space::Space& space) {
+  space_ = &space;
+  tree_.on_rebuild(space);
+}
+
+void SelfGravity::prepare_across_ranks(const engine::RankReducer& reducer) {
+  if (!tree_.settings().periodic || !space_) return;
+  // The mesh's fixed-point unit, the same on every rank: from the largest mass and the count
+  // of particles, over the ranks (exact: a maximum and an integer sum).
+  double m_max = 0;
+  std::int64_t n = 0;
+  for (const auto& store : particles_.species) {
+    if (store.empty()) continue;
+    const double* m = store.data<double>(Field::masses);
+    // The particles this rank owns: those of its top cells (a rank also holds proxies).
+    for (auto top : space_->top_cells()) {
+      if (!space_->is_local(top)) continue;
+      const auto& c = space_->cells()[top];
+      const int s = int(&store - particles_.species.data());
+      for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) m_max = std::max(m_max, m[i]);
+      n += std::int64_t(c.count[s]);
+    }
+  }
+  std::int64_t counts[1] = {n};
+  double maxima[1] = {m_max};
+  reducer.sum(counts);
+  reducer.max(maxima);
+  tree_.prepare_mesh(maxima[0], counts[0]);
+}
+
+void SelfGravity::combine_across_ranks(const engine::RankReducer& reducer) {
+  if (tree_.settings().periodic) reducer.sum(tree_.mesh_sums());
+}
 
 void SelfGravity::add_pre_force_tasks(engine::StepTasks& step) {
   space_ = &step.space;
@@ -70,10 +105,11 @@ void SelfGravity::add_pre_force_tasks(engine::StepTasks& step) {
   // The tree: this rank's top cells (the others' come from their owners); the direct sum's
   // gathering: every particle held.
   const bool all = tree_.settings().solver == Solver::direct;
-  // Periodic runs: the mesh (assignment of every gathered particle, FFTs) after every build.
+  // Periodic runs: the mesh assignment of every local particle after every build (on every
+  // rank, with particles or not: the ranks' meshes are summed before the force graph).
   const bool periodic = tree_.settings().periodic;
   const engine::TaskId mesh =
-      periodic ? step.graph.add_task(mesh_type_, -1, -1, 0, 10.0 * double(particles_.total())) : -1;
+      periodic ? step.graph.add_task(mesh_assign_type_, -1, -1, 0, 27.0 * double(particles_.total())) : -1;
   for (auto top : step.space.top_cells())
     if (cells[top].size() && (all || step.space.is_local(top))) {
       const auto t = step.graph.add_task(build_type_, top, -1, 0, double(cells[top].size()));
@@ -90,6 +126,12 @@ void SelfGravity::add_tasks(engine::StepTasks& step) {
   // Several ranks: every walk may read every fetched foreign top cell, built first (one task
   // each, joined by one empty task so that the walks need one dependency, not one per cell).
   engine::TaskId foreign_ready = -1;
+  // Periodic runs: the mesh's FFTs (of the mass summed over the ranks) before every walk.
+  engine::TaskId mesh = -1;
+  if (tree_.settings().periodic && !step.active_leaves.empty()) {
+    const double n3 = std::pow(double(tree_.settings().mesh_side), 3);
+    mesh = step.graph.add_task(mesh_type_, -1, -1, 0, 50.0 * n3 * std::log2(n3));
+  }
   if (!direct && !tree_.fetched().empty() && !step.active_leaves.empty()) {
     foreign_ready = step.graph.add_task(foreign_ready_type_);
     for (auto top : tree_.fetched()) {
@@ -105,6 +147,7 @@ void SelfGravity::add_tasks(engine::StepTasks& step) {
     // Other modules (SPH force tasks) accumulate into the same particles: lock the leaf.
     step.graph.add_write(t, leaf);
     if (foreign_ready >= 0) step.graph.add_dependency(foreign_ready, t);
+    if (mesh >= 0) step.graph.add_dependency(mesh, t);
     // The adaptive criterion's first step: |a| estimated by a geometric walk first (writes only
     // the tree's copy of the leaf, so it needs no lock and nothing but the builds, already run).
     if (seeds() && tree_.needs_seed(leaf)) {

@@ -40,6 +40,10 @@ class SelfGravity final : public engine::PhysicsModule {
   /// potential; inactive particles' potentials date from their last active step.
   double potential_energy(const particles::Particles& particles) const override;
   void on_rebuild(const space::Space& space) override;
+  /// Periodic runs: the mesh's mass unit from every rank's particles.
+  void prepare_across_ranks(const engine::RankReducer& reducer) override;
+  /// Periodic runs: the mass meshes of the ranks summed (before the "grav_mesh" FFTs).
+  void combine_across_ranks(const engine::RankReducer& reducer) override;
   bool reads_every_cell() const override { return true; }
   /// Gravity:theta and Gravity:max_relative_error may change between steps: the next walks
   /// use them (the tree is laid out again at the next step).
@@ -70,7 +74,7 @@ class SelfGravity final : public engine::PhysicsModule {
   /// Tree solver on several ranks: foreign top cells arrive whole and are built here.
   bool fetches_foreign() const;
   engine::TaskTypeId build_type_ = 0, force_type_ = 0, seed_type_ = 0, foreign_type_ = 0, foreign_ready_type_ = 0,
-                     mesh_type_ = 0;
+                     mesh_type_ = 0, mesh_assign_type_ = 0;
   double cells_weight(space::CellIndex top) const { return double(tree_.particles_in(top)); }
   /// The tree's top cells as the engine exchanges them between ranks.
   struct Exchange final : domain::TopCellData {

@@ -147,6 +147,10 @@ BOOST_AUTO_TEST_CASE(hydrodynamics_on_2_and_3_ranks_writes_the_one_rank_snapshot
       {"inputs/plummer.yml", "-P InitialConditions:n:1000 -P TimeIntegration:time_end:0.5 -P Snapshots:delta_time:0.25"},
       {"inputs/plummer.yml", "-P InitialConditions:n:1000 -P TimeIntegration:time_end:0.25 -P Snapshots:delta_time:0.125 "
                              "-P Gravity:solver:direct"},
+      // Periodic self-gravity (TreePM): the ranks' meshes summed in fixed point (the same bits
+      // as one rank's), the short-range tree across ranks at the nearest images.
+      {"inputs/jeans.yml", "-P InitialConditions:n:12 -P InitialConditions:amplitude:0.05 -P TimeIntegration:time_end:0.1 "
+                           "-P Snapshots:delta_time:0.05"},
   };
   auto dir = scratch_dir("mpi_bitwise");
   for (std::size_t k = 0; k < cases.size(); ++k) {
@@ -548,10 +552,4 @@ BOOST_AUTO_TEST_CASE(bad_input_on_two_ranks_exits_2_with_one_message) {
                st);
   BOOST_TEST(st == 2, out);
   BOOST_TEST(count(out, "no_ics.hdf5") == 1, out);
-  // Periodic self-gravity (TreePM) is one rank only as yet: refused on every rank, once.
-  std::ofstream(dir / "jeans.yml") << "Scene:\n  hydro: true\n  self_gravity: true\nSPH:\n  eos: isothermal\n"
-                                      "TimeIntegration:\n  time_end: 0.1\nInitialConditions:\n  generator: jeans\n  n: 8\n";
-  out = mpirun(2, "run " + (dir / "jeans.yml").string() + " --output " + (dir / "jeans").string(), st);
-  BOOST_TEST(st == 2, out);
-  BOOST_TEST(count(out, "periodic self-gravity (TreePM) runs on one rank only") == 1, out);
 }

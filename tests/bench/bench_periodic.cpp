@@ -6,9 +6,10 @@
 // The box: unit cube, N particles (default 10^6) of equal mass, half uniform and half in 64
 // Plummer clumps of scale 0.01 (seed 1), as a cosmological box at late times. Every particle
 // active; one force computation per setting, serially (one thread: GravityTree::build of every
-// top cell, solve_mesh, compute_leaf of every leaf, each timed). Errors |a - a_ref| / |a_ref| at
+// top cell, assign_mesh and solve_mesh (timed at their second call: a run keeps its mesh's memory), compute_leaf
+// of every leaf, each timed). Errors |a - a_ref| / |a_ref| at
 // T (default 1000) random particles:
-//  - periodic: against an Ewald sum (alpha = 8 / L: the nearest image in real space, where the
+//  - periodic: against an Ewald sum of the softened pairs (alpha = 8 / L: the nearest image in real space, where the
 //    next image's erfc(4) = 1.5e-8; |k| <= 13 (2 pi / L) in Fourier space, structure factors
 //    built by recurrence), computed once with OpenMP and kept in the reference file (default
 //    periodic_reference_N_T.bin);
@@ -73,6 +74,7 @@ Box clustered(std::size_t n) {
 std::vector<std::array<double, 3>> ewald(const Box& b, const std::vector<std::size_t>& targets) {
   const std::size_t n = b.m.size(), nt = targets.size();
   const double alpha = 8.0;
+  const SofteningLength len = softening_length(SofteningKind::wendland_c2, 1e-4);
   std::vector<std::array<double, 3>> a(nt, {0, 0, 0});
 #pragma omp parallel for schedule(dynamic, 8)
   for (std::size_t t = 0; t < nt; ++t) {
@@ -83,7 +85,14 @@ std::vector<std::array<double, 3>> ewald(const Box& b, const std::vector<std::si
       double d[3] = {b.x[i] - b.x[j], b.y[i] - b.y[j], b.z[i] - b.z[j]};
       for (double& c : d) c -= std::nearbyint(c);
       const double r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2], r = std::sqrt(r2), ar = alpha * r;
-      const double g = b.m[j] * (std::erfc(ar) + 2 * ar / std::sqrt(kPi) * std::exp(-ar * ar)) / (r2 * r);
+      double g = b.m[j] * (std::erfc(ar) + 2 * ar / std::sqrt(kPi) * std::exp(-ar * ar)) / (r2 * r);
+      // The runs' softening (Wendland C2, support 3e-4 << L): the softened pair minus the
+      // Newtonian one, at the nearest image only.
+      if (r2 < 9e-8) {
+        double phi = 0, f = 0;
+        softened_kernel<ScalarOps<double>>(WendlandC2{}, r2, len.h, len.h_inv, phi, f);
+        g += b.m[j] * (f - 1 / (r2 * r));
+      }
       s[0] -= g * d[0], s[1] -= g * d[1], s[2] -= g * d[2];
     }
     a[t] = {s[0], s[1], s[2]};
@@ -174,7 +183,12 @@ Result run(const Box& b, const std::vector<std::size_t>& targets, const std::vec
   using clock = std::chrono::steady_clock;
   auto t0 = clock::now();
   for (auto top : space.top_cells()) tree.build(space, p, top, 0);
+  const auto t_built = clock::now();
+  tree.prepare_mesh(1.0 / double(n), std::int64_t(n));
+  tree.assign_mesh();
+  tree.solve_mesh();  // once untimed: the mesh's pages are touched (a run keeps its mesh)
   auto t1 = clock::now();
+  tree.assign_mesh();
   tree.solve_mesh();
   auto t2 = clock::now();
   for (std::size_t i = 0; i < s.size(); ++i) {
@@ -195,7 +209,7 @@ Result run(const Box& b, const std::vector<std::size_t>& targets, const std::vec
   }
   std::sort(e.begin(), e.end());
   auto sec = [](auto a, auto b) { return std::chrono::duration<double>(b - a).count(); };
-  return {e[e.size() / 2], e[std::size_t(0.99 * double(e.size() - 1))], e.back(), sec(t0, t1), sec(t1, t2),
+  return {e[e.size() / 2], e[std::size_t(0.99 * double(e.size() - 1))], e.back(), sec(t0, t_built), sec(t1, t2),
           sec(t2, t3)};
 }
 

@@ -7,8 +7,9 @@
 //            - 4 pi / L^3 sum_{k != 0} k / k^2 exp(-k^2 / 4 alpha^2) sin(k.r),
 //     phi(r) = -sum_n erfc(alpha r_n) / r_n - 4 pi / L^3 sum_k exp(-k^2 / 4 alpha^2) / k^2 cos(k.r)
 //              + pi / (alpha^2 L^3),
-// with alpha = 10 / L: the real-space sum is the nearest image alone (the next images lie beyond
-// L/2, where erfc(5) = 1.5e-12) and the Fourier sum runs to |k_d| <= 18 (2 pi / L) (the first
+// the softened pair instead of the Newtonian one within the softening support (nearest image;
+// the runs' Wendland C2 of epsilon = 1e-4), with alpha = 10 / L: the real-space sum is the
+// nearest image alone (the next images lie beyond L/2, where erfc(5) = 1.5e-12) and the Fourier sum runs to |k_d| <= 18 (2 pi / L) (the first
 // term left out is exp(-pi^2 18^2 / 100) = 1e-14). The Fourier part is computed through the
 // structure factors S(k) = sum_j m_j exp(i k.x_j) (O(N N_k)), so the reference is exact to ~1e-10
 // for the sizes here. It is checked against the Madelung constant of the simple cubic lattice.
@@ -33,6 +34,8 @@ using particles::Field;
 namespace {
 
 constexpr double kPi = std::numbers::pi;
+/// The softening of every run here (Wendland C2, Plummer-equivalent length).
+constexpr double kEpsilon = 1e-4;
 
 struct Points {
   std::vector<double> x, y, z, m;
@@ -56,9 +59,18 @@ Field3 ewald(const Points& p, double L) {
       for (double& c : d) c -= L * std::nearbyint(c / L);
       const double r = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
       const double ar = alpha * r;
-      const double g = (std::erfc(ar) + 2 * ar / std::sqrt(kPi) * std::exp(-ar * ar)) / (r * r * r);
+      double g = (std::erfc(ar) + 2 * ar / std::sqrt(kPi) * std::exp(-ar * ar)) / (r * r * r);
+      double phi = -std::erfc(ar) / r;
+      // The runs' softening (Wendland C2 of support 3 epsilon << L): the softened pair minus the
+      // Newtonian one, at the nearest image.
+      const SofteningLength len = softening_length(SofteningKind::wendland_c2, kEpsilon);
+      if (r < len.h) {
+        double phi_soft = 0, f_soft = 0;
+        softened_kernel<ScalarOps<double>>(WendlandC2{}, r * r, len.h, len.h_inv, phi_soft, f_soft);
+        g += f_soft - 1 / (r * r * r), phi += phi_soft + 1 / r;
+      }
       f.ax[i] -= p.m[j] * g * d[0], f.ay[i] -= p.m[j] * g * d[1], f.az[i] -= p.m[j] * g * d[2];
-      f.pot[i] -= p.m[j] * std::erfc(ar) / r;
+      f.pot[i] += p.m[j] * phi;
     }
   // Fourier space, half of the k vectors (k and -k give the same term).
   const int h_max = 18;
@@ -112,7 +124,7 @@ particles::Particles particles_of(const Points& p) {
   return out;
 }
 
-GravitySettings periodic_settings(int mesh, double theta = 0.5, double eps = 1e-4) {
+GravitySettings periodic_settings(int mesh, double theta = 0.5, double eps = kEpsilon) {
   GravitySettings s;
   s.periodic = true;
   s.box = 1;
