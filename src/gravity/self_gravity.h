@@ -12,10 +12,11 @@
 // Several ranks: the tree solver builds the local top cells only and the engine exchanges the
 // rest (top_cell_data(): every top-level multipole, the foreign top cells a local walk may open
 // whole); the direct sum holds a copy of every particle on every rank.
-// Periodic boxes (Scene:boundary periodic): TreePM. Phase 1 adds one "grav_mesh" task after the
-// builds (gravity/mesh.h: assignment, FFTs); the walks of phase 2 sum the short-range force and
-// add the mesh's long-range one (gravity/gravity_tree.h). One rank only, as yet (the engine
-// refuses several). Gravity:adaptive_softening is refused by the scene (scene::Scene::from) until it exists.
+// Periodic boxes (Scene:boundary periodic): TreePM. Phase 1 adds a "grav_mesh_assign" task after
+// the builds (gravity/mesh.h, the local particles' mass in fixed point); between the graphs the
+// engine sums the ranks' meshes (combine_across_ranks); phase 2's "grav_mesh" task solves it
+// (FFTs) before the walks, which sum the short-range force and add the mesh's long-range one
+// (gravity/gravity_tree.h). Gravity:adaptive_softening is refused by the scene (scene::Scene::from) until it exists.
 #pragma once
 
 #include "engine/physics_module.h"

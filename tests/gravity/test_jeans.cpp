@@ -7,14 +7,14 @@
 // Here c_s^2 k^2 = 2 and 1/2 times 4 pi G rho0: omega = 3.5449 and gamma = 2.5066. The amplitude
 // is measured at every step as 2 sum m cos(k x) / M and fitted (least squares over the rate).
 //
-// Resolution: 24^3 particles (24 per wavelength) on a cubic lattice, mesh 32, to t = 1 (128
-// steps, ~10 s each run on 2 threads). Quintic-spline SPH kernel: on a cubic lattice the SPH
+// Resolution: 24^3 particles (24 per wavelength) on a cubic lattice, mesh 48 (a multiple of the
+// lattice's 24: no aliasing beat, README), to t = 1 (128 steps, ~10 s each run on 2 threads). Quintic-spline SPH kernel: on a cubic lattice the SPH
 // pressure gradient carries a lattice error that does not fall with resolution (the discrete
 // kernel-gradient sum is not -I there): measured at t = 0 the cubic spline's acceleration is
 // 0.88 of -grad(P)/rho at 16, 24, 32 and 48 particles per wavelength (so its sound speed is 6 %
 // low and the stable omega 13 % low), the quintic spline's 1.036 (the Wendland C2's 0.96). With
-// the quintic spline measured omega = 3.65 (+3.0 %) and gamma = 2.43 (-3.1 %) at 24^3; at 16^3
-// +4.0 % and -4.5 %. Bound: 5 % (the issue's), which a missing mesh (no long-range force: the
+// the quintic spline measured omega = 3.636 (+2.6 %) and gamma = 2.432 (-3.0 %) at 24^3 (with a
+// 32^3 mesh 3.640 and 2.429: the SPH lattice error dominates); at 16^3 +4.0 % and -4.5 %. Bound: 5 % (the issue's), which a missing mesh (no long-range force: the
 // mode is L long) or a wrong G in either part exceeds many times over.
 #define BOOST_TEST_MODULE gravity_jeans
 #include <boost/test/unit_test.hpp>
@@ -40,7 +40,7 @@ Series run_jeans(double sound_speed, const std::string& name) {
   const std::string yaml =
       "Scene:\n  hydro: true\n  self_gravity: true\n  boundary: periodic\nPhysicalConstants:\n  G: 1\n"
       "SPH:\n  eos: isothermal\n  isothermal_sound_speed: " + std::to_string(sound_speed) +
-      "\n  kernel: quintic_spline\nGravity:\n  mesh_side_length: 32\n  softening_length: 0.005\n"
+      "\n  kernel: quintic_spline\nGravity:\n  mesh_side_length: 48\n  softening_length: 0.005\n"
       "TimeIntegration:\n  time_end: 1.0\nInitialConditions:\n  generator: jeans\n  n: 24\n  amplitude: 0.005\n"
       "Snapshots:\n  delta_time: 1e300\nRestarts:\n  enable: false\n";
   scene::Scene scene = scene::Scene::from(scene::Parameters::from_string(yaml, "jeans test scene"));
