@@ -362,10 +362,16 @@ class Engine {
   double top_cells_summarised_ = 0;
   bool begun_ = false;
   long long total_particles_now_ = -1;  ///< particles over all ranks at the last step (synchronised())
-  /// Marks leaf `c` changed (drift tasks run concurrently: an atomic store).
-  void mark_changed(space::CellIndex c) {
-    if (comm_ != MPI_COMM_NULL) std::atomic_ref<std::uint8_t>(changed_cell_[std::size_t(c)]).store(1, std::memory_order_relaxed);
+  /// changed_cell_ bits: kDrifted, the leaf was drifted (its drift fields changed); kChanged,
+  /// anything else of it may have (kicks, forces, bins, wake-ups).
+  static constexpr std::uint8_t kDrifted = 1, kChanged = 2;
+  /// Marks leaf `c` changed (tasks run concurrently: an atomic or).
+  void mark_changed(space::CellIndex c, std::uint8_t how = kChanged) {
+    if (comm_ != MPI_COMM_NULL)
+      std::atomic_ref<std::uint8_t>(changed_cell_[std::size_t(c)]).fetch_or(how, std::memory_order_relaxed);
   }
+  /// The fields a drift changes: the coordinates and the modules' fields_drifted().
+  std::vector<particles::Field> drift_fields_;
   /// statistics_at()'s copy of the fields it reads, kept between rows.
   mutable particles::Particles statistics_copy_;
   /// The fields predict() changes, kept while a snapshot is written from the predicted particles.

@@ -371,10 +371,22 @@ void Engine::sync_proxies(Sync what) {
   const std::span<const particles::Field> fields = what == Sync::for_forces    ? std::span(force_fields_)
                                                   : what == Sync::for_wake_up ? std::span(wake_up_fields_)
                                                                               : std::span<const particles::Field>{};
-  exchange_bytes_ += double(domain::sync_proxies(
-      particles_, space_, proxies_, comm_,
-      what == Sync::everything ? std::span<const std::uint8_t>{} : std::span<const std::uint8_t>(changed_cell_),
-      &exchange_wait_seconds_, fields, what != Sync::states));
+  if (what == Sync::changed) {
+    // The step's end: every field of the leaves that changed otherwise, and of those that were
+    // only drifted what the drift changed (the rest of them is as the last step end sent it).
+    std::vector<std::uint8_t> whole(changed_cell_.size()), drifted(changed_cell_.size());
+    for (std::size_t c = 0; c < changed_cell_.size(); ++c)
+      whole[c] = (changed_cell_[c] & kChanged) != 0, drifted[c] = changed_cell_[c] == kDrifted;
+    exchange_bytes_ += double(domain::sync_proxies(particles_, space_, proxies_, comm_, whole,
+                                                   &exchange_wait_seconds_, {}, true));
+    exchange_bytes_ += double(domain::sync_proxies(particles_, space_, proxies_, comm_, drifted,
+                                                   &exchange_wait_seconds_, drift_fields_, true));
+  } else {
+    exchange_bytes_ += double(domain::sync_proxies(
+        particles_, space_, proxies_, comm_,
+        what == Sync::everything ? std::span<const std::uint8_t>{} : std::span<const std::uint8_t>(changed_cell_),
+        &exchange_wait_seconds_, fields, what != Sync::states));
+  }
   if (what == Sync::changed || what == Sync::everything) std::fill(changed_cell_.begin(), changed_cell_.end(), 0);
   exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
