@@ -412,6 +412,11 @@ void GravityTree::finish_node(TreeNode& node, const Multipole& mp, double width)
 void GravityTree::build(const space::Space& space, const particles::Particles& particles, CellIndex top,
                         timestep::IntegerTime ti) {
   build_cell(space, particles, top, ti);
+  if (mesh_) {  // the top cell's particles onto the mesh (periodic runs)
+    const TreeNode& nd = cell_nodes_[top];
+    mesh_->assign({x_.data() + nd.first, nd.count}, {y_.data() + nd.first, nd.count},
+                  {z_.data() + nd.first, nd.count}, {m_.data() + nd.first, nd.count});
+  }
   // What other ranks need to know of this cell's targets (needs()).
   TopTarget& t = top_target_[std::size_t(top)];
   t = TopTarget{};
@@ -892,11 +897,8 @@ void GravityTree::prepare_mesh(double m_max, std::int64_t n) {
   if (mesh_) mesh_->set_mass_unit(m_max, n);
 }
 
-void GravityTree::assign_mesh() {
-  if (!mesh_) return;
-  mesh_->clear();
-  mesh_->assign({x_.data(), local_buffer_}, {y_.data(), local_buffer_}, {z_.data(), local_buffer_},
-                {m_.data(), local_buffer_});
+void GravityTree::clear_mesh() {
+  if (mesh_) mesh_->clear();
 }
 
 std::span<std::int64_t> GravityTree::mesh_sums() {
@@ -1160,14 +1162,18 @@ void GravityTree::reset_counters() { p2p_ = 0, m2p_ = 0, targets_ = 0, groups_ =
 void GravityTree::compute_all(const space::Space& space, particles::Particles& particles,
                               timestep::IntegerTime ti) {
   if (!matches(space)) on_rebuild(space);
-  for (CellIndex t : space.top_cells()) build(space, particles, t, ti);
   if (mesh_) {
     double m_max = 0;
-    for (std::size_t k = 0; k < local_buffer_; ++k) m_max = std::max(m_max, m_[k]);
-    prepare_mesh(m_max, std::int64_t(local_buffer_));
-    assign_mesh();
-    solve_mesh();
+    std::int64_t n = 0;
+    for (const auto& store : particles.species) {
+      for (std::size_t i = 0; i < store.size(); ++i) m_max = std::max(m_max, store.data<double>(Field::masses)[i]);
+      n += std::int64_t(store.size());
+    }
+    prepare_mesh(m_max, n);
+    clear_mesh();
   }
+  for (CellIndex t : space.top_cells()) build(space, particles, t, ti);
+  solve_mesh();
   // As the engine's init_forces: the active particles' accumulators start from zero (after
   // build(), which read their previous accelerations).
   for (auto& store : particles.species)

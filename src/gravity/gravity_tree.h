@@ -200,8 +200,9 @@ class GravityTree {
 
   /// Phase 1, one top-level cell: gathers its particles (drifted positions, masses, activity at
   /// tick ti, previous |a|), builds the sub-trees of its leaves and the multipoles of all its
-  /// cells bottom-up (P2M on sub-tree nodes, M2M on space cells; Dehnen 2002). Direct solver: the
-  /// gathering only. Top-level cells are independent: one task each.
+  /// cells bottom-up (P2M on sub-tree nodes, M2M on space cells; Dehnen 2002); periodic runs:
+  /// assigns them to the mesh (after clear_mesh()). Direct solver: the gathering only. Top-level
+  /// cells are independent: one task each.
   void build(const space::Space& space, const particles::Particles& particles, space::CellIndex top,
              timestep::IntegerTime ti);
   /// Phase 2, one leaf: adds G times the acceleration and potential of every particle (tree walk,
@@ -255,10 +256,9 @@ class GravityTree {
   // Periodic runs: the mesh part (gravity/mesh.h).
   /// The mesh's fixed-point mass unit for particles of mass at most m_max, n in all (of every rank).
   void prepare_mesh(double m_max, std::int64_t n);
-  /// The "grav_mesh_assign" task: every gathered local particle onto the mesh (after build() of
-  /// every local top cell).
-  void assign_mesh();
-  /// The mass mesh in fixed point, to be summed over ranks between assign_mesh and solve_mesh.
+  /// Empties the mass mesh: before the builds, each of which assigns its top cell's particles.
+  void clear_mesh();
+  /// The mass mesh in fixed point, to be summed over ranks between the builds and solve_mesh.
   std::span<std::int64_t> mesh_sums();
   /// The "grav_mesh" task: the potential and accelerations of the (summed) mass mesh.
   void solve_mesh();

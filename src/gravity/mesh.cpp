@@ -3,6 +3,7 @@
 
 #include <fftw3.h>
 
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <mutex>
@@ -130,8 +131,10 @@ void PeriodicMesh::assign(std::span<const double> x, std::span<const double> y, 
       for (int j = 0; j < w; ++j) {
         const int jj = wrap(wy.first + j, n_);
         const double wij = units * wx.w[i] * wy.w[j];
+        // Tasks of several top cells assign at once: integer sums, in any order the same.
         for (int k = 0; k < w; ++k)
-          mass_[std::size_t(index(ii, jj, wrap(wz.first + k, n_)))] += std::llround(wij * wz.w[k]);
+          std::atomic_ref<std::int64_t>(mass_[std::size_t(index(ii, jj, wrap(wz.first + k, n_)))])
+              .fetch_add(std::llround(wij * wz.w[k]), std::memory_order_relaxed);
       }
     }
   }

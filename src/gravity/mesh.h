@@ -62,7 +62,8 @@ class PeriodicMesh {
   void set_mass_unit(double m_max, std::int64_t n);
   /// Begins a solve: the mass mesh set to zero.
   void clear();
-  /// Assigns masses at positions inside the box (periodic images for the others).
+  /// Assigns masses at positions inside the box (periodic images for the others). Calls may run
+  /// concurrently (atomic integer sums).
   void assign(std::span<const double> x, std::span<const double> y, std::span<const double> z,
               std::span<const double> m);
   /// The mass mesh in fixed point (N^3, row-major: x slowest), to sum over ranks before solve().

@@ -39,8 +39,6 @@ void SelfGravity::register_task_types(engine::TaskRegistry& registry) {
     foreign_ready_type_ = registry.register_type("grav_foreign_ready", [](const engine::Task&, int) {});
   }
   if (tree_.settings().periodic) {
-    mesh_assign_type_ =
-        registry.register_type("grav_mesh_assign", [this](const engine::Task&, int) { tree_.assign_mesh(); });
     mesh_type_ = registry.register_type("grav_mesh", [this](const engine::Task&, int) { tree_.solve_mesh(); });
   }
   if (seeds()) {
@@ -58,7 +56,7 @@ bool SelfGravity::seeds() const {
 std::vector<std::string> SelfGravity::task_type_names() const {
   std::vector<std::string> names = {build_name(tree_.settings().solver), force_name(tree_.settings().solver)};
   if (fetches_foreign()) names.insert(names.end(), {"grav_foreign_tree", "grav_foreign_ready"});
-  if (tree_.settings().periodic) names.insert(names.end(), {"grav_mesh_assign", "grav_mesh"});
+  if (tree_.settings().periodic) names.push_back("grav_mesh");
   if (seeds()) names.push_back("grav_seed");
   return names;
 }
@@ -105,16 +103,12 @@ void SelfGravity::add_pre_force_tasks(engine::StepTasks& step) {
   // The tree: this rank's top cells (the others' come from their owners); the direct sum's
   // gathering: every particle held.
   const bool all = tree_.settings().solver == Solver::direct;
-  // Periodic runs: the mesh assignment of every local particle after every build (on every
+  // Periodic runs: each build assigns its particles to the mesh, emptied here first (on every
   // rank, with particles or not: the ranks' meshes are summed before the force graph).
-  const bool periodic = tree_.settings().periodic;
-  const engine::TaskId mesh =
-      periodic ? step.graph.add_task(mesh_assign_type_, -1, -1, 0, 27.0 * double(particles_.total())) : -1;
+  tree_.clear_mesh();
   for (auto top : step.space.top_cells())
-    if (cells[top].size() && (all || step.space.is_local(top))) {
-      const auto t = step.graph.add_task(build_type_, top, -1, 0, double(cells[top].size()));
-      if (periodic) step.graph.add_dependency(t, mesh);
-    }
+    if (cells[top].size() && (all || step.space.is_local(top)))
+      step.graph.add_task(build_type_, top, -1, 0, double(cells[top].size()));
 }
 
 void SelfGravity::add_tasks(engine::StepTasks& step) {

@@ -6,8 +6,8 @@
 // The box: unit cube, N particles (default 10^6) of equal mass, half uniform and half in 64
 // Plummer clumps of scale 0.01 (seed 1), as a cosmological box at late times. Every particle
 // active; one force computation per setting, serially (one thread: GravityTree::build of every
-// top cell, assign_mesh and solve_mesh (timed at their second call: a run keeps its mesh's memory), compute_leaf
-// of every leaf, each timed). Errors |a - a_ref| / |a_ref| at
+// top cell (which assigns the mesh too), solve_mesh (timed at their second call: a run keeps
+// its mesh's memory), compute_leaf of every leaf, each timed). Errors |a - a_ref| / |a_ref| at
 // T (default 1000) random particles:
 //  - periodic: against an Ewald sum of the softened pairs (alpha = 8 / L: the nearest image in real space, where the
 //    next image's erfc(4) = 1.5e-8; |k| <= 13 (2 pi / L) in Fourier space, structure factors
@@ -181,14 +181,16 @@ Result run(const Box& b, const std::vector<std::size_t>& targets, const std::vec
   GravityTree tree(set);
   tree.on_rebuild(space);
   using clock = std::chrono::steady_clock;
-  auto t0 = clock::now();
-  for (auto top : space.top_cells()) tree.build(space, p, top, 0);
-  const auto t_built = clock::now();
   tree.prepare_mesh(1.0 / double(n), std::int64_t(n));
-  tree.assign_mesh();
-  tree.solve_mesh();  // once untimed: the mesh's pages are touched (a run keeps its mesh)
+  // Once untimed: the mesh's pages are touched (a run keeps its mesh).
+  tree.clear_mesh();
+  for (auto top : space.top_cells()) tree.build(space, p, top, 0);
+  tree.solve_mesh();
+  tree.clear_mesh();
+  auto t0 = clock::now();
+  for (auto top : space.top_cells()) tree.build(space, p, top, 0);  // with the mesh assignment
+  const auto t_built = clock::now();
   auto t1 = clock::now();
-  tree.assign_mesh();
   tree.solve_mesh();
   auto t2 = clock::now();
   for (std::size_t i = 0; i < s.size(); ++i) {
