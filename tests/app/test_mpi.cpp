@@ -452,6 +452,10 @@ BOOST_AUTO_TEST_CASE(a_checkpoint_resumes_on_any_number_of_ranks_as_if_the_run_h
       {"inputs/sedov_3d.yml", sedov, 1, 2},  // a one-rank checkpoint (checkpoint.bin) on two ranks
       {"inputs/evrard.yml",
        "-P InitialConditions:n:2000 -P TimeIntegration:time_end:0.2 -P Snapshots:delta_time:0.1", 2, 3},
+      // Periodic self-gravity: the mesh's mass unit is set again from the restored particles.
+      {"inputs/jeans.yml",
+       "-P InitialConditions:n:12 -P InitialConditions:amplitude:0.05 -P TimeIntegration:time_end:0.1 "
+       "-P Snapshots:delta_time:0.05", 2, 3},
   };
   auto launch = [&](int ranks, const std::string& args, int& st) {
     if (ranks == 1) {
