@@ -45,6 +45,22 @@ Scene Scene::from(Parameters params) {
   if (!has_file && !has_generator)
     errors.push_back("InitialConditions: give file_name or a generator (one of the choices of InitialConditions:generator)");
   // Options whose feature does not exist yet refuse to run rather than change nothing.
+  // TreePM's keys act in periodic boxes only: in an open one a value other than the table's
+  // default would change nothing (checked by value, as used_parameters.yml gives every key).
+  if (s.modules.self_gravity && s.boundary == Boundary::open)
+    for (const ParamSpec& spec : parameter_table()) {
+      if (spec.section != "Gravity" ||
+          (spec.key != "mesh_side_length" && spec.key != "a_smooth" && spec.key != "r_cut_max" &&
+           spec.key != "mesh_assignment"))
+        continue;
+      const std::string key(spec.key);
+      const bool changed = spec.type == ParamType::choice
+                               ? p.get_string("Gravity", key) != spec.default_value
+                               : p.get_real("Gravity", key) != std::stod(std::string(spec.default_value));
+      if (changed)
+        errors.push_back("Gravity:" + key + " sets the mesh of periodic self-gravity (TreePM), but Scene:boundary is "
+                         "open (isolated gravity, no mesh): remove it, or set Scene:boundary: periodic");
+    }
   if (p.get_bool("Gravity", "adaptive_softening"))
     errors.push_back(
         "Gravity:adaptive_softening: true is not implemented (softening tied to the SPH smoothing length, "
@@ -88,9 +104,18 @@ std::vector<std::string> Scene::module_names() const {
     if (modules.time_dependent_viscosity) out.push_back("time-dependent viscosity");
     if (modules.conduction) out.push_back("artificial conduction");
   }
-  if (modules.self_gravity)
+  if (modules.self_gravity) {
+    std::string mesh;
+    if (boundary == Boundary::periodic) {
+      const auto n = std::to_string(params.get_int("Gravity", "mesh_side_length"));
+      std::ostringstream split;
+      split << params.get_real("Gravity", "a_smooth") << " cells, cut at " << params.get_real("Gravity", "r_cut_max")
+            << " r_s";
+      mesh = "; TreePM: mesh " + n + "^3 " + params.get_string("Gravity", "mesh_assignment") + ", r_s " + split.str();
+    }
     out.push_back("self-gravity (" + params.get_string("Gravity", "solver") + ", order " +
-                  std::to_string(params.get_int("Gravity", "multipole_order")) + ")");
+                  std::to_string(params.get_int("Gravity", "multipole_order")) + mesh + ")");
+  }
   for (const char* pot : {"point_mass", "isothermal_sphere", "nfw", "constant_acceleration"})
     if (params.get_bool("ExternalPotential", pot)) out.push_back(std::string("external potential: ") + pot);
   return out;

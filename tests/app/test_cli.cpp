@@ -108,6 +108,8 @@ BOOST_AUTO_TEST_CASE(options_without_their_feature_are_refused_naming_the_key) {
     const char* missing;
   } cases[] = {
       {"-P Scene:boundary:open -P Gravity:adaptive_softening:true", "Gravity:adaptive_softening", "not implemented"},
+      // TreePM's keys in an open box (no mesh there).
+      {"-P Scene:boundary:open -P Gravity:mesh_side_length:32", "Gravity:mesh_side_length", "periodic self-gravity (TreePM)"},
       {"-P Scene:boundary:open -P Offload:enabled:true", "Offload:enabled", "GPU offload is not implemented"},
       {"-P Scene:boundary:open -P Offload:device:1", "Offload:device: 1", "GPU offload is not implemented"},
   };
