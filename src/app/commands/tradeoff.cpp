@@ -586,7 +586,7 @@ const char* kHelp =
     "  --reference S:k=v   a setting of the reference run (repeatable). Without any: Gravity:solver=direct\n"
     "                      and Scheduler:precision=double with self-gravity (periodic boxes, TreePM:\n"
     "                      Gravity:theta=0.2, multipole_order=4, a_smooth=3, mesh_side_length twice the\n"
-    "                      finest run's, at least 48); with hydro, when\n"
+    "                      finest run's, 48 to 256); with hydro, when\n"
     "                      SPH:CFL_condition or TimeIntegration:global_timestep is varied,\n"
     "                      SPH:CFL_condition a quarter of the smallest one. Keys the reference does not\n"
     "                      set keep the scene's values (and -P's).\n"
@@ -684,7 +684,8 @@ int command_tradeoff(const std::vector<std::string>& args) {
       reference.push_back("Gravity:theta:0.2");
       reference.push_back("Gravity:multipole_order:4");
       reference.push_back("Gravity:a_smooth:3");
-      reference.push_back("Gravity:mesh_side_length:" + std::to_string(std::max(48LL, std::min(2 * mesh, 512LL))));
+      // (At most 256^3: a mesh takes 64 N^3 bytes, 1.1 GB there.)
+      reference.push_back("Gravity:mesh_side_length:" + std::to_string(std::max(48LL, std::min(2 * mesh, 256LL))));
       reference.push_back("Scheduler:precision:double");
     } else if (base.modules.self_gravity) {
       reference.push_back("Gravity:solver:direct");
