@@ -1,5 +1,6 @@
 #!/usr/bin/python3
-"""A clustered periodic box of gas as SWIFT/GADGET HDF5 initial conditions, for banyan partition.
+"""A clustered periodic box of gas (or collisionless particles) as SWIFT/GADGET HDF5 initial
+conditions, for banyan partition and banyan tradeoff.
 
 A uniform background (--background, default 30 % of the particles) plus Plummer clumps arranged
 hierarchically: --groups groups at uniform random positions, each holding --clumps clumps whose
@@ -87,32 +88,41 @@ def main():
     p.add_argument("--group-scale", type=float, default=0.04)
     p.add_argument("--clump-scale", type=float, default=0.006)
     p.add_argument("--eta", type=float, default=1.2348, help="SPH:resolution_eta")
+    p.add_argument("--collisionless", action="store_true",
+                   help="write collisionless particles (PartType1: positions, velocities, masses, IDs)")
     args = p.parse_args()
 
     rng = np.random.default_rng(args.seed)
     x = positions(args, rng)
     n = len(x)
-    h = smoothing_lengths(x, args.eta)
+    h = None if args.collisionless else smoothing_lengths(x, args.eta)
+    kind = 1 if args.collisionless else 0
+    counts = np.zeros(6, dtype=np.uint64)
+    counts[kind] = n
     with h5py.File(args.output, "w") as f:
         hd = f.create_group("Header")
         hd.attrs["BoxSize"] = np.array([1.0, 1.0, 1.0])
-        hd.attrs["NumPart_ThisFile"] = np.array([n, 0, 0, 0, 0, 0], dtype=np.uint64)
-        hd.attrs["NumPart_Total"] = np.array([n, 0, 0, 0, 0, 0], dtype=np.uint64)
+        hd.attrs["NumPart_ThisFile"] = counts
+        hd.attrs["NumPart_Total"] = counts
         hd.attrs["NumPart_Total_HighWord"] = np.zeros(6, dtype=np.uint32)
         hd.attrs["MassTable"] = np.zeros(6)
         hd.attrs["Flag_Entropy_ICs"] = 0
         hd.attrs["NumFilesPerSnapshot"] = 1
         hd.attrs["Dimension"] = 3
         hd.attrs["Time"] = 0.0
-        g = f.create_group("PartType0")
+        g = f.create_group(f"PartType{kind}")
         g.create_dataset("Coordinates", data=x)
         g.create_dataset("Velocities", data=np.zeros((n, 3)))
         g.create_dataset("Masses", data=np.full(n, 1.0 / n))
         g.create_dataset("ParticleIDs", data=np.arange(1, n + 1, dtype=np.uint64))
-        g.create_dataset("InternalEnergy", data=np.ones(n))
-        g.create_dataset("SmoothingLength", data=h)
-    print(f"{args.output}: {n} gas particles, {args.groups * args.clumps} clumps, "
-          f"h from {h.min():.3g} to {h.max():.3g} (median {np.median(h):.3g})")
+        if h is not None:
+            g.create_dataset("InternalEnergy", data=np.ones(n))
+            g.create_dataset("SmoothingLength", data=h)
+    if h is None:
+        print(f"{args.output}: {n} collisionless particles, {args.groups * args.clumps} clumps")
+    else:
+        print(f"{args.output}: {n} gas particles, {args.groups * args.clumps} clumps, "
+              f"h from {h.min():.3g} to {h.max():.3g} (median {np.median(h):.3g})")
 
 
 if __name__ == "__main__":
