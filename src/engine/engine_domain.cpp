@@ -132,23 +132,42 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
   }
   std::vector<std::int32_t> owner(grid.cells(), 0);
   std::string error, report;
+  domain::PartitionReport part_report;
   if (rank_ == 0) {
     try {
       auto graph = domain::grid_graph(grid.dims, space_.settings().dimension, space_.settings().periodic,
                                       std::span(all).first(grid.cells()), std::span(all).subspan(grid.cells()));
       if (measured) graph.vertex_weight = cost;
-      domain::PartitionOptions options;
-      options.nparts = ranks_;
-      auto part = domain::partition(graph, options);
-      owner = part.owner;
-      std::ostringstream os;
-      os.precision(4);
-      os << (measured ? "repartition: " : "partition: ") << grid.dims[0] << "x" << grid.dims[1] << "x" << grid.dims[2] << " top cells over "
-         << ranks_ << " ranks (METIS " << part.report.method << (measured ? ", measured task time" : ", particle counts")
-         << "), edge cut " << part.report.cut_weight << " ("
-         << 100 * part.report.cut_fraction << " %), imbalance " << part.report.imbalance << ", particles per rank";
-      for (auto n : part.report.part_particles) os << " " << n;
-      report = os.str();
+      // A new grid of the same particles (an open box's, or larger cells as smoothing lengths
+      // grow): first the previous owners, cell by cell at each new cell's centre, kept when
+      // every rank has particles and the particle counts are within Scheduler:repartition_threshold
+      // of balance (the work moves with the particles; a measured imbalance repartitions later).
+      // A fresh METIS partition of another grid splits it elsewhere and would move about half of
+      // all particles at every grid change.
+      bool inherited = false;
+      if (!measured && !owner_.empty()) {
+        const auto old = domain::top_grid_of(space_.settings(), owner_grid_);
+        for (std::size_t c = 0; c < grid.cells(); ++c) {
+          const std::array<std::size_t, 3> idx{c % std::size_t(grid.dims[0]),
+                                               (c / std::size_t(grid.dims[0])) % std::size_t(grid.dims[1]),
+                                               c / (std::size_t(grid.dims[0]) * std::size_t(grid.dims[1]))};
+          std::array<double, 3> centre{};
+          for (int d = 0; d < 3; ++d) centre[d] = grid.origin[d] + (double(idx[d]) + 0.5) * grid.width[d];
+          owner[c] = owner_[old.cell_of(centre)];
+        }
+        part_report = domain::evaluate(graph, owner, ranks_);
+        bool every_rank = part_report.part_particles.size() == std::size_t(ranks_);
+        for (auto n : part_report.part_particles) every_rank = every_rank && n > 0;
+        inherited = every_rank && part_report.particle_imbalance <= 1 + repartition_threshold_;
+        if (inherited) part_report.method = "previous";
+      }
+      if (!inherited) {
+        domain::PartitionOptions options;
+        options.nparts = ranks_;
+        auto part = domain::partition(graph, options);
+        owner = part.owner;
+        part_report = part.report;
+      }
     } catch (const std::exception& e) {
       error = e.what();
     }
@@ -157,6 +176,51 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
   if (!error.empty())
     throw InputError("the top-level cells cannot be partitioned over " + std::to_string(ranks_) + " ranks: " + error);
   MPI_Bcast(owner.data(), int(owner.size()), MPI_INT32_T, 0, comm_);
+  // METIS numbers its parts arbitrarily: part p goes to the rank that holds most of its particles
+  // now (greedily, the largest overlaps first), so that a new grid or a repartition moves only
+  // the particles whose part changed, not every particle whose part was renumbered.
+  const auto ranks = std::size_t(ranks_);
+  std::vector<std::int64_t> overlap(ranks * ranks, 0);  // [holder rank][part]
+  for (int sp = 0; sp < particles::kSpeciesCount; ++sp) {
+    const auto& store = particles_.species[sp];
+    if (store.empty()) continue;
+    const double* x[3] = {store.data<double>(particles::Field::coordinates, 0),
+                          store.data<double>(particles::Field::coordinates, 1),
+                          store.data<double>(particles::Field::coordinates, 2)};
+    for (std::size_t i = 0; i < store.size(); ++i)
+      ++overlap[std::size_t(rank_) * ranks + std::size_t(owner[tg.cell_of({x[0][i], x[1][i], x[2][i]})])];
+  }
+  MPI_Allreduce(MPI_IN_PLACE, overlap.data(), int(overlap.size()), MPI_INT64_T, MPI_SUM, comm_);
+  std::vector<std::int32_t> rank_of_part(ranks, -1);
+  std::vector<std::uint8_t> rank_taken(ranks, 0);
+  std::int64_t staying = 0;
+  for (std::size_t k = 0; k < ranks; ++k) {
+    std::int64_t best = -1;
+    std::size_t best_r = 0, best_p = 0;
+    for (std::size_t r = 0; r < ranks; ++r)
+      for (std::size_t p = 0; p < ranks; ++p)
+        if (!rank_taken[r] && rank_of_part[p] < 0 && overlap[r * ranks + p] > best)
+          best = overlap[r * ranks + p], best_r = r, best_p = p;
+    rank_of_part[best_p] = std::int32_t(best_r);
+    rank_taken[best_r] = 1;
+    staying += best;
+  }
+  for (auto& o : owner) o = rank_of_part[std::size_t(o)];
+  if (rank_ == 0) {
+    std::vector<double> per_rank(ranks, 0);
+    for (std::size_t p = 0; p < ranks && p < part_report.part_particles.size(); ++p)
+      per_rank[std::size_t(rank_of_part[p])] = double(part_report.part_particles[p]);
+    std::ostringstream os;
+    os.precision(4);
+    os << (measured ? "repartition: " : "partition: ") << grid.dims[0] << "x" << grid.dims[1] << "x" << grid.dims[2]
+       << " top cells over " << ranks_ << " ranks ("
+       << (part_report.method == "previous" ? std::string("the previous grid's owners") : "METIS " + part_report.method)
+       << (measured ? ", measured task time" : ", particle counts") << "), edge cut " << part_report.cut_weight << " ("
+       << 100 * part_report.cut_fraction << " %), imbalance " << part_report.imbalance << ", particles per rank";
+    for (auto n : per_rank) os << " " << n;
+    os << "; " << staying << " stay on their rank";
+    report = os.str();
+  }
   owner_ = std::move(owner);
   owner_grid_ = grid;
   top_cost_.assign(grid.cells(), 0.0);
