@@ -156,6 +156,32 @@ BOOST_AUTO_TEST_CASE(opening_angle_sweep_against_direct_summation) {
   if (matplotlib_available()) BOOST_TEST(fs::exists(dir / "sweep" / "tradeoff.png"), out);
 }
 
+BOOST_AUTO_TEST_CASE(periodic_self_gravity_sweeps_against_a_converged_treepm_reference) {
+  // A Plummer sphere (1000 particles) in a periodic box of side 80 (TreePM, mesh 64): no direct
+  // sum there, so the default reference is TreePM at its converged end (theta 0.2, order 4,
+  // a_smooth 3, twice the mesh). The split further from the mesh scale is more accurate
+  // (measured p99 1.4e-3 at a_smooth 1.25, 6.1e-4 at 2.5): asserted the order, and 1 % at the
+  // default (TreePM's goal, tests/gravity/test_periodic.cpp).
+  const auto dir = scratch_dir("tradeoff_periodic");
+  int st;
+  const auto out = banyan_cli("tradeoff " + source_path("inputs/plummer.yml").string() +
+                                  " -P Scene:boundary:periodic -P Scene:box_size:80 -P InitialConditions:n:1000"
+                                  " -P TimeIntegration:time_end:0.25 -P Snapshots:delta_time:0.125"
+                                  " --vary Gravity:a_smooth=1.25,2.5 --threads 2 --output " +
+                                  (dir / "sweep").string(),
+                              st);
+  BOOST_TEST_REQUIRE(st == 0, out);
+  const auto t = read_csv(dir / "sweep" / "tradeoff.csv");
+  BOOST_TEST_REQUIRE(t.rows.size() == 3u);
+  BOOST_TEST(t.rows[0].at("overrides") ==
+             "Gravity:opening=geometric Gravity:theta=0.2 Gravity:multipole_order=4 Gravity:a_smooth=3 "
+             "Gravity:mesh_side_length=128 Scheduler:precision=double");
+  for (std::size_t r = 0; r < 3; ++r) BOOST_TEST(t.rows[r].at("status") == "ok");
+  BOOST_TEST(t.num(1, "acc_err_p99") > 0.0);
+  BOOST_TEST(t.num(2, "acc_err_p99") < t.num(1, "acc_err_p99"));
+  BOOST_TEST(t.num(1, "acc_err_p99") < 0.01);
+}
+
 BOOST_AUTO_TEST_CASE(adaptive_tolerance_sweep_is_measured_at_the_first_force_computation) {
   // The adaptive criterion's first step is seeded by a geometric walk (gravity/gravity_tree.h),
   // so the first-step acceleration error is the tolerance's own: it falls with the tolerance
