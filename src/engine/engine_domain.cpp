@@ -110,18 +110,21 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
   // measured, as SWIFT's initial partition); edges: the pair stencil. Rank 0 partitions and
   // broadcasts (there is no ParMETIS in Debian; SWIFT does the same without it).
   const auto tg = domain::top_grid_of(space_.settings(), grid);
-  if (all.empty()) {
-    std::vector<std::int64_t> mine(2 * grid.cells(), 0);
-    all.assign(2 * grid.cells(), 0);
+  // fn(species, top cell) for every particle this rank holds.
+  auto each_particle_cell = [&](auto&& fn) {
     for (int s = 0; s < particles::kSpeciesCount; ++s) {
       const auto& store = particles_.species[s];
       if (store.empty()) continue;
       const double* x[3] = {store.data<double>(particles::Field::coordinates, 0),
                             store.data<double>(particles::Field::coordinates, 1),
                             store.data<double>(particles::Field::coordinates, 2)};
-      for (std::size_t i = 0; i < store.size(); ++i)
-        ++mine[std::size_t(s) * grid.cells() + tg.cell_of({x[0][i], x[1][i], x[2][i]})];
+      for (std::size_t i = 0; i < store.size(); ++i) fn(s, tg.cell_of({x[0][i], x[1][i], x[2][i]}));
     }
+  };
+  if (all.empty()) {
+    std::vector<std::int64_t> mine(2 * grid.cells(), 0);
+    all.assign(2 * grid.cells(), 0);
+    each_particle_cell([&](int s, std::size_t c) { ++mine[std::size_t(s) * grid.cells() + c]; });
     MPI_Allreduce(mine.data(), all.data(), int(all.size()), MPI_INT64_T, MPI_SUM, comm_);
   }
   // Measured weights: each top cell's task time, summed over the ranks that ran its tasks.
@@ -181,15 +184,7 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
   // the particles whose part changed, not every particle whose part was renumbered.
   const auto ranks = std::size_t(ranks_);
   std::vector<std::int64_t> overlap(ranks * ranks, 0);  // [holder rank][part]
-  for (int sp = 0; sp < particles::kSpeciesCount; ++sp) {
-    const auto& store = particles_.species[sp];
-    if (store.empty()) continue;
-    const double* x[3] = {store.data<double>(particles::Field::coordinates, 0),
-                          store.data<double>(particles::Field::coordinates, 1),
-                          store.data<double>(particles::Field::coordinates, 2)};
-    for (std::size_t i = 0; i < store.size(); ++i)
-      ++overlap[std::size_t(rank_) * ranks + std::size_t(owner[tg.cell_of({x[0][i], x[1][i], x[2][i]})])];
-  }
+  each_particle_cell([&](int, std::size_t c) { ++overlap[std::size_t(rank_) * ranks + std::size_t(owner[c])]; });
   MPI_Allreduce(MPI_IN_PLACE, overlap.data(), int(overlap.size()), MPI_INT64_T, MPI_SUM, comm_);
   std::vector<std::int32_t> rank_of_part(ranks, -1);
   std::vector<std::uint8_t> rank_taken(ranks, 0);
