@@ -907,8 +907,18 @@ std::span<std::int64_t> GravityTree::mesh_sums() {
 
 void GravityTree::solve_mesh() {
   if (!mesh_) return;
+  transform_mesh();
+  for (int f = 0; f < 4; ++f) mesh_field(f);
+}
+
+void GravityTree::transform_mesh() {
+  if (!mesh_) return;
   mesh_mass_ = mesh_->total_mass();
-  mesh_->solve();
+  mesh_->transform();
+}
+
+void GravityTree::mesh_field(int f) {
+  if (mesh_) mesh_->field(f);
 }
 
 void GravityTree::add_mesh(Scratch& s) const {

@@ -260,8 +260,14 @@ class GravityTree {
   void clear_mesh();
   /// The mass mesh in fixed point, to be summed over ranks between the builds and solve_mesh.
   std::span<std::int64_t> mesh_sums();
-  /// The "grav_mesh" task: the potential and accelerations of the (summed) mass mesh.
+  /// The potential and accelerations of the (summed) mass mesh: transform_mesh(), then
+  /// mesh_field(0..3).
   void solve_mesh();
+  /// The "grav_mesh" task: the mass mesh's transform times the Green's function.
+  void transform_mesh();
+  /// A "grav_mesh_field" task, after transform_mesh(): output mesh f (0 phi, 1..3 a_x..a_z); the
+  /// four are independent.
+  void mesh_field(int f);
   /// The mesh of a periodic run (null otherwise).
   const PeriodicMesh* mesh() const { return mesh_.get(); }
 

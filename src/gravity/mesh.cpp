@@ -70,14 +70,15 @@ PeriodicMesh::PeriodicMesh(const MeshSettings& s) : settings_(s) {
   density_ = fftw_alloc_real(std::size_t(n3_));
   for (auto*& f : fields_) f = fftw_alloc_real(std::size_t(n3_));
   density_k_ = reinterpret_cast<std::complex<double>*>(fftw_alloc_complex(std::size_t(nk_)));
-  work_k_ = reinterpret_cast<std::complex<double>*>(fftw_alloc_complex(std::size_t(nk_)));
-  if (!density_ || !density_k_ || !work_k_ || !fields_[0] || !fields_[1] || !fields_[2] || !fields_[3])
+  for (auto*& w : work_k_) w = reinterpret_cast<std::complex<double>*>(fftw_alloc_complex(std::size_t(nk_)));
+  if (!density_ || !density_k_ || !work_k_[0] || !work_k_[1] || !work_k_[2] || !work_k_[3] || !fields_[0] ||
+      !fields_[1] || !fields_[2] || !fields_[3])
     throw std::bad_alloc();
   {
     std::lock_guard<std::mutex> lock(planner_lock());
     forward_ = fftw_plan_dft_r2c_3d(n_, n_, n_, density_, reinterpret_cast<fftw_complex*>(density_k_),
                                     FFTW_ESTIMATE);
-    backward_ = fftw_plan_dft_c2r_3d(n_, n_, n_, reinterpret_cast<fftw_complex*>(work_k_), fields_[0],
+    backward_ = fftw_plan_dft_c2r_3d(n_, n_, n_, reinterpret_cast<fftw_complex*>(work_k_[0]), fields_[0],
                                      FFTW_ESTIMATE);
   }
   if (!forward_ || !backward_) throw std::runtime_error("FFTW could not plan the gravity mesh");
@@ -101,7 +102,7 @@ PeriodicMesh::~PeriodicMesh() {
   fftw_free(density_);
   for (auto* f : fields_) fftw_free(f);
   fftw_free(density_k_);
-  fftw_free(work_k_);
+  for (auto* w : work_k_) fftw_free(w);
 }
 
 void PeriodicMesh::set_mass_unit(double m_max, std::int64_t n) {
@@ -147,6 +148,11 @@ double PeriodicMesh::total_mass() const {
 }
 
 void PeriodicMesh::solve() {
+  transform();
+  for (int f = 0; f < 4; ++f) field(f);
+}
+
+void PeriodicMesh::transform() {
   const double rho_per_unit = unit_ * cell_inv_ * cell_inv_ * cell_inv_;
   for (long long i = 0; i < n3_; ++i) density_[i] = static_cast<double>(mass_[std::size_t(i)]) * rho_per_unit;
   fftw_execute_dft_r2c(static_cast<fftw_plan>(forward_), density_, reinterpret_cast<fftw_complex*>(density_k_));
@@ -175,24 +181,28 @@ void PeriodicMesh::solve() {
       }
     }
   }
-  const auto backward = static_cast<fftw_plan>(backward_);
-  // phi, then a_d = -d phi / dx_d = -i k_d phi(k) (zero on the Nyquist plane of axis d).
-  for (int f = 0; f < 4; ++f) {
-    if (f == 0) {
-      std::memcpy(work_k_, density_k_, sizeof(std::complex<double>) * std::size_t(nk_));
-    } else {
-      for (int i = 0; i < n_; ++i)
-        for (int j = 0; j < n_; ++j)
-          for (int k = 0; k < nz; ++k) {
-            const int idx = f == 1 ? i : f == 2 ? j : k;
-            const bool nyquist = 2 * idx == n_;
-            const double kd = nyquist ? 0.0 : k_unit * (f == 3 ? idx : (idx <= n_ / 2 ? idx : idx - n_));
-            const long long at = (static_cast<long long>(i) * n_ + j) * nz + k;
-            work_k_[at] = std::complex<double>(0, -kd) * density_k_[at];
-          }
-    }
-    fftw_execute_dft_c2r(backward, reinterpret_cast<fftw_complex*>(work_k_), fields_[f]);
+}
+
+void PeriodicMesh::field(int f) {
+  const int nz = n_ / 2 + 1;
+  const double k_unit = 2 * std::numbers::pi / settings_.box;
+  std::complex<double>* work = work_k_[f];
+  // phi, or a_d = -d phi / dx_d = -i k_d phi(k) (zero on the Nyquist plane of axis d).
+  if (f == 0) {
+    std::memcpy(work, density_k_, sizeof(std::complex<double>) * std::size_t(nk_));
+  } else {
+    for (int i = 0; i < n_; ++i)
+      for (int j = 0; j < n_; ++j)
+        for (int k = 0; k < nz; ++k) {
+          const int idx = f == 1 ? i : f == 2 ? j : k;
+          const bool nyquist = 2 * idx == n_;
+          const double kd = nyquist ? 0.0 : k_unit * (f == 3 ? idx : (idx <= n_ / 2 ? idx : idx - n_));
+          const long long at = (static_cast<long long>(i) * n_ + j) * nz + k;
+          work[at] = std::complex<double>(0, -kd) * density_k_[at];
+        }
   }
+  // c2r overwrites its input: each field has its own buffer, so the four run concurrently.
+  fftw_execute_dft_c2r(static_cast<fftw_plan>(backward_), reinterpret_cast<fftw_complex*>(work), fields_[f]);
 }
 
 MeshField PeriodicMesh::interpolate(double x, double y, double z) const {

@@ -19,7 +19,7 @@
 // their order, so one rank's mesh and the sum of several ranks' are the same bits
 // (Scheduler:deterministic) and threads may assign in any order.
 //
-// Engine-free: the SelfGravity module runs solve() as the "grav_mesh" task once the tree has
+// Engine-free: the SelfGravity module runs transform() and field() as tasks once the tree has
 // gathered the particles, and the walks add interpolate() for their targets.
 #pragma once
 
@@ -68,8 +68,14 @@ class PeriodicMesh {
               std::span<const double> m);
   /// The mass mesh in fixed point (N^3, row-major: x slowest), to sum over ranks before solve().
   std::span<std::int64_t> mass_sums() { return {mass_.data(), mass_.size()}; }
-  /// The potential and acceleration meshes from the mass mesh.
+  /// The potential and acceleration meshes from the mass mesh: transform(), then field(f) for
+  /// f = 0..3.
   void solve();
+  /// The mass mesh's transform times the Green's function (phi(k)).
+  void transform();
+  /// After transform(): one of the four output meshes, f = 0 phi, 1..3 a_x..a_z (its own
+  /// buffer: the four may run at once).
+  void field(int f);
   /// Long-range field at a point, interpolated with the assignment's weights (after solve()).
   MeshField interpolate(double x, double y, double z) const;
   /// Total mass on the mesh (assigned since clear(), summed over ranks where that was done).
@@ -85,7 +91,7 @@ class PeriodicMesh {
   double* density_ = nullptr;
   double* fields_[4] = {nullptr, nullptr, nullptr, nullptr};  ///< phi, ax, ay, az
   std::complex<double>* density_k_ = nullptr;
-  std::complex<double>* work_k_ = nullptr;
+  std::complex<double>* work_k_[4] = {nullptr, nullptr, nullptr, nullptr};
   void* forward_ = nullptr;   ///< fftw_plan (r2c)
   void* backward_ = nullptr;  ///< fftw_plan (c2r)
   std::vector<double> window_inv2_;  ///< 1 / sinc^(2p) per wavenumber index of one axis

@@ -39,7 +39,10 @@ void SelfGravity::register_task_types(engine::TaskRegistry& registry) {
     foreign_ready_type_ = registry.register_type("grav_foreign_ready", [](const engine::Task&, int) {});
   }
   if (tree_.settings().periodic) {
-    mesh_type_ = registry.register_type("grav_mesh", [this](const engine::Task&, int) { tree_.solve_mesh(); });
+    mesh_type_ = registry.register_type("grav_mesh", [this](const engine::Task&, int) { tree_.transform_mesh(); });
+    mesh_field_type_ = registry.register_type(
+        "grav_mesh_field", [this](const engine::Task& t, int) { tree_.mesh_field(int(t.payload)); });
+    mesh_ready_type_ = registry.register_type("grav_mesh_ready", [](const engine::Task&, int) {});
   }
   if (seeds()) {
     seed_type_ = registry.register_type(
@@ -56,7 +59,7 @@ bool SelfGravity::seeds() const {
 std::vector<std::string> SelfGravity::task_type_names() const {
   std::vector<std::string> names = {build_name(tree_.settings().solver), force_name(tree_.settings().solver)};
   if (fetches_foreign()) names.insert(names.end(), {"grav_foreign_tree", "grav_foreign_ready"});
-  if (tree_.settings().periodic) names.push_back("grav_mesh");
+  if (tree_.settings().periodic) names.insert(names.end(), {"grav_mesh", "grav_mesh_field", "grav_mesh_ready"});
   if (seeds()) names.push_back("grav_seed");
   return names;
 }
@@ -120,11 +123,18 @@ void SelfGravity::add_tasks(engine::StepTasks& step) {
   // Several ranks: every walk may read every fetched foreign top cell, built first (one task
   // each, joined by one empty task so that the walks need one dependency, not one per cell).
   engine::TaskId foreign_ready = -1;
-  // Periodic runs: the mesh's FFTs (of the mass summed over the ranks) before every walk.
+  // Periodic runs: the mesh's FFTs (of the mass summed over the ranks) before every walk: the
+  // forward transform, then the four output meshes at once, joined by one empty task.
   engine::TaskId mesh = -1;
   if (tree_.settings().periodic && !step.active_leaves.empty()) {
-    const double n3 = std::pow(double(tree_.settings().mesh_side), 3);
-    mesh = step.graph.add_task(mesh_type_, -1, -1, 0, 50.0 * n3 * std::log2(n3));
+    const double n3 = std::pow(double(tree_.settings().mesh_side), 3), fft = 10.0 * n3 * std::log2(n3);
+    const auto forward = step.graph.add_task(mesh_type_, -1, -1, 0, fft);
+    mesh = step.graph.add_task(mesh_ready_type_);
+    for (int f = 0; f < 4; ++f) {
+      const auto t = step.graph.add_task(mesh_field_type_, -1, -1, std::uint64_t(f), fft);
+      step.graph.add_dependency(forward, t);
+      step.graph.add_dependency(t, mesh);
+    }
   }
   if (!direct && !tree_.fetched().empty() && !step.active_leaves.empty()) {
     foreign_ready = step.graph.add_task(foreign_ready_type_);

@@ -14,9 +14,11 @@
 // whole); the direct sum holds a copy of every particle on every rank.
 // Periodic boxes (Scene:boundary periodic): TreePM. Phase 1's builds also assign their top cell's
 // particles to the mesh (gravity/mesh.h, the mass in fixed point: any order, the same sums);
-// between the graphs the engine sums the ranks' meshes (combine_across_ranks); phase 2's
-// "grav_mesh" task solves it (FFTs) before the walks, which sum the short-range force and add the
-// mesh's long-range one (gravity/gravity_tree.h). Gravity:adaptive_softening is refused by the scene (scene::Scene::from) until it exists.
+// between the graphs the engine sums the ranks' meshes (combine_across_ranks); in phase 2 the
+// "grav_mesh" task transforms it and four "grav_mesh_field" tasks (phi, a_x, a_y, a_z) transform
+// back, at once, before the walks (joined by "grav_mesh_ready"), which sum the short-range force
+// and add the mesh's long-range one (gravity/gravity_tree.h). Gravity:adaptive_softening is
+// refused by the scene (scene::Scene::from) until it exists.
 #pragma once
 
 #include "engine/physics_module.h"
@@ -75,7 +77,7 @@ class SelfGravity final : public engine::PhysicsModule {
   /// Tree solver on several ranks: foreign top cells arrive whole and are built here.
   bool fetches_foreign() const;
   engine::TaskTypeId build_type_ = 0, force_type_ = 0, seed_type_ = 0, foreign_type_ = 0, foreign_ready_type_ = 0,
-                     mesh_type_ = 0;
+                     mesh_type_ = 0, mesh_field_type_ = 0, mesh_ready_type_ = 0;
   double cells_weight(space::CellIndex top) const { return double(tree_.particles_in(top)); }
   /// The tree's top cells as the engine exchanges them between ranks.
   struct Exchange final : domain::TopCellData {

@@ -684,7 +684,7 @@ int command_tradeoff(const std::vector<std::string>& args) {
       reference.push_back("Gravity:theta:0.2");
       reference.push_back("Gravity:multipole_order:4");
       reference.push_back("Gravity:a_smooth:3");
-      // (At most 256^3: a mesh takes 64 N^3 bytes, 1.1 GB there.)
+      // (At most 256^3: a mesh takes 88 N^3 bytes, 1.5 GB there.)
       reference.push_back("Gravity:mesh_side_length:" + std::to_string(std::max(48LL, std::min(2 * mesh, 256LL))));
       reference.push_back("Scheduler:precision:double");
     } else if (base.modules.self_gravity) {
