@@ -267,6 +267,30 @@ struct GravityTree::Scratch : Interactions {
   std::vector<Origin> tmp_origin;
 };
 
+namespace {
+
+/// What is wrong with the TreePM settings of a periodic box (empty: nothing).
+std::string periodic_settings_error(const GravitySettings& s) {
+  // Only one image of a node may lie within r_cut of a target (see the file comment).
+  if (!(s.a_smooth > 0) || !(s.r_cut_max > 0)) return "Gravity:a_smooth and Gravity:r_cut_max must be positive";
+  if (!(2 * s.r_cut() < s.box))
+    return "Gravity: r_cut = r_cut_max * a_smooth * L / mesh_side_length = " + std::to_string(s.r_cut()) +
+           " must be below half the box (" + std::to_string(0.5 * s.box) + "): raise Gravity:mesh_side_length (now " +
+           std::to_string(s.mesh_side) + ")";
+  // P2P multiplies the softened pair by the split factors (p2p_short): exact beyond the
+  // softening, off by 1 - chi_1(H / 2 r_s) inside it (8 % at H = r_s): the softening must
+  // end well inside the split scale, as GADGET's and SWIFT's TreePM require.
+  const double support = s.softening == SofteningKind::plummer ? s.plummer_newtonian_radius * s.epsilon
+                                                               : softening_support(s.softening, s.epsilon);
+  if (!(support < s.r_s()))
+    return "Gravity:softening_length " + std::to_string(s.epsilon) + " reaches " + std::to_string(support) +
+           ", beyond the TreePM split scale r_s = a_smooth L / mesh_side_length = " + std::to_string(s.r_s()) +
+           ": lower the softening, raise Gravity:a_smooth or lower Gravity:mesh_side_length";
+  return {};
+}
+
+}  // namespace
+
 GravitySettings GravitySettings::from(const scene::Scene& scene) {
   const auto& p = scene.params;
   GravitySettings s;
@@ -302,6 +326,8 @@ GravitySettings GravitySettings::from(const scene::Scene& scene) {
     if (s.solver == Solver::direct)
       throw InputError("Gravity:solver: direct sums isolated gravity; a periodic box needs the tree (TreePM): "
                        "set Gravity:solver: tree or Scene:boundary: open");
+    if (s.box > 0)
+      if (const std::string e = periodic_settings_error(s); !e.empty()) throw InputError(p.origin() + ": " + e);
   }
   return s;
 }
@@ -315,13 +341,7 @@ void GravityTree::set_settings(const GravitySettings& s) {
       s.group_size < 1 || s.leaf_size < 1)
     throw InputError("Gravity: theta, max_relative_error, softening_length or the group size out of range");
   if (s.periodic && s.box > 0) {
-    // Only one image of a node may lie within r_cut of a target (see the file comment).
-    if (!(2 * s.r_cut() < s.box))
-      throw InputError("Gravity: r_cut = r_cut_max * a_smooth * L / mesh_side_length = " + std::to_string(s.r_cut()) +
-                       " must be below half the box (" + std::to_string(0.5 * s.box) +
-                       "): raise Gravity:mesh_side_length (now " + std::to_string(s.mesh_side) + ")");
-    if (!(s.a_smooth > 0) || !(s.r_cut_max > 0))
-      throw InputError("Gravity:a_smooth and Gravity:r_cut_max must be positive");
+    if (const std::string e = periodic_settings_error(s); !e.empty()) throw InputError(e);
     const bool same = mesh_ && mesh_->settings().side == s.mesh_side && mesh_->settings().box == s.box &&
                       mesh_->settings().r_s == s.r_s() && mesh_->settings().assignment == s.mesh_assignment;
     if (!same) mesh_ = std::make_unique<PeriodicMesh>(MeshSettings{s.mesh_side, s.box, s.r_s(), s.mesh_assignment});

@@ -22,6 +22,7 @@
 #include <random>
 #include <vector>
 
+#include "base/error.h"
 #include "gravity/gravity_tree.h"
 #include "gravity/spheres.h"
 #include "space/space.h"
@@ -340,4 +341,19 @@ BOOST_AUTO_TEST_CASE(uniform_lattice_feels_no_force) {
   const double scale = p.m[0] * n * n;
   BOOST_TEST_MESSAGE("lattice: largest |a| = " << worst << " = " << worst / scale << " G m / d^2");
   BOOST_TEST(worst / scale < 1e-3);
+}
+
+BOOST_AUTO_TEST_CASE(settings_outside_treepm_s_range_are_refused) {
+  // r_cut must stay below L/2 (one image of a node within r_cut), and the softening inside r_s
+  // (P2P's split of the softened pair is exact only beyond the softening): InputError, naming
+  // the keys to change.
+  auto coarse = periodic_settings(8);  // r_cut = 6 * 1.25 / 8 = 0.94 L
+  BOOST_CHECK_EXCEPTION(GravityTree{coarse}, InputError, [](const InputError& e) {
+    return std::string(e.what()).find("Gravity:mesh_side_length") != std::string::npos;
+  });
+  auto soft = periodic_settings(64, 0.5, 0.01);  // Wendland support 0.03 > r_s = 0.0195
+  BOOST_CHECK_EXCEPTION(GravityTree{soft}, InputError, [](const InputError& e) {
+    return std::string(e.what()).find("split scale") != std::string::npos;
+  });
+  BOOST_CHECK_NO_THROW(GravityTree{periodic_settings(64, 0.5, 0.005)});
 }
