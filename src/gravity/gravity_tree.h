@@ -61,7 +61,8 @@
 //    beats the geometric criterion (p99 5e-4 at ~40 us per particle, against 1e-3 at ~46 us).
 //
 // Several ranks: each builds its own top cells; the foreign ones arrive as summaries and, where
-// a local walk may open them, whole (see begin_foreign() and domain/top_exchange.h).
+// a local walk may open them, whole (see begin_foreign(), gravity_tree_exchange.cpp and
+// domain/top_exchange.h).
 //
 // Periodic boxes (TreePM; Scene:boundary periodic): the walks sum the short-range force
 // (gravity/short_range.h) over the nearest image of every node within r_cut of the target (the
