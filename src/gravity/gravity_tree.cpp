@@ -477,7 +477,7 @@ bool GravityTree::needs(CellIndex source, CellIndex target) const {
     case Images::several:
       return true;
     default:
-      return !accept_shifted(node, tg, shift);
+      return !accept(node, tg, shift);
   }
 }
 
@@ -698,11 +698,13 @@ void GravityTree::build_sub_tree(std::uint32_t first, std::uint32_t n, int dim, 
   }
 }
 
-bool GravityTree::accept(const TreeNode& node, const Target& t) const {
+bool GravityTree::accept(const TreeNode& node, const Target& t, const std::array<double, 3>& shift) const {
   double gap2 = 0, d2 = 0;
   for (int k = 0; k < 3; ++k) {
-    const double gap = std::max({0.0, node.lo[k] - t.hi[k], t.lo[k] - node.hi[k]});
-    const double dc = std::max({0.0, node.com[k] - t.hi[k], t.lo[k] - node.com[k]});
+    // The node at its image (shift 0 outside periodic runs: the same bits).
+    const double lo = node.lo[k] + shift[k], hi = node.hi[k] + shift[k], com = node.com[k] + shift[k];
+    const double gap = std::max({0.0, lo - t.hi[k], t.lo[k] - hi});
+    const double dc = std::max({0.0, com - t.hi[k], t.lo[k] - com});
     gap2 += gap * gap;
     d2 += dc * dc;
   }
@@ -742,13 +744,6 @@ GravityTree::Images GravityTree::images(const TreeNode& node, const Target& t, s
   }
   if (gap2 > r_cut * r_cut) return Images::beyond_cut;
   return one ? Images::one_image : Images::several;
-}
-
-bool GravityTree::accept_shifted(const TreeNode& node, const Target& t, const std::array<double, 3>& shift) const {
-  if (shift[0] == 0 && shift[1] == 0 && shift[2] == 0) return accept(node, t);
-  TreeNode moved = node;
-  for (int k = 0; k < 3; ++k) moved.lo[k] += shift[k], moved.hi[k] += shift[k], moved.com[k] += shift[k];
-  return accept(moved, t);
 }
 
 void GravityTree::prepare_mesh(double m_max, std::int64_t n) {
@@ -859,8 +854,7 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
     s.stack.pop_back();
     Images im = Images::one_image;
     if (periodic && (im = images(cell_nodes_[r.cell], tl, shift)) == Images::beyond_cut) continue;
-    if (im == Images::one_image && (periodic ? accept_shifted(cell_nodes_[r.cell], tl, shift)
-                                             : accept(cell_nodes_[r.cell], tl))) {
+    if (im == Images::one_image && accept(cell_nodes_[r.cell], tl, shift)) {
       s.shared.push_back(&multipoles_[r.cell]);
       if (periodic) s.shared_shift.push_back(shift);
     } else if (std::size_t(r.cell) >= cell_count_) {  // a foreign top cell's node
@@ -922,7 +916,7 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
       const TreeNode& nd = sub.nodes[r.sub];
       Images im = Images::one_image;
       if (periodic && (im = images(nd, tg, shift)) == Images::beyond_cut) continue;
-      if (im == Images::one_image && (periodic ? accept_shifted(nd, tg, shift) : accept(nd, tg))) {
+      if (im == Images::one_image && accept(nd, tg, shift)) {
         s.own.push_back(&sub.multipoles[r.sub]);
         if (periodic) s.own_shift.push_back(shift);
       } else if (nd.child_count == 0) {

@@ -327,12 +327,14 @@ class GravityTree {
     return s < 0 ? 0 : cell_nodes_[std::size_t(s)].count;
   }
   void finish_node(TreeNode& node, const Multipole& mp, double width) const;
-  bool accept(const TreeNode& node, const Target& target) const;
+  /// Whether `node` (at its image node + shift in periodic runs) may be taken as a multipole for
+  /// `target`.
+  bool accept(const TreeNode& node, const Target& target, const std::array<double, 3>& shift = {0, 0, 0}) const;
   /// Periodic runs: how the images of `node` lie about the target (beyond_cut: none within
   /// r_cut; one_image: one, at node + shift; several: more may be, the node must be opened).
   enum class Images { beyond_cut, one_image, several };
   Images images(const TreeNode& node, const Target& target, std::array<double, 3>& shift) const;
-  bool accept_shifted(const TreeNode& node, const Target& target, const std::array<double, 3>& shift) const;
+
   const TreeNode& node_of(Ref r) const { return r.sub < 0 ? cell_nodes_[r.cell] : sub_[r.cell].nodes[r.sub]; }
   const Multipole& multipole_of(Ref r) const {
     return r.sub < 0 ? multipoles_[r.cell] : sub_[r.cell].multipoles[r.sub];
