@@ -75,14 +75,13 @@ void SelfGravity::prepare_across_ranks(const engine::RankReducer& reducer) {
   // of particles, over the ranks (exact: a maximum and an integer sum).
   double m_max = 0;
   std::int64_t n = 0;
-  for (const auto& store : particles_.species) {
-    if (store.empty()) continue;
-    const double* m = store.data<double>(Field::masses);
-    // The particles this rank owns: those of its top cells (a rank also holds proxies).
-    for (auto top : space_->top_cells()) {
-      if (!space_->is_local(top)) continue;
-      const auto& c = space_->cells()[top];
-      const int s = int(&store - particles_.species.data());
+  // The particles this rank owns: those of its top cells (a rank also holds proxies).
+  for (auto top : space_->top_cells()) {
+    if (!space_->is_local(top)) continue;
+    const auto& c = space_->cells()[top];
+    for (int s = 0; s < particles::kSpeciesCount; ++s) {
+      if (!c.count[s]) continue;
+      const double* m = particles_.species[s].data<double>(Field::masses);
       for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) m_max = std::max(m_max, m[i]);
       n += std::int64_t(c.count[s]);
     }
