@@ -44,12 +44,43 @@ HWY_FLATTEN void p2p_loop(const P2PBatch<T>& b) {
   }
 }
 
+/// Adaptive softening (compact kernels, open boxes): gas targets take p2p_adaptive with the
+/// sources' lengths, collisionless ones p2p at their fixed length.
+template <class T, class Kernel>
+HWY_FLATTEN void p2p_adaptive_loop(const P2PBatch<T>& b) {
+  const hn::ScalableTag<T> d;
+  using O = HwyOps<hn::ScalableTag<T>>;
+  const std::size_t N = hn::Lanes(d);
+  for (std::size_t t = 0; t < b.n_targets; ++t) {
+    const auto xi = hn::Set(d, b.tx[t]), yi = hn::Set(d, b.ty[t]), zi = hn::Set(d, b.tz[t]);
+    const T hi = b.th[t];
+    const auto h = hn::Set(d, hi > 0 ? hi : -hi), h_inv = hn::Set(d, hi == 0 ? T(0) : T(1) / (hi > 0 ? hi : -hi));
+    auto ax = hn::Zero(d), ay = hn::Zero(d), az = hn::Zero(d), pot = hn::Zero(d);
+    for (std::size_t j = 0; j < b.n_sources; j += N) {
+      const auto dx = hn::Sub(xi, hn::Load(d, b.sx + j));
+      const auto dy = hn::Sub(yi, hn::Load(d, b.sy + j));
+      const auto dz = hn::Sub(zi, hn::Load(d, b.sz + j));
+      if (hi > 0)
+        gravity::p2p_adaptive<O, Kernel>(dx, dy, dz, hn::Load(d, b.sm + j), h, h_inv, hn::Load(d, b.sh + j),
+                                         hn::Load(d, b.sh_inv + j), ax, ay, az, pot);
+      else
+        gravity::p2p<O, Kernel>(dx, dy, dz, hn::Load(d, b.sm + j), h, h_inv, ax, ay, az, pot);
+    }
+    b.ax[t] += hn::GetLane(hn::SumOfLanes(d, ax));
+    b.ay[t] += hn::GetLane(hn::SumOfLanes(d, ay));
+    b.az[t] += hn::GetLane(hn::SumOfLanes(d, az));
+    b.pot[t] += hn::GetLane(hn::SumOfLanes(d, pot));
+  }
+}
+
 template <class T, bool Short>
 void p2p_kernel(const P2PBatch<T>& b) {
   switch (b.softening) {
     case gravity::SofteningKind::spline:
+      if (b.sh && !Short) return p2p_adaptive_loop<T, gravity::CubicSpline>(b);
       return p2p_loop<T, gravity::CubicSpline, Short>(b);
     case gravity::SofteningKind::wendland_c2:
+      if (b.sh && !Short) return p2p_adaptive_loop<T, gravity::WendlandC2>(b);
       return p2p_loop<T, gravity::WendlandC2, Short>(b);
     case gravity::SofteningKind::plummer:
       return p2p_loop<T, gravity::Plummer, Short>(b);

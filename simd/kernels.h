@@ -55,6 +55,11 @@ struct P2PBatch {
   double h, h_inv;  ///< softening_length()
   double inv_2rs;   ///< periodic TreePM: 1/(2 r_s) in these coordinates (p2p_short); 0: p2p
   T *ax, *ay, *az, *pot;
+  /// Adaptive softening (gravity::p2p_adaptive; null: h for every pair): the targets' and the
+  /// sources' signed kernel lengths (> 0 gas, <= 0 minus a fixed length) and 1/|h| of the
+  /// sources. A target with th <= 0 takes p2p() at -th with every source.
+  const T* th = nullptr;
+  const T *sh = nullptr, *sh_inv = nullptr;
 };
 void gravity_p2p(const P2PBatch<double>& b);
 void gravity_p2p(const P2PBatch<float>& b);
@@ -91,6 +96,7 @@ struct SphNeighboursT {
   // Force loop only:
   const T *h_inv, *pressure_term, *rho, *pressure, *sound_speed, *viscosity, *u, *bin;
   std::size_t n;  ///< a multiple of padding()
+  const T* gravity_term = nullptr;  ///< adaptive softening's (G/2) zeta f; null: none
 };
 using SphNeighbours = SphNeighboursT<double>;
 
@@ -136,6 +142,7 @@ void sph_density(hydro::Kernel kernel, int dim, const SphDensityTarget& i, const
 struct SphForceTarget {
   double x, y, z, vx, vy, vz, h_inv, pressure_term, rho, pressure, sound_speed, viscosity, u;
   std::ptrdiff_t self;
+  double gravity_term = 0;  ///< adaptive softening's (G/2) zeta f
 };
 /// What the force loop adds to i: acceleration, du/dt (+=), and the largest signal velocity and
 /// smallest neighbour time bin (max / min with the values passed in).

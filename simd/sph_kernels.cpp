@@ -95,6 +95,7 @@ HWY_FLATTEN void force_loop(double beta, double alpha_u, const SphForceTarget& t
   pi.sound_speed = hn::Set(d, T(t.sound_speed));
   pi.viscosity = hn::Set(d, T(t.viscosity));
   pi.u = hn::Set(d, T(t.u));
+  pi.gravity_term = hn::Set(d, T(t.gravity_term));
   // Pairs within max(H_i, H_j): (H_i h_inv_j)^2 > (r h_inv_j)^2 or r2 < H_i^2, with no division.
   const double Hi = K::support_factor / t.h_inv;
   const auto Hi2 = hn::Set(d, T(Hi * Hi)), gamma2 = hn::Set(d, T(K::support_factor * K::support_factor));
@@ -116,6 +117,7 @@ HWY_FLATTEN void force_loop(double beta, double alpha_u, const SphForceTarget& t
     pj.sound_speed = hn::Load(d, nb.sound_speed + j);
     pj.viscosity = hn::Load(d, nb.viscosity + j);
     pj.u = hn::Load(d, nb.u + j);
+    pj.gravity_term = nb.gravity_term ? hn::Load(d, nb.gravity_term + j) : hn::Zero(d);
     const auto f = hydro::force_pair<K, Conduction, O>(
         dx, dy, dz, hn::Sub(vxi, hn::Load(d, nb.vx + j)), hn::Sub(vyi, hn::Load(d, nb.vy + j)),
         hn::Sub(vzi, hn::Load(d, nb.vz + j)), r2, pi, pj, beta, alpha_u, mask);

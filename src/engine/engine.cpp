@@ -456,6 +456,8 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     graph_.clear();
     StepTasks pre{graph_, space_, ti,   active_leaves, cell_active,
                   none,   none,   none, none,          scene_.time.global_timestep};
+    std::vector<TaskId> settled(cells.size(), -1);
+    pre.leaf_settled = settled;
     for (auto& m : modules_) m->add_pre_force_tasks(pre);
     // (Several ranks run it when empty too: every rank takes part in the same exchanges.)
     if (graph_.empty() && (comm_ == MPI_COMM_NULL || !sph_)) break;

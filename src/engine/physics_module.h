@@ -60,6 +60,11 @@ struct StepTasks {
   /// that receives its owner's values of the fields this graph's tasks read (a task reading it
   /// depends on it); -1 for local cells; empty when they came before the graph.
   std::span<const TaskId> proxy_ready = {};
+  /// Pre-force graph only: per cell index, the task after which a module's pre-force tasks have
+  /// finished writing the leaf's particles (the SPH ghost: smoothing lengths), for a module that
+  /// reads them in the same graph (self-gravity with adaptive softening) to depend on; -1 where
+  /// none. Modules add their tasks in the engine's order, hydro first.
+  std::span<TaskId> leaf_settled = {};
 };
 
 /// The phases of a step after which the proxies (copies of other ranks' cells) are brought up

@@ -15,6 +15,7 @@
 #include "base/byte_io.h"
 #include "base/error.h"
 #include "gravity/p2p.h"
+#include "hydro/kernels.h"
 #include "simd/kernels.h"
 
 namespace banyan::gravity {
@@ -43,8 +44,9 @@ struct Interactions {
   // Targets: the active particles of one group.
   std::vector<std::uint32_t> slot;  ///< buffer index of each target
   AlignedVector<double> tx, ty, tz, tm, ax, ay, az, pot;
+  AlignedVector<double> th;  ///< adaptive softening: the targets' signed kernel lengths
   // P2P sources, gathered contiguously (tree) or the whole buffer (direct).
-  AlignedVector<double> sx, sy, sz, sm;
+  AlignedVector<double> sx, sy, sz, sm, sh;
   // M2P: multipoles accepted for the whole leaf, and for this group.
   std::vector<const Multipole*> shared, own, all;
   // Periodic runs: the image shift of each (parallel to shared, own, all; empty otherwise).
@@ -52,14 +54,14 @@ struct Interactions {
   // The SIMD loops' padded copies (simd/kernels.h), in double or float (mixed precision).
   template <class T>
   struct Packed {
-    AlignedVector<T> tx, ty, tz, ax, ay, az, pot, sx, sy, sz, sm;
+    AlignedVector<T> tx, ty, tz, ax, ay, az, pot, sx, sy, sz, sm, th, sh, sh_inv;
   };
   Packed<double> packed_double;
   Packed<float> packed_float;
 
   void clear_targets() {
     slot.clear();
-    tx.clear(), ty.clear(), tz.clear(), tm.clear();
+    tx.clear(), ty.clear(), tz.clear(), tm.clear(), th.clear();
   }
   void add_target(std::uint32_t k, double x, double y, double z, double m) {
     slot.push_back(k);
@@ -67,11 +69,24 @@ struct Interactions {
   }
 };
 
-/// Sources of the P2P loop: n particles at (x, y, z) with masses m.
+/// Sources of the P2P loop: n particles at (x, y, z) with masses m; adaptive softening: their
+/// signed kernel lengths h (null: every pair softened by the fixed length).
 struct Sources {
   const double *x, *y, *z, *m;
   std::size_t n;
+  const double* h = nullptr;
 };
+
+/// 1/|h| (0 for 0): the kernel formulas' h_inv of a signed adaptive length.
+inline double length_inv(double h) { return h == 0 ? 0.0 : 1 / std::fabs(h); }
+
+/// Potential of a unit mass at its own position with kernel length h (the P2P self term).
+template <class Kernel>
+double self_potential(double h) {
+  double phi = 0, f = 0;
+  softened_kernel<O>(Kernel{}, 0.0, h, length_inv(h), phi, f);
+  return phi;
+}
 
 /// The interaction loops of one group: P2P with every source (softened, Kernel) then M2P of order
 /// P with every accepted multipole, then the self term m_i phi(0) (the target is one of the P2P
@@ -86,6 +101,21 @@ void apply(Interactions& b, const Sources& src, SofteningLength len, double phi_
   for (std::size_t t = 0; t < nt; ++t) {
     const double xi = b.tx[t], yi = b.ty[t], zi = b.tz[t];
     double ax = 0, ay = 0, az = 0, pot = 0;
+    if (src.h) {
+      // Adaptive softening: a gas target (h > 0) takes the mean of both kernels, a collisionless
+      // one the fixed length (|h|) with every source (gravity/p2p.h); the self term at |h|.
+      const double hi = b.th[t], hi_inv = length_inv(hi);
+      if (hi > 0)
+        for (std::size_t j = 0; j < src.n; ++j)
+          p2p_adaptive<O, Kernel>(xi - src.x[j], yi - src.y[j], zi - src.z[j], src.m[j], hi, hi_inv, src.h[j],
+                                  length_inv(src.h[j]), ax, ay, az, pot);
+      else
+        for (std::size_t j = 0; j < src.n; ++j)
+          p2p<O, Kernel>(xi - src.x[j], yi - src.y[j], zi - src.z[j], src.m[j], -hi, hi_inv, ax, ay, az, pot);
+      b.ax[t] = ax, b.ay[t] = ay, b.az[t] = az;
+      b.pot[t] = pot - b.tm[t] * self_potential<Kernel>(std::fabs(hi));
+      continue;
+    }
     if (inv_2rs > 0)
       for (std::size_t j = 0; j < src.n; ++j)
         p2p_short<O, Kernel>(xi - src.x[j], yi - src.y[j], zi - src.z[j], src.m[j], len.h, len.h_inv, inv_2rs,
@@ -158,15 +188,25 @@ void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src,
   fill(p.sx, ns_pad, src.x, src.n, ox, L_inv), fill(p.sy, ns_pad, src.y, src.n, oy, L_inv);
   fill(p.sz, ns_pad, src.z, src.n, oz, L_inv), fill(p.sm, ns_pad, src.m, src.n, 0.0, 1 / M);
   for (auto* v : {&p.ax, &p.ay, &p.az, &p.pot}) v->assign(nt_pad, T(0));
-  simd::gravity_p2p(simd::P2PBatch<T>{p.tx.data(), p.ty.data(), p.tz.data(), nt, p.sx.data(), p.sy.data(),
-                                      p.sz.data(), p.sm.data(), ns_pad, kind, len.h * L_inv, len.h_inv * L,
-                                      inv_2rs * L, p.ax.data(), p.ay.data(), p.az.data(), p.pot.data()});
+  simd::P2PBatch<T> batch{p.tx.data(), p.ty.data(), p.tz.data(), nt, p.sx.data(), p.sy.data(),
+                          p.sz.data(), p.sm.data(), ns_pad, kind, len.h * L_inv, len.h_inv * L,
+                          inv_2rs * L, p.ax.data(), p.ay.data(), p.az.data(), p.pot.data()};
+  if (src.h) {  // adaptive softening: the signed lengths in the same scale (padding: length 0)
+    fill(p.th, nt_pad, b.th.data(), nt, 0.0, L_inv), fill(p.sh, ns_pad, src.h, src.n, 0.0, L_inv);
+    p.sh_inv.assign(ns_pad, T(0));
+    for (std::size_t k = 0; k < src.n; ++k) p.sh_inv[k] = static_cast<T>(length_inv(src.h[k]) * L);
+    batch.th = p.th.data(), batch.sh = p.sh.data(), batch.sh_inv = p.sh_inv.data();
+  }
+  simd::gravity_p2p(batch);
   const double a_scale = M * L_inv * L_inv, p_scale = M * L_inv;
   b.ax.resize(nt), b.ay.resize(nt), b.az.resize(nt), b.pot.resize(nt);
   for (std::size_t t = 0; t < nt; ++t) {
     b.ax[t] = a_scale * double(p.ax[t]), b.ay[t] = a_scale * double(p.ay[t]),
     b.az[t] = a_scale * double(p.az[t]);
-    b.pot[t] = p_scale * double(p.pot[t]) - b.tm[t] * phi_self;
+    const double self =
+        src.h ? with_softening(kind, [&](auto k) { return self_potential<decltype(k)>(std::fabs(b.th[t])); })
+              : phi_self;
+    b.pot[t] = p_scale * double(p.pot[t]) - b.tm[t] * self;
   }
   b.all.assign(b.shared.begin(), b.shared.end());
   b.all.insert(b.all.end(), b.own.begin(), b.own.end());
@@ -236,11 +276,13 @@ struct GravityTree::Target {
   double a_min = kInf;
   bool adaptive = false;
   double theta = 0.5;
+  double softening_max = 0;  ///< adaptive softening: the largest kernel length of the targets
 
-  void add(double x, double y, double z, double a_old) {
+  void add(double x, double y, double z, double a_old, double softening = 0) {
     lo = {std::min(lo[0], x), std::min(lo[1], y), std::min(lo[2], z)};
     hi = {std::max(hi[0], x), std::max(hi[1], y), std::max(hi[2], z)};
     a_min = std::min(a_min, a_old);
+    softening_max = std::max(softening_max, std::fabs(softening));
   }
 };
 
@@ -306,6 +348,10 @@ GravitySettings GravitySettings::from(const scene::Scene& scene) {
     throw InputError(std::string("Gravity:softening: ") + e.what());
   }
   s.epsilon = p.get_real("Gravity", "softening_length");
+  s.adaptive = scene.modules.adaptive_softening;
+  if (s.adaptive)
+    s.gas_support_factor =
+        hydro::kernel_info(hydro::kernel_from_name(p.get_string("SPH", "kernel")), scene.dimension).support_factor;
   s.G = scene.constants.G;
   s.mixed_precision = p.get_string("Scheduler", "precision") == "mixed";
   s.periodic = scene.boundary == scene::Boundary::periodic;
@@ -404,7 +450,7 @@ void GravityTree::on_rebuild(const space::Space& space) {
     place(place, top);
   }
   local_buffer_ = offset;
-  x_.resize(offset), y_.resize(offset), z_.resize(offset), m_.resize(offset);
+  for (auto* b : buffers()) b->resize(offset);
   origin_.resize(offset);
   multipoles_.assign(cells.size(), Multipole{});
   cell_nodes_.assign(cells.size(), TreeNode{});
@@ -448,6 +494,7 @@ void GravityTree::build(const space::Space& space, const particles::Particles& p
     const double p[3] = {x_[k], y_[k], z_[k]};
     for (int d = 0; d < 3; ++d) t.lo[d] = std::min(t.lo[d], p[d]), t.hi[d] = std::max(t.hi[d], p[d]);
     t.any_active = 1;
+    if (settings_.adaptive) t.softening_max = std::max(t.softening_max, std::fabs(softening_[k]));
     if (origin_[k].a_old > 0)
       t.a_min = std::min(t.a_min, origin_[k].a_old);
     else
@@ -462,7 +509,7 @@ bool GravityTree::needs(CellIndex source, CellIndex target) const {
   const bool adaptive = settings_.opening == Opening::adaptive;
   if (adaptive && t.unseeded) return true;  // the seed's geometric walk, then the real one
   Target tg;
-  tg.lo = t.lo, tg.hi = t.hi, tg.a_min = t.a_min;
+  tg.lo = t.lo, tg.hi = t.hi, tg.a_min = t.a_min, tg.softening_max = t.softening_max;
   // As walk_leaf sets it for a leaf whose active particles all have a previous |a|.
   tg.adaptive = adaptive && t.a_min > 0;
   tg.theta = adaptive ? settings_.first_step_theta : settings_.theta;
@@ -538,6 +585,7 @@ void GravityTree::combine_children(std::size_t c, std::span<const std::int32_t> 
   for (std::size_t j = 0; j < kids.size(); ++j) {
     const auto k = std::size_t(kids[j]);
     mps[j] = &multipoles_[k];
+    out.softening_max = std::max(out.softening_max, cell_nodes_[k].softening_max);
     for (int d = 0; d < 3; ++d) {
       out.lo[d] = std::min(out.lo[d], cell_nodes_[k].lo[d]);
       out.hi[d] = std::max(out.hi[d], cell_nodes_[k].hi[d]);
@@ -568,8 +616,13 @@ void GravityTree::gather_leaf(const Cell& cell, const particles::Particles& part
     const double* ay = store.data<double>(Field::acceleration, 1);
     const double* az = store.data<double>(Field::acceleration, 2);
     const auto* end = store.data<std::int64_t>(Field::ti_end);
+    // Adaptive softening: gas by its kernel support (h final: the build follows the SPH ghost),
+    // collisionless by the fixed length, signed (gravity/p2p.h).
+    const double* h = settings_.adaptive && s == 0 ? store.data<double>(Field::smoothing_length) : nullptr;
+    const double fixed = softening_length(settings_.softening, settings_.epsilon).h;
     for (std::size_t i = cell.first[s]; i < cell.first[s] + cell.count[s]; ++i, ++k) {
       x_[k] = x[i], y_[k] = y[i], z_[k] = z[i], m_[k] = m[i];
+      if (settings_.adaptive) softening_[k] = h ? settings_.gas_support_factor * h[i] : -fixed;
       // The acceleration of the previous step (init_forces zeroes it only in phase 2).
       origin_[k] = {static_cast<std::uint32_t>(i), static_cast<std::uint8_t>(s), std::uint8_t(end[i] == ti),
                     std::sqrt(ax[i] * ax[i] + ay[i] * ay[i] + az[i] * az[i])};
@@ -642,7 +695,7 @@ void GravityTree::build_sub_tree(std::uint32_t first, std::uint32_t n, int dim, 
     auto pos = start;
     for (std::uint32_t i = 0; i < nc; ++i) s.order[pos[s.octant[i]]++] = nf + i;
     s.tmp.resize(nc);
-    for (auto* a : {&x_, &y_, &z_, &m_}) {
+    for (auto* a : buffers()) {
       for (std::uint32_t i = 0; i < nc; ++i) s.tmp[i] = (*a)[s.order[i]];
       std::copy(s.tmp.begin(), s.tmp.end(), a->begin() + nf);
     }
@@ -678,11 +731,15 @@ void GravityTree::build_sub_tree(std::uint32_t first, std::uint32_t n, int dim, 
       for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i)
         for (int d = 0; d < 3; ++d)
           nd.lo[d] = std::min(nd.lo[d], coord[d][i]), nd.hi[d] = std::max(nd.hi[d], coord[d][i]);
+      if (settings_.adaptive)
+        for (std::uint32_t i = nd.first; i < nd.first + nd.count; ++i)
+          nd.softening_max = std::max(nd.softening_max, std::fabs(softening_[i]));
     } else {
       std::array<const Multipole*, 8> kids{};
       for (int j = 0; j < nd.child_count; ++j) {
         const TreeNode& ch = st.nodes[nd.child_first + j];
         kids[j] = &st.multipoles[nd.child_first + j];
+        nd.softening_max = std::max(nd.softening_max, ch.softening_max);
         for (int d = 0; d < 3; ++d)
           nd.lo[d] = std::min(nd.lo[d], ch.lo[d]), nd.hi[d] = std::max(nd.hi[d], ch.hi[d]);
       }
@@ -713,7 +770,9 @@ bool GravityTree::accept(const TreeNode& node, const Target& t, const std::array
   if (!(gap2 > 0)) return false;
   const double d = std::sqrt(d2);
   if (!(d > node.r_max)) return false;
-  if (std::max(std::sqrt(gap2), d - node.r_max) < newtonian_radius_) return false;
+  // (Adaptive softening: every pair is beyond the larger of the two lengths.)
+  const double newtonian = settings_.adaptive ? std::max(t.softening_max, node.softening_max) : newtonian_radius_;
+  if (std::max(std::sqrt(gap2), d - node.r_max) < newtonian) return false;
   if (!t.adaptive) return node.size < t.theta * d;
   // Relative criterion (Springel 2005, eq. 18), with 2 r_max < d as a backstop.
   if (!(2 * node.r_max < d)) return false;
@@ -832,8 +891,9 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
   const TreeNode& ln = cell_nodes_[leaf];
   Target tl;
   bool any = false;
+  const bool adaptive = settings_.adaptive;
   for (std::uint32_t k = ln.first; k < ln.first + ln.count; ++k)
-    if (origin_[k].active) tl.add(x_[k], y_[k], z_[k], origin_[k].a_old), any = true;
+    if (origin_[k].active) tl.add(x_[k], y_[k], z_[k], origin_[k].a_old, adaptive ? softening_[k] : 0.0), any = true;
   if (!any) return;
   // No previous acceleration for some active particle (the first step, unseeded), or the seed
   // itself: geometric for the leaf.
@@ -900,8 +960,9 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
     s.clear_targets();
     for (std::uint32_t k = g.first; k < g.first + g.count; ++k)
       if (origin_[k].active) {
-        tg.add(x_[k], y_[k], z_[k], origin_[k].a_old);
+        tg.add(x_[k], y_[k], z_[k], origin_[k].a_old, adaptive ? softening_[k] : 0.0);
         s.add_target(k, x_[k], y_[k], z_[k], m_[k]);
+        if (adaptive) s.th.push_back(softening_[k]);
       }
     if (s.slot.empty()) continue;
     s.own.clear();
@@ -932,6 +993,7 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
     std::size_t ns = 0;
     for (const auto& rg : s.p2p) ns += rg.count;
     s.sx.resize(ns), s.sy.resize(ns), s.sz.resize(ns), s.sm.resize(ns);
+    if (adaptive) s.sh.resize(ns);
     std::size_t j = 0;
     for (const auto& rg : s.p2p) {
       const std::uint32_t f = rg.first, n = rg.count;
@@ -945,11 +1007,12 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
                   s.sz[j + q] = z_[f + q] + rg.shift[2];
       }
       std::copy_n(m_.data() + f, n, s.sm.data() + j);
+      if (adaptive) std::copy_n(softening_.data() + f, n, s.sh.data() + j);
       j += n;
     }
     const double inv_2rs = periodic ? 0.5 / settings_.r_s() : 0.0;
-    run_interactions(s, {s.sx.data(), s.sy.data(), s.sz.data(), s.sm.data(), ns}, settings_, settings_.order,
-                     len, phi_self, inv_2rs);
+    run_interactions(s, {s.sx.data(), s.sy.data(), s.sz.data(), s.sm.data(), ns, adaptive ? s.sh.data() : nullptr},
+                     settings_, settings_.order, len, phi_self, inv_2rs);
     if (periodic) {
       if (!s.wrapped.empty()) add_wrapped(s, len, inv_2rs);
       add_mesh(s);
@@ -980,14 +1043,20 @@ void GravityTree::direct_leaf(CellIndex leaf, particles::Particles& particles, S
   s.shared.clear();
   s.own.clear();
   for (std::uint32_t k = ln.first; k < ln.first + ln.count; ++k)
-    if (origin_[k].active) s.add_target(k, x_[k], y_[k], z_[k], m_[k]);
+    if (origin_[k].active) {
+      s.add_target(k, x_[k], y_[k], z_[k], m_[k]);
+      if (settings_.adaptive) s.th.push_back(softening_[k]);
+    }
   if (s.slot.empty()) return;
   const SofteningLength len = softening_length(settings_.softening, settings_.epsilon);
   const double phi_self = phi_self_;
   // The direct sum is the accuracy reference: double whatever Scheduler:precision says.
   GravitySettings exact = settings_;
   exact.mixed_precision = false;
-  run_interactions(s, {x_.data(), y_.data(), z_.data(), m_.data(), x_.size()}, exact, 1, len, phi_self, 0.0);
+  run_interactions(s,
+                   {x_.data(), y_.data(), z_.data(), m_.data(), x_.size(),
+                    settings_.adaptive ? softening_.data() : nullptr},
+                   exact, 1, len, phi_self, 0.0);
   scatter(particles, s);
   WalkCounters counted;
   counted.p2p = s.slot.size() * x_.size();

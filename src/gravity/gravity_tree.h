@@ -72,7 +72,10 @@
 // target's and r_cut below L/2); a sub-tree leaf that is not so small (sparse scenes) is summed
 // with the nearest image of every pair instead.
 //
-// Not included: Ewald summation (periodic gravity is TreePM). Adaptive softening. FMM (M2L) and
+// Adaptive softening (Gravity:adaptive_softening; Price & Monaghan 2007): gas particles are softened
+// by their SPH kernel support, pairs by the mean of both kernels (gravity/p2p.h); a node is
+// accepted only beyond the largest softening of its particles and of the targets.
+// Not included: Ewald summation (periodic gravity is TreePM). FMM (M2L) and
 // the symmetric (Newton's third law) form of P2P.
 #pragma once
 
@@ -144,6 +147,10 @@ struct GravitySettings {
   ErrorEstimate error_estimate = ErrorEstimate::two_terms;
   /// No key: theta of the first step of the adaptive criterion (no previous acceleration).
   double first_step_theta = 0.5;
+  /// Gravity:adaptive_softening (hydro on): a gas particle's softening kernel length is its SPH
+  /// kernel support, gas_support_factor h; collisionless particles keep epsilon's.
+  bool adaptive = false;
+  double gas_support_factor = 0;
   /// No key: Plummer softening is treated as Newtonian beyond this many epsilon.
   double plummer_newtonian_radius = 10;
   /// Periodic TreePM (Scene:boundary periodic): the cube's side L (0 while the box is unknown).
@@ -178,6 +185,7 @@ struct TreeNode {
   double size = 0;                     ///< what the geometric criterion compares (CellSize)
   double error_first = 0;              ///< the adaptive estimate's first-term coefficient (see ErrorEstimate)
   double error_next = 0;               ///< two_terms: (p+3) B_{p+2}, the next term's coefficient
+  double softening_max = 0;            ///< adaptive softening: the largest kernel length of its particles
   std::uint32_t first = 0, count = 0;  ///< range in the gathered buffer
   std::int32_t child_first = -1;       ///< sub-tree nodes: index of the first child (children consecutive)
   std::int32_t child_count = 0;
@@ -298,6 +306,7 @@ class GravityTree {
   struct TopTarget {
     std::array<double, 3> lo{}, hi{};
     double a_min = 0;
+    double softening_max = 0;  ///< adaptive softening: the largest kernel length of the active ones
     std::uint8_t any_active = 0, unseeded = 0;
   };
   /// A node of a foreign top cell's tree, at index cell_count_ + k of the per-cell arrays.
@@ -357,6 +366,20 @@ class GravityTree {
   std::vector<std::uint32_t> cell_offset_;  ///< start of each cell's range in the buffer
   // The gathered buffer, in tree order.
   AlignedVector<double> x_, y_, z_, m_;
+  /// Adaptive softening only (empty otherwise): each particle's kernel length, signed: > 0 a
+  /// gas particle's support, <= 0 minus a collisionless particle's fixed length (gravity/p2p.h).
+  AlignedVector<double> softening_;
+  /// The buffer's arrays, in the order they are sorted and exchanged.
+  std::vector<AlignedVector<double>*> buffers() {
+    std::vector<AlignedVector<double>*> b = {&x_, &y_, &z_, &m_};
+    if (settings_.adaptive) b.push_back(&softening_);
+    return b;
+  }
+  std::vector<const AlignedVector<double>*> buffers() const {
+    std::vector<const AlignedVector<double>*> b = {&x_, &y_, &z_, &m_};
+    if (settings_.adaptive) b.push_back(&softening_);
+    return b;
+  }
   /// Where a buffer entry came from (species, index), its activity and previous |a|.
   struct Origin {
     std::uint32_t index;

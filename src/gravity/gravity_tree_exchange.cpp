@@ -19,7 +19,7 @@ void GravityTree::begin_foreign() {
   cell_nodes_.resize(cell_count_);
   multipoles_.resize(cell_count_);
   sub_.resize(cell_count_);
-  x_.resize(local_buffer_), y_.resize(local_buffer_), z_.resize(local_buffer_), m_.resize(local_buffer_);
+  for (auto* b : buffers()) b->resize(local_buffer_);
   origin_.resize(local_buffer_);
   foreign_.clear();
   foreign_children_.clear();
@@ -83,7 +83,7 @@ void GravityTree::pack_whole(const space::Space& space, CellIndex top, std::vect
   // The cells' shapes and the particles in tree order: the receiver builds the sub-trees and
   // multipoles again (build_foreign), the same bits as this rank's for the same particles in
   // the same order (the sub-trees' counting sorts are stable, so sorting a sorted range again
-  // moves nothing), at 32 bytes a particle instead of a multipole per node.
+  // moves nothing), at 32 bytes a particle (40 with adaptive softening) instead of a multipole per node.
   const auto& cells = space.cells();
   // Depth-first, children in index order, the empty ones left out (as walk_leaf descends).
   auto cell = [&](auto&& self, CellIndex c) -> void {
@@ -103,7 +103,7 @@ void GravityTree::pack_whole(const space::Space& space, CellIndex top, std::vect
   };
   cell(cell, top);
   const std::uint32_t base = cell_nodes_[top].first, count = cell_nodes_[top].count;
-  for (const auto* array : {&x_, &y_, &z_, &m_}) {
+  for (const auto* array : buffers()) {
     const auto* b = reinterpret_cast<const std::byte*>(array->data() + base);
     out.insert(out.end(), b, b + sizeof(double) * count);
   }
@@ -142,9 +142,9 @@ void GravityTree::unpack_whole(CellIndex top, std::span<const std::byte> in) {
   };
   const std::int32_t root = cell(cell);
   const std::uint32_t count = next - base;
-  if (count != top_target_count(top) || in.size() != 4 * sizeof(double) * count)
+  if (count != top_target_count(top) || in.size() != buffers().size() * sizeof(double) * count)
     throw std::runtime_error(std::string(what) + " holds a particle count unlike its summary's");
-  for (auto* array : {&x_, &y_, &z_, &m_}) {
+  for (auto* array : buffers()) {
     array->resize(base + count);
     std::memcpy(array->data() + base, in.data(), sizeof(double) * count);
     in = in.subspan(sizeof(double) * count);

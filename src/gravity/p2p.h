@@ -3,8 +3,8 @@
 // runs), and the O(N^2) direct-summation reference built on it.
 //
 // Conventions as in gravity/softening.h: dx = x_i - x_j, G not applied, phi and f per unit mass.
-// Per-pair softening (Gravity:adaptive_softening) is the caller's choice of h, h_inv per lane,
-// e.g. the kernel length of max(epsilon_i, epsilon_j) (symmetric, so momentum is conserved).
+// Adaptive softening (Gravity:adaptive_softening): p2p_adaptive, the mean of the kernel at both
+// particles' lengths (Price & Monaghan 2007, MNRAS 374, 1347, eq. 19).
 #pragma once
 
 #include <cstddef>
@@ -54,6 +54,37 @@ inline void p2p_short(typename Ops::V dx, typename Ops::V dy, typename Ops::V dz
   const ErfcGauss<Ops> e = erfc_gauss<Ops>(u);
   phi = Ops::mul(phi, short_range_chi<Ops, 0>(e, u));
   f = Ops::mul(f, short_range_chi<Ops, 1>(e, u));
+  const auto mf = Ops::mul(mass_j, f);
+  ax = Ops::neg_mul_add(mf, dx, ax);
+  ay = Ops::neg_mul_add(mf, dy, ay);
+  az = Ops::neg_mul_add(mf, dz, az);
+  pot = Ops::mul_add(mass_j, phi, pot);
+}
+
+/// p2p() for a gas target i with adaptive softening (Price & Monaghan 2007, eq. 19): the pair's
+/// potential and force are the means of the kernel at both lengths,
+///   phi_ij = (phi(r, h_i) + phi(r, h_j)) / 2,   f_ij = (f(r, h_i) + f(r, h_j)) / 2,
+/// symmetric in i and j, so momentum is conserved pair by pair. h_j_signed > 0: a gas source of
+/// kernel length h_j (its SPH kernel support); <= 0: a collisionless source of fixed length
+/// -h_j_signed, and then both halves take that fixed length: a gas-collisionless pair does not
+/// depend on the gas support, so the correction terms of the SPH force loop (zeta, gravity/
+/// softening.h) sum over gas neighbours only. A collisionless target calls p2p() with the fixed
+/// length. h_j_inv is 1/|h_j_signed| (0 for 0). Zero-mass lanes add exactly zero.
+template <class Ops, class Kernel>
+inline void p2p_adaptive(typename Ops::V dx, typename Ops::V dy, typename Ops::V dz, typename Ops::V mass_j,
+                         typename Ops::V h_i, typename Ops::V h_i_inv, typename Ops::V h_j_signed,
+                         typename Ops::V h_j_inv, typename Ops::V& ax, typename Ops::V& ay, typename Ops::V& az,
+                         typename Ops::V& pot) {
+  static_assert(GravityOps<Ops>);
+  const auto r2 = Ops::mul_add(dx, dx, Ops::mul_add(dy, dy, Ops::mul(dz, dz)));
+  const auto gas_j = Ops::gt(h_j_signed, Ops::zero());
+  const auto h_b = Ops::abs(h_j_signed);
+  const auto h_a = Ops::select(gas_j, h_i, h_b), h_a_inv = Ops::select(gas_j, h_i_inv, h_j_inv);
+  auto phi_a = Ops::zero(), f_a = Ops::zero(), phi_b = Ops::zero(), f_b = Ops::zero();
+  softened_kernel<Ops>(Kernel{}, r2, h_a, h_a_inv, phi_a, f_a);
+  softened_kernel<Ops>(Kernel{}, r2, h_b, h_j_inv, phi_b, f_b);
+  const auto half = Ops::set(0.5);
+  const auto phi = Ops::mul(half, Ops::add(phi_a, phi_b)), f = Ops::mul(half, Ops::add(f_a, f_b));
   const auto mf = Ops::mul(mass_j, f);
   ax = Ops::neg_mul_add(mf, dx, ax);
   ay = Ops::neg_mul_add(mf, dy, ay);

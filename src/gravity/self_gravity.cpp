@@ -108,9 +108,23 @@ void SelfGravity::add_pre_force_tasks(engine::StepTasks& step) {
   // Periodic runs: each build assigns its particles to the mesh, emptied here first (on every
   // rank, with particles or not: the ranks' meshes are summed before the force graph).
   tree_.clear_mesh();
-  for (auto top : step.space.top_cells())
-    if (cells[top].size() && (all || step.space.is_local(top)))
-      step.graph.add_task(build_type_, top, -1, 0, double(cells[top].size()));
+  const bool settle = tree_.settings().adaptive && !step.leaf_settled.empty();
+  for (auto top : step.space.top_cells()) {
+    if (!cells[top].size() || !(all || step.space.is_local(top))) continue;
+    const auto t = step.graph.add_task(build_type_, top, -1, 0, double(cells[top].size()));
+    // Adaptive softening: the gas softening is the support of the smoothing length the SPH
+    // ghosts of this step settle, so the build of a top cell follows the ghosts of its leaves.
+    if (!settle) continue;
+    auto leaves = [&](auto&& self, space::CellIndex c) -> void {
+      if (cells[c].is_leaf()) {
+        if (step.leaf_settled[c] >= 0) step.graph.add_dependency(step.leaf_settled[c], t);
+        return;
+      }
+      for (auto k : cells[c].children)
+        if (k != space::kNoCell) self(self, k);
+    };
+    leaves(leaves, top);
+  }
 }
 
 void SelfGravity::add_tasks(engine::StepTasks& step) {
@@ -162,7 +176,12 @@ void SelfGravity::add_tasks(engine::StepTasks& step) {
 }
 
 double SelfGravity::max_timestep(const particles::ParticleStore& store, std::size_t i) const {
-  const double eps = tree_.settings().epsilon;
+  const GravitySettings& set = tree_.settings();
+  double eps = set.epsilon;
+  // Adaptive softening: a gas particle's Plummer-equivalent length from its kernel support.
+  if (set.adaptive && store.species() == particles::Species::gas)
+    eps = set.gas_support_factor * store.data<double>(Field::smoothing_length)[i] /
+          with_softening(set.softening, [](auto k) { return decltype(k)::kLengthPerEpsilon; });
   const double a =
       std::hypot(store.data<double>(Field::acceleration, 0)[i], store.data<double>(Field::acceleration, 1)[i],
                  store.data<double>(Field::acceleration, 2)[i]);

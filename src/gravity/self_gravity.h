@@ -7,7 +7,8 @@
 //    acceleration and potential of the leaf's active particles only, and locks the leaf as the SPH
 //    force tasks do, so that modules accumulating into the same particles never race.
 //  - Time-step: the acceleration criterion dt = sqrt(2 eta epsilon / |a|) (Springel 2005, MNRAS 364,
-//    1105, eq. 34), Gravity:eta and epsilon = Gravity:softening_length, for both species. With
+//    1105, eq. 34), Gravity:eta and epsilon = Gravity:softening_length, for both species (adaptive
+//    softening: a gas particle's Plummer-equivalent length, its kernel support / 2.8 or / 3). With
 //    epsilon = 0 the criterion has no length scale and sets no limit (TimeIntegration:dt_max does).
 // Several ranks: the tree solver builds the local top cells only and the engine exchanges the
 // rest (top_cell_data(): every top-level multipole, the foreign top cells a local walk may open
@@ -17,8 +18,10 @@
 // between the graphs the engine sums the ranks' meshes (combine_across_ranks); in phase 2 the
 // "grav_mesh" task transforms it and four "grav_mesh_field" tasks (phi, a_x, a_y, a_z) transform
 // back, at once, before the walks (joined by "grav_mesh_ready"), which sum the short-range force
-// and add the mesh's long-range one (gravity/gravity_tree.h). Gravity:adaptive_softening is
-// refused by the scene (scene::Scene::from) until it exists.
+// and add the mesh's long-range one (gravity/gravity_tree.h).
+// Adaptive softening (Gravity:adaptive_softening): the gas softening is the SPH kernel support,
+// so each build follows the SPH ghosts of its top cell's leaves (StepTasks::leaf_settled); the
+// SPH force loop adds the correction terms (hydro/sph_interactions.h, gravity/softening.h).
 #pragma once
 
 #include "engine/physics_module.h"

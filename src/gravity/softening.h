@@ -230,6 +230,20 @@ inline void softened_kernel(WendlandC2, typename Ops::V r2, typename Ops::V h, t
   f = O::select(inside, f_k, f);
 }
 
+/// -h dphi/dh of a compact kernel of length (support) h at r2 = r^2: as phi(r, h) = (1/h) g(r/h),
+/// -h dphi/dh = phi + r^2 f, zero beyond the support (exactly: the Newtonian phi + r^2 f cancels
+/// only to rounding, so the lanes outside are masked). Adaptive softening's correction term sums
+/// m_j times it over the gas neighbours (Price & Monaghan 2007, eq. 27):
+///   zeta_i = (dh_i/drho_i) sum_j m_j dphi(r_ij, h_i)/dh_i = 1/(d rho_i) sum_j m_j (phi + r^2 f),
+/// with h_i proportional to rho_i^(-1/d) (the SPH smoothing-length relation).
+template <class Ops, class Kernel>
+inline typename Ops::V softening_dh_term(Kernel, typename Ops::V r2, typename Ops::V h, typename Ops::V h_inv) {
+  static_assert(Kernel::kCompact, "adaptive softening needs a compact kernel");
+  auto phi = Ops::zero(), f = Ops::zero();
+  softened_kernel<Ops>(Kernel{}, r2, h, h_inv, phi, f);
+  return Ops::if_then_else_zero(Ops::lt(r2, Ops::mul(h, h)), Ops::mul_add(r2, f, phi));
+}
+
 /// Mass density of a softened unit point mass at radius r (scalar; documentation and tests):
 /// the density each kernel's phi solves Poisson's equation for, laplacian(phi) = 4 pi rho.
 inline double softened_density(SofteningKind kind, double r, double epsilon) {

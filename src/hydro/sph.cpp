@@ -19,7 +19,7 @@ namespace {
 /// Raw pointers to the gas fields the loops use (fetched once per task).
 struct Gas {
   double *x[3], *v[3], *a[3], *m, *h, *u, *u_pred, *u_dt, *rho, *rho_dh, *p, *c, *f, *div_v, *curl[3],
-      *balsara, *v_sig, *alpha;
+      *balsara, *v_sig, *alpha, *zeta /* SofteningCorrection */;
   std::int8_t *bin, *min_bin;
   std::int64_t *ti_begin, *ti_end;
   std::uint64_t* id;
@@ -44,12 +44,15 @@ struct Gas {
     balsara = s.data<double>(Field::balsara_switch);
     v_sig = s.data<double>(Field::signal_velocity);
     alpha = s.has(Field::viscosity_alpha) ? s.data<double>(Field::viscosity_alpha) : nullptr;
+    zeta = s.has(Field::softening_correction) ? s.data<double>(Field::softening_correction) : nullptr;
     bin = s.data<std::int8_t>(Field::time_bin);
     min_bin = s.data<std::int8_t>(Field::min_neighbour_bin);
     ti_begin = s.data<std::int64_t>(Field::ti_begin);
     ti_end = s.data<std::int64_t>(Field::ti_end);
     id = s.data<std::uint64_t>(Field::particle_ids);
   }
+  /// Adaptive softening: what the force loop adds to P f / rho^2 in the acceleration.
+  double gravity_term(std::size_t i) const { return zeta[i]; }
 };
 
 /// Separation x_i - (x_j + shift) of two gas particles and its square.
@@ -132,6 +135,7 @@ void select_candidates(const Gas& g, const space::Cell& cell, const std::array<d
 template <class T>
 struct PackedArrays {
   AlignedVector<T> x, y, z, vx, vy, vz, m, h_inv, pressure_term, rho, p, c, viscosity, u, bin;
+  AlignedVector<T> gravity_term;  ///< adaptive softening only (empty otherwise)
   std::vector<std::size_t> index;  ///< particle index of each packed entry
   std::size_t size = 0;
 
@@ -151,7 +155,8 @@ struct PackedArrays {
             viscosity.data(),
             u.data(),
             bin.data(),
-            size};
+            size,
+            gravity_term.empty() ? nullptr : gravity_term.data()};
   }
   /// The density loop reads positions, velocities and masses only.
   simd::SphNeighboursT<T> density_view() const {
@@ -191,6 +196,10 @@ struct PackedCell : PackedArrays<double> {
       u[k] = g.u_pred[j];
       bin[k] = g.bin[j];
     }
+    gravity_term.clear();
+    if (!g.zeta) return;
+    gravity_term.assign(n_pad, 0.0);
+    for (std::size_t k = 0; k < n; ++k) gravity_term[k] = g.gravity_term(index[k]);
   }
 };
 
@@ -284,6 +293,10 @@ struct PackedCellF : PackedArrays<float> {
       u[q] = float(g.u_pred[j] * u_inv);
       bin[q] = float(g.bin[j]);
     }
+    gravity_term.clear();
+    if (!g.zeta) return;
+    gravity_term.assign(n_pad, 0.0f);
+    for (std::size_t q = 0; q < n; ++q) gravity_term[q] = float(g.gravity_term(index[q]) * pt_inv);
   }
 };
 
@@ -418,7 +431,8 @@ void force_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b, const
                                g.c[i] * V_inv,
                                (g.alpha ? g.alpha[i] : set.alpha) * g.balsara[i],
                                g.u_pred[i] / k.u,
-                               self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1};
+                               self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1,
+                               g.zeta ? g.gravity_term(i) / k.pressure_term : 0.0};
         simd::SphForceResult r{0, 0, 0, 0, g.v_sig[i] * V_inv, double(g.min_bin[i])};
         simd::sph_force(set.kernel, set.dimension, set.conduction, set.beta, set.conduction_alpha, t, nb, r);
         g.a[0][i] += r.ax * acc_scale, g.a[1][i] += r.ay * acc_scale, g.a[2][i] += r.az * acc_scale;
@@ -448,7 +462,8 @@ void force_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b, const
                            1.0 / g.h[i], g.f[i] * g.p[i] / (g.rho[i] * g.rho[i]),
                            g.rho[i],     g.p[i],
                            g.c[i],       (g.alpha ? g.alpha[i] : set.alpha) * g.balsara[i],
-                           g.u_pred[i],  self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1};
+                           g.u_pred[i],  self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1,
+                           g.zeta ? g.gravity_term(i) : 0.0};
     simd::SphForceResult r{0, 0, 0, 0, g.v_sig[i], double(g.min_bin[i])};
     simd::sph_force(set.kernel, set.dimension, set.conduction, set.beta, set.conduction_alpha, t, nb, r);
     g.a[0][i] += r.ax, g.a[1][i] += r.ay, g.a[2][i] += r.az;
@@ -491,6 +506,9 @@ SphSettings SphSettings::from(const scene::Scene& s) {
   o.limiter = p.get_bool("SPH", "timestep_limiter") && !s.time.global_timestep;
   o.eos = EquationOfState::from_parameters(p);
   o.mixed_precision = p.get_string("Scheduler", "sph_precision") == "mixed";
+  o.adaptive_softening = s.modules.adaptive_softening;
+  if (o.adaptive_softening) o.softening = gravity::softening_from_name(p.get_string("Gravity", "softening"));
+  o.G = s.constants.G;
   return o;
 }
 
@@ -653,6 +671,33 @@ void Sph::density_of(std::size_t i, double h, space::CellIndex leaf, double* out
   });
 }
 
+double Sph::softening_correction(std::size_t i, space::CellIndex leaf) const {
+  // zeta_i = (dH_i/drho_i) sum_j m_j dphi(r_ij, H_i)/dH_i over the gas neighbours j != i within
+  // the support H_i (the softening length of a gas particle): with H proportional to
+  // rho^(-1/d), 1/(d rho_i) sum_j m_j (phi + r^2 f)(r_ij, H_i) (gravity::softening_dh_term).
+  // The self pair is not summed: the potential energy leaves it out (gravity/p2p.h).
+  Gas g(particles_.gas());
+  const auto& cells = space_->cells();
+  const double H = info_.support_factor * g.h[i], H_inv = 1 / H, H2 = H * H;
+  double sum = 0;
+  gravity::with_softening(settings_.softening, [&](auto k) {
+    using K = decltype(k);
+    if constexpr (K::kCompact) {
+      auto scan = [&](const space::Cell& c, const std::array<double, 3>& shift) {
+        const bool own = shift[0] == 0 && shift[1] == 0 && shift[2] == 0;
+        for (std::size_t j = c.first[0]; j < c.first[0] + c.count[0]; ++j) {
+          if (j == i && own) continue;
+          const auto [dx, dy, dz, r2] = separation(g, i, j, shift);
+          if (r2 < H2) sum += g.m[j] * gravity::softening_dh_term<Ops>(k, r2, H, H_inv);
+        }
+      };
+      scan(cells[leaf], {0, 0, 0});
+      for (const auto& n : neighbours_[leaf]) scan(cells[n.cell], n.shift);
+    }
+  });
+  return sum / (settings_.dimension * g.rho[i]);
+}
+
 double Sph::predicted_u(std::size_t i, timestep::IntegerTime ti) const {
   const auto& gas = particles_.gas();
   const auto b = gas.data<std::int64_t>(Field::ti_begin)[i], e = gas.data<std::int64_t>(Field::ti_end)[i];
@@ -713,6 +758,7 @@ void Sph::ghost(space::CellIndex leaf) {
         g.div_v[i] = p.sums[2];
         for (int d = 0; d < 3; ++d) g.curl[d][i] = p.sums[3 + d];
         finish_density(i);
+        if (g.zeta) g.zeta[i] = 0.5 * settings_.G * softening_correction(i, leaf) * g.f[i];
       };
       const bool at_max = h >= settings_.h_max && F < 0, at_min = h <= settings_.h_min && F > 0;
       if (std::fabs(h_new - h) <= settings_.h_tolerance * h || at_max || at_min) {
@@ -886,6 +932,7 @@ void force_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std::
     p.sound_speed = g.c[i];
     p.viscosity = (g.alpha ? g.alpha[i] : set.alpha) * g.balsara[i];
     p.u = g.u_pred[i];
+    p.gravity_term = g.zeta ? g.gravity_term(i) : 0.0;
     return p;
   };
   for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) {

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "engine/physics_module.h"
+#include "gravity/softening.h"
 #include "hydro/eos.h"
 #include "hydro/kernels.h"
 #include "scene/scene.h"
@@ -37,6 +38,11 @@ struct SphSettings {
   EquationOfState eos;
   /// Scheduler:sph_precision mixed: the SIMD density and force loops in float on dimensionless values.
   bool mixed_precision = false;
+  /// Gravity:adaptive_softening: the gas is softened by its kernel support with the kernel
+  /// `softening`; the force loop adds the correction terms (Price & Monaghan 2007), times G.
+  bool adaptive_softening = false;
+  gravity::SofteningKind softening = gravity::SofteningKind::wendland_c2;
+  double G = 1;
 
   static SphSettings from(const scene::Scene& scene);
 };
@@ -100,6 +106,9 @@ class Sph final : public engine::PhysicsModule {
   void densities_at(Iterates& pending, space::CellIndex leaf) const;
   /// EOS, grad-h term, Balsara switch, viscosity of particle i once its density is final.
   void finish_density(std::size_t i);
+  /// Adaptive softening: zeta of particle i at its final h over the leaf's neighbour cells
+  /// (gravity::softening_dh_term; Price & Monaghan 2007, eq. 27).
+  double softening_correction(std::size_t i, space::CellIndex leaf) const;
   /// Cuts particle j's step for an active neighbour of bin bin_i; false when it did not need it.
   bool wake_up(std::size_t j, int bin_i);
   double predicted_u(std::size_t i, timestep::IntegerTime ti) const;

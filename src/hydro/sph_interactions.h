@@ -99,6 +99,9 @@ struct ForceParticle {
   V sound_speed;
   V viscosity;  ///< alpha * Balsara switch of this particle
   V u;          ///< predicted internal energy (conduction)
+  /// Adaptive softening: (G/2) zeta f, added to pressure_term in the acceleration only (Price &
+  /// Monaghan 2007, eq. 27: the gravitational force's grad-h part); 0 otherwise.
+  V gravity_term;
 };
 
 /// Pair terms of the force loop, shared by both sides so that momentum and energy are
@@ -116,6 +119,8 @@ struct ForceTerms {
 ///   v_sig = c_i + c_j - beta mu_ij,
 /// and Price 2008 conduction du_i += m_j alpha_u v_sig^u (u_i - u_j) / rho_ij * dWbar/dr,
 /// v_sig^u = sqrt(|P_i - P_j| / rho_ij)). `Conduction` compiles the conduction term in or out.
+/// Adaptive softening's correction (Price & Monaghan 2007, eq. 27) enters the acceleration as
+/// gravity_term next to pressure_term (a zero gravity_term leaves every bit as without it).
 template <class Kernel, bool Conduction, class Ops>
 inline ForceTerms<Ops> force_pair(typename Ops::V dx, typename Ops::V dy, typename Ops::V dz,
                                   typename Ops::V dvx, typename Ops::V dvy, typename Ops::V dvz,
@@ -143,7 +148,8 @@ inline ForceTerms<Ops> force_pair(typename Ops::V dx, typename Ops::V dy, typena
   const V pj_dw = Ops::mul(pj.pressure_term, dwj);
   const V visc_dw = Ops::mul(visc, dw_mean);
   ForceTerms<Ops> t;
-  t.acc = Ops::if_then_else_zero(positive, Ops::mul(Ops::add(Ops::add(pi_dw, pj_dw), visc_dw), r_inv));
+  const V pi_acc = Ops::mul_add(pi.gravity_term, dwi, pi_dw), pj_acc = Ops::mul_add(pj.gravity_term, dwj, pj_dw);
+  t.acc = Ops::if_then_else_zero(positive, Ops::mul(Ops::add(Ops::add(pi_acc, pj_acc), visc_dw), r_inv));
   const V half_visc_dw = Ops::mul(Ops::set(0.5), visc_dw);
   V du_i = Ops::mul(Ops::add(pi_dw, half_visc_dw), w);
   V du_j = Ops::mul(Ops::add(pj_dw, half_visc_dw), w);

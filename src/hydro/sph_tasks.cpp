@@ -51,6 +51,7 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
     g.add_dependency(init[leaf], self);
     g.add_dependency(self, ghost_task[leaf]);
     g.add_write(self, leaf);
+    if (!step.leaf_settled.empty()) step.leaf_settled[leaf] = ghost_task[leaf];
   }
   // An active proxy's predicted velocities are set as its owner sets them (density_init, at a
   // particle's first step) before the density tasks of its local neighbours read them.
@@ -122,10 +123,12 @@ std::vector<particles::Field> Sph::fields_read_across_cells(engine::CrossRead ph
     return {F::coordinates, F::smoothing_length, F::time_bin, F::ti_end};
   // The force loop's neighbour (force_cells, PackedCell::pack), and what an active proxy's
   // init_particle reads to advance its viscosity switch as its owner does.
-  return {F::coordinates, F::predicted_velocity, F::masses,          F::smoothing_length,
+  std::vector<Field> fields = {F::coordinates, F::predicted_velocity, F::masses,          F::smoothing_length,
           F::density,     F::pressure,           F::grad_h_term,     F::sound_speed,
           F::viscosity_alpha, F::balsara_switch, F::predicted_internal_energy, F::time_bin,
           F::ti_begin,    F::ti_end,             F::velocity_divergence};
+  if (settings_.adaptive_softening) fields.push_back(F::softening_correction);
+  return fields;
 }
 
 void Sph::add_post_timestep_tasks(engine::StepTasks& step) {

@@ -20,6 +20,7 @@ constexpr scene::UnitExponents kPressure{1, -1, -2, 0};
 constexpr scene::UnitExponents kSpecificEnergyRate{0, 2, -3, 0};
 constexpr scene::UnitExponents kDensityPerLength{1, -4, 0, 0};
 constexpr scene::UnitExponents kRate{0, 0, -1, 0};
+constexpr scene::UnitExponents kPressureTerm{-1, 5, -2, 0};  // P / rho^2
 
 // clang-format off
 constexpr std::array<FieldInfo, kFieldCount> kFields{{
@@ -48,6 +49,7 @@ constexpr std::array<FieldInfo, kFieldCount> kFields{{
   {Field::signal_velocity, "SignalVelocity", "", DataType::f64, 1, Owner::hydro, kGas, false, false, kVelocity, "Largest signal velocity to a neighbour (CFL condition)"},
   {Field::min_neighbour_bin, "MinNeighbourTimeBin", "", DataType::i8, 1, Owner::hydro, kGas, false, false, kNone, "Smallest time bin among the neighbours (time-step limiter)"},
   {Field::viscosity_alpha, "ViscosityParameters", "ViscosityParameter", DataType::f64, 1, Owner::hydro_tdv, kGas, true, false, kNone, "Time-dependent viscosity coefficient alpha (Morris & Monaghan 1997)"},
+  {Field::softening_correction, "SofteningCorrection", "", DataType::f64, 1, Owner::adaptive_softening, kGas, false, false, kPressureTerm, "Adaptive softening: (G/2) zeta f, with zeta = (dH/drho) sum_j m_j dphi(r_ij, H)/dH, what the force loop adds to P f / rho^2 in the acceleration (Price & Monaghan 2007, eq. 27)"},
 }};
 // clang-format on
 
@@ -65,6 +67,7 @@ bool owner_on(Owner o, const scene::ModuleSet& m) {
     case Owner::gravity: return m.gravity();
     case Owner::hydro_tdv: return m.hydro && m.time_dependent_viscosity;
     case Owner::hydro_conduction: return m.hydro && m.conduction;
+    case Owner::adaptive_softening: return m.adaptive_softening;
   }
   return false;
 }

@@ -22,7 +22,7 @@ enum class DataType : std::uint8_t { f64, f32, i64, u64, i8 };
 std::size_t size_of(DataType t);
 
 /// Who owns a field: allocated only when that module is on.
-enum class Owner : std::uint8_t { always, hydro, gravity, hydro_tdv, hydro_conduction };
+enum class Owner : std::uint8_t { always, hydro, gravity, hydro_tdv, hydro_conduction, adaptive_softening };
 
 // X-macro-free single list: the enum order is the table order (checked at compile time).
 enum class Field : std::uint8_t {
@@ -51,6 +51,7 @@ enum class Field : std::uint8_t {
   signal_velocity,
   min_neighbour_bin,
   viscosity_alpha,
+  softening_correction,
   count
 };
 inline constexpr std::size_t kFieldCount = static_cast<std::size_t>(Field::count);

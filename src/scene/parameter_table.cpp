@@ -98,7 +98,7 @@ constexpr ParamSpec kTable[] = {
   {"Gravity", "multipole_order", T::integer, "2", false, 1, 4, {}, "Multipole order: 1 monopole, 2 quadrupole, 3 octupole, 4 hexadecapole"},
   {"Gravity", "softening", T::choice, "wendland_c2", false, 0, 0, "plummer|spline|wendland_c2", "Softening kernel"},
   {"Gravity", "softening_length", T::real, "0.01", false, 0, kHuge, {}, "Plummer-equivalent softening length"},
-  {"Gravity", "adaptive_softening", T::boolean, "false", false, 0, 0, {}, "Gas softening tied to the SPH smoothing length: not implemented, true is refused"},
+  {"Gravity", "adaptive_softening", T::boolean, "false", false, 0, 0, {}, "Gas softened by its SPH kernel support (Gravity:softening's kernel), with the correction terms of Price & Monaghan (2007); collisionless particles keep Gravity:softening_length"},
   {"Gravity", "mesh_side_length", T::integer, "64", false, 8, 1024, {}, "Periodic boxes (TreePM): mesh points per side of the long-range particle mesh"},
   {"Gravity", "a_smooth", T::real, "1.25", false, 0.1, 10, {}, "Periodic boxes (TreePM): split scale r_s in mesh cells (r_s = a_smooth L / mesh_side_length)"},
   {"Gravity", "r_cut_max", T::real, "6", false, 1, 20, {}, "Periodic boxes (TreePM): the tree's short-range force is cut beyond r_cut_max r_s"},

@@ -28,6 +28,8 @@ Scene Scene::from(Parameters params) {
       p.get_bool("ExternalPotential", "nfw") || p.get_bool("ExternalPotential", "constant_acceleration");
   s.modules.conduction = s.modules.hydro && p.get_bool("SPH", "conduction");
   s.modules.time_dependent_viscosity = s.modules.hydro && p.get_bool("SPH", "time_dependent_viscosity");
+  s.modules.adaptive_softening =
+      s.modules.hydro && s.modules.self_gravity && p.get_bool("Gravity", "adaptive_softening");
 
   s.time.time_begin = p.get_real("TimeIntegration", "time_begin");
   s.time.time_end = p.get_real("TimeIntegration", "time_end");
@@ -61,11 +63,21 @@ Scene Scene::from(Parameters params) {
         errors.push_back("Gravity:" + key + " sets the mesh of periodic self-gravity (TreePM), but Scene:boundary is "
                          "open (isolated gravity, no mesh): remove it, or set Scene:boundary: periodic");
     }
-  if (p.get_bool("Gravity", "adaptive_softening"))
-    errors.push_back(
-        "Gravity:adaptive_softening: true is not implemented (softening tied to the SPH smoothing length, "
-        "Price & Monaghan 2007); remove the key or set it to false: every particle then gets "
-        "Gravity:softening_length");
+  // Adaptive softening ties the gas softening to the SPH kernel support: it needs both modules,
+  // a compact softening kernel (the support is its length) and an open box (TreePM's split of
+  // the softened pair is exact only for softenings below r_s, which a gas support need not be).
+  if (p.get_bool("Gravity", "adaptive_softening")) {
+    if (!s.modules.hydro || !s.modules.self_gravity)
+      errors.push_back("Gravity:adaptive_softening: true softens the gas by its SPH kernel support: it needs "
+                       "Scene:hydro and Scene:self_gravity both true");
+    else if (p.get_string("Gravity", "softening") == "plummer")
+      errors.push_back("Gravity:adaptive_softening: true needs a compact softening kernel (its support is the "
+                       "SPH kernel support): set Gravity:softening to spline or wendland_c2, not plummer");
+    else if (s.boundary == Boundary::periodic)
+      errors.push_back("Gravity:adaptive_softening: true is not available in a periodic box (TreePM splits the "
+                       "softened pair exactly only for softenings below r_s, which a gas kernel support need not "
+                       "be): use Scene:boundary: open, or fixed softening");
+  }
   // used_parameters.yml and checkpoints give every key, so a device is refused when it is not
   // the default one rather than when it is given.
   if (p.get_bool("Offload", "enabled") || p.get_int("Offload", "device") != 0)

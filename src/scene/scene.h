@@ -20,6 +20,8 @@ struct ModuleSet {
   bool external_potential = false;
   bool conduction = false;             ///< SPH artificial conduction
   bool time_dependent_viscosity = false;
+  /// Gravity:adaptive_softening: gas softened by its SPH kernel support (hydro and self-gravity on)
+  bool adaptive_softening = false;
   bool gravity() const { return self_gravity || external_potential; }
 };
 

@@ -107,7 +107,14 @@ BOOST_AUTO_TEST_CASE(options_without_their_feature_are_refused_naming_the_key) {
     const char* key;
     const char* missing;
   } cases[] = {
-      {"-P Scene:boundary:open -P Gravity:adaptive_softening:true", "Gravity:adaptive_softening", "not implemented"},
+      // Adaptive softening where it cannot act: without SPH, with a non-compact kernel, in a
+      // periodic box (TreePM).
+      {"-P Scene:boundary:open -P Scene:hydro:false -P Gravity:adaptive_softening:true", "Gravity:adaptive_softening",
+       "needs Scene:hydro and Scene:self_gravity"},
+      {"-P Scene:boundary:open -P Gravity:softening:plummer -P Gravity:adaptive_softening:true",
+       "Gravity:adaptive_softening", "needs a compact softening kernel"},
+      {"-P Scene:boundary:periodic -P Gravity:adaptive_softening:true", "Gravity:adaptive_softening",
+       "not available in a periodic box"},
       // TreePM's keys in an open box (no mesh there).
       {"-P Scene:boundary:open -P Gravity:mesh_side_length:32", "Gravity:mesh_side_length", "periodic self-gravity (TreePM)"},
       {"-P Scene:boundary:open -P Offload:enabled:true", "Offload:enabled", "GPU offload is not implemented"},

@@ -144,6 +144,10 @@ BOOST_AUTO_TEST_CASE(hydrodynamics_on_2_and_3_ranks_writes_the_one_rank_snapshot
       {"inputs/evrard.yml", "-P InitialConditions:n:2000 -P TimeIntegration:time_end:0.2 -P Snapshots:delta_time:0.1"},
       {"inputs/evrard.yml", "-P InitialConditions:n:2000 -P TimeIntegration:time_end:0.1 -P Snapshots:delta_time:0.05 "
                             "-P Gravity:opening:adaptive"},
+      // Adaptive softening: the gas supports in the foreign cells' particles and summaries, the
+      // correction term in the proxies' force-loop fields.
+      {"inputs/evrard.yml", "-P InitialConditions:n:2000 -P TimeIntegration:time_end:0.1 -P Snapshots:delta_time:0.05 "
+                            "-P Gravity:adaptive_softening:true"},
       {"inputs/plummer.yml", "-P InitialConditions:n:1000 -P TimeIntegration:time_end:0.5 -P Snapshots:delta_time:0.25"},
       {"inputs/plummer.yml", "-P InitialConditions:n:1000 -P TimeIntegration:time_end:0.25 -P Snapshots:delta_time:0.125 "
                              "-P Gravity:solver:direct"},

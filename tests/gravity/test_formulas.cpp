@@ -645,3 +645,56 @@ BOOST_AUTO_TEST_CASE(p2p_short_force_is_minus_gradient_of_its_potential) {
     BOOST_TEST(std::fabs(ax - numeric) <= 1e-6 / (r * r), "r = " << r);
   }
 }
+
+BOOST_AUTO_TEST_CASE(softening_dh_term_is_minus_h_times_the_length_derivative) {
+  // Adaptive softening's correction sums phi + r^2 f = -h dphi/dh (gravity/softening.h): compare
+  // with a central difference of phi in h (step 1e-5 h: truncation ~1e-10, rounding ~1e-11 of
+  // 1/h), over the support and beyond it, where it is exactly 0.
+  const double h = 0.8, step = 1e-5 * h;
+  auto check = [&](auto k) {
+    using K = decltype(k);
+    for (int i = 0; i <= 300; ++i) {
+      const double r = 1.5 * h * i / 300.0, r2 = r * r;
+      double pp = 0, fp = 0, pm = 0, fm = 0;
+      softened_kernel<D>(k, r2, h + step, 1 / (h + step), pp, fp);
+      softened_kernel<D>(k, r2, h - step, 1 / (h - step), pm, fm);
+      const double expected = -h * (pp - pm) / (2 * step);
+      const double term = softening_dh_term<D>(k, r2, h, 1 / h);
+      BOOST_TEST(std::fabs(term - expected) <= 1e-7 / h, softening_name(K::kind) << " r=" << r);
+      if (r >= h) BOOST_TEST(term == 0.0);
+    }
+  };
+  check(CubicSpline{});
+  check(WendlandC2{});
+}
+
+BOOST_AUTO_TEST_CASE(p2p_adaptive_is_symmetric_and_the_mean_of_both_kernels) {
+  // phi_ij = (phi(r, h_i) + phi(r, h_j)) / 2 (Price & Monaghan 2007, eq. 19): the same for i on
+  // j as for j on i (Newton's third law to rounding), p2p() itself for equal lengths, and a
+  // collisionless source (signed length <= 0) gives p2p() at its fixed length.
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1), len(0.1, 1.5);
+  auto check = [&](auto k) {
+    using K = decltype(k);
+    for (int t = 0; t < 200; ++t) {
+      const double dx = u(rng), dy = u(rng), dz = u(rng), hi = len(rng), hj = len(rng), mi = 0.7, mj = 1.3;
+      double a[4] = {0, 0, 0, 0}, b[4] = {0, 0, 0, 0};
+      p2p_adaptive<D, K>(dx, dy, dz, mj, hi, 1 / hi, hj, 1 / hj, a[0], a[1], a[2], a[3]);
+      p2p_adaptive<D, K>(-dx, -dy, -dz, mi, hj, 1 / hj, hi, 1 / hi, b[0], b[1], b[2], b[3]);
+      for (int d = 0; d < 3; ++d) BOOST_TEST(std::fabs(mi * a[d] + mj * b[d]) <= 1e-14 * std::fabs(mi * a[d]) + 1e-300);
+      BOOST_TEST(std::fabs(a[3] / mj - b[3] / mi) <= 1e-14 * std::fabs(a[3] / mj));
+      // The mean of the two fixed-length pairs.
+      double pi[4] = {0, 0, 0, 0}, pj[4] = {0, 0, 0, 0};
+      p2p<D, K>(dx, dy, dz, mj, hi, 1 / hi, pi[0], pi[1], pi[2], pi[3]);
+      p2p<D, K>(dx, dy, dz, mj, hj, 1 / hj, pj[0], pj[1], pj[2], pj[3]);
+      for (int d = 0; d < 4; ++d)
+        BOOST_TEST(std::fabs(a[d] - 0.5 * (pi[d] + pj[d])) <= 1e-14 * (std::fabs(pi[d]) + std::fabs(pj[d])) + 1e-300);
+      // A collisionless source: the fixed length for both halves.
+      double c[4] = {0, 0, 0, 0};
+      p2p_adaptive<D, K>(dx, dy, dz, mj, hi, 1 / hi, -hj, 1 / hj, c[0], c[1], c[2], c[3]);
+      for (int d = 0; d < 4; ++d) BOOST_TEST(c[d] == pj[d]);
+    }
+  };
+  check(CubicSpline{});
+  check(WendlandC2{});
+}

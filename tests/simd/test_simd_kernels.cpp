@@ -126,7 +126,64 @@ void check_p2p(const Cloud& c, gravity::SofteningKind kind, double epsilon, std:
   });
 }
 
+/// simd::gravity_p2p<T> with adaptive softening (th, sh, sh_inv) against gravity::p2p_adaptive /
+/// p2p in ScalarOps<T>: lengths of 0.5..2 times `h`, every third particle collisionless (signed
+/// length -h), targets the first n_targets of them.
+template <class T>
+void check_p2p_adaptive(const Cloud& c, gravity::SofteningKind kind, double h, std::size_t n_targets) {
+  const std::size_t ns = c.m.size(), ns_pad = padded(ns);
+  AlignedVector<T> sx(ns_pad, 0), sy(ns_pad, 0), sz(ns_pad, 0), sm(ns_pad, 0), sh(ns_pad, 0), sh_inv(ns_pad, 0);
+  for (std::size_t k = 0; k < ns; ++k) {
+    sx[k] = T(c.x[k]), sy[k] = T(c.y[k]), sz[k] = T(c.z[k]), sm[k] = T(c.m[k]);
+    sh[k] = k % 3 == 2 ? T(-h) : T(h * (0.5 + 1.5 * double(k % 7) / 6.0));
+    sh_inv[k] = T(1) / (sh[k] > 0 ? sh[k] : -sh[k]);
+  }
+  AlignedVector<T> ax(n_targets, 0), ay(n_targets, 0), az(n_targets, 0), pot(n_targets, 0);
+  simd::P2PBatch<T> batch{sx.data(), sy.data(), sz.data(), n_targets, sx.data(), sy.data(), sz.data(),
+                          sm.data(), ns_pad,    kind,      0.0,       0.0,       0.0,       ax.data(),
+                          ay.data(), az.data(), pot.data()};
+  batch.th = sh.data(), batch.sh = sh.data(), batch.sh_inv = sh_inv.data();
+  simd::gravity_p2p(batch);
+  const double u = unit_roundoff<T>();
+  gravity::with_softening(kind, [&](auto k) {
+    using K = decltype(k);
+    using O = ScalarOps<T>;
+    for (std::size_t t = 0; t < n_targets; ++t) {
+      T rx = 0, ry = 0, rz = 0, rp = 0;
+      double sum_ax = 0, sum_ay = 0, sum_az = 0, sum_p = 0;
+      const T hi = sh[t] > 0 ? sh[t] : -sh[t];
+      for (std::size_t j = 0; j < ns; ++j) {
+        T tx = 0, ty = 0, tz = 0, tp = 0;
+        if (sh[t] > 0)
+          gravity::p2p_adaptive<O, K>(sx[t] - sx[j], sy[t] - sy[j], sz[t] - sz[j], sm[j], hi, T(1) / hi, sh[j],
+                                      sh_inv[j], tx, ty, tz, tp);
+        else
+          gravity::p2p<O, K>(sx[t] - sx[j], sy[t] - sy[j], sz[t] - sz[j], sm[j], hi, T(1) / hi, tx, ty, tz, tp);
+        rx += tx, ry += ty, rz += tz, rp += tp;
+        sum_ax += std::fabs(tx), sum_ay += std::fabs(ty), sum_az += std::fabs(tz), sum_p += std::fabs(tp);
+      }
+      const double bound = kUlpsPerTerm * (double(ns) + kKappaP2P) * u;
+      BOOST_TEST_CONTEXT("adaptive, target " << t << " kernel " << gravity::softening_name(kind)) {
+        BOOST_TEST(std::fabs(double(ax[t]) - double(rx)) <= bound * sum_ax + 1e-300);
+        BOOST_TEST(std::fabs(double(ay[t]) - double(ry)) <= bound * sum_ay + 1e-300);
+        BOOST_TEST(std::fabs(double(az[t]) - double(rz)) <= bound * sum_az + 1e-300);
+        BOOST_TEST(std::fabs(double(pot[t]) - double(rp)) <= bound * sum_p + 1e-300);
+      }
+    }
+  });
+}
+
 }  // namespace
+
+BOOST_AUTO_TEST_CASE(p2p_adaptive_matches_scalar_on_every_target) {
+  for_each_target([](const std::string&) {
+    for (auto kind : {gravity::SofteningKind::spline, gravity::SofteningKind::wendland_c2}) {
+      const Cloud c = make_cloud(203, 1.0, 7);
+      check_p2p_adaptive<double>(c, kind, 0.05, 37);
+      check_p2p_adaptive<float>(c, kind, 0.05, 37);
+    }
+  });
+}
 
 BOOST_AUTO_TEST_CASE(p2p_matches_scalar_on_every_target) {
   for_each_target([](const std::string&) {
@@ -272,9 +329,12 @@ Gas make_gas(std::size_t n, int dim, unsigned seed) {
 
 struct Packed {
   AlignedVector<double> x, y, z, vx, vy, vz, m, h_inv, pt, rho, p, c, visc, u, bin;
-  simd::SphNeighbours view(std::size_t n) const {
+  AlignedVector<double> gravity;  ///< adaptive softening's gravity term, of the pressure term's size
+  /// `gravity`: with the adaptive-softening term (else none).
+  simd::SphNeighbours view(std::size_t n, bool with_gravity = false) const {
     return {x.data(),  y.data(),   z.data(), vx.data(), vy.data(),   vz.data(), m.data(),   h_inv.data(),
-            pt.data(), rho.data(), p.data(), c.data(),  visc.data(), u.data(),  bin.data(), n};
+            pt.data(), rho.data(), p.data(), c.data(),  visc.data(), u.data(),  bin.data(), n,
+            with_gravity ? gravity.data() : nullptr};
   }
 };
 
@@ -282,7 +342,7 @@ Packed pack(const Gas& g) {
   const std::size_t n = g.m.size(), n_pad = padded(n);
   Packed p;
   for (auto* v : {&p.x, &p.y, &p.z, &p.vx, &p.vy, &p.vz, &p.m, &p.h_inv, &p.pt, &p.rho, &p.p, &p.c, &p.visc,
-                  &p.u, &p.bin})
+                  &p.u, &p.bin, &p.gravity})
     v->assign(n_pad, 0.0);
   for (std::size_t k = 0; k < n; ++k) {
     p.x[k] = g.x[k], p.y[k] = g.y[k], p.z[k] = g.z[k], p.vx[k] = g.vx[k], p.vy[k] = g.vy[k],
@@ -290,6 +350,7 @@ Packed pack(const Gas& g) {
     p.m[k] = g.m[k], p.h_inv[k] = 1 / g.h[k], p.pt[k] = g.f[k] * g.p[k] / (g.rho[k] * g.rho[k]);
     p.rho[k] = g.rho[k], p.p[k] = g.p[k], p.c[k] = g.c[k], p.visc[k] = g.visc[k], p.u[k] = g.u[k];
     p.bin[k] = g.bin[k];
+    p.gravity[k] = -0.3 * p.pt[k] * double(k % 5);  // zeta <= 0: the term opposes the pressure's
   }
   return p;
 }
@@ -360,14 +421,16 @@ BOOST_AUTO_TEST_CASE(sph_density_and_force_match_scalar_on_every_target) {
           BOOST_TEST(std::fabs(out[0] - s.rho) <= bound * abs_rho + 1e-300);
           BOOST_TEST(std::fabs(out[1] - s.rho_dh) <= bound * abs_drho + 1e-300);
           BOOST_TEST(std::fabs(out[2] - s.div_v) <= bound * abs_div + 1e-300);
-          // Force, with and without conduction.
-          for (bool cond : {false, true}) {
-            const simd::SphForceTarget t{
-                g.x[i],  g.y[i],   g.z[i], g.vx[i], g.vy[i],   g.vz[i], 1 / g.h[i],
-                p.pt[i], g.rho[i], g.p[i], g.c[i],  g.visc[i], g.u[i],  static_cast<std::ptrdiff_t>(i)};
+          // Force, with and without conduction, with and without adaptive softening's term.
+          for (int variant = 0; variant < 4; ++variant) {
+            const bool cond = variant & 1, grav = variant & 2;
+            const double gi = grav ? p.gravity[i] : 0.0;
+            const simd::SphForceTarget t{g.x[i],  g.y[i],   g.z[i], g.vx[i], g.vy[i],   g.vz[i],
+                                         1 / g.h[i], p.pt[i], g.rho[i], g.p[i], g.c[i],  g.visc[i],
+                                         g.u[i],  static_cast<std::ptrdiff_t>(i), gi};
             simd::SphForceResult r{0, 0, 0, 0, g.c[i], 99};
-            simd::sph_force(kernel, dim, cond, 3.0, 1.0, t, p.view(n), r);
-            hydro::ForceParticle<O> pi{1 / g.h[i], p.pt[i], g.rho[i], g.p[i], g.c[i], g.visc[i], g.u[i]};
+            simd::sph_force(kernel, dim, cond, 3.0, 1.0, t, p.view(n, grav), r);
+            hydro::ForceParticle<O> pi{1 / g.h[i], p.pt[i], g.rho[i], g.p[i], g.c[i], g.visc[i], g.u[i], gi};
             double ax = 0, du = 0, vsig = g.c[i], min_bin = 99, abs_ax = 0, abs_du = 0;
             std::size_t nf = 0;
             for (std::size_t j = 0; j < n; ++j) {
@@ -375,7 +438,8 @@ BOOST_AUTO_TEST_CASE(sph_density_and_force_match_scalar_on_every_target) {
               const double r2 = dx * dx + dy * dy + dz * dz;
               const double Hmax = K::support_factor * std::max(g.h[i], g.h[j]);
               if (j == i || !(r2 < Hmax * Hmax)) continue;
-              hydro::ForceParticle<O> pj{1 / g.h[j], p.pt[j], g.rho[j], g.p[j], g.c[j], g.visc[j], g.u[j]};
+              hydro::ForceParticle<O> pj{1 / g.h[j], p.pt[j],  g.rho[j], g.p[j],
+                                         g.c[j],     g.visc[j], g.u[j],   grav ? p.gravity[j] : 0.0};
               const auto f =
                   cond ? hydro::force_pair<K, true, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
                                                        g.vz[i] - g.vz[j], r2, pi, pj, 3.0, 1.0, true)
@@ -388,7 +452,7 @@ BOOST_AUTO_TEST_CASE(sph_density_and_force_match_scalar_on_every_target) {
               ++nf;
             }
             const double fb = kUlpsPerTerm * (double(nf) + kKappaSph) * u;
-            BOOST_TEST_CONTEXT("conduction " << cond) {
+            BOOST_TEST_CONTEXT("conduction " << cond << " gravity term " << grav) {
               BOOST_TEST(std::isfinite(r.ax));
               BOOST_TEST(std::fabs(r.ax - ax) <= fb * abs_ax + 1e-300);
               BOOST_TEST(std::fabs(r.du_dt - du) <= fb * abs_du + 1e-300);
