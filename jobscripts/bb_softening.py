@@ -1,11 +1,13 @@
 #!/usr/bin/python3
 """The Boss-Bodenheimer cloud (inputs/boss_bodenheimer.yml) with fixed and with adaptive gas
 softening at the same particle number: every 0.05 time units from 1.0 to --end (t_ff = 1.07) the
-peak density and whether the densest 1 % of the gas forms two condensations, by the criterion of
-tests/gravity/test_collapse.cpp (split by the sign of their projection on their principal axis
-in the x-y plane into groups of at least 30 % each, centroids at least 4 fixed softening lengths
-(2e15 cm) from the centre of mass and opposite (cosine < -0.8), none of them within one softening
-length of the centre). Writes tests/bench/boss_bodenheimer_softening.csv.
+peak density and whether the cloud has fragmented into two condensations, by the criterion of
+tests/gravity/test_collapse.cpp: the peak density past the barotropic critical density 1e-14
+g/cm^3 (before the collapse the densest gas simply lies at the two ends of the m = 2 perturbed
+cloud), and the densest 1 % split by the sign of their projection on their principal axis in
+the x-y plane into groups of at least 30 % each, centroids at least 4 fixed softening lengths
+(2e15 cm) from the centre of mass and opposite (cosine < -0.8), none of them within one
+softening length of the centre. Writes tests/bench/boss_bodenheimer_softening.csv.
 
     PYTHONPATH=build/python jobscripts/bb_softening.py [--n 20000] [--end 1.6] [--threads 2]
 """
@@ -67,6 +69,7 @@ def main():
             rho = np.array(sim.gas["Density"])
             h = np.array(sim.gas["SmoothingLength"])
             two, r_pos, r_neg, cosine = condensations(x, m, rho, max(1, a.n // 100))
+            two = two and rho.max() * RHO_UNIT > 1e-14
             if two and first is None:
                 first = sim.time
             row = {"softening": "adaptive" if adaptive else "fixed", "time": f"{sim.time:.4f}",

@@ -138,6 +138,15 @@ void sph_density(hydro::Kernel kernel, int dim, const SphDensityTarget& i, const
 void sph_density(hydro::Kernel kernel, int dim, const SphDensityTarget& i, const SphNeighboursT<float>& j,
                  double out[6]);
 
+/// Adaptive softening: sum_j m_j (phi + r^2 f)(r_ij, H) over the neighbours j within the
+/// support H of target (x, y, z) (gravity::softening_dh_term of `kernel`, compact), `self` (i's
+/// index in the buffer, or -1) skipped: the sum behind zeta_i (hydro::Sph). Double lanes.
+struct SofteningTarget {
+  double x, y, z, H;
+  std::ptrdiff_t self;
+};
+double softening_dh_sum(gravity::SofteningKind kernel, const SofteningTarget& i, const SphNeighbours& j);
+
 /// One target i of the force loop (hydro::ForceParticle fields plus position and velocity).
 struct SphForceTarget {
   double x, y, z, vx, vy, vz, h_inv, pressure_term, rho, pressure, sound_speed, viscosity, u;

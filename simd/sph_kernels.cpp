@@ -9,7 +9,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
+#include "gravity/softening.h"
 #include "hydro/kernels.h"
 #include "hydro/sph_interactions.h"
 #include "simd/hwy_ops-inl.h"
@@ -175,6 +177,38 @@ HWY_FLATTEN double limiter_min_bin(const LimiterActives& a, double x, double y, 
   return hn::GetLane(hn::MinOfLanes(d, best));
 }
 
+template <class K>
+HWY_FLATTEN double softening_loop(const SofteningTarget& t, const SphNeighbours& nb) {
+  const DD d;
+  const std::size_t N = hn::Lanes(d);
+  const auto xi = hn::Set(d, t.x), yi = hn::Set(d, t.y), zi = hn::Set(d, t.z);
+  const auto H = hn::Set(d, t.H), H_inv = hn::Set(d, 1 / t.H), H2 = hn::Set(d, t.H * t.H);
+  auto sum = hn::Zero(d);
+  for (std::size_t j = 0; j < nb.n; j += N) {
+    const auto dx = hn::Sub(xi, hn::Load(d, nb.x + j));
+    const auto dy = hn::Sub(yi, hn::Load(d, nb.y + j));
+    const auto dz = hn::Sub(zi, hn::Load(d, nb.z + j));
+    const auto r2 = hn::MulAdd(dx, dx, hn::MulAdd(dy, dy, hn::Mul(dz, dz)));
+    const auto mask = hn::And(valid_lanes(d, j, nb.n, t.self), hn::Lt(r2, H2));
+    if (hn::AllFalse(d, mask)) continue;
+    const auto term = gravity::softening_dh_term<OD>(K{}, r2, H, H_inv);
+    sum = hn::MulAdd(hn::IfThenElseZero(mask, hn::Load(d, nb.m + j)), term, sum);
+  }
+  return hn::GetLane(hn::SumOfLanes(d, sum));
+}
+
+double softening_dh(gravity::SofteningKind kernel, const SofteningTarget& t, const SphNeighbours& nb) {
+  switch (kernel) {
+    case gravity::SofteningKind::spline:
+      return softening_loop<gravity::CubicSpline>(t, nb);
+    case gravity::SofteningKind::wendland_c2:
+      return softening_loop<gravity::WendlandC2>(t, nb);
+    case gravity::SofteningKind::plummer:
+      break;
+  }
+  throw std::logic_error("softening_dh_sum: adaptive softening needs a compact kernel");
+}
+
 template <class T>
 void force_any(hydro::Kernel kernel, int dim, bool conduction, double beta, double alpha_u,
                const SphForceTarget& t, const SphNeighboursT<T>& nb, SphForceResult& out) {
@@ -207,6 +241,11 @@ HWY_EXPORT(candidates);
 HWY_EXPORT(force_double);
 HWY_EXPORT(force_float);
 HWY_EXPORT(limiter_min_bin);
+HWY_EXPORT(softening_dh);
+
+double softening_dh_sum(gravity::SofteningKind kernel, const SofteningTarget& i, const SphNeighbours& j) {
+  return HWY_DYNAMIC_DISPATCH(softening_dh)(kernel, i, j);
+}
 
 double sph_limiter_min_bin(const LimiterActives& a, double x, double y, double z, double support_j,
                            double below) {

@@ -671,6 +671,45 @@ void Sph::density_of(std::size_t i, double h, space::CellIndex leaf, double* out
   });
 }
 
+void Sph::softening_corrections(std::span<const std::size_t> targets, space::CellIndex leaf) {
+  // What the force loop adds to P f / rho^2: (G/2) zeta f (Price & Monaghan 2007, eq. 27).
+  Gas g(particles_.gas());
+  if (!simd::enabled()) {
+    for (std::size_t i : targets) g.zeta[i] = 0.5 * settings_.G * softening_correction(i, leaf) * g.f[i];
+    return;
+  }
+  // SIMD: each neighbour cell packed once for all targets, the candidates within their supports.
+  const auto& cells = space_->cells();
+  thread_local std::vector<double> sums;
+  sums.assign(targets.size(), 0.0);
+  TargetReach reach;
+  for (std::size_t i : targets) reach.add(g.x, i, info_.support_factor * g.h[i]);
+  PackedCell& pc = t_packed;
+  auto scan = [&](space::CellIndex cell, const std::array<double, 3>& shift) {
+    const space::Cell& c = cells[cell];
+    const bool own = cell == leaf && shift[0] == 0 && shift[1] == 0 && shift[2] == 0;
+    if (own)
+      pc.pack(g, c, shift, false, 0);
+    else
+      pc.pack(g, c, shift, false, 0, 0, &reach);
+    const simd::SphNeighbours nb = pc.view();
+    for (std::size_t q = 0; q < targets.size(); ++q) {
+      const std::size_t i = targets[q];
+      sums[q] += simd::softening_dh_sum(
+          settings_.softening,
+          {g.x[0][i], g.x[1][i], g.x[2][i], info_.support_factor * g.h[i],
+           own ? static_cast<std::ptrdiff_t>(i - c.first[0]) : -1},
+          nb);
+    }
+  };
+  scan(leaf, {0, 0, 0});
+  for (const auto& n : neighbours_[leaf]) scan(n.cell, n.shift);
+  for (std::size_t q = 0; q < targets.size(); ++q) {
+    const std::size_t i = targets[q];
+    g.zeta[i] = 0.5 * settings_.G * sums[q] / (settings_.dimension * g.rho[i]) * g.f[i];
+  }
+}
+
 double Sph::softening_correction(std::size_t i, space::CellIndex leaf) const {
   // zeta_i = (dH_i/drho_i) sum_j m_j dphi(r_ij, H_i)/dH_i over the gas neighbours j != i within
   // the support H_i (the softening length of a gas particle): with H proportional to
@@ -725,7 +764,9 @@ void Sph::ghost(space::CellIndex leaf) {
     double sums[6];
   };
   thread_local std::vector<Iterate> pending, next;
+  thread_local std::vector<std::size_t> settled;  // adaptive softening: zeta once h is final
   pending.clear();
+  settled.clear();
   for (std::size_t i = c.first[0]; i < c.first[0] + c.count[0]; ++i)
     if (g.ti_end[i] == ti_)
       pending.push_back({i,
@@ -758,7 +799,7 @@ void Sph::ghost(space::CellIndex leaf) {
         g.div_v[i] = p.sums[2];
         for (int d = 0; d < 3; ++d) g.curl[d][i] = p.sums[3 + d];
         finish_density(i);
-        if (g.zeta) g.zeta[i] = 0.5 * settings_.G * softening_correction(i, leaf) * g.f[i];
+        if (g.zeta) settled.push_back(i);
       };
       const bool at_max = h >= settings_.h_max && F < 0, at_min = h <= settings_.h_min && F > 0;
       if (std::fabs(h_new - h) <= settings_.h_tolerance * h || at_max || at_min) {
@@ -799,6 +840,7 @@ void Sph::ghost(space::CellIndex leaf) {
        << "]); raise SPH:max_ghost_iterations or SPH:h_tolerance";
     throw NumericalError(os.str());
   }
+  if (!settled.empty()) softening_corrections(settled, leaf);
 }
 
 template <class Iterates>

@@ -109,6 +109,9 @@ class Sph final : public engine::PhysicsModule {
   /// Adaptive softening: zeta of particle i at its final h over the leaf's neighbour cells
   /// (gravity::softening_dh_term; Price & Monaghan 2007, eq. 27).
   double softening_correction(std::size_t i, space::CellIndex leaf) const;
+  /// Adaptive softening: the force loop's (G/2) zeta f of the leaf's `targets` (their h final),
+  /// on the run's back end (the scalar reference: softening_correction()).
+  void softening_corrections(std::span<const std::size_t> targets, space::CellIndex leaf);
   /// Cuts particle j's step for an active neighbour of bin bin_i; false when it did not need it.
   bool wake_up(std::size_t j, int bin_i);
   double predicted_u(std::size_t i, timestep::IntegerTime ti) const;
