@@ -1,0 +1,214 @@
+// The interaction loops of one target group (gravity/interactions.h): the scalar reference and
+// the SIMD back end's batches.
+#include "gravity/interactions.h"
+
+#include <algorithm>
+#include <cmath>
+#include <type_traits>
+
+#include "gravity/p2p.h"
+#include "simd/kernels.h"
+
+namespace banyan::gravity {
+
+using O = ScalarOps<double>;
+
+namespace {
+
+/// 1/|h| (0 for 0): the kernel formulas' h_inv of a signed adaptive length.
+inline double length_inv(double h) { return h == 0 ? 0.0 : 1 / std::fabs(h); }
+
+/// Potential of a unit mass at its own position with kernel length h (the P2P self term).
+template <class Kernel>
+double self_potential(double h) {
+  double phi = 0, f = 0;
+  softened_kernel<O>(Kernel{}, 0.0, h, length_inv(h), phi, f);
+  return phi;
+}
+
+/// The interaction loops of one group: P2P with every source (softened, Kernel) then M2P of order
+/// P with every accepted multipole, then the self term m_i phi(0) (the target is one of the P2P
+/// sources: p2p gives it zero force and m_i phi(0) potential) is taken out. Accumulators are
+/// overwritten. These are the loops the SIMD back end vectorises: P2P over sources, M2P over targets.
+/// Periodic runs (inv_2rs > 0): the short-range forms p2p_short and m2p_short, each multipole at
+/// its image shift.
+template <class Kernel, int P>
+void apply(Interactions& b, const Sources& src, SofteningLength len, double phi_self, double inv_2rs) {
+  const std::size_t nt = b.tx.size();
+  b.ax.assign(nt, 0.0), b.ay.assign(nt, 0.0), b.az.assign(nt, 0.0), b.pot.assign(nt, 0.0);
+  for (std::size_t t = 0; t < nt; ++t) {
+    const double xi = b.tx[t], yi = b.ty[t], zi = b.tz[t];
+    double ax = 0, ay = 0, az = 0, pot = 0;
+    if (src.h) {
+      // Adaptive softening: a gas target (h > 0) takes the mean of both kernels, a collisionless
+      // one the fixed length (|h|) with every source (gravity/p2p.h); the self term at |h|.
+      const double hi = b.th[t], hi_inv = length_inv(hi);
+      if (hi > 0)
+        for (std::size_t j = 0; j < src.n; ++j)
+          p2p_adaptive<O, Kernel>(xi - src.x[j], yi - src.y[j], zi - src.z[j], src.m[j], hi, hi_inv, src.h[j],
+                                  length_inv(src.h[j]), ax, ay, az, pot);
+      else
+        for (std::size_t j = 0; j < src.n; ++j)
+          p2p<O, Kernel>(xi - src.x[j], yi - src.y[j], zi - src.z[j], src.m[j], -hi, hi_inv, ax, ay, az, pot);
+      b.ax[t] = ax, b.ay[t] = ay, b.az[t] = az;
+      b.pot[t] = pot - b.tm[t] * self_potential<Kernel>(std::fabs(hi));
+      continue;
+    }
+    if (inv_2rs > 0)
+      for (std::size_t j = 0; j < src.n; ++j)
+        p2p_short<O, Kernel>(xi - src.x[j], yi - src.y[j], zi - src.z[j], src.m[j], len.h, len.h_inv, inv_2rs,
+                             ax, ay, az, pot);
+    else
+      for (std::size_t j = 0; j < src.n; ++j)
+        p2p<O, Kernel>(xi - src.x[j], yi - src.y[j], zi - src.z[j], src.m[j], len.h, len.h_inv, ax, ay, az,
+                       pot);
+    b.ax[t] = ax, b.ay[t] = ay, b.az[t] = az;
+    b.pot[t] = pot - b.tm[t] * phi_self;
+  }
+  for (int l = 0; l < 2; ++l) {
+    const auto& list = l == 0 ? b.shared : b.own;
+    const auto& shifts = l == 0 ? b.shared_shift : b.own_shift;
+    for (std::size_t k = 0; k < list.size(); ++k) {
+      const Multipole* mp = list[k];
+      double cx = mp->com[0], cy = mp->com[1], cz = mp->com[2];
+      if (!shifts.empty()) cx += shifts[k][0], cy += shifts[k][1], cz += shifts[k][2];
+      for (std::size_t t = 0; t < nt; ++t) {
+        if (inv_2rs > 0)
+          m2p_short<O, P>(*mp, b.tx[t] - cx, b.ty[t] - cy, b.tz[t] - cz, inv_2rs, b.ax[t], b.ay[t], b.az[t],
+                          b.pot[t]);
+        else
+          m2p<O, P>(*mp, b.tx[t] - cx, b.ty[t] - cy, b.tz[t] - cz, b.ax[t], b.ay[t], b.az[t], b.pot[t]);
+      }
+    }
+  }
+}
+
+using ApplyFn = void (*)(Interactions&, const Sources&, SofteningLength, double, double);
+ApplyFn apply_for(SofteningKind kind, int order);
+
+using simd::padded;
+
+/// apply() on the SIMD back end: the same formulas on Highway vectors (simd/kernels.h).
+/// P2P in T: T = float (mixed precision) works on coordinates relative to the first target and
+/// scaled by the group's extent L, masses scaled by the largest source mass M, so that any unit
+/// system stays inside float's range (cgs: 1/r^3 ~ 1e-51 would underflow); the P2P sources of a
+/// group lie within a few cell sizes of it, so float keeps ~1e-7 of the separations. The result
+/// is scaled back (a = a' M / L^2, phi = phi' M / L) and summed in double. M2P is double in both
+/// modes: its moments M s^k reach 1e100 in cgs.
+template <class T>
+void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src, SofteningKind kind,
+                int order, SofteningLength len, double phi_self, double inv_2rs) {
+  const std::size_t nt = b.tx.size(), nt_pad = padded(nt), ns_pad = padded(src.n);
+  constexpr bool scaled = std::is_same_v<T, float>;
+  const double ox = scaled ? b.tx[0] : 0.0, oy = scaled ? b.ty[0] : 0.0, oz = scaled ? b.tz[0] : 0.0;
+  double L = 1, M = 1;
+  if constexpr (scaled) {
+    double extent = 0, m_max = 0;
+    for (std::size_t k = 0; k < src.n; ++k) {
+      extent =
+          std::max({extent, std::fabs(src.x[k] - ox), std::fabs(src.y[k] - oy), std::fabs(src.z[k] - oz)});
+      m_max = std::max(m_max, std::fabs(src.m[k]));
+    }
+    for (std::size_t k = 0; k < nt; ++k)
+      extent = std::max({extent, std::fabs(b.tx[k] - ox), std::fabs(b.ty[k] - oy), std::fabs(b.tz[k] - oz)});
+    if (extent > 0) L = extent;
+    if (m_max > 0) M = m_max;
+  }
+  const double L_inv = 1 / L;
+  auto fill = [](AlignedVector<T>& v, std::size_t n_pad, const double* from, std::size_t n, double origin,
+                 double scale) {
+    v.resize(n_pad);
+    for (std::size_t k = 0; k < n; ++k) v[k] = static_cast<T>((from[k] - origin) * scale);
+    std::fill(v.begin() + n, v.end(), T(0));
+  };
+  fill(p.tx, nt_pad, b.tx.data(), nt, ox, L_inv), fill(p.ty, nt_pad, b.ty.data(), nt, oy, L_inv);
+  fill(p.tz, nt_pad, b.tz.data(), nt, oz, L_inv);
+  fill(p.sx, ns_pad, src.x, src.n, ox, L_inv), fill(p.sy, ns_pad, src.y, src.n, oy, L_inv);
+  fill(p.sz, ns_pad, src.z, src.n, oz, L_inv), fill(p.sm, ns_pad, src.m, src.n, 0.0, 1 / M);
+  for (auto* v : {&p.ax, &p.ay, &p.az, &p.pot}) v->assign(nt_pad, T(0));
+  simd::P2PBatch<T> batch{p.tx.data(), p.ty.data(), p.tz.data(), nt, p.sx.data(), p.sy.data(),
+                          p.sz.data(), p.sm.data(), ns_pad, kind, len.h * L_inv, len.h_inv * L,
+                          inv_2rs * L, p.ax.data(), p.ay.data(), p.az.data(), p.pot.data()};
+  if (src.h) {  // adaptive softening: the signed lengths in the same scale (padding: length 0)
+    fill(p.th, nt_pad, b.th.data(), nt, 0.0, L_inv), fill(p.sh, ns_pad, src.h, src.n, 0.0, L_inv);
+    p.sh_inv.assign(ns_pad, T(0));
+    for (std::size_t k = 0; k < src.n; ++k) p.sh_inv[k] = static_cast<T>(length_inv(src.h[k]) * L);
+    batch.th = p.th.data(), batch.sh = p.sh.data(), batch.sh_inv = p.sh_inv.data();
+  }
+  simd::gravity_p2p(batch);
+  const double a_scale = M * L_inv * L_inv, p_scale = M * L_inv;
+  b.ax.resize(nt), b.ay.resize(nt), b.az.resize(nt), b.pot.resize(nt);
+  for (std::size_t t = 0; t < nt; ++t) {
+    b.ax[t] = a_scale * double(p.ax[t]), b.ay[t] = a_scale * double(p.ay[t]),
+    b.az[t] = a_scale * double(p.az[t]);
+    const double self =
+        src.h ? with_softening(kind, [&](auto k) { return self_potential<decltype(k)>(std::fabs(b.th[t])); })
+              : phi_self;
+    b.pot[t] = p_scale * double(p.pot[t]) - b.tm[t] * self;
+  }
+  b.all.assign(b.shared.begin(), b.shared.end());
+  b.all.insert(b.all.end(), b.own.begin(), b.own.end());
+  b.all_shift.assign(b.shared_shift.begin(), b.shared_shift.end());
+  b.all_shift.insert(b.all_shift.end(), b.own_shift.begin(), b.own_shift.end());
+  if (b.all.empty()) return;
+  auto& q = b.packed_double;
+  auto copy = [nt_pad](AlignedVector<double>& v, const AlignedVector<double>& from) {
+    v.assign(nt_pad, 0.0);
+    std::copy(from.begin(), from.end(), v.begin());
+  };
+  copy(q.tx, b.tx), copy(q.ty, b.ty), copy(q.tz, b.tz), copy(q.ax, b.ax), copy(q.ay, b.ay), copy(q.az, b.az);
+  copy(q.pot, b.pot);
+  // nt, not nt_pad: the kernel works in whole vectors (reading into the padding), so one target
+  // costs one vector, not padding() / lanes of them.
+  simd::gravity_m2p(simd::M2PBatch<double>{q.tx.data(),
+                                           q.ty.data(),
+                                           q.tz.data(),
+                                           nt,
+                                           b.all.data(),
+                                           b.all.size(),
+                                           order,
+                                           {0, 0, 0},
+                                           b.all_shift.empty() ? nullptr : b.all_shift.data(),
+                                           inv_2rs,
+                                           q.ax.data(),
+                                           q.ay.data(),
+                                           q.az.data(),
+                                           q.pot.data()});
+  std::copy_n(q.ax.begin(), nt, b.ax.begin()), std::copy_n(q.ay.begin(), nt, b.ay.begin());
+  std::copy_n(q.az.begin(), nt, b.az.begin()), std::copy_n(q.pot.begin(), nt, b.pot.begin());
+}
+
+}  // namespace
+
+void run_interactions(Interactions& b, const Sources& src, const GravitySettings& set, int order,
+                      SofteningLength len, double phi_self, double inv_2rs) {
+  if (!simd::enabled()) return apply_for(set.softening, order)(b, src, len, phi_self, inv_2rs);
+  if (set.mixed_precision)
+    apply_simd<float>(b, b.packed_float, src, set.softening, order, len, phi_self, inv_2rs);
+  else
+    apply_simd<double>(b, b.packed_double, src, set.softening, order, len, phi_self, inv_2rs);
+}
+
+namespace {
+
+template <class Kernel>
+ApplyFn apply_for_order(int order) {
+  switch (order) {
+    case 1:
+      return &apply<Kernel, 1>;
+    case 2:
+      return &apply<Kernel, 2>;
+    case 3:
+      return &apply<Kernel, 3>;
+    default:
+      return &apply<Kernel, 4>;
+  }
+}
+
+ApplyFn apply_for(SofteningKind kind, int order) {
+  return with_softening(kind, [&](auto k) { return apply_for_order<decltype(k)>(order); });
+}
+
+}  // namespace
+
+}  // namespace banyan::gravity

@@ -1,0 +1,64 @@
+// The interaction loops of one target group of the gravity walk (gravity_tree.cpp): P2P with the
+// gathered sources, then M2P with the accepted multipoles, on the scalar reference or the SIMD
+// back end (simd/kernels.h). The formulas are gravity/p2p.h's and multipole.h's.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "base/aligned.h"
+#include "gravity/gravity_tree.h"
+#include "gravity/multipole.h"
+#include "gravity/softening.h"
+
+namespace banyan::gravity {
+
+/// What the interaction loops read and write: the targets (gathered), the P2P sources and the
+/// multipoles of the accepted cells. Small structure-of-arrays buffers, one per thread.
+struct Interactions {
+  // Targets: the active particles of one group.
+  std::vector<std::uint32_t> slot;  ///< buffer index of each target
+  AlignedVector<double> tx, ty, tz, tm, ax, ay, az, pot;
+  AlignedVector<double> th;  ///< adaptive softening: the targets' signed kernel lengths
+  // P2P sources, gathered contiguously (tree) or the whole buffer (direct).
+  AlignedVector<double> sx, sy, sz, sm, sh;
+  // M2P: multipoles accepted for the whole leaf, and for this group.
+  std::vector<const Multipole*> shared, own, all;
+  // Periodic runs: the image shift of each (parallel to shared, own, all; empty otherwise).
+  std::vector<std::array<double, 3>> shared_shift, own_shift, all_shift;
+  // The SIMD loops' padded copies (simd/kernels.h), in double or float (mixed precision).
+  template <class T>
+  struct Packed {
+    AlignedVector<T> tx, ty, tz, ax, ay, az, pot, sx, sy, sz, sm, th, sh, sh_inv;
+  };
+  Packed<double> packed_double;
+  Packed<float> packed_float;
+
+  void clear_targets() {
+    slot.clear();
+    tx.clear(), ty.clear(), tz.clear(), tm.clear(), th.clear();
+  }
+  void add_target(std::uint32_t k, double x, double y, double z, double m) {
+    slot.push_back(k);
+    tx.push_back(x), ty.push_back(y), tz.push_back(z), tm.push_back(m);
+  }
+};
+
+/// Sources of the P2P loop: n particles at (x, y, z) with masses m; adaptive softening: their
+/// signed kernel lengths h (null: every pair softened by the fixed length).
+struct Sources {
+  const double *x, *y, *z, *m;
+  std::size_t n;
+  const double* h = nullptr;
+};
+
+/// The interaction loops of one group on the back end the run chose (Scheduler:simd, precision):
+/// P2P with every source (softened by `len`, or the sources' own lengths with adaptive
+/// softening) then M2P of order `order` with b.shared and b.own, then the self term m_i phi(0)
+/// taken out. Accumulators are overwritten. inv_2rs: 1/(2 r_s) of a periodic run's short-range
+/// forms, 0 for the Newtonian ones.
+void run_interactions(Interactions& b, const Sources& src, const GravitySettings& set, int order,
+                      SofteningLength len, double phi_self, double inv_2rs);
+
+}  // namespace banyan::gravity
