@@ -16,6 +16,20 @@
 
 namespace banyan::gravity {
 
+namespace detail {
+/// a_i -= m_j f dx, pot_i += m_j phi: what every P2P form adds of one pair.
+template <class Ops>
+inline void add_pair(typename Ops::V dx, typename Ops::V dy, typename Ops::V dz, typename Ops::V mass_j,
+                     typename Ops::V phi, typename Ops::V f, typename Ops::V& ax, typename Ops::V& ay,
+                     typename Ops::V& az, typename Ops::V& pot) {
+  const auto mf = Ops::mul(mass_j, f);
+  ax = Ops::neg_mul_add(mf, dx, ax);
+  ay = Ops::neg_mul_add(mf, dy, ay);
+  az = Ops::neg_mul_add(mf, dz, az);
+  pot = Ops::mul_add(mass_j, phi, pot);
+}
+}  // namespace detail
+
 /// Adds source j's softened acceleration and potential to target i: a_i -= m_j f(r) dx,
 /// pot_i += m_j phi(r), with Kernel in {Plummer, CubicSpline, WendlandC2} and its length h, 1/h
 /// (softening_length()). Coincident points give zero force and potential m_j phi(0) = -m_j/epsilon;
@@ -29,11 +43,7 @@ inline void p2p(typename Ops::V dx, typename Ops::V dy, typename Ops::V dz, type
   auto phi = Ops::zero();
   auto f = Ops::zero();
   softened_kernel<Ops>(Kernel{}, r2, h, h_inv, phi, f);
-  const auto mf = Ops::mul(mass_j, f);
-  ax = Ops::neg_mul_add(mf, dx, ax);
-  ay = Ops::neg_mul_add(mf, dy, ay);
-  az = Ops::neg_mul_add(mf, dz, az);
-  pot = Ops::mul_add(mass_j, phi, pot);
+  detail::add_pair<Ops>(dx, dy, dz, mass_j, phi, f, ax, ay, az, pot);
 }
 
 /// p2p() of the short-range (tree) part of a periodic TreePM run (gravity/short_range.h): the
@@ -54,11 +64,7 @@ inline void p2p_short(typename Ops::V dx, typename Ops::V dy, typename Ops::V dz
   const ErfcGauss<Ops> e = erfc_gauss<Ops>(u);
   phi = Ops::mul(phi, short_range_chi<Ops, 0>(e, u));
   f = Ops::mul(f, short_range_chi<Ops, 1>(e, u));
-  const auto mf = Ops::mul(mass_j, f);
-  ax = Ops::neg_mul_add(mf, dx, ax);
-  ay = Ops::neg_mul_add(mf, dy, ay);
-  az = Ops::neg_mul_add(mf, dz, az);
-  pot = Ops::mul_add(mass_j, phi, pot);
+  detail::add_pair<Ops>(dx, dy, dz, mass_j, phi, f, ax, ay, az, pot);
 }
 
 /// p2p() for a gas target i with adaptive softening (Price & Monaghan 2007, eq. 19): the pair's
@@ -85,11 +91,7 @@ inline void p2p_adaptive(typename Ops::V dx, typename Ops::V dy, typename Ops::V
   softened_kernel<Ops>(Kernel{}, r2, h_b, h_j_inv, phi_b, f_b);
   const auto half = Ops::set(0.5);
   const auto phi = Ops::mul(half, Ops::add(phi_a, phi_b)), f = Ops::mul(half, Ops::add(f_a, f_b));
-  const auto mf = Ops::mul(mass_j, f);
-  ax = Ops::neg_mul_add(mf, dx, ax);
-  ay = Ops::neg_mul_add(mf, dy, ay);
-  az = Ops::neg_mul_add(mf, dz, az);
-  pot = Ops::mul_add(mass_j, phi, pot);
+  detail::add_pair<Ops>(dx, dy, dz, mass_j, phi, f, ax, ay, az, pot);
 }
 
 /// Acceleration and potential at one point (G = 1).

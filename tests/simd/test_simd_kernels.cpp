@@ -513,7 +513,7 @@ BOOST_AUTO_TEST_CASE(sph_force_in_float_matches_scalar_on_every_target) {
             simd::SphForceResult r{0, 0, 0, 0, g.c[i], 99};
             simd::sph_force(kernel, dim, cond, 3.0, 1.0, t, view, r);
             hydro::ForceParticle<O> pi{rounded(7, i), rounded(8, i), g.rho[i], g.p[i],
-                                       g.c[i],        g.visc[i],     g.u[i]};
+                                       g.c[i],        g.visc[i],     g.u[i],   0.0};
             double ax = 0, du = 0, vsig = g.c[i], min_bin = 99, abs_ax = 0, abs_du = 0;
             double edge_ax = 0, edge_du = 0;
             std::size_t nf = 0;
@@ -524,7 +524,7 @@ BOOST_AUTO_TEST_CASE(sph_force_in_float_matches_scalar_on_every_target) {
               if (j == i || !(r2 < Hmax * Hmax)) continue;
               const bool at_edge = r2 > (1 - 32 * u) * Hmax * Hmax;
               hydro::ForceParticle<O> pj{rounded(7, j), rounded(8, j), g.rho[j], g.p[j],
-                                         g.c[j],        g.visc[j],     g.u[j]};
+                                         g.c[j],        g.visc[j],     g.u[j],   0.0};
               const auto fp =
                   cond ? hydro::force_pair<K, true, O>(dx, dy, dz, g.vx[i] - g.vx[j], g.vy[i] - g.vy[j],
                                                        g.vz[i] - g.vz[j], r2, pi, pj, 3.0, 1.0, true)
