@@ -17,6 +17,8 @@ set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 option(BANYAN_BUILD_TESTS "Build the Boost.Test suite" ON)
 option(BANYAN_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(BANYAN_PYTHON "Build the Python module (pybind11-dev, python3-dev)" ON)
+# off | nvptx: the OpenMP target loops (offload/) for the host only, or for NVIDIA GPUs too.
+set(BANYAN_OFFLOAD "off" CACHE STRING "OpenMP target offload of offload/: off or nvptx")
 # The Python module links the same libraries as the program: position-independent code.
 if(BANYAN_PYTHON)
   set(CMAKE_POSITION_INDEPENDENT_CODE ON)
@@ -56,6 +58,7 @@ configure_file(src/app/build_info.h.in ${CMAKE_BINARY_DIR}/generated/build_info.
 
 add_subdirectory(src)
 add_subdirectory(simd)
+add_subdirectory(offload)
 
 if(BANYAN_BUILD_TESTS)
   enable_testing()

@@ -10,6 +10,7 @@ the x-y plane into groups of at least 30 % each, centroids at least 4 fixed soft
 softening length of the centre. Writes tests/bench/boss_bodenheimer_softening.csv.
 
     PYTHONPATH=build/python jobscripts/bb_softening.py [--n 20000] [--end 1.6] [--threads 2]
+        [--softening both|fixed|adaptive] [--csv FILE]
 """
 
 import argparse
@@ -49,10 +50,13 @@ def main():
     p.add_argument("--end", type=float, default=1.6)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--output", default="runs/bb_softening")
+    p.add_argument("--softening", choices=["both", "fixed", "adaptive"], default="both")
+    p.add_argument("--csv", default=None, help="output table (default tests/bench/boss_bodenheimer_softening.csv)")
     a = p.parse_args()
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     rows = []
-    for adaptive in (False, True):
+    modes = {"both": (False, True), "fixed": (False,), "adaptive": (True,)}[a.softening]
+    for adaptive in modes:
         scene = banyan.Scene.load(os.path.join(root, "inputs", "boss_bodenheimer.yml"),
                                   overrides={"InitialConditions:n": str(a.n),
                                              "TimeIntegration:time_end": str(a.end),
@@ -80,7 +84,7 @@ def main():
             print(row, flush=True)
         print(("adaptive" if adaptive else "fixed") + " softening: two condensations first at t =",
               first, flush=True)
-    out = os.path.join(root, "tests", "bench", "boss_bodenheimer_softening.csv")
+    out = a.csv or os.path.join(root, "tests", "bench", "boss_bodenheimer_softening.csv")
     with open(out, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
         w.writeheader()

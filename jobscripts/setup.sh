@@ -3,6 +3,9 @@
 # Release build in build/. Idempotent: a second call only rebuilds what changed.
 # Usage: jobscripts/setup.sh [TARGET...]   (called by run.sh and test.sh)
 #   TARGETs: the CMake targets to build (run.sh: banyan alone); none: everything.
+#   BANYAN_OFFLOAD=nvptx: the OpenMP target loops of offload/ for NVIDIA GPUs too (installs
+#   gcc-12-offload-nvptx and libgomp's nvptx plugin; configures -DBANYAN_OFFLOAD=nvptx).
+#   BANYAN_BUILD_DIR: the build folder (default build/).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
@@ -19,6 +22,10 @@ packages=(
   python3-h5py python3-numpy python3-matplotlib python3-yt   # plots, yt/h5py tests
   pybind11-dev python3-dev python3-pytest                    # the Python module and its tests
 )
+offload="${BANYAN_OFFLOAD:-off}"
+if [ "$offload" = nvptx ]; then
+  packages+=(gcc-12-offload-nvptx libgomp-plugin-nvptx1)    # GCC's nvptx offload compiler, libgomp's CUDA plugin
+fi
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -33,7 +40,7 @@ fi
 
 build="${BANYAN_BUILD_DIR:-$here/build}"
 if [ ! -f "$build/CMakeCache.txt" ]; then
-  cmake -S "$here" -B "$build" -DCMAKE_BUILD_TYPE=Release
+  cmake -S "$here" -B "$build" -DCMAKE_BUILD_TYPE=Release -DBANYAN_OFFLOAD="$offload"
 fi
 targets=()
 for t in "$@"; do targets+=(--target "$t"); done

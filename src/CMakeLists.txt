@@ -25,7 +25,7 @@ target_include_directories(banyan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAK
 target_include_directories(banyan_core SYSTEM PUBLIC ${METIS_INCLUDE_DIR} ${FFTW3_INCLUDE_DIR})
 target_compile_options(banyan_core PRIVATE -Wall -Wextra)
 target_link_libraries(banyan_core PUBLIC yaml-cpp banyan_hdf5 OpenMP::OpenMP_CXX
-  MPI::MPI_CXX Threads::Threads ${METIS_LIBRARY} ${FFTW3_LIBRARY} banyan_simd)
+  MPI::MPI_CXX Threads::Threads ${METIS_LIBRARY} ${FFTW3_LIBRARY} banyan_simd banyan_offload)
 
 add_executable(banyan app/main.cpp)
 target_link_libraries(banyan PRIVATE banyan_core)

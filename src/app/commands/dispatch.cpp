@@ -5,6 +5,7 @@
 #include "base/error.h"
 #include "base/mpi.h"
 #include "build_info.h"
+#include "offload/kernels.h"
 #include "simd/kernels.h"
 
 namespace banyan::app {
@@ -15,6 +16,8 @@ std::string version_text() {
   s += "SIMD targets:";
   for (const auto& t : simd::compiled_targets()) s += " " + t;
   s += " (dispatch picks " + simd::dispatched_target() + ")\n";
+  s += "offload: build targets " + offload::build_targets() + ", " + std::to_string(offload::device_count()) +
+       " device(s) seen (the offload/ loops are not used by runs yet)\n";
   s += "MPI: ";
   s += mpi::active() ? std::to_string(mpi::size()) + " rank(s), thread level " + mpi::thread_level()
                      : std::string("not started (run under mpirun or srun for ranks)");

@@ -1,0 +1,2 @@
+banyan_add_test(test_offload offload test_offload.cpp)
+target_link_libraries(test_offload PRIVATE banyan_offload)
