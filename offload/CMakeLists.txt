@@ -10,7 +10,8 @@ if(BANYAN_OFFLOAD STREQUAL "nvptx")
   set(BANYAN_OFFLOAD_FLAGS -foffload=nvptx-none "-foffload-options=nvptx-none=-misa=sm_80 -lm" -fcf-protection=none
       -fno-stack-protector)
   target_compile_options(banyan_offload PUBLIC ${BANYAN_OFFLOAD_FLAGS})
-  target_link_options(banyan_offload PUBLIC ${BANYAN_OFFLOAD_FLAGS})
+  # -fopenmp at the link too: it brings crtoffloadbegin/end (the offload tables) and mkoffload.
+  target_link_options(banyan_offload PUBLIC -fopenmp ${BANYAN_OFFLOAD_FLAGS})
   target_compile_definitions(banyan_offload PRIVATE BANYAN_OFFLOAD_TARGET="nvptx-none")
 elseif(BANYAN_OFFLOAD STREQUAL "off")
   target_compile_options(banyan_offload PUBLIC -foffload=disable)
