@@ -1,0 +1,376 @@
+// The SPH force loop and the time-step limiter's wake-up, on the scalar reference or the SIMD
+// back end.
+#include "hydro/sph.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include "base/error.h"
+#include "hydro/sph_loops.h"
+
+namespace banyan::hydro {
+
+using namespace detail;
+
+namespace {
+
+/// Force loop on the SIMD back end, gather form (i side only, pairs within max(H_i, H_j)).
+void force_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b, const std::array<double, 3>& shift,
+                       timestep::IntegerTime ti, bool self, const SphSettings& set) {
+  if (!any_active(g, a, ti)) return;
+  if (set.mixed_precision) {
+    const double H = kernel_info(set.kernel, set.dimension).support_factor;
+    const TargetReach reach = active_reach(g, a, ti, H, true);
+    PackedCellF& pf = t_packed_float;
+    select_candidates(g, b, shift, H, self ? nullptr : &reach, pf.index);
+    ForceScales k;
+    k.origin = reach.lo;
+    k.L = reach.reach;
+    finish_scales(g, active_targets(g, a, ti), pf, true, set.dimension, k);
+    if (k.valid()) {
+      pf.pack(g, shift, set.alpha, k);
+      const simd::SphNeighboursT<float> nb = pf.view();
+      const double L_inv = 1 / k.L, V_inv = 1 / k.V;
+      const double acc_scale = k.V * k.V / k.L, du_scale = acc_scale * k.V;
+      for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) {
+        if (g.ti_end[i] != ti) continue;
+        simd::SphForceTarget t{(g.x[0][i] - k.origin[0]) * L_inv,
+                               (g.x[1][i] - k.origin[1]) * L_inv,
+                               (g.x[2][i] - k.origin[2]) * L_inv,
+                               (g.v[0][i] - k.v_ref[0]) * V_inv,
+                               (g.v[1][i] - k.v_ref[1]) * V_inv,
+                               (g.v[2][i] - k.v_ref[2]) * V_inv,
+                               k.L / g.h[i],
+                               g.f[i] * g.p[i] / (g.rho[i] * g.rho[i]) / k.pressure_term,
+                               g.rho[i] / k.R,
+                               g.p[i] / k.pressure,
+                               g.c[i] * V_inv,
+                               (g.alpha ? g.alpha[i] : set.alpha) * g.balsara[i],
+                               g.u_pred[i] / k.u,
+                               self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1,
+                               g.zeta ? g.gravity_term(i) / k.pressure_term : 0.0};
+        simd::SphForceResult r{0, 0, 0, 0, g.v_sig[i] * V_inv, double(g.min_bin[i])};
+        simd::sph_force(set.kernel, set.dimension, set.conduction, set.beta, set.conduction_alpha, t, nb, r);
+        g.a[0][i] += r.ax * acc_scale, g.a[1][i] += r.ay * acc_scale, g.a[2][i] += r.az * acc_scale;
+        g.u_dt[i] += r.du_dt * du_scale;
+        g.v_sig[i] = std::max(g.v_sig[i], r.v_signal * k.V);
+        g.min_bin[i] = static_cast<std::int8_t>(r.min_bin);
+      }
+      return;
+    }
+    // Scales not representable (a zero or non-finite value): the double loop below.
+  }
+
+  PackedCell& pc = t_packed;
+  const double H = kernel_info(set.kernel, set.dimension).support_factor;
+  if (self) {
+    pc.pack(g, b, shift, true, set.alpha);
+  } else {
+    const TargetReach reach = active_reach(g, a, ti, H, true);
+    pc.pack(g, b, shift, true, set.alpha, H, &reach);
+  }
+  const simd::SphNeighbours nb = pc.view();
+  for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) {
+    if (g.ti_end[i] != ti) continue;
+    simd::SphForceTarget t{g.x[0][i],    g.x[1][i],
+                           g.x[2][i],    g.v[0][i],
+                           g.v[1][i],    g.v[2][i],
+                           1.0 / g.h[i], g.f[i] * g.p[i] / (g.rho[i] * g.rho[i]),
+                           g.rho[i],     g.p[i],
+                           g.c[i],       (g.alpha ? g.alpha[i] : set.alpha) * g.balsara[i],
+                           g.u_pred[i],  self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1,
+                           g.zeta ? g.gravity_term(i) : 0.0};
+    simd::SphForceResult r{0, 0, 0, 0, g.v_sig[i], double(g.min_bin[i])};
+    simd::sph_force(set.kernel, set.dimension, set.conduction, set.beta, set.conduction_alpha, t, nb, r);
+    g.a[0][i] += r.ax, g.a[1][i] += r.ay, g.a[2][i] += r.az;
+    g.u_dt[i] += r.du_dt;
+    g.v_sig[i] = r.v_signal;
+    g.min_bin[i] = static_cast<std::int8_t>(r.min_bin);
+  }
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------
+// Force loop
+// ---------------------------------------------------------------------------------------
+
+void Sph::init_particle(particles::ParticleStore& store, std::size_t i) const {
+  if (store.species() != particles::Species::gas) return;
+  if (store.has(Field::viscosity_alpha) && settings_.time_dependent_viscosity) {
+    // Once per step, here rather than in the ghost (which a density rerun repeats).
+    double* alpha = store.data<double>(Field::viscosity_alpha);
+    const double *h = store.data<double>(Field::smoothing_length),
+                 *c = store.data<double>(Field::sound_speed),
+                 *div_v = store.data<double>(Field::velocity_divergence);
+    const std::int64_t *ti_begin = store.data<std::int64_t>(Field::ti_begin),
+                       *ti_end = store.data<std::int64_t>(Field::ti_end);
+    // Morris & Monaghan (1997): d alpha/dt = -(alpha - alpha_min)/tau + S, tau = h / (l c),
+    // S = max(-div v, 0) (alpha_max - alpha); integrated implicitly over the step that ends.
+    const double dt = double(ti_end[i] - ti_begin[i]) * timeline_.time_base();
+    const double tau = h[i] / (settings_.viscosity_length * std::max(c[i], 1e-300));
+    const double source = std::max(-div_v[i], 0.0) * settings_.alpha_max;
+    const double src_rate = std::max(-div_v[i], 0.0);
+    // alpha' = -(alpha - amin)/tau + source - src_rate alpha
+    const double a_new =
+        (alpha[i] + dt * (settings_.alpha_min / tau + source)) / (1 + dt * (1 / tau + src_rate));
+    alpha[i] = std::clamp(a_new, settings_.alpha_min, settings_.alpha_max);
+  }
+
+  store.data<double>(Field::internal_energy_rate)[i] = 0;
+  store.data<double>(Field::signal_velocity)[i] = store.data<double>(Field::sound_speed)[i];
+  store.data<std::int8_t>(Field::min_neighbour_bin)[i] = timestep::kMaxTimeBins;
+}
+
+namespace {
+
+/// `a_targets`, `b_targets`: as density_cells'.
+template <class K, bool Conduction>
+void force_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std::array<double, 3>& shift,
+                 timestep::IntegerTime ti, bool self, const SphSettings& set, bool a_targets = true,
+                 bool b_targets = true) {
+  const double H = K::support_factor;
+  auto particle = [&](std::size_t i) {
+    ForceParticle<Ops> p;
+    p.h_inv = 1.0 / g.h[i];
+    p.rho = g.rho[i];
+    p.pressure = g.p[i];
+    p.pressure_term = g.f[i] * g.p[i] / (g.rho[i] * g.rho[i]);
+    p.sound_speed = g.c[i];
+    p.viscosity = (g.alpha ? g.alpha[i] : set.alpha) * g.balsara[i];
+    p.u = g.u_pred[i];
+    p.gravity_term = g.zeta ? g.gravity_term(i) : 0.0;
+    return p;
+  };
+  for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) {
+    const bool ai = a_targets && g.ti_end[i] == ti;
+    const auto pi = particle(i);
+    const double Hi = H * g.h[i];
+    for (std::size_t j = self ? i + 1 : b.first[0]; j < b.first[0] + b.count[0]; ++j) {
+      const bool aj = b_targets && g.ti_end[j] == ti;
+      if (!ai && !aj) continue;
+      const auto [dx, dy, dz, r2] = separation(g, i, j, shift);
+      const double Hmax = std::max(Hi, H * g.h[j]);
+      if (r2 >= Hmax * Hmax) continue;
+      const auto t = force_pair<K, Conduction, Ops>(dx, dy, dz, g.v[0][i] - g.v[0][j], g.v[1][i] - g.v[1][j],
+                                                    g.v[2][i] - g.v[2][j], r2, pi, particle(j), set.beta,
+                                                    set.conduction_alpha, true);
+      if (ai) {
+        const double mj = g.m[j];
+        g.a[0][i] -= mj * t.acc * dx;
+        g.a[1][i] -= mj * t.acc * dy;
+        g.a[2][i] -= mj * t.acc * dz;
+        g.u_dt[i] += mj * t.du_i_unit;
+        g.v_sig[i] = std::max(g.v_sig[i], t.v_signal);
+        g.min_bin[i] = std::min(g.min_bin[i], g.bin[j]);
+      }
+      if (aj) {
+        const double mi = g.m[i];
+        g.a[0][j] += mi * t.acc * dx;
+        g.a[1][j] += mi * t.acc * dy;
+        g.a[2][j] += mi * t.acc * dz;
+        g.u_dt[j] += mi * t.du_j_unit;
+        g.v_sig[j] = std::max(g.v_sig[j], t.v_signal);
+        g.min_bin[j] = std::min(g.min_bin[j], g.bin[i]);
+      }
+    }
+  }
+}
+
+}  // namespace
+
+void Sph::force_self(const space::Cell& c) {
+  Gas g(particles_.gas());
+  if (simd::enabled()) return force_gather_simd(g, c, c, {0, 0, 0}, ti_, true, settings_);
+  dispatch_kernel(settings_.kernel, settings_.dimension, [&](auto k) {
+    if (settings_.conduction)
+      force_cells<decltype(k), true>(g, c, c, {0, 0, 0}, ti_, true, settings_);
+    else
+      force_cells<decltype(k), false>(g, c, c, {0, 0, 0}, ti_, true, settings_);
+  });
+}
+
+void Sph::force_pair(const space::CellPair& p) {
+  Gas g(particles_.gas());
+  const auto& a = space_->cells()[p.ci];
+  const auto& b = space_->cells()[p.cj];
+  const bool i_local = space_->is_local(p.ci), j_local = space_->is_local(p.cj);
+  if (simd::enabled()) {
+    if (i_local) force_gather_simd(g, a, b, p.shift, ti_, false, settings_);
+    if (j_local) force_gather_simd(g, b, a, {-p.shift[0], -p.shift[1], -p.shift[2]}, ti_, false, settings_);
+    return;
+  }
+  dispatch_kernel(settings_.kernel, settings_.dimension, [&](auto k) {
+    if (settings_.conduction)
+      force_cells<decltype(k), true>(g, a, b, p.shift, ti_, false, settings_, i_local, j_local);
+    else
+      force_cells<decltype(k), false>(g, a, b, p.shift, ti_, false, settings_, i_local, j_local);
+  });
+}
+
+double Sph::max_timestep(const particles::ParticleStore& store, std::size_t i) const {
+  if (store.species() != particles::Species::gas) return std::numeric_limits<double>::infinity();
+  const double h = store.data<double>(Field::smoothing_length)[i];
+  const double v_sig = store.data<double>(Field::signal_velocity)[i];
+  // CFL condition in SWIFT's form: dt = 2 gamma_K C h / v_sig (gamma_K = H/h).
+  // (v_sig = 0: no limit; a NaN v_sig gives a NaN step, which stops the run naming the particle.)
+  double dt = v_sig == 0 ? std::numeric_limits<double>::infinity()
+                         : 2 * info_.support_factor * settings_.cfl * h / v_sig;
+  if (settings_.limiter) {
+    // Saitoh & Makino (2009): no neighbour's step more than 4 times shorter.
+    const int b = store.data<std::int8_t>(Field::min_neighbour_bin)[i];
+    if (b < timestep::kMaxTimeBins - 2) dt = std::min(dt, timeline_.dt_of_bin(b + 2) * (1 + 1e-12));
+  }
+  return dt;
+}
+
+// ---------------------------------------------------------------------------------------
+// Time-step limiter: wake-up of inactive neighbours
+// ---------------------------------------------------------------------------------------
+
+bool Sph::wake_up(std::size_t j, int bin_i) {
+  // Particle j's step may be at most 4 times longer than its active neighbour's: its step is
+  // cut to end at the next multiple of 2^(bin_i + 2) ticks. The part of the opening kick
+  // beyond that end is taken back from v and u, and the drift since the step began is
+  // corrected for the smaller mid-step velocity (Saitoh & Makino 2009, section 3.2).
+  Gas g(particles_.gas());
+  const int b = std::min(bin_i + 2, timestep::kMaxTimeBins);
+  const timestep::IntegerTime step = timestep::ticks_of_bin(b);
+  const timestep::IntegerTime t_wake = (ti_ / step + 1) * step;
+  if (t_wake >= g.ti_end[j]) return false;
+  const double removed_half = 0.5 * double(g.ti_end[j] - t_wake) * timeline_.time_base();
+  const double drifted = double(ti_ - g.ti_begin[j]) * timeline_.time_base();
+  auto& gas = particles_.gas();
+  for (int d = 0; d < 3; ++d) {
+    const double dv = gas.data<double>(Field::acceleration, d)[j] * removed_half;
+    gas.data<double>(Field::velocities, d)[j] -= dv;
+    g.x[d][j] -= dv * drifted;
+  }
+  g.u[j] = std::max(g.u[j] - g.u_dt[j] * removed_half, settings_.u_min);
+  g.ti_end[j] = t_wake;
+  return true;
+}
+
+namespace {
+/// What decides whether a cell's particles can wake another cell's: the smallest time bin of its
+/// active particles and the latest step end of its inactive ones.
+struct WakeRange {
+  int active_min_bin = 127;
+  timestep::IntegerTime inactive_max_end = 0;
+};
+inline WakeRange wake_range(const Gas& g, const space::Cell& c, timestep::IntegerTime ti) {
+  WakeRange r;
+  for (std::size_t i = c.first[0]; i < c.first[0] + c.count[0]; ++i) {
+    if (g.ti_end[i] == ti)
+      r.active_min_bin = std::min<int>(r.active_min_bin, g.bin[i]);
+    else
+      r.inactive_max_end = std::max(r.inactive_max_end, g.ti_end[i]);
+  }
+  return r;
+}
+/// The earliest end wake_up() would give a neighbour of an active particle of bin `bin`
+/// (the next multiple of 2^(bin+2) ticks; later for larger bins), or no limit.
+inline timestep::IntegerTime wake_end(int bin, timestep::IntegerTime ti) {
+  if (bin >= timestep::kMaxTimeBins) return std::numeric_limits<timestep::IntegerTime>::max();
+  const timestep::IntegerTime step = timestep::ticks_of_bin(std::min(bin + 2, timestep::kMaxTimeBins));
+  return (ti / step + 1) * step;
+}
+
+template <class F>
+void limiter_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std::array<double, 3>& shift,
+                   timestep::IntegerTime ti, bool self, double H, F&& wake) {
+  // Nothing to do unless some inactive particle's step ends after the earliest end an active
+  // particle of the other cell would give it (wake_up's own test, over the cells: O(n) before
+  // the O(n^2) pair loop; a particle woken earlier keeps its bin but no longer qualifies).
+  const WakeRange ra = wake_range(g, a, ti), rb = self ? ra : wake_range(g, b, ti);
+  if (rb.inactive_max_end <= wake_end(ra.active_min_bin, ti) &&
+      ra.inactive_max_end <= wake_end(rb.active_min_bin, ti))
+    return;
+  // Active: its step ends now (the limiter runs after the new time bins are set and before
+  // the opening kick moves ti_end on). Only the pairs of an active particle and an inactive one
+  // that could still be woken are visited.
+  thread_local std::vector<std::size_t> active_a, active_b, wakeable_a, wakeable_b;
+  // Wakeable: inactive, ending after the earliest wake-up end, and within reach of the other
+  // cell's active particles (their box and largest support, or the particle's own support).
+  const TargetReach reach_a = active_reach(g, a, ti, H, true);
+  const TargetReach reach_b = self ? reach_a : active_reach(g, b, ti, H, true);
+  auto split = [&](const space::Cell& c, timestep::IntegerTime limit, const TargetReach& other,
+                   const std::array<double, 3>& to_other, std::vector<std::size_t>& act,
+                   std::vector<std::size_t>& wak) {
+    act.clear(), wak.clear();
+    for (std::size_t i = c.first[0]; i < c.first[0] + c.count[0]; ++i) {
+      if (g.ti_end[i] == ti) {
+        act.push_back(i);
+      } else if (g.ti_end[i] > limit) {
+        const double d2 =
+            other.distance2(g.x[0][i] + to_other[0], g.x[1][i] + to_other[1], g.x[2][i] + to_other[2]);
+        const double r = std::max(other.reach, H * g.h[i]);
+        if (d2 < r * r) wak.push_back(i);
+      }
+    }
+  };
+  split(a, wake_end(rb.active_min_bin, ti), reach_b, {-shift[0], -shift[1], -shift[2]}, active_a, wakeable_a);
+  if (!self) split(b, wake_end(ra.active_min_bin, ti), reach_a, shift, active_b, wakeable_b);
+  // Each wakeable j is woken once, by the smallest bin among the actives within reach
+  // (hydro::limiter_min_bin; waking by each of them in turn ends at the same step end).
+  thread_local AlignedVector<double> px, py, pz, psupport, pbin;
+  auto visit = [&](const std::vector<std::size_t>& act, const std::vector<std::size_t>& wak,
+                   const std::array<double, 3>& s) {
+    if (act.empty() || wak.empty()) return;
+    const std::size_t n = act.size(), np = simd::padded(n);
+    for (auto* v : {&px, &py, &pz, &psupport}) v->assign(np, 0.0);
+    pbin.assign(np, std::numeric_limits<double>::infinity());
+    for (std::size_t k = 0; k < n; ++k) {
+      const std::size_t i = act[k];
+      px[k] = g.x[0][i], py[k] = g.x[1][i], pz[k] = g.x[2][i];
+      psupport[k] = H * g.h[i];
+      pbin[k] = g.bin[i];
+    }
+    const simd::LimiterActives packed{px.data(), py.data(), pz.data(), psupport.data(), pbin.data(), n};
+    const bool vector = simd::enabled();
+    for (std::size_t j : wak) {
+      // Only an active particle more than two bins below j wakes it.
+      const double below = double(g.bin[j]) - 2;
+      const double xj = g.x[0][j] + s[0], yj = g.x[1][j] + s[1], zj = g.x[2][j] + s[2], sj = H * g.h[j];
+      double best = below;
+      if (vector) {
+        best = simd::sph_limiter_min_bin(packed, xj, yj, zj, sj, below);
+      } else {
+        for (std::size_t k = 0; k < n; ++k)
+          best = limiter_min_bin<Ops>(px[k] - xj, py[k] - yj, pz[k] - zj, psupport[k], sj, pbin[k], best);
+      }
+      if (best < below) wake(j, int(best));
+    }
+  };
+  if (self) {
+    // In a self task the two lists are the same cell's (the limits: ra = rb).
+    visit(active_a, wakeable_a, shift);
+    return;
+  }
+  visit(active_a, wakeable_b, shift);
+  visit(active_b, wakeable_a, {-shift[0], -shift[1], -shift[2]});
+}
+}  // namespace
+
+void Sph::limiter_self(const space::Cell& c) {
+  Gas g(particles_.gas());
+  limiter_cells(g, c, c, {0, 0, 0}, ti_, true, info_.support_factor,
+                [&](std::size_t j, int b) { wake_up(j, b); });
+}
+
+void Sph::limiter_pair(const space::CellPair& p) {
+  Gas g(particles_.gas());
+  const auto& a = space_->cells()[p.ci];
+  limiter_cells(g, a, space_->cells()[p.cj], p.shift, ti_, false, info_.support_factor,
+                [&](std::size_t j, int b) {
+                  const auto c = j >= a.first[0] && j < a.first[0] + a.count[0] ? p.ci : p.cj;
+                  // A proxy's particles are woken by their owner, which has this pair too.
+                  if (!space_->is_local(c) || !wake_up(j, b) || particles_changed_.empty()) return;
+                  // This task locks both local cells: a plain store is race-free.
+                  particles_changed_[c] = 1;
+                });
+}
+
+}  // namespace banyan::hydro
