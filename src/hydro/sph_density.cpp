@@ -16,6 +16,26 @@ using namespace detail;
 
 namespace {
 
+/// Packs a leaf's own cell whole and each of its neighbour cells (at their periodic shifts) cut
+/// to the candidates `reach` can touch, one at a time into the thread's PackedCell, and calls
+/// use(packed, cell, own) on each (own: the leaf itself, whose targets skip their own entry).
+template <class Cells, class Neighbours, class F>
+void scan_packed(const Gas& g, const Cells& cells, space::CellIndex leaf, const Neighbours& neighbours,
+                 const TargetReach& reach, F&& use) {
+  PackedCell& pc = t_packed;
+  auto scan = [&](space::CellIndex cell, const std::array<double, 3>& shift) {
+    const space::Cell& c = cells[cell];
+    const bool own = cell == leaf && shift[0] == 0 && shift[1] == 0 && shift[2] == 0;
+    if (own)
+      pc.pack(g, c, shift, false, 0);
+    else
+      pc.pack(g, c, shift, false, 0, 0, &reach);
+    use(pc.view(), c, own);
+  };
+  scan(leaf, {0, 0, 0});
+  for (const auto& n : neighbours) scan(n.cell, n.shift);
+}
+
 /// Density loop on the SIMD back end, gather form: the active particles of `a` over the
 /// neighbours in `b` (shift applied to b), i side only.
 void density_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b,
@@ -191,26 +211,17 @@ void Sph::softening_corrections(std::span<const std::size_t> targets, space::Cel
   sums.assign(targets.size(), 0.0);
   TargetReach reach;
   for (std::size_t i : targets) reach.add(g.x, i, info_.support_factor * g.h[i]);
-  PackedCell& pc = t_packed;
-  auto scan = [&](space::CellIndex cell, const std::array<double, 3>& shift) {
-    const space::Cell& c = cells[cell];
-    const bool own = cell == leaf && shift[0] == 0 && shift[1] == 0 && shift[2] == 0;
-    if (own)
-      pc.pack(g, c, shift, false, 0);
-    else
-      pc.pack(g, c, shift, false, 0, 0, &reach);
-    const simd::SphNeighbours nb = pc.view();
-    for (std::size_t q = 0; q < targets.size(); ++q) {
-      const std::size_t i = targets[q];
-      sums[q] += simd::softening_dh_sum(
-          settings_.softening,
-          {g.x[0][i], g.x[1][i], g.x[2][i], info_.support_factor * g.h[i],
-           own ? static_cast<std::ptrdiff_t>(i - c.first[0]) : -1},
-          nb);
-    }
-  };
-  scan(leaf, {0, 0, 0});
-  for (const auto& n : neighbours_[leaf]) scan(n.cell, n.shift);
+  scan_packed(g, cells, leaf, neighbours_[leaf], reach,
+              [&](const simd::SphNeighbours& nb, const space::Cell& c, bool own) {
+                for (std::size_t q = 0; q < targets.size(); ++q) {
+                  const std::size_t i = targets[q];
+                  sums[q] += simd::softening_dh_sum(
+                      settings_.softening,
+                      {g.x[0][i], g.x[1][i], g.x[2][i], info_.support_factor * g.h[i],
+                       own ? static_cast<std::ptrdiff_t>(i - c.first[0]) : -1},
+                      nb);
+                }
+              });
   for (std::size_t q = 0; q < targets.size(); ++q) {
     const std::size_t i = targets[q];
     g.zeta[i] = 0.5 * settings_.G * sums[q] / (settings_.dimension * g.rho[i]) * g.f[i];
@@ -360,7 +371,6 @@ void Sph::densities_at(Iterates& pending, space::CellIndex leaf) const {
   const auto& cells = space_->cells();
   for (auto& p : pending)
     for (double& v : p.sums) v = 0;
-  PackedCell& pc = t_packed;
   TargetReach reach;
   for (const auto& p : pending) reach.add(g.x, p.i, info_.support_factor * p.h);
   if (settings_.mixed_precision) {
@@ -392,24 +402,16 @@ void Sph::densities_at(Iterates& pending, space::CellIndex leaf) const {
     for (auto& p : pending)  // scales not representable: the double loops below, from zero
       for (double& v : p.sums) v = 0;
   }
-  auto scan = [&](space::CellIndex cell, const std::array<double, 3>& shift) {
-    const space::Cell& c = cells[cell];
-    const bool own = cell == leaf && shift[0] == 0 && shift[1] == 0 && shift[2] == 0;
-    if (own)
-      pc.pack(g, c, shift, false, 0);
-    else
-      pc.pack(g, c, shift, false, 0, 0, &reach);
-    const simd::SphNeighbours nb = pc.view();
-    for (auto& p : pending) {
-      const std::size_t i = p.i;
-      const std::ptrdiff_t me = own ? static_cast<std::ptrdiff_t>(i - c.first[0]) : -1;
-      simd::sph_density(settings_.kernel, settings_.dimension,
-                        {g.x[0][i], g.x[1][i], g.x[2][i], g.v[0][i], g.v[1][i], g.v[2][i], 1.0 / p.h, me}, nb,
-                        p.sums);
-    }
-  };
-  scan(leaf, {0, 0, 0});
-  for (const auto& n : neighbours_[leaf]) scan(n.cell, n.shift);
+  scan_packed(g, cells, leaf, neighbours_[leaf], reach,
+              [&](const simd::SphNeighbours& nb, const space::Cell& c, bool own) {
+                for (auto& p : pending) {
+                  const std::size_t i = p.i;
+                  const std::ptrdiff_t me = own ? static_cast<std::ptrdiff_t>(i - c.first[0]) : -1;
+                  simd::sph_density(settings_.kernel, settings_.dimension,
+                                    {g.x[0][i], g.x[1][i], g.x[2][i], g.v[0][i], g.v[1][i], g.v[2][i], 1.0 / p.h, me},
+                                    nb, p.sums);
+                }
+              });
 }
 
 void Sph::finish_density(std::size_t i) {
