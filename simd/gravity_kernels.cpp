@@ -17,6 +17,9 @@ HWY_BEFORE_NAMESPACE();
 namespace banyan::simd {
 namespace HWY_NAMESPACE {
 
+/// P2P of every target over every source. Adaptive softening (b.sh; compact kernels, open
+/// boxes): a gas target (th > 0) takes p2p_adaptive with the sources' lengths, a collisionless
+/// one p2p at its fixed length -th.
 template <class T, class Kernel, bool Short>
 HWY_FLATTEN void p2p_loop(const P2PBatch<T>& b) {
   const hn::ScalableTag<T> d;
@@ -28,43 +31,35 @@ HWY_FLATTEN void p2p_loop(const P2PBatch<T>& b) {
   for (std::size_t t = 0; t < b.n_targets; ++t) {
     const auto xi = hn::Set(d, b.tx[t]), yi = hn::Set(d, b.ty[t]), zi = hn::Set(d, b.tz[t]);
     auto ax = hn::Zero(d), ay = hn::Zero(d), az = hn::Zero(d), pot = hn::Zero(d);
-    for (std::size_t j = 0; j < b.n_sources; j += N) {
-      const auto dx = hn::Sub(xi, hn::Load(d, b.sx + j));
-      const auto dy = hn::Sub(yi, hn::Load(d, b.sy + j));
-      const auto dz = hn::Sub(zi, hn::Load(d, b.sz + j));
-      if constexpr (Short)
-        gravity::p2p_short<O, Kernel>(dx, dy, dz, hn::Load(d, b.sm + j), h, h_inv, inv_2rs, ax, ay, az, pot);
-      else
-        gravity::p2p<O, Kernel>(dx, dy, dz, hn::Load(d, b.sm + j), h, h_inv, ax, ay, az, pot);
-    }
-    b.ax[t] += hn::GetLane(hn::SumOfLanes(d, ax));
-    b.ay[t] += hn::GetLane(hn::SumOfLanes(d, ay));
-    b.az[t] += hn::GetLane(hn::SumOfLanes(d, az));
-    b.pot[t] += hn::GetLane(hn::SumOfLanes(d, pot));
-  }
-}
-
-/// Adaptive softening (compact kernels, open boxes): gas targets take p2p_adaptive with the
-/// sources' lengths, collisionless ones p2p at their fixed length.
-template <class T, class Kernel>
-HWY_FLATTEN void p2p_adaptive_loop(const P2PBatch<T>& b) {
-  const hn::ScalableTag<T> d;
-  using O = HwyOps<hn::ScalableTag<T>>;
-  const std::size_t N = hn::Lanes(d);
-  for (std::size_t t = 0; t < b.n_targets; ++t) {
-    const auto xi = hn::Set(d, b.tx[t]), yi = hn::Set(d, b.ty[t]), zi = hn::Set(d, b.tz[t]);
-    const T hi = b.th[t];
-    const auto h = hn::Set(d, hi > 0 ? hi : -hi), h_inv = hn::Set(d, hi == 0 ? T(0) : T(1) / (hi > 0 ? hi : -hi));
-    auto ax = hn::Zero(d), ay = hn::Zero(d), az = hn::Zero(d), pot = hn::Zero(d);
-    for (std::size_t j = 0; j < b.n_sources; j += N) {
-      const auto dx = hn::Sub(xi, hn::Load(d, b.sx + j));
-      const auto dy = hn::Sub(yi, hn::Load(d, b.sy + j));
-      const auto dz = hn::Sub(zi, hn::Load(d, b.sz + j));
+    // pair(dx, dy, dz, m_j, j) for every source vector j.
+    auto sources = [&](auto&& pair) {
+      for (std::size_t j = 0; j < b.n_sources; j += N) {
+        const auto dx = hn::Sub(xi, hn::Load(d, b.sx + j));
+        const auto dy = hn::Sub(yi, hn::Load(d, b.sy + j));
+        const auto dz = hn::Sub(zi, hn::Load(d, b.sz + j));
+        pair(dx, dy, dz, hn::Load(d, b.sm + j), j);
+      }
+    };
+    if constexpr (Short) {
+      sources([&](auto dx, auto dy, auto dz, auto m, std::size_t) {
+        gravity::p2p_short<O, Kernel>(dx, dy, dz, m, h, h_inv, inv_2rs, ax, ay, az, pot);
+      });
+    } else if (!b.sh) {
+      sources([&](auto dx, auto dy, auto dz, auto m, std::size_t) {
+        gravity::p2p<O, Kernel>(dx, dy, dz, m, h, h_inv, ax, ay, az, pot);
+      });
+    } else if constexpr (Kernel::kCompact) {
+      const T hi = b.th[t], len = hi > 0 ? hi : -hi;
+      const auto h_t = hn::Set(d, len), h_t_inv = hn::Set(d, len == 0 ? T(0) : T(1) / len);
       if (hi > 0)
-        gravity::p2p_adaptive<O, Kernel>(dx, dy, dz, hn::Load(d, b.sm + j), h, h_inv, hn::Load(d, b.sh + j),
-                                         hn::Load(d, b.sh_inv + j), ax, ay, az, pot);
+        sources([&](auto dx, auto dy, auto dz, auto m, std::size_t j) {
+          gravity::p2p_adaptive<O, Kernel>(dx, dy, dz, m, h_t, h_t_inv, hn::Load(d, b.sh + j),
+                                           hn::Load(d, b.sh_inv + j), ax, ay, az, pot);
+        });
       else
-        gravity::p2p<O, Kernel>(dx, dy, dz, hn::Load(d, b.sm + j), h, h_inv, ax, ay, az, pot);
+        sources([&](auto dx, auto dy, auto dz, auto m, std::size_t) {
+          gravity::p2p<O, Kernel>(dx, dy, dz, m, h_t, h_t_inv, ax, ay, az, pot);
+        });
     }
     b.ax[t] += hn::GetLane(hn::SumOfLanes(d, ax));
     b.ay[t] += hn::GetLane(hn::SumOfLanes(d, ay));
@@ -77,10 +72,8 @@ template <class T, bool Short>
 void p2p_kernel(const P2PBatch<T>& b) {
   switch (b.softening) {
     case gravity::SofteningKind::spline:
-      if (b.sh && !Short) return p2p_adaptive_loop<T, gravity::CubicSpline>(b);
       return p2p_loop<T, gravity::CubicSpline, Short>(b);
     case gravity::SofteningKind::wendland_c2:
-      if (b.sh && !Short) return p2p_adaptive_loop<T, gravity::WendlandC2>(b);
       return p2p_loop<T, gravity::WendlandC2, Short>(b);
     case gravity::SofteningKind::plummer:
       return p2p_loop<T, gravity::Plummer, Short>(b);
