@@ -9,11 +9,11 @@
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="$here/build-offload"
-BANYAN_OFFLOAD=nvptx BANYAN_BUILD_DIR="$build" bash "$here/jobscripts/setup.sh" banyan test_offload
+BANYAN_OFFLOAD=nvptx BANYAN_BUILD_DIR="$build" bash "$here/jobscripts/setup.sh" banyan test_offload test_offload_end_to_end
 out="$here/gpu_bundle"
 rm -rf "$out"
 mkdir -p "$out/bin" "$out/lib"
-cp "$build/bin/banyan" "$build/bin/test_offload" "$out/bin/"
+cp "$build/bin/banyan" "$build/bin/test_offload" "$build/bin/test_offload_end_to_end" "$out/bin/"
 for exe in "$out"/bin/*; do
   ldd "$exe" | awk '/=> \// {print $3}' | while read -r lib; do
     case "$(basename "$lib")" in
@@ -32,7 +32,9 @@ cat > "$out/run" <<'LAUNCH'
 here="$(cd "$(dirname "$0")" && pwd)"
 prog="$1"
 shift
-LD_LIBRARY_PATH="$here/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" exec "$here/bin/$prog" "$@"
+# The test programs read the scenes from here and write under TMPDIR.
+BANYAN_SOURCE_DIR="$here" BANYAN_TEST_SCRATCH="${BANYAN_TEST_SCRATCH:-${TMPDIR:-/tmp}}" \
+  LD_LIBRARY_PATH="$here/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" exec "$here/bin/$prog" "$@"
 LAUNCH
 chmod +x "$out/run" "$out/gpu_check.sh"
 size_kib="$(du -sk "$out" | cut -f1)"

@@ -5,6 +5,7 @@
 
 #include <omp.h>
 
+#include <atomic>
 #include <vector>
 
 #pragma omp declare target
@@ -28,6 +29,72 @@ std::string build_targets() {
 
 namespace {
 
+Runtime g_runtime;
+std::atomic<std::uint64_t> g_launches[4], g_targets[4], g_kept;
+
+/// The clauses every loop takes: on the device (the run's device number) or, for the host
+/// placement, on the calling thread alone (the scheduler's worker: no nested OpenMP team).
+bool on_device() { return g_runtime.placement == Placement::device; }
+int device_number() { return g_runtime.device; }
+
+void tally(Loop k, std::size_t n_targets) {
+  g_launches[k].fetch_add(1, std::memory_order_relaxed);
+  g_targets[k].fetch_add(n_targets, std::memory_order_relaxed);
+}
+
+}  // namespace
+
+void configure(const Runtime& r) {
+  g_runtime = r;
+  for (int k = 0; k < 4; ++k) g_launches[k] = 0, g_targets[k] = 0;
+  g_kept = 0;
+}
+
+const Runtime& runtime() { return g_runtime; }
+
+bool takes(std::size_t n_targets) {
+  if (g_runtime.placement == Placement::cpu || n_targets == 0) return false;
+  if (n_targets >= g_runtime.min_batch) return true;
+  g_kept.fetch_add(1, std::memory_order_relaxed);
+  return false;
+}
+
+std::string placement_name() {
+  switch (g_runtime.placement) {
+    case Placement::cpu:
+      return "cpu";
+    case Placement::host:
+      return "host";
+    default:
+      return "device " + std::to_string(g_runtime.device);
+  }
+}
+
+Counters counters() {
+  Counters c;
+  for (int k = 0; k < 4; ++k) c.launches[k] = g_launches[k].load(), c.targets[k] = g_targets[k].load();
+  c.kept = g_kept.load();
+  return c;
+}
+
+std::string summary() {
+  if (g_runtime.placement == Placement::cpu) return "offload: off (every interaction on the CPU back ends)";
+  const Counters c = counters();
+  static const char* names[4] = {"SPH density", "SPH force", "gravity P2P", "gravity M2P"};
+  std::string s = "offload: the OpenMP target loops ran on " +
+                  (on_device() ? "device " + std::to_string(g_runtime.device) + " (" + build_targets() + ")"
+                               : std::string("the host (Offload:mode: host)")) +
+                  ":";
+  for (int k = 0; k < 4; ++k)
+    s += std::string(k ? "," : "") + " " + names[k] + " " + std::to_string(c.launches[k]) + " launches / " +
+         std::to_string(c.targets[k]) + " targets";
+  s += "; " + std::to_string(c.kept) + " batches below Offload:min_batch " + std::to_string(g_runtime.min_batch) +
+       " stayed on the CPU";
+  return s;
+}
+
+namespace {
+
 template <class T, class Kernel>
 void p2p_loop(const P2PBatch<T>& b) {
   using O = ScalarOps<T>;
@@ -36,7 +103,10 @@ void p2p_loop(const P2PBatch<T>& b) {
   T *ax = b.ax, *ay = b.ay, *az = b.az, *pot = b.pot;
   const std::size_t nt = b.n_targets, ns = b.n_sources, ng = b.n_groups;
   const T h = T(b.h), h_inv = T(b.h_inv);
-#pragma omp target teams distribute parallel for map(to : tx[0:nt], ty[0:nt], tz[0:nt], group[0:nt], \
+  const bool dev = on_device();
+  const int dn = device_number();
+  tally(kP2P, nt);
+#pragma omp target teams distribute parallel for if(target : dev) device(dn) if(parallel : dev) map(to : tx[0:nt], ty[0:nt], tz[0:nt], group[0:nt], \
                                                           sx[0:ns], sy[0:ns], sz[0:ns], sm[0:ns],      \
                                                           first[0:ng], count[0:ng])                     \
     map(tofrom : ax[0:nt], ay[0:nt], az[0:nt], pot[0:nt])
@@ -64,7 +134,10 @@ void density_loop(const DensityBatch& b) {
   const std::uint32_t *first = b.first, *count = b.count;
   double* out = b.out;
   const std::size_t nt = b.n_targets, nn = b.n_neighbours;
-#pragma omp target teams distribute parallel for map(to : tx[0:nt], ty[0:nt], tz[0:nt], tvx[0:nt], tvy[0:nt], \
+  const bool dev = on_device();
+  const int dn = device_number();
+  tally(kDensity, nt);
+#pragma omp target teams distribute parallel for if(target : dev) device(dn) if(parallel : dev) map(to : tx[0:nt], ty[0:nt], tz[0:nt], tvx[0:nt], tvy[0:nt], \
                                                           tvz[0:nt], h_inv[0:nt], self[0:nt], first[0:nt],   \
                                                           count[0:nt], x[0:nn], y[0:nn], z[0:nn], vx[0:nn],  \
                                                           vy[0:nn], vz[0:nn], m[0:nn])                       \
@@ -93,7 +166,10 @@ void m2p_loop(const M2PBatch& b) {
   const std::uint32_t *group = b.target_group, *first = b.multipole_first, *count = b.multipole_count;
   double *ax = b.ax, *ay = b.ay, *az = b.az, *pot = b.pot;
   const std::size_t nt = b.n_targets, nm = b.n_multipoles, ng = b.n_groups;
-#pragma omp target teams distribute parallel for map(to : tx[0:nt], ty[0:nt], tz[0:nt], group[0:nt], mp[0:nm], \
+  const bool dev = on_device();
+  const int dn = device_number();
+  tally(kM2P, nt);
+#pragma omp target teams distribute parallel for if(target : dev) device(dn) if(parallel : dev) map(to : tx[0:nt], ty[0:nt], tz[0:nt], group[0:nt], mp[0:nm], \
                                                           first[0:ng], count[0:ng])                            \
     map(tofrom : ax[0:nt], ay[0:nt], az[0:nt], pot[0:nt])
   for (std::size_t t = 0; t < nt; ++t) {
@@ -114,6 +190,9 @@ void force_loop(const ForceBatch& b) {
   double* out = b.out;
   const std::size_t nt = b.n_targets, nn = b.n_neighbours;
   const double beta = b.beta, alpha_u = b.conduction_alpha;
+  const bool dev = on_device();
+  const int dn = device_number();
+  tally(kForce, nt);
   const bool gravity = i.gravity_term && j.gravity_term;
   // Without adaptive softening the gravity terms are zeros on the host side of the map.
   std::vector<double> zeros_t(gravity ? 0 : nt, 0.0), zeros_n(gravity ? 0 : nn, 0.0);
@@ -124,7 +203,7 @@ void force_loop(const ForceBatch& b) {
   const double *jx = j.x, *jy = j.y, *jz = j.z, *jvx = j.vx, *jvy = j.vy, *jvz = j.vz, *jm = j.m, *jh = j.h_inv,
                *jpt = j.pressure_term, *jrho = j.rho, *jp = j.pressure, *jc = j.sound_speed, *jvisc = j.viscosity,
                *ju = j.u, *jbin = j.bin;
-#pragma omp target teams distribute parallel for map(to : self[0:nt], first[0:nt], count[0:nt], ix[0:nt],          \
+#pragma omp target teams distribute parallel for if(target : dev) device(dn) if(parallel : dev) map(to : self[0:nt], first[0:nt], count[0:nt], ix[0:nt],          \
                                                           iy[0:nt], iz[0:nt], ivx[0:nt], ivy[0:nt], ivz[0:nt],      \
                                                           ih[0:nt], ipt[0:nt], irho[0:nt], ip[0:nt], ic[0:nt],      \
                                                           ivisc[0:nt], iu[0:nt], gi[0:nt], jx[0:nn], jy[0:nn],      \

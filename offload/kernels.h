@@ -6,10 +6,13 @@
 // over its group's sources. Without a device (or in a build without -DBANYAN_OFFLOAD) the same
 // loops run on the host.
 //
-// First piece of the offload back end: the loops and their agreement with the scalar reference
-// (tests/offload). The engine does not launch them yet (Offload:* keys are refused by the scene):
-// device-resident particle data, asynchronous launches and the split of work by measured cost
-// are still to come.
+// Where the loops run is the run's choice (Offload:mode, configure()): on the CPU back ends
+// (simd/, scalar: these loops unused), on the device, or these loops on the host (host: the
+// offload path checked without a device). The SPH density and force tasks and the gravity walk
+// of a leaf hand their batch here when takes() says so (at least Offload:min_batch targets).
+// Launches are synchronous and map the batch's arrays at each launch; device-resident particle
+// data, nowait launches completed by the scheduler and the split of work by measured cost are
+// still to come (README, Limitations).
 #pragma once
 
 #include <cstddef>
@@ -26,6 +29,33 @@ namespace banyan::offload {
 int device_count();
 /// The offload targets this build was compiled for ("none" or e.g. "nvptx-none").
 std::string build_targets();
+
+/// Where the interaction loops of a run go: the CPU back ends (these loops unused), these loops
+/// on the host (no device: the offload path itself checked), or these loops on a device.
+enum class Placement { cpu, host, device };
+struct Runtime {
+  Placement placement = Placement::cpu;
+  int device = 0;                ///< OpenMP device number (Placement::device)
+  std::size_t min_batch = 32;    ///< batches of fewer targets stay on the CPU back ends
+};
+/// Sets the run's placement (the engine, from Offload:mode / device / min_batch) and zeroes the
+/// counters.
+void configure(const Runtime& r);
+const Runtime& runtime();
+/// Whether a batch of n_targets goes to these loops (else it stays on the CPU back end; counted).
+bool takes(std::size_t n_targets);
+/// "cpu", "host" or "device N".
+std::string placement_name();
+
+/// What the loops ran since configure(): per kernel, launches and targets; and the batches that
+/// stayed on the CPU for being below min_batch.
+struct Counters {
+  std::uint64_t launches[4] = {0, 0, 0, 0}, targets[4] = {0, 0, 0, 0}, kept = 0;
+};
+enum Loop { kDensity = 0, kForce = 1, kP2P = 2, kM2P = 3 };
+Counters counters();
+/// One line for run.log: where the loops ran and how much.
+std::string summary();
 
 /// Gravity P2P of a batch: target t belongs to group target_group[t], whose sources are
 /// source_first[g] .. source_first[g] + source_count[g] - 1 of the source arrays (their

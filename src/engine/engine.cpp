@@ -1,4 +1,5 @@
 #include "engine/engine.h"
+#include "offload/kernels.h"
 
 #include <omp.h>
 
@@ -122,6 +123,7 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
   } catch (const std::invalid_argument& e) {
     throw InputError(std::string("Scheduler:simd: ") + e.what());
   }
+  configure_offload();
   modules_ = make_modules(scene_, particles_, timeline_);
   for (const auto& m : modules_)
     if (auto* sph = dynamic_cast<const hydro::Sph*>(m.get())) sph_ = sph;
@@ -613,6 +615,7 @@ void Engine::start() {
        << simd::dispatched_target() << (deterministic_ ? "; deterministic" : "");
   if (!log_preamble_.empty()) run_log_ << log_preamble_ << (log_preamble_.back() == '\n' ? "" : "\n");
   log(head.str());
+  log(offload_line_);
   if (comm_ != MPI_COMM_NULL)
     log("  MPI ranks " + std::to_string(ranks_) +
         (proxies_everywhere_
@@ -743,6 +746,7 @@ bool Engine::advance() {
 void Engine::finish() {
   write_checkpoint();
   log_rank_times();
+  if (offload::runtime().placement != offload::Placement::cpu) log(offload::summary());
   log("done: " + std::to_string(state_.step) + " steps to t=" + std::to_string(time()));
 }
 

@@ -244,6 +244,9 @@ class Engine {
   /// Several ranks: each rank's time in tasks (summed over its threads), in proxy exchanges
   /// (waiting for the linked ranks included) and in the rebuilds' migrations, into run.log.
   void log_rank_times();
+  /// Offload:mode / device / min_batch: where the interaction loops run (offload::configure),
+  /// before the modules are made (they read the placement); exit 2 for `on` without a device.
+  void configure_offload();
   void start();
   void one_step();
   /// Fraction of [time_begin, time_end] done (progress line, ETA).
@@ -392,6 +395,7 @@ class Engine {
   int max_bin_ = timestep::kMaxTimeBins;
   int dump_tasks_every_ = 0;
   bool check_finite_ = false;  ///< Scheduler:check_finite
+  std::string offload_line_;   ///< run.log: where the interaction loops run
   /// The NaN detector's columns and rule for the graph being run (see run_tasks).
   std::vector<FloatColumn> float_columns_;
   bool tasks_own_cells_ = false;

@@ -7,6 +7,7 @@
 #include <mpi.h>
 
 #include "engine/engine.h"
+#include "offload/kernels.h"
 #include "hydro/sph.h"
 #include "io/snapshot.h"
 #include "simd/kernels.h"
@@ -138,6 +139,8 @@ io::SnapshotInfo Engine::snapshot_info(double t) const {
   info.step = state_.step;
   info.output_index = state_.next_snapshot_index;
   info.simd_target = simd::dispatched_target();
+  info.offload = offload::placement_name() +
+                 (offload::runtime().placement == offload::Placement::device ? " (" + offload::build_targets() + ")" : "");
   if (sph_) {
     info.kernel = std::string(hydro::kernel_name(sph_->settings().kernel));
     info.kernel_support_factor = sph_->kernel().support_factor;

@@ -3,6 +3,7 @@
 // gravity_tree_exchange.cpp.
 // Design and references in gravity/gravity_tree.h; the formulas in gravity/p2p.h and multipole.h.
 #include "gravity/gravity_tree.h"
+#include "offload/kernels.h"
 
 #include <algorithm>
 #include <cmath>
@@ -67,6 +68,8 @@ struct GravityTree::Scratch : Interactions {
   std::vector<Range> p2p;
   /// Periodic runs: sub-tree leaves summed with the nearest image of every pair.
   std::vector<Range> wrapped;
+  /// Offload:mode: the groups of the leaf gathered into one launch.
+  OffloadBatch batch;
   // Sub-tree building.
   struct Box {
     std::array<double, 3> centre;
@@ -103,6 +106,13 @@ std::string periodic_settings_error(const GravitySettings& s) {
 }
 
 }  // namespace
+
+std::string GravitySettings::offload_gap() const {
+  if (solver == Solver::direct) return "gravity (the direct sum is the accuracy reference: the CPU's double loops)";
+  if (periodic) return "gravity (the offload loops have no TreePM short-range forms yet)";
+  if (adaptive) return "gravity (the offload loops have no adaptive-softening form yet)";
+  return "";
+}
 
 GravitySettings GravitySettings::from(const scene::Scene& scene) {
   const auto& p = scene.params;
@@ -146,6 +156,7 @@ GravitySettings GravitySettings::from(const scene::Scene& scene) {
     if (s.box > 0)
       if (const std::string e = periodic_settings_error(s); !e.empty()) throw InputError(p.origin() + ": " + e);
   }
+  s.offload = offload::runtime().placement != offload::Placement::cpu && s.offload_gap().empty();
   return s;
 }
 
@@ -660,11 +671,14 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
   const auto& cells = space.cells();
   const TreeNode& ln = cell_nodes_[leaf];
   Target tl;
-  bool any = false;
+  std::size_t n_active = 0;
   const bool adaptive = settings_.adaptive;
   for (std::uint32_t k = ln.first; k < ln.first + ln.count; ++k)
-    if (origin_[k].active) tl.add(x_[k], y_[k], z_[k], origin_[k].a_old, adaptive ? softening_[k] : 0.0), any = true;
-  if (!any) return;
+    if (origin_[k].active) tl.add(x_[k], y_[k], z_[k], origin_[k].a_old, adaptive ? softening_[k] : 0.0), ++n_active;
+  if (n_active == 0) return;
+  // Offload:mode: the leaf's groups in one launch of the offload loops (offload_gap() is empty).
+  const bool batched = settings_.offload && offload::takes(n_active);
+  if (batched) s.batch.clear();
   // No previous acceleration for some active particle (the first step, unseeded), or the seed
   // itself: geometric for the leaf.
   tl.adaptive = !seed && settings_.opening == Opening::adaptive && tl.a_min > 0;
@@ -781,30 +795,38 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
       j += n;
     }
     const double inv_2rs = periodic ? 0.5 / settings_.r_s() : 0.0;
-    run_interactions(s, {s.sx.data(), s.sy.data(), s.sz.data(), s.sm.data(), ns, adaptive ? s.sh.data() : nullptr},
-                     settings_, settings_.order, len, phi_self, inv_2rs);
-    if (periodic) {
-      if (!s.wrapped.empty()) add_wrapped(s, len, inv_2rs);
-      add_mesh(s);
-    }
-    if (seed) {
-      // Only the particles without a previous |a| take the estimate (the others' are better).
-      for (std::size_t t = 0; t < s.slot.size(); ++t) {
-        double& a_old = origin_[s.slot[t]].a_old;
-        if (!(a_old > 0))
-          a_old = settings_.G * std::sqrt(s.ax[t] * s.ax[t] + s.ay[t] * s.ay[t] + s.az[t] * s.az[t]);
-      }
-    } else {
-      scatter(*particles, s);
-    }
+    const Sources src{s.sx.data(), s.sy.data(), s.sz.data(), s.sm.data(), ns, adaptive ? s.sh.data() : nullptr};
     const std::uint64_t nt = s.slot.size();
+    if (batched) {
+      s.batch.add_group(s, src);
+    } else {
+      run_interactions(s, src, settings_, settings_.order, len, phi_self, inv_2rs);
+      if (periodic) {
+        if (!s.wrapped.empty()) add_wrapped(s, len, inv_2rs);
+        add_mesh(s);
+      }
+      deliver(particles, s, seed);
+    }
     for (const auto& rg : s.wrapped) ns += rg.count;
     counted.p2p += nt * ns;
     counted.m2p += nt * (s.shared.size() + s.own.size());
     counted.targets += nt;
     counted.groups += 1;
   }
+  if (batched && s.batch.groups()) {
+    s.batch.run(s, settings_, settings_.order, len, phi_self);
+    deliver(particles, s, seed);
+  }
   count(counted);
+}
+
+void GravityTree::deliver(particles::Particles* particles, const Scratch& s, bool seed) {
+  if (!seed) return scatter(*particles, s);
+  // Only the particles without a previous |a| take the estimate (the others' are better).
+  for (std::size_t t = 0; t < s.slot.size(); ++t) {
+    double& a_old = origin_[s.slot[t]].a_old;
+    if (!(a_old > 0)) a_old = settings_.G * std::sqrt(s.ax[t] * s.ax[t] + s.ay[t] * s.ay[t] + s.az[t] * s.az[t]);
+  }
 }
 
 void GravityTree::direct_leaf(CellIndex leaf, particles::Particles& particles, Scratch& s) {

@@ -164,6 +164,11 @@ struct GravitySettings {
   MeshAssignment mesh_assignment = MeshAssignment::tsc;
   double r_s() const { return a_smooth * box / mesh_side; }
   double r_cut() const { return r_cut_max * r_s(); }
+  /// Empty when the walk's interactions have an offload form (offload/: P2P and M2P of the tree
+  /// in an open box with fixed softening); else why they stay on the CPU.
+  std::string offload_gap() const;
+  /// The run offloads the walk's interactions (the engine's Offload:mode and offload_gap()).
+  bool offload = false;
 
   /// From the scene's Gravity section and constants; throws InputError on a bad choice.
   static GravitySettings from(const scene::Scene& scene);
@@ -319,6 +324,8 @@ class GravityTree {
   };
   std::int32_t add_foreign_node(const TreeNode& node, const Multipole& mp, ForeignCell f);
 
+  /// A walk's results for the targets of s: into the particles, or (seed) their |a| estimate.
+  void deliver(particles::Particles* particles, const Scratch& s, bool seed);
   void build_cell(const space::Space& space, const particles::Particles& particles, space::CellIndex c,
                   timestep::IntegerTime ti);
   void gather_leaf(const space::Cell& cell, const particles::Particles& particles, std::uint32_t offset,

@@ -7,6 +7,7 @@
 #include <type_traits>
 
 #include "gravity/p2p.h"
+#include "offload/kernels.h"
 #include "simd/kernels.h"
 
 namespace banyan::gravity {
@@ -210,5 +211,49 @@ ApplyFn apply_for(SofteningKind kind, int order) {
 }
 
 }  // namespace
+
+void OffloadBatch::clear() {
+  for (auto* v : {&slot, &target_group, &source_first, &source_count, &multipole_first, &multipole_count}) v->clear();
+  for (auto* v : {&tx, &ty, &tz, &tm, &sx, &sy, &sz, &sm}) v->clear();
+  multipoles.clear();
+}
+
+void OffloadBatch::add_group(const Interactions& b, const Sources& src) {
+  const auto g = static_cast<std::uint32_t>(groups());
+  slot.insert(slot.end(), b.slot.begin(), b.slot.end());
+  target_group.insert(target_group.end(), b.slot.size(), g);
+  tx.insert(tx.end(), b.tx.begin(), b.tx.end()), ty.insert(ty.end(), b.ty.begin(), b.ty.end());
+  tz.insert(tz.end(), b.tz.begin(), b.tz.end()), tm.insert(tm.end(), b.tm.begin(), b.tm.end());
+  source_first.push_back(static_cast<std::uint32_t>(sx.size()));
+  source_count.push_back(static_cast<std::uint32_t>(src.n));
+  sx.insert(sx.end(), src.x, src.x + src.n), sy.insert(sy.end(), src.y, src.y + src.n);
+  sz.insert(sz.end(), src.z, src.z + src.n), sm.insert(sm.end(), src.m, src.m + src.n);
+  multipole_first.push_back(static_cast<std::uint32_t>(multipoles.size()));
+  multipole_count.push_back(static_cast<std::uint32_t>(b.shared.size() + b.own.size()));
+  for (const Multipole* mp : b.shared) multipoles.push_back(*mp);
+  for (const Multipole* mp : b.own) multipoles.push_back(*mp);
+}
+
+void OffloadBatch::run(Interactions& b, const GravitySettings& set, int order, SofteningLength len,
+                       double phi_self) {
+  const std::size_t nt = slot.size();
+  for (auto* v : {&ax, &ay, &az, &pot}) v->assign(nt, 0.0);
+  offload::gravity_p2p(offload::P2PBatch<double>{tx.data(), ty.data(), tz.data(), nt, target_group.data(),
+                                                 sx.data(), sy.data(), sz.data(), sm.data(), sx.size(),
+                                                 source_first.data(), source_count.data(), groups(),
+                                                 set.softening, len.h, len.h_inv, ax.data(), ay.data(), az.data(),
+                                                 pot.data()});
+  if (!multipoles.empty())
+    offload::gravity_m2p(offload::M2PBatch{tx.data(), ty.data(), tz.data(), nt, target_group.data(),
+                                           multipoles.data(), multipoles.size(), multipole_first.data(),
+                                           multipole_count.data(), groups(), order, ax.data(), ay.data(), az.data(),
+                                           pot.data()});
+  b.clear_targets();
+  b.slot = slot;
+  b.tm.assign(tm.begin(), tm.end());
+  b.ax.assign(ax.begin(), ax.end()), b.ay.assign(ay.begin(), ay.end()), b.az.assign(az.begin(), az.end());
+  b.pot.resize(nt);
+  for (std::size_t t = 0; t < nt; ++t) b.pot[t] = pot[t] - tm[t] * phi_self;
+}
 
 }  // namespace banyan::gravity

@@ -61,4 +61,24 @@ struct Sources {
 void run_interactions(Interactions& b, const Sources& src, const GravitySettings& set, int order,
                       SofteningLength len, double phi_self, double inv_2rs);
 
+/// The target groups of one leaf's walk gathered into one launch of the offload loops
+/// (offload/kernels.h, Offload:mode): every group's targets, its P2P sources and its accepted
+/// multipoles appended (each group's sources and multipoles one contiguous range). Double
+/// arithmetic, fixed softening, open boxes (GravitySettings::offload_gap()).
+struct OffloadBatch {
+  std::vector<std::uint32_t> slot, target_group;
+  std::vector<double> tx, ty, tz, tm, ax, ay, az, pot;
+  std::vector<double> sx, sy, sz, sm;
+  std::vector<std::uint32_t> source_first, source_count, multipole_first, multipole_count;
+  std::vector<Multipole> multipoles;
+
+  void clear();
+  std::size_t groups() const { return source_first.size(); }
+  /// Appends the group of b (its targets, b.shared and b.own) with P2P sources src.
+  void add_group(const Interactions& b, const Sources& src);
+  /// P2P then M2P of every group in one launch each, then the self term m_i phi(0) taken out;
+  /// the results into b's targets (b.slot, b.ax, ... replaced by the whole batch's).
+  void run(Interactions& b, const GravitySettings& set, int order, SofteningLength len, double phi_self);
+};
+
 }  // namespace banyan::gravity

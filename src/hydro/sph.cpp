@@ -2,6 +2,7 @@
 // are in sph_density.cpp (density, ghost) and sph_force.cpp (force, limiter), their shared
 // packing in sph_loops.h.
 #include "hydro/sph.h"
+#include "offload/kernels.h"
 
 #include <algorithm>
 #include <cmath>
@@ -46,6 +47,7 @@ SphSettings SphSettings::from(const scene::Scene& s) {
   o.limiter = p.get_bool("SPH", "timestep_limiter") && !s.time.global_timestep;
   o.eos = EquationOfState::from_parameters(p);
   o.mixed_precision = p.get_string("Scheduler", "sph_precision") == "mixed";
+  o.offload = offload::runtime().placement != offload::Placement::cpu;
   o.adaptive_softening = s.modules.adaptive_softening;
   if (o.adaptive_softening) o.softening = gravity::softening_from_name(p.get_string("Gravity", "softening"));
   o.G = s.constants.G;

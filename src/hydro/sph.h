@@ -38,6 +38,9 @@ struct SphSettings {
   EquationOfState eos;
   /// Scheduler:sph_precision mixed: the SIMD density and force loops in float on dimensionless values.
   bool mixed_precision = false;
+  /// The run's Offload:mode put the density and force loops on offload/ (batches of at least
+  /// Offload:min_batch active particles; the ghost's iterations and the limiter stay on the CPU).
+  bool offload = false;
   /// Gravity:adaptive_softening: the gas is softened by its kernel support with the kernel
   /// `softening`; the force loop adds the correction terms (Price & Monaghan 2007), times G.
   bool adaptive_softening = false;

@@ -143,6 +143,9 @@ void density_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std
 
 void Sph::density_self(const space::Cell& c) {
   Gas g(particles_.gas());
+  if (settings_.offload &&
+      density_gather_offload(g, c, c, {0, 0, 0}, ti_, true, settings_.kernel, settings_.dimension))
+    return;
   if (simd::enabled())
     return density_gather_simd(g, c, c, {0, 0, 0}, ti_, true, settings_.kernel, settings_.dimension,
                                settings_.mixed_precision);
@@ -154,7 +157,16 @@ void Sph::density_self(const space::Cell& c) {
 void Sph::density_pair(const space::CellPair& p) {
   Gas g(particles_.gas());
   const auto& cells = space_->cells();
-  const bool i_local = space_->is_local(p.ci), j_local = space_->is_local(p.cj);
+  bool i_local = space_->is_local(p.ci), j_local = space_->is_local(p.cj);
+  if (settings_.offload) {
+    // Each side on the offload loops when it has enough active targets; the rest below.
+    const std::array<double, 3> back = {-p.shift[0], -p.shift[1], -p.shift[2]};
+    const Kernel k = settings_.kernel;
+    const int dim = settings_.dimension;
+    if (i_local && density_gather_offload(g, cells[p.ci], cells[p.cj], p.shift, ti_, false, k, dim)) i_local = false;
+    if (j_local && density_gather_offload(g, cells[p.cj], cells[p.ci], back, ti_, false, k, dim)) j_local = false;
+    if (!i_local && !j_local) return;
+  }
   if (simd::enabled()) {
     const std::array<double, 3> back = {-p.shift[0], -p.shift[1], -p.shift[2]};
     if (i_local)

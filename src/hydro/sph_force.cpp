@@ -183,6 +183,7 @@ void force_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std::
 
 void Sph::force_self(const space::Cell& c) {
   Gas g(particles_.gas());
+  if (settings_.offload && force_gather_offload(g, c, c, {0, 0, 0}, ti_, true, settings_)) return;
   if (simd::enabled()) return force_gather_simd(g, c, c, {0, 0, 0}, ti_, true, settings_);
   dispatch_kernel(settings_.kernel, settings_.dimension, [&](auto k) {
     if (settings_.conduction)
@@ -196,7 +197,14 @@ void Sph::force_pair(const space::CellPair& p) {
   Gas g(particles_.gas());
   const auto& a = space_->cells()[p.ci];
   const auto& b = space_->cells()[p.cj];
-  const bool i_local = space_->is_local(p.ci), j_local = space_->is_local(p.cj);
+  bool i_local = space_->is_local(p.ci), j_local = space_->is_local(p.cj);
+  if (settings_.offload) {
+    // Each side on the offload loops when it has enough active targets; the rest below.
+    const std::array<double, 3> back = {-p.shift[0], -p.shift[1], -p.shift[2]};
+    if (i_local && force_gather_offload(g, a, b, p.shift, ti_, false, settings_)) i_local = false;
+    if (j_local && force_gather_offload(g, b, a, back, ti_, false, settings_)) j_local = false;
+    if (!i_local && !j_local) return;
+  }
   if (simd::enabled()) {
     if (i_local) force_gather_simd(g, a, b, p.shift, ti_, false, settings_);
     if (j_local) force_gather_simd(g, b, a, {-p.shift[0], -p.shift[1], -p.shift[2]}, ti_, false, settings_);

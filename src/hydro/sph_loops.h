@@ -356,4 +356,12 @@ inline void add_float_density(const Gas& g, std::size_t i, double h, std::ptrdif
   for (int q = 2; q < 6; ++q) out[q] += sums[q] * v_scale;
 }
 
+/// The density / force loop of the active particles of a over the candidates of b (shift
+/// applied; self: a == b) on the offload back end (sph_offload.cpp), when offload::takes() their
+/// number; false (nothing done) otherwise.
+bool density_gather_offload(Gas& g, const space::Cell& a, const space::Cell& b, const std::array<double, 3>& shift,
+                            timestep::IntegerTime ti, bool self, Kernel kernel, int dim);
+bool force_gather_offload(Gas& g, const space::Cell& a, const space::Cell& b, const std::array<double, 3>& shift,
+                          timestep::IntegerTime ti, bool self, const SphSettings& set);
+
 }  // namespace banyan::hydro::detail

@@ -400,6 +400,7 @@ void write_code(H5File& f, const SnapshotInfo& info) {
   g.write_attribute("Flags", trimmed(BANYAN_CXX_FLAGS));
   g.write_attribute("BuildType", BANYAN_BUILD_TYPE);
   g.write_attribute("SimdTarget", info.simd_target);
+  g.write_attribute("Offload", info.offload);
   g.write_attribute("Kernel", info.kernel);
   write_convention(g, info.kernel_support_factor);
 }
@@ -541,6 +542,7 @@ void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene
     MPI_Bcast(&all_fields, 1, MPI_INT, 0, comm);
     info.all_fields = all_fields != 0;
     mpi::broadcast_string(info.simd_target, 0, comm);
+    mpi::broadcast_string(info.offload, 0, comm);
     mpi::broadcast_string(info.kernel, 0, comm);
     std::ostringstream held;
     held << scene.dimension << ' ' << number_text(scene.box_size[0]) << ' ' << number_text(scene.box_size[1])

@@ -25,6 +25,7 @@ struct SnapshotInfo {
   long long step = 0;
   int output_index = 0;
   std::string simd_target;  ///< SIMD target that ran (provenance)
+  std::string offload;      ///< where the offload loops ran (Offload:mode): "cpu", "host", "device N (target)"
   std::string kernel;       ///< SPH kernel name, empty without hydro
   /// gamma_K = H / h of the kernel: the snapshot's SmoothingLength is gamma_K h (0: no kernel
   /// known, SmoothingLength is then h).

@@ -138,8 +138,9 @@ constexpr ParamSpec kTable[] = {
   {"Scheduler", "check_finite", T::boolean, "false", false, 0, 0, {}, "Stop at the first non-finite value (exit 3) naming particle, field, step and task"},
 
   // --- Offload ---
-  {"Offload", "enabled", T::boolean, "false", false, 0, 0, {}, "Offload pair interactions to a GPU with OpenMP target: not implemented, true is refused"},
-  {"Offload", "device", T::integer, "0", false, 0, 1024, {}, "OpenMP device number: not implemented, any but 0 is refused"},
+  {"Offload", "mode", T::choice, "auto", false, 0, 0, "auto|on|off|host", "Where the SPH density and force loops and the gravity walk's P2P and M2P run: auto (the OpenMP target loops of offload/ on a GPU when this build has offload targets and the OpenMP runtime sees a device, else the CPU back ends), on (on the device; exit 2 when there is none), off (the CPU back ends: simd/ or scalar), host (the OpenMP target loops on the CPU threads: the offload path checked without a device). The offload loops are double whatever Scheduler:precision / sph_precision say (those choose the SIMD loops' arithmetic); forms they lack (TreePM short range, adaptive softening, the direct sum, the ghost's smoothing-length iterations, the limiter) stay on the CPU"},
+  {"Offload", "device", T::integer, "0", false, 0, 1024, {}, "OpenMP device number the loops run on (mode on or auto); must be below the number of devices the runtime sees"},
+  {"Offload", "min_batch", T::integer, "32", false, 1, 1e9, {}, "Fewest targets (active particles of a cell task or a gravity leaf) a launch takes: smaller batches stay on the CPU back ends (a launch costs ~10 us on a GPU)"},
 
   // --- Restarts ---
   {"Restarts", "enable", T::boolean, "true", false, 0, 0, {}, "Write checkpoints"},

@@ -78,14 +78,22 @@ Scene Scene::from(Parameters params) {
                        "softened pair exactly only for softenings below r_s, which a gas kernel support need not "
                        "be): use Scene:boundary: open, or fixed softening");
   }
-  // used_parameters.yml and checkpoints give every key, so a device is refused when it is not
-  // the default one rather than when it is given.
-  if (p.get_bool("Offload", "enabled") || p.get_int("Offload", "device") != 0)
-    errors.push_back("Offload:" +
-                     (p.get_bool("Offload", "enabled") ? std::string("enabled: true")
-                                                       : "device: " + std::to_string(p.get_int("Offload", "device"))) +
-                     ": GPU offload is not implemented (this build has no offload/ kernels); every "
-                     "interaction runs on the CPU. Remove the Offload section");
+  // Offload: a device number or batch size that the chosen mode never uses would be ignored;
+  // checked by value (used_parameters.yml and checkpoints list every key). Whether a device is
+  // there is the engine's check at start (engine_offload.cpp).
+  {
+    const std::string mode = p.get_string("Offload", "mode");
+    if ((mode == "off" || mode == "host") && p.get_int("Offload", "device") != 0)
+      errors.push_back("Offload:device: " + std::to_string(p.get_int("Offload", "device")) + " names a GPU, but " +
+                       "Offload:mode: " + mode + " runs on the CPU: set Offload:mode to on or auto, or remove "
+                       "Offload:device");
+    long long default_batch = 0;
+    for (const ParamSpec& spec : parameter_table())
+      if (spec.section == "Offload" && spec.key == "min_batch") default_batch = std::stoll(std::string(spec.default_value));
+    if (mode == "off" && p.get_int("Offload", "min_batch") != default_batch)
+      errors.push_back("Offload:min_batch sizes the launches of the offload loops, but Offload:mode: off runs none: "
+                       "remove it, or set Offload:mode to on, auto or host");
+  }
   if (!s.modules.hydro && !s.modules.gravity())
     errors.push_back("Scene: no physics is on; switch on Scene:hydro, Scene:self_gravity or an ExternalPotential");
   if (!errors.empty()) {

@@ -117,8 +117,10 @@ BOOST_AUTO_TEST_CASE(options_without_their_feature_are_refused_naming_the_key) {
        "not available in a periodic box"},
       // TreePM's keys in an open box (no mesh there).
       {"-P Scene:boundary:open -P Gravity:mesh_side_length:32", "Gravity:mesh_side_length", "periodic self-gravity (TreePM)"},
-      {"-P Scene:boundary:open -P Offload:enabled:true", "Offload:enabled", "GPU offload is not implemented"},
-      {"-P Scene:boundary:open -P Offload:device:1", "Offload:device: 1", "GPU offload is not implemented"},
+      // Offload keys the chosen mode never reads.
+      {"-P Scene:boundary:open -P Offload:mode:off -P Offload:device:1", "Offload:device: 1", "runs on the CPU"},
+      {"-P Scene:boundary:open -P Offload:mode:host -P Offload:device:2", "Offload:device: 2", "runs on the CPU"},
+      {"-P Scene:boundary:open -P Offload:mode:off -P Offload:min_batch:8", "Offload:min_batch", "runs none"},
   };
   const auto f = write_scene(dir, "sphere.yml", sphere);
   for (const auto& c : cases) {
@@ -134,6 +136,32 @@ BOOST_AUTO_TEST_CASE(options_without_their_feature_are_refused_naming_the_key) {
   int st;
   auto out = run_banyan("check " + f.string() + " -P Scene:boundary:open", st);
   BOOST_TEST(st == 0, out);
+}
+
+BOOST_AUTO_TEST_CASE(offload_on_without_a_device_exits_2) {
+  // Offload:mode: on asks for a GPU: where the OpenMP runtime sees none (this build without
+  // offload targets, or a node without a GPU) the run stops before step 0, exit 2, saying so;
+  // `check` (a login node) accepts the scene. auto runs on the CPU and says so in run.log.
+  auto dir = scratch_dir("cli_offload");
+  const std::string sphere = "Scene:\n  hydro: true\n  self_gravity: true\n  boundary: open\nTimeIntegration:\n"
+                             "  time_end: 0.01\nInitialConditions:\n  generator: evrard\n  n: 200\n";
+  const auto f = write_scene(dir, "sphere.yml", sphere);
+  int st;
+  auto version = run_banyan("--version", st);
+  BOOST_TEST(version.find("offload: build targets") != std::string::npos, version);
+  if (version.find(", 0 device(s) seen") == std::string::npos) return;  // a GPU is there: nothing to refuse
+  auto out = run_banyan("run " + f.string() + " -P Offload:mode:on --output " + (dir / "on").string(), st);
+  BOOST_TEST(st == 2, out);
+  BOOST_TEST(out.find("Offload:mode: on") != std::string::npos, out);
+  BOOST_TEST(out.find("has no GPU") != std::string::npos, out);
+  BOOST_TEST(!std::filesystem::exists(dir / "on" / "snapshot_0000.hdf5"));
+  out = run_banyan("check " + f.string() + " -P Offload:mode:on", st);
+  BOOST_TEST(st == 0, out);
+  out = run_banyan("run " + f.string() + " -P Offload:mode:auto --output " + (dir / "auto").string(), st);
+  BOOST_TEST(st == 0, out);
+  std::ifstream log(dir / "auto" / "run.log");
+  const std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+  BOOST_TEST(text.find("offload: off (Offload:mode: auto, 0 device(s) seen)") != std::string::npos, text);
 }
 
 BOOST_AUTO_TEST_CASE(check_prints_the_scene_summary) {

@@ -1,13 +1,19 @@
 #include "support/test_support.h"
 
+#include <cstdlib>
+
 #include <array>
 #include <cstdio>
 #include <sys/wait.h>
 
 namespace banyan::testing {
 
+// BANYAN_TEST_SCRATCH / BANYAN_SOURCE_DIR in the environment: where a copied test program (the
+// GPU bundle, jobscripts/gpu_bundle.sh) finds a writable folder and the scenes, in place of the
+// build and source folders compiled in.
 std::filesystem::path scratch_dir(const std::string& name) {
-  auto dir = std::filesystem::path(BANYAN_BINARY_DIR) / "test_scratch" / name;
+  const char* env = std::getenv("BANYAN_TEST_SCRATCH");
+  auto dir = std::filesystem::path(env ? env : BANYAN_BINARY_DIR) / "test_scratch" / name;
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;
@@ -28,7 +34,8 @@ int run_command(const std::string& command, std::string* output) {
 std::string banyan_exe() { return BANYAN_EXECUTABLE; }
 
 std::filesystem::path source_path(const std::string& relative) {
-  return std::filesystem::path(BANYAN_SOURCE_DIR) / relative;
+  const char* env = std::getenv("BANYAN_SOURCE_DIR");
+  return std::filesystem::path(env ? env : BANYAN_SOURCE_DIR) / relative;
 }
 
 }  // namespace banyan::testing

@@ -17,7 +17,9 @@ std::string version_text() {
   for (const auto& t : simd::compiled_targets()) s += " " + t;
   s += " (dispatch picks " + simd::dispatched_target() + ")\n";
   s += "offload: build targets " + offload::build_targets() + ", " + std::to_string(offload::device_count()) +
-       " device(s) seen (the offload/ loops are not used by runs yet)\n";
+       " device(s) seen (Offload:mode auto " +
+       (offload::device_count() > 0 ? std::string("runs the offload/ loops on device 0") : std::string("keeps runs on the CPU")) +
+       ")\n";
   s += "MPI: ";
   s += mpi::active() ? std::to_string(mpi::size()) + " rank(s), thread level " + mpi::thread_level()
                      : std::string("not started (run under mpirun or srun for ranks)");
