@@ -14,7 +14,9 @@ ctest --output-on-failure -j "$(nproc)" "$@"
 if [ "${BANYAN_OFFLOAD_CHECK:-1}" != 0 ] && [ $# -eq 0 ]; then
   echo "test: the offload variant (BANYAN_OFFLOAD=nvptx) and its bundle"
   "$here/jobscripts/gpu_bundle.sh"
-  "$here/gpu_bundle/run" banyan --version | tee /dev/stderr | grep -q "offload: build targets nvptx-none"
+  version="$("$here/gpu_bundle/run" banyan --version)"
+  echo "$version"
+  grep -q "offload: build targets nvptx-none" <<< "$version"
   "$here/gpu_bundle/run" test_offload --report_level=short
   "$here/gpu_bundle/run" test_offload_end_to_end --report_level=short
 fi

@@ -77,9 +77,8 @@ Counters counters() {
   return c;
 }
 
-std::string summary() {
+std::string summary(const Counters& c) {
   if (g_runtime.placement == Placement::cpu) return "offload: off (every interaction on the CPU back ends)";
-  const Counters c = counters();
   static const char* names[4] = {"SPH density", "SPH force", "gravity P2P", "gravity M2P"};
   std::string s = "offload: the OpenMP target loops ran on " +
                   (on_device() ? "device " + std::to_string(g_runtime.device) + " (" + build_targets() + ")"

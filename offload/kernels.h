@@ -54,8 +54,9 @@ struct Counters {
 };
 enum Loop { kDensity = 0, kForce = 1, kP2P = 2, kM2P = 3 };
 Counters counters();
-/// One line for run.log: where the loops ran and how much.
-std::string summary();
+/// One line for run.log: where the loops ran and how much (c: these counters, or summed over
+/// ranks).
+std::string summary(const Counters& c);
 
 /// Gravity P2P of a batch: target t belongs to group target_group[t], whose sources are
 /// source_first[g] .. source_first[g] + source_count[g] - 1 of the source arrays (their

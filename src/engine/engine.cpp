@@ -746,7 +746,14 @@ bool Engine::advance() {
 void Engine::finish() {
   write_checkpoint();
   log_rank_times();
-  if (offload::runtime().placement != offload::Placement::cpu) log(offload::summary());
+  if (offload::runtime().placement != offload::Placement::cpu) {
+    offload::Counters c = offload::counters();  // summed over the ranks
+    for (int k = 0; k < 4; ++k)
+      c.launches[k] = std::uint64_t(sum_over_ranks((long long)c.launches[k])),
+      c.targets[k] = std::uint64_t(sum_over_ranks((long long)c.targets[k]));
+    c.kept = std::uint64_t(sum_over_ranks((long long)c.kept));
+    log(offload::summary(c) + (ranks_ > 1 ? " (all ranks)" : ""));
+  }
   log("done: " + std::to_string(state_.step) + " steps to t=" + std::to_string(time()));
 }
 
