@@ -14,7 +14,7 @@ SceneGraph scene_graph(const scene::Scene& scene, particles::Particles& particle
   settings.dimension = scene.dimension;
   settings.periodic = scene.boundary == scene::Boundary::periodic;
   settings.box = scene.box_size;
-  settings.cell_split_size = static_cast<int>(scene.params.get_int("Scheduler", "cell_split_size"));
+  settings.cell_split_size = scene.cell_split_size;
   if (max_top_cells > 0) settings.max_top_cells = max_top_cells;
   SceneGraph out;
   if (scene.modules.hydro) {

@@ -132,7 +132,7 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
   settings.dimension = scene_.dimension;
   settings.periodic = scene_.boundary == scene::Boundary::periodic;
   settings.box = scene_.box_size;
-  settings.cell_split_size = static_cast<int>(scene_.params.get_int("Scheduler", "cell_split_size"));
+  settings.cell_split_size = scene_.cell_split_size;
   for (const auto& m : modules_) {
     settings.kernel_support_factor = std::max(settings.kernel_support_factor, m->kernel_support_factor());
     drift_every_leaf_ = drift_every_leaf_ || m->reads_every_cell();

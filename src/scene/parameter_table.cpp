@@ -127,7 +127,7 @@ constexpr ParamSpec kTable[] = {
   // 32, not SWIFT's 400: Banyan's pair loops are not sorted along the pair axis, so smaller leaves
   // waste fewer distance checks (Sedov 24^3 to t=0.02, one thread: 10.8 s at 400, 4.8 s at 100,
   // 3.6 s at 50, 3.1 s at 32, 2.9 s at 20 with ~2x the tasks).
-  {"Scheduler", "cell_split_size", T::integer, "32", false, 1, 1e9, {}, "Largest number of particles in a leaf cell"},
+  {"Scheduler", "cell_split_size", T::integer, "", false, 1, 1e9, {}, "Largest number of particles in a leaf cell (default: 32 with SPH, whose pair loops test every candidate of a leaf; 256 without, where the gravity sub-trees give the fine structure: fewer tasks and multipoles, as accurate)"},
   {"Scheduler", "deterministic", T::boolean, "false", false, 0, 0, {}, "Bitwise identical results whatever the number of threads"},
   {"Scheduler", "drift_all", T::boolean, "false", false, 0, 0, {}, "Drift every leaf each step (as GADGET; SWIFT's --drift-all), not only those the step's tasks read"},
   {"Scheduler", "repartition_threshold", T::real, "0.05", false, 0, kHuge, {}, "Several MPI ranks: partition the top cells again, weighted by their measured task time, after a step that updated at least 95 % of the particles and whose task time per rank differs by more than this fraction of the mean ((max - min) / mean, SWIFT's DomainDecomposition:trigger); 0: never"},

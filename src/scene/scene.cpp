@@ -31,6 +31,17 @@ Scene Scene::from(Parameters params) {
   s.modules.adaptive_softening =
       s.modules.hydro && s.modules.self_gravity && p.get_bool("Gravity", "adaptive_softening");
 
+  // Leaf size: SPH's pair loops test every candidate of a leaf pair, so its leaves stay small;
+  // without SPH the gravity sub-trees give the fine structure, and large leaves mean fewer
+  // tasks and per-cell multipoles (tests/bench/README.md "Leaf size": the Plummer sphere and a
+  // clustered box, 10^5 particles, 1.8x and 2.5x faster at 256 than at 32, as accurate).
+  // Written back, so used_parameters.yml and checkpoints carry the value the run used.
+  if (const auto given = p.get_real_opt("Scheduler", "cell_split_size"))
+    s.cell_split_size = static_cast<int>(*given);
+  else
+    s.cell_split_size = s.modules.hydro ? kCellSplitSizeSph : kCellSplitSizeGravity;
+  s.params.set("Scheduler", "cell_split_size", std::to_string(s.cell_split_size));
+
   s.time.time_begin = p.get_real("TimeIntegration", "time_begin");
   s.time.time_end = p.get_real("TimeIntegration", "time_end");
   s.time.dt_min = p.get_real("TimeIntegration", "dt_min");

@@ -42,6 +42,10 @@ struct Scene {
   std::array<double, 3> box_size{0, 0, 0};
   ModuleSet modules;
   TimeSettings time;
+  /// Scheduler:cell_split_size, or its default: kCellSplitSizeSph with SPH, else
+  /// kCellSplitSizeGravity.
+  int cell_split_size = kCellSplitSizeSph;
+  static constexpr int kCellSplitSizeSph = 32, kCellSplitSizeGravity = 256;
 
   /// Builds the scene from validated parameters; checks the cross-key rules
   /// (time_end > time_begin, dt_min <= dt_max, an IC source, ...). Throws InputError.

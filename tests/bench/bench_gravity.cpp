@@ -68,8 +68,7 @@ struct Sphere {
     particles = ics::load_initial_conditions(scene);
     space::SpaceSettings ss;
     ss.periodic = false;
-    ss.cell_split_size =
-        static_cast<int>(scene.params.get_int("Scheduler", "cell_split_size"));  // as the engine
+    ss.cell_split_size = scene.cell_split_size;  // as the engine
     space = space::Space(ss);
     space.rebuild(particles, 0);
     cell_active.assign(space.cells().size(), 0);

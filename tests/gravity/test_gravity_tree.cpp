@@ -50,13 +50,13 @@ particles::Particles particles_at(const std::vector<std::array<double, 3>>& x) {
 }
 
 /// The space of an open box over the particles; leaves of at most `cell_split_size` particles
-/// (default: the parameter table's Scheduler:cell_split_size, as the engine).
+/// (default: the gravity scene's Scheduler:cell_split_size, as the engine).
 space::Space open_space(particles::Particles& p, int cell_split_size = 0) {
   space::SpaceSettings ss;
   ss.periodic = false;
   ss.cell_split_size = cell_split_size > 0
                            ? cell_split_size
-                           : static_cast<int>(gravity_scene().params.get_int("Scheduler", "cell_split_size"));
+                           : gravity_scene().cell_split_size;
   space::Space space(ss);
   space.rebuild(p, 0);
   return space;

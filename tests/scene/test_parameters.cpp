@@ -7,6 +7,7 @@
 
 using namespace banyan;
 using scene::Parameters;
+using scene::Scene;
 
 namespace {
 const char* kMinimal = R"(
@@ -31,7 +32,7 @@ std::string error_of(const std::string& yaml, const std::vector<std::string>& ov
 BOOST_AUTO_TEST_CASE(defaults_fill_every_key) {
   auto p = Parameters::from_string(kMinimal, "scene.yml");
   BOOST_TEST(p.get_real("SPH", "resolution_eta") == 1.2348);
-  BOOST_TEST(p.get_int("Scheduler", "cell_split_size") == 32);
+  BOOST_TEST(!p.given("Scheduler", "cell_split_size"));  // the scene chooses it (below)
   BOOST_TEST(p.given("TimeIntegration", "time_end"));
   BOOST_TEST(!p.given("TimeIntegration", "dt_max"));
   // used_parameters.yml round-trips: every key, parsed again, gives the same values.
@@ -116,4 +117,20 @@ BOOST_AUTO_TEST_CASE(newton_constant_derived_from_units) {
       {"InternalUnitSystem:UnitMass_in_cgs:1.98840987e33", "InternalUnitSystem:UnitLength_in_cgs:3.0856775814913673e18",
        "InternalUnitSystem:UnitVelocity_in_cgs:1e5"}));
   BOOST_TEST(astro.constants.G == 4.3009e-3, boost::test_tools::tolerance(1e-4));
+}
+
+BOOST_AUTO_TEST_CASE(leaf_size_default_follows_the_modules) {
+  // Scheduler:cell_split_size: 32 with SPH, 256 for gravity alone, a given value as given; the
+  // value used is written back (used_parameters.yml, checkpoints).
+  auto with = [](const std::string& yaml) { return Scene::from(Parameters::from_string(yaml, "scene.yml")); };
+  const auto sph = with(kMinimal);
+  BOOST_TEST(sph.cell_split_size == 32);
+  BOOST_TEST(sph.params.get_int("Scheduler", "cell_split_size") == 32);
+  const std::string gravity = "Scene:\n  self_gravity: true\n  boundary: open\nTimeIntegration:\n  time_end: 1.0\n"
+                              "InitialConditions:\n  generator: plummer\n";
+  const auto grav = with(gravity);
+  BOOST_TEST(grav.cell_split_size == 256);
+  BOOST_TEST(grav.params.get_int("Scheduler", "cell_split_size") == 256);
+  const auto given = with(gravity + "Scheduler:\n  cell_split_size: 40\n");
+  BOOST_TEST(given.cell_split_size == 40);
 }
