@@ -52,9 +52,10 @@
 //    sphere, but the width lets a cell whose centre of mass sits near its edge be accepted with
 //    r_max/d near 1: on the uniform sphere at theta 0.9 the largest error was 0.29 (order 1) with
 //    the width, 0.07 with r_max.
-//  - leaf_size 16, group_size 64: with the M2P of order 2 costing ~2.6 P2P, these were the best
-//    of 8..64 x 32..128 at equal 99th percentile (P2P ~ 1000 and M2P ~ 1500 per particle at
-//    theta 0.7); larger groups amortise the walk, smaller leaves shrink the P2P zone.
+//  - leaf_size 64, group_size 128: with the scalar formulas (an order-2 M2P costs a few P2P)
+//    16 and 64 were the best; with the SIMD back end, whose float P2P runs at several times the
+//    double M2P's rate per interaction, larger leaves and groups are faster, as accurate or more,
+//    and hold fewer sub-tree multipoles (tests/bench/README.md "Gravity sub-tree leaves").
 //  - two_terms: the first omitted term alone is zero for cells whose odd moments vanish (two equal
 //    masses), so from tolerance 1e-4 on the 99th percentile stopped falling (4e-4 at 1e-4 and at
 //    1e-5); with the next term bounded it falls with the tolerance (1.2e-4, 3e-5), and per cost it
@@ -140,9 +141,9 @@ struct GravitySettings {
   CellSize cell_size = CellSize::r_max;
   /// No key: largest number of particles in a leaf of the gravity sub-tree: the P2P granularity
   /// of the sources (see the file comment).
-  int leaf_size = 16;
+  int leaf_size = 64;
   /// No key: largest number of particles of a target group (a sub-tree node) that shares one walk.
-  int group_size = 64;
+  int group_size = 128;
   /// No key: the adaptive criterion's error estimate (see the file comment for the choice).
   ErrorEstimate error_estimate = ErrorEstimate::two_terms;
   /// No key: theta of the first step of the adaptive criterion (no previous acceleration).

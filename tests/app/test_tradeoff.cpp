@@ -208,6 +208,28 @@ BOOST_AUTO_TEST_CASE(adaptive_tolerance_sweep_is_measured_at_the_first_force_com
   BOOST_TEST(t.num(2, "acc_err_p99") < 1e-3);
 }
 
+BOOST_AUTO_TEST_CASE(leaf_size_sweep_reports_the_scene_resolved_default) {
+  // Scheduler:cell_split_size has no fixed default (32 with SPH, 256 without: scene.cpp): the
+  // reference row, which does not set it, reports the value the scene resolved, and both sizes
+  // run. A gravity-only Plummer sphere of 1000 particles.
+  const auto dir = scratch_dir("tradeoff_leaf_size");
+  int st;
+  const auto out = banyan_cli("tradeoff " + source_path("inputs/plummer.yml").string() +
+                                  " -P InitialConditions:n:1000 -P TimeIntegration:time_end:0.05"
+                                  " -P Snapshots:delta_time:0.05 --vary Scheduler:cell_split_size=32,256"
+                                  " --threads 2 --output " +
+                                  (dir / "sweep").string(),
+                              st);
+  BOOST_TEST_REQUIRE(st == 0, out);
+  const auto t = read_csv(dir / "sweep" / "tradeoff.csv");
+  BOOST_TEST_REQUIRE(t.rows.size() == 3u);
+  BOOST_TEST(t.rows[0].at("Scheduler:cell_split_size") == "256");
+  BOOST_TEST(t.rows[1].at("Scheduler:cell_split_size") == "32");
+  BOOST_TEST(t.rows[2].at("Scheduler:cell_split_size") == "256");
+  for (std::size_t r = 0; r < 3; ++r) BOOST_TEST(t.rows[r].at("status") == "ok");
+  BOOST_TEST(t.num(1, "acc_err_p99") > 0.0);
+}
+
 BOOST_AUTO_TEST_CASE(courant_factor_sweep_against_the_exact_riemann_solution) {
   const auto dir = scratch_dir("tradeoff_sod");
   int st;

@@ -250,7 +250,10 @@ BOOST_AUTO_TEST_CASE(multipoles_of_the_cells_hold_all_the_mass) {
   // the centre of mass (M2M is exact for ranks 0 and 1): rounding only.
   auto p = particles_at(testing::sample_sphere(testing::SphereKind::uniform, 5000, 11));
   auto space = open_space(p, 100);
-  GravityTree tree(settings(Opening::geometric, 0.5, 3));
+  GravitySettings set = settings(Opening::geometric, 0.5, 3);
+  set.leaf_size = 16;  // sub-tree leaves well below the space leaves', so every sub-tree splits
+  set.group_size = 32;
+  GravityTree tree(set);
   tree.compute_all(space, p, 0);
   double mass = 0, cx = 0;
   for (auto t : space.top_cells()) {
@@ -262,7 +265,7 @@ BOOST_AUTO_TEST_CASE(multipoles_of_the_cells_hold_all_the_mass) {
     ref += p.collisionless().data<double>(Field::coordinates, 0)[i] / 5000.0;
   BOOST_TEST(mass == 1.0, boost::test_tools::tolerance(1e-12));
   BOOST_TEST(std::fabs(cx - ref) < 1e-12);
-  // Every leaf's sub-tree was built (leaves of 100 particles, groups of 32: split).
+  // Every leaf's sub-tree was built (leaves of up to 100 particles, sub-tree leaves of 16: split).
   std::size_t split = 0;
   for (auto l : space.leaves()) split += tree.sub_tree_size(l) > 1;
   BOOST_TEST(split > 0u);
@@ -351,7 +354,9 @@ BOOST_AUTO_TEST_CASE(adaptive_criterion_holds_from_the_first_force_computation) 
   // ~1e-3 error, which moves the tolerance test by as little: measured, the same p99 and max to
   // the last digit) and, at tolerance 1e-4, below the seed's own (geometric theta 0.5, order 2:
   // p99 4.0e-4 against 1.4e-4 measured; without the seed the first step's walk is the seed's,
-  // error ratio 1). Plummer sphere of 5000 particles, all active, against the direct sum.
+  // error ratio 1). Plummer sphere of 5000 particles, all active, against the direct sum. Sub-tree
+  // leaves of 16 and groups of 64 (the defaults are larger): the seed's own error falls with the
+  // leaf size (a larger exact near field), which would leave less room between the two.
   const std::size_t n = 5000;
   auto p = particles_at(testing::sample_sphere(testing::SphereKind::plummer, n, 7));
   auto space = open_space(p);
@@ -366,11 +371,15 @@ BOOST_AUTO_TEST_CASE(adaptive_criterion_holds_from_the_first_force_computation) 
     const auto f = direct_field_at<WendlandC2>(x, y, z, m, 0.01, x[i], y[i], z[i], std::ptrdiff_t(i));
     ref.ax[i] = f.ax, ref.ay[i] = f.ay, ref.az[i] = f.az, ref.pot[i] = f.pot;
   }
-  GravityTree geometric(settings(Opening::geometric, 0.5, 2));
+  auto small_leaves = [](GravitySettings g) {
+    g.leaf_size = 16, g.group_size = 64;
+    return g;
+  };
+  GravityTree geometric(small_leaves(settings(Opening::geometric, 0.5, 2)));
   const auto seed_error = relative_errors(tree_forces(geometric, space, p), ref, all);
   for (auto& store : p.species)  // as at the start of a run: no previous acceleration
     for (int d = 0; d < 3; ++d) std::fill_n(store.data<double>(Field::acceleration, d), store.size(), 0.0);
-  GravityTree tree(settings(Opening::adaptive, 1e-4, 2));
+  GravityTree tree(small_leaves(settings(Opening::adaptive, 1e-4, 2)));
   const auto first = relative_errors(tree_forces(tree, space, p), ref, all);
   const auto first_counts = tree.counters();
   const auto later = relative_errors(tree_forces(tree, space, p), ref, all);

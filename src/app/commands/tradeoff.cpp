@@ -771,9 +771,13 @@ int command_tradeoff(const std::vector<std::string>& args) {
   auto setting_of = [&](const std::vector<std::string>& row_overrides) {
     auto with = overrides;
     with.insert(with.end(), row_overrides.begin(), row_overrides.end());
-    const auto params = scene::Parameters::from_file(scene_file, with);
+    // Through the scene, which resolves the defaults that depend on it (Scheduler:cell_split_size).
+    const auto resolved = scene::Scene::from(scene::Parameters::from_file(scene_file, with));
     Setting s;
-    for (const auto& k : knobs) s.emplace_back(k.name(), params.get_string(k.section, k.key));
+    for (const auto& k : knobs) {
+      const auto v = resolved.params.get_string_opt(k.section, k.key);
+      s.emplace_back(k.name(), v ? *v : std::string("default"));
+    }
     return s;
   };
 
