@@ -63,13 +63,8 @@ void density_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b,
       return;
     }
   }
-  PackedCell& pc = t_packed;
-  if (self) {
-    pc.pack(g, b, shift, false, 0);
-  } else {
-    const TargetReach reach = active_reach(g, a, ti, kernel_info(kernel, dim).support_factor, false);
-    pc.pack(g, b, shift, false, 0, 0, &reach);
-  }
+  const PackedCell& pc =
+      pack_candidates(g, a, b, shift, ti, self, false, 0, kernel_info(kernel, dim).support_factor);
   const simd::SphNeighbours nb = pc.view();
   for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) {
     if (g.ti_end[i] != ti) continue;

@@ -63,14 +63,8 @@ void force_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b, const
     // Scales not representable (a zero or non-finite value): the double loop below.
   }
 
-  PackedCell& pc = t_packed;
-  const double H = kernel_info(set.kernel, set.dimension).support_factor;
-  if (self) {
-    pc.pack(g, b, shift, true, set.alpha);
-  } else {
-    const TargetReach reach = active_reach(g, a, ti, H, true);
-    pc.pack(g, b, shift, true, set.alpha, H, &reach);
-  }
+  const PackedCell& pc = pack_candidates(g, a, b, shift, ti, self, true, set.alpha,
+                                         kernel_info(set.kernel, set.dimension).support_factor);
   const simd::SphNeighbours nb = pc.view();
   for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) {
     if (g.ti_end[i] != ti) continue;

@@ -329,6 +329,22 @@ inline void finish_scales(const Gas& g, const std::vector<std::size_t>& targets,
   k.pressure_term = k.V * k.V / k.R, k.pressure = k.R * k.V * k.V, k.u = k.V * k.V;
 }
 
+/// The candidates in cell b of the active particles of cell a (shift applied to b), packed in
+/// double into the thread's PackedCell: b whole when self (a == b), else cut to the targets'
+/// reach (support_factor H; the force loop's fields and its neighbour-support reach when force).
+inline PackedCell& pack_candidates(const Gas& g, const space::Cell& a, const space::Cell& b,
+                                   const std::array<double, 3>& shift, timestep::IntegerTime ti, bool self,
+                                   bool force, double alpha, double support_factor) {
+  PackedCell& pc = t_packed;
+  if (self) {
+    pc.pack(g, b, shift, force, alpha);
+  } else {
+    const TargetReach reach = active_reach(g, a, ti, support_factor, force);
+    pc.pack(g, b, shift, force, alpha, force ? support_factor : 0, &reach);
+  }
+  return pc;
+}
+
 inline thread_local std::vector<std::size_t> t_targets;
 
 /// The active particles of cell c, into t_targets.

@@ -39,13 +39,8 @@ bool density_gather_offload(Gas& g, const space::Cell& a, const space::Cell& b, 
                             timestep::IntegerTime ti, bool self, Kernel kernel, int dim) {
   const auto& targets = active_targets(g, a, ti);
   if (!offload::takes(targets.size())) return false;
-  PackedCell& pc = t_packed;
-  if (self) {
-    pc.pack(g, b, shift, false, 0);
-  } else {
-    const TargetReach reach = active_reach(g, a, ti, kernel_info(kernel, dim).support_factor, false);
-    pc.pack(g, b, shift, false, 0, 0, &reach);
-  }
+  const PackedCell& pc =
+      pack_candidates(g, a, b, shift, ti, self, false, 0, kernel_info(kernel, dim).support_factor);
   OffloadTargets& t = t_offload;
   const std::size_t nt = targets.size();
   t.fill(g, targets, b, self, pc.size);
@@ -73,14 +68,8 @@ bool force_gather_offload(Gas& g, const space::Cell& a, const space::Cell& b, co
                           timestep::IntegerTime ti, bool self, const SphSettings& set) {
   const auto& targets = active_targets(g, a, ti);
   if (!offload::takes(targets.size())) return false;
-  PackedCell& pc = t_packed;
-  const double H = kernel_info(set.kernel, set.dimension).support_factor;
-  if (self) {
-    pc.pack(g, b, shift, true, set.alpha);
-  } else {
-    const TargetReach reach = active_reach(g, a, ti, H, true);
-    pc.pack(g, b, shift, true, set.alpha, H, &reach);
-  }
+  const PackedCell& pc = pack_candidates(g, a, b, shift, ti, self, true, set.alpha,
+                                         kernel_info(set.kernel, set.dimension).support_factor);
   OffloadTargets& t = t_offload;
   const std::size_t nt = targets.size();
   t.fill(g, targets, b, self, pc.size);
