@@ -68,7 +68,10 @@ void Engine::configure_offload() {
     offload_line_ = "  offload: off (" +
                     (mode == "off" ? std::string("Offload:mode: off")
                                    : "Offload:mode: auto, " + std::to_string(devices) + " device(s) seen") +
-                    "): every interaction on the CPU back ends";
+                    "): every interaction on the CPU back ends" +
+                    (mode == "auto" && devices > r.device && !forms.cpu_only.empty()
+                         ? " (no offload form for this scene: " + forms.cpu_only + ")"
+                         : std::string());
   else
     offload_line_ = "  offload: " + offload::placement_name() + " runs" + (sph ? " SPH density, force" : "") +
                     (sph && grav ? "," : "") + (grav ? " gravity P2P, M2P" : "") +
