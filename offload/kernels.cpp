@@ -32,14 +32,19 @@ namespace {
 Runtime g_runtime;
 std::atomic<std::uint64_t> g_launches[4], g_targets[4], g_kept;
 
-/// The clauses every loop takes: on the device (the run's device number) or, for the host
-/// placement, on the calling thread alone (the scheduler's worker: no nested OpenMP team).
 bool on_device() { return g_runtime.placement == Placement::device; }
-int device_number() { return g_runtime.device; }
 
-void tally(Loop k, std::size_t n_targets) {
+/// What every loop's clauses read: on the device (the run's device number) or, for the host
+/// placement, on the calling thread alone (the scheduler's worker: no nested OpenMP team).
+/// Making one counts the launch and its targets.
+struct Launch {
+  bool dev;
+  int dn;
+};
+Launch launch(Loop k, std::size_t n_targets) {
   g_launches[k].fetch_add(1, std::memory_order_relaxed);
   g_targets[k].fetch_add(n_targets, std::memory_order_relaxed);
+  return {on_device(), g_runtime.device};
 }
 
 }  // namespace
@@ -102,10 +107,8 @@ void p2p_loop(const P2PBatch<T>& b) {
   T *ax = b.ax, *ay = b.ay, *az = b.az, *pot = b.pot;
   const std::size_t nt = b.n_targets, ns = b.n_sources, ng = b.n_groups;
   const T h = T(b.h), h_inv = T(b.h_inv);
-  const bool dev = on_device();
-  const int dn = device_number();
-  tally(kP2P, nt);
-#pragma omp target teams distribute parallel for if(target : dev) device(dn) if(parallel : dev) map(to : tx[0:nt], ty[0:nt], tz[0:nt], group[0:nt], \
+  const Launch l = launch(kP2P, nt);
+#pragma omp target teams distribute parallel for if(target : l.dev) device(l.dn) if(parallel : l.dev) map(to : tx[0:nt], ty[0:nt], tz[0:nt], group[0:nt], \
                                                           sx[0:ns], sy[0:ns], sz[0:ns], sm[0:ns],      \
                                                           first[0:ng], count[0:ng])                     \
     map(tofrom : ax[0:nt], ay[0:nt], az[0:nt], pot[0:nt])
@@ -133,10 +136,8 @@ void density_loop(const DensityBatch& b) {
   const std::uint32_t *first = b.first, *count = b.count;
   double* out = b.out;
   const std::size_t nt = b.n_targets, nn = b.n_neighbours;
-  const bool dev = on_device();
-  const int dn = device_number();
-  tally(kDensity, nt);
-#pragma omp target teams distribute parallel for if(target : dev) device(dn) if(parallel : dev) map(to : tx[0:nt], ty[0:nt], tz[0:nt], tvx[0:nt], tvy[0:nt], \
+  const Launch l = launch(kDensity, nt);
+#pragma omp target teams distribute parallel for if(target : l.dev) device(l.dn) if(parallel : l.dev) map(to : tx[0:nt], ty[0:nt], tz[0:nt], tvx[0:nt], tvy[0:nt], \
                                                           tvz[0:nt], h_inv[0:nt], self[0:nt], first[0:nt],   \
                                                           count[0:nt], x[0:nn], y[0:nn], z[0:nn], vx[0:nn],  \
                                                           vy[0:nn], vz[0:nn], m[0:nn])                       \
@@ -165,10 +166,8 @@ void m2p_loop(const M2PBatch& b) {
   const std::uint32_t *group = b.target_group, *first = b.multipole_first, *count = b.multipole_count;
   double *ax = b.ax, *ay = b.ay, *az = b.az, *pot = b.pot;
   const std::size_t nt = b.n_targets, nm = b.n_multipoles, ng = b.n_groups;
-  const bool dev = on_device();
-  const int dn = device_number();
-  tally(kM2P, nt);
-#pragma omp target teams distribute parallel for if(target : dev) device(dn) if(parallel : dev) map(to : tx[0:nt], ty[0:nt], tz[0:nt], group[0:nt], mp[0:nm], \
+  const Launch l = launch(kM2P, nt);
+#pragma omp target teams distribute parallel for if(target : l.dev) device(l.dn) if(parallel : l.dev) map(to : tx[0:nt], ty[0:nt], tz[0:nt], group[0:nt], mp[0:nm], \
                                                           first[0:ng], count[0:ng])                            \
     map(tofrom : ax[0:nt], ay[0:nt], az[0:nt], pot[0:nt])
   for (std::size_t t = 0; t < nt; ++t) {
@@ -189,9 +188,7 @@ void force_loop(const ForceBatch& b) {
   double* out = b.out;
   const std::size_t nt = b.n_targets, nn = b.n_neighbours;
   const double beta = b.beta, alpha_u = b.conduction_alpha;
-  const bool dev = on_device();
-  const int dn = device_number();
-  tally(kForce, nt);
+  const Launch l = launch(kForce, nt);
   const bool gravity = i.gravity_term && j.gravity_term;
   // Without adaptive softening the gravity terms are zeros on the host side of the map.
   std::vector<double> zeros_t(gravity ? 0 : nt, 0.0), zeros_n(gravity ? 0 : nn, 0.0);
@@ -202,7 +199,7 @@ void force_loop(const ForceBatch& b) {
   const double *jx = j.x, *jy = j.y, *jz = j.z, *jvx = j.vx, *jvy = j.vy, *jvz = j.vz, *jm = j.m, *jh = j.h_inv,
                *jpt = j.pressure_term, *jrho = j.rho, *jp = j.pressure, *jc = j.sound_speed, *jvisc = j.viscosity,
                *ju = j.u, *jbin = j.bin;
-#pragma omp target teams distribute parallel for if(target : dev) device(dn) if(parallel : dev) map(to : self[0:nt], first[0:nt], count[0:nt], ix[0:nt],          \
+#pragma omp target teams distribute parallel for if(target : l.dev) device(l.dn) if(parallel : l.dev) map(to : self[0:nt], first[0:nt], count[0:nt], ix[0:nt],          \
                                                           iy[0:nt], iz[0:nt], ivx[0:nt], ivy[0:nt], ivz[0:nt],      \
                                                           ih[0:nt], ipt[0:nt], irho[0:nt], ip[0:nt], ic[0:nt],      \
                                                           ivisc[0:nt], iu[0:nt], gi[0:nt], jx[0:nn], jy[0:nn],      \
