@@ -233,10 +233,21 @@ void GravityTree::on_rebuild(const space::Space& space) {
   local_buffer_ = offset;
   for (auto* b : buffers()) b->resize(offset);
   origin_.resize(offset);
-  multipoles_.assign(cells.size(), Multipole{});
+  multipole_slot_.assign(cells.size(), -1);
+  std::int32_t slots = 0;
+  for (std::size_t c = 0; c < cells.size(); ++c)
+    if (cells[c].size()) multipole_slot_[c] = slots++;
+  local_multipoles_ = std::size_t(slots);
+  multipoles_.assign(local_multipoles_, Multipole{});
+  if (multipoles_.capacity() > 2 * local_multipoles_) multipoles_.shrink_to_fit();
+  empty_multipole_ = Multipole{};
+  empty_multipole_.order = settings_.order;
   cell_nodes_.assign(cells.size(), TreeNode{});
+  // Fresh sub-trees: the builds between rebuilds reuse each leaf's vectors, but after a rebuild
+  // the cells are new, and kept capacities grew with every rebuild (the Plummer sphere's
+  // sub-tree multipoles reached twice what its trees hold).
+  sub_.clear();
   sub_.resize(cells.size());
-  for (auto& st : sub_) st.nodes.clear(), st.multipoles.clear();
   foreign_.clear();
   foreign_children_.clear();
 }
@@ -321,11 +332,7 @@ void GravityTree::build_cell(const space::Space& space, const particles::Particl
     sub_[c].nodes.clear();
     sub_[c].multipoles.clear();
   }
-  if (node.count == 0) {
-    multipoles_[c] = Multipole{};
-    multipoles_[c].order = settings_.order;
-    return;
-  }
+  if (node.count == 0) return;  // its multipole is empty_multipole_ (no slot)
   if (cell.is_leaf()) {
     gather_leaf(cell, particles, node.first, ti);
     if (settings_.solver == Solver::direct) return;
@@ -352,7 +359,7 @@ int GravityTree::dimensions(const Cell& cell) {
 
 void GravityTree::build_leaf(std::size_t c, int dim) {
   build_sub_tree(cell_nodes_[c].first, cell_nodes_[c].count, dim, c);
-  multipoles_[c] = sub_[c].multipoles[0];
+  cell_multipole(c) = sub_[c].multipoles[0];
   cell_nodes_[c] = sub_[c].nodes[0];
 }
 
@@ -365,7 +372,7 @@ void GravityTree::combine_children(std::size_t c, std::span<const std::int32_t> 
   out.hi = {-kInf, -kInf, -kInf};
   for (std::size_t j = 0; j < kids.size(); ++j) {
     const auto k = std::size_t(kids[j]);
-    mps[j] = &multipoles_[k];
+    mps[j] = &cell_multipole(k);
     out.softening_max = std::max(out.softening_max, cell_nodes_[k].softening_max);
     for (int d = 0; d < 3; ++d) {
       out.lo[d] = std::min(out.lo[d], cell_nodes_[k].lo[d]);
@@ -379,7 +386,7 @@ void GravityTree::combine_children(std::size_t c, std::span<const std::int32_t> 
     r2 = std::max(r2, dx * dx + dy * dy + dz * dz);
   }
   mp.r_max = std::sqrt(r2);
-  multipoles_[c] = mp;
+  cell_multipole(c) = mp;
   finish_node(out, mp, width);
 }
 
@@ -699,7 +706,7 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
     Images im = Images::one_image;
     if (periodic && (im = images(cell_nodes_[r.cell], tl, shift)) == Images::beyond_cut) continue;
     if (im == Images::one_image && accept(cell_nodes_[r.cell], tl, shift)) {
-      s.shared.push_back(&multipoles_[r.cell]);
+      s.shared.push_back(&cell_multipole(std::size_t(r.cell)));
       if (periodic) s.shared_shift.push_back(shift);
     } else if (std::size_t(r.cell) >= cell_count_) {  // a foreign top cell's node
       const ForeignCell& f = foreign_[std::size_t(r.cell) - cell_count_];

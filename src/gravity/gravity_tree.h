@@ -287,7 +287,7 @@ class GravityTree {
   const PeriodicMesh* mesh() const { return mesh_.get(); }
 
   /// Multipole of space cell c (after build()).
-  const Multipole& multipole(space::CellIndex c) const { return multipoles_[c]; }
+  const Multipole& multipole(space::CellIndex c) const { return cell_multipole(std::size_t(c)); }
   /// Geometry of space cell c (after build()).
   const TreeNode& node(space::CellIndex c) const { return cell_nodes_[c]; }
   /// Number of sub-tree nodes of space leaf c (1: the leaf was not split).
@@ -354,8 +354,14 @@ class GravityTree {
 
   const TreeNode& node_of(Ref r) const { return r.sub < 0 ? cell_nodes_[r.cell] : sub_[r.cell].nodes[r.sub]; }
   const Multipole& multipole_of(Ref r) const {
-    return r.sub < 0 ? multipoles_[r.cell] : sub_[r.cell].multipoles[r.sub];
+    return r.sub < 0 ? cell_multipole(std::size_t(r.cell)) : sub_[r.cell].multipoles[r.sub];
   }
+  /// The multipole of the cell at index c of the per-cell arrays (an empty cell: a zero one).
+  const Multipole& cell_multipole(std::size_t c) const {
+    const std::int32_t s = multipole_slot_[c];
+    return s < 0 ? empty_multipole_ : multipoles_[std::size_t(s)];
+  }
+  Multipole& cell_multipole(std::size_t c) { return multipoles_[std::size_t(multipole_slot_[c])]; }
   /// Where a walk's results go: added to the store's particles, or (seed) their G |a| kept as
   /// the previous acceleration.
   enum class WalkOutput { particles, seed };
@@ -396,8 +402,14 @@ class GravityTree {
     double a_old;
   };
   std::vector<Origin> origin_;
-  // Per space cell.
+  // Per space cell. A multipole (~1 kB) is stored for the non-empty cells only: a top grid laid
+  // over a centrally concentrated scene (the Plummer sphere) is mostly empty cells, whose
+  // multipoles were most of the tree's memory. Slots are fixed by on_rebuild (the builds of
+  // the top cells run concurrently and each writes its own cells' slots).
+  std::vector<std::int32_t> multipole_slot_;  ///< index into multipoles_, -1: an empty cell
   std::vector<Multipole> multipoles_;
+  std::size_t local_multipoles_ = 0;          ///< slots of this rank's cells (foreign nodes follow)
+  Multipole empty_multipole_;                 ///< what an empty cell reads: zero mass, the run's order
   std::vector<TreeNode> cell_nodes_;
   std::vector<SubTree> sub_;  ///< leaves only
   // Top cells.
