@@ -292,6 +292,9 @@ class Engine {
   GlobalStatistics statistics_at(timestep::IntegerTime ti) const;
   /// Predicts p (copies of some of particles_' fields, or particles_ itself) to tick ti.
   void predict(timestep::IntegerTime ti, particles::Particles& p) const;
+  /// Predicts p.species[s], a copy of some fields of particles_' particles [first, first + n)
+  /// of species s, to tick ti.
+  void predict_range(timestep::IntegerTime ti, particles::Particles& p, int s, std::size_t first) const;
   /// Runs graph_ (phase: "drift", "pre-force", "force", "opening kick" for messages). With
   /// Scheduler:check_finite, the cells of each task are checked right after it ran, and every
   /// value before the session's first graph and after a graph with a task that check does not
@@ -375,8 +378,6 @@ class Engine {
   }
   /// The fields a drift changes: the coordinates and the modules' fields_drifted().
   std::vector<particles::Field> drift_fields_;
-  /// statistics_at()'s copy of the fields it reads, kept between rows.
-  mutable particles::Particles statistics_copy_;
   /// The fields predict() changes, kept while a snapshot is written from the predicted particles.
   particles::Particles snapshot_saved_;
   RunOptions options_;

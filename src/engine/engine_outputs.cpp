@@ -20,55 +20,56 @@ using timestep::next_output_tick;
 
 
 void Engine::predict(IntegerTime ti, particles::Particles& p) const {
+  for (int s = 0; s < particles::kSpeciesCount; ++s) predict_range(ti, p, s, 0);
+}
+
+void Engine::predict_range(IntegerTime ti, particles::Particles& p, int s, std::size_t first) const {
+  auto& store = p.species[s];
+  const auto& from = particles_.species[s];
+  if (store.empty()) return;
+  const std::size_t last = first + store.size();
   // At time_end every particle has had its closing kick and no opening one: v is v(t).
   const bool synchronised = ti == timestep::kMaxTicks;
   // Between its kicks a particle carries its mid-step velocity; at time t it moves with
   // v(t) = v_half + a (t - t_mid), t_mid the middle of [ti_begin, ti_end] (the leapfrog's
   // second-order prediction). Outputs at a step boundary are taken after the opening kick.
-  // p holds copies of (some of) the fields of particles_, which gives the times and rates.
   const bool periodic = scene_.boundary == scene::Boundary::periodic;
-  // Leaves not drifted to ti: their particles moved at v_half since the leaf's tick.
-  for (auto leaf : space_.leaves()) {
-    const auto& c = space_.cells()[leaf];
-    if (c.ti_drift == ti || c.size() == 0) continue;
-    const double dt = double(ti - c.ti_drift) * timeline_.time_base();
-    for (int s = 0; s < particles::kSpeciesCount; ++s) {
-      if (!p.species[s].has(Field::coordinates)) continue;
+  // Leaves not drifted to ti: their particles moved at v_half since the leaf's tick (read from
+  // particles_: where p is particles_, before its velocities are predicted below).
+  if (store.has(Field::coordinates))
+    for (auto leaf : space_.leaves()) {
+      const auto& c = space_.cells()[leaf];
+      const std::size_t a = std::max(first, c.first[s]), b = std::min(last, c.first[s] + c.count[s]);
+      if (c.ti_drift == ti || a >= b) continue;
+      const double dt = double(ti - c.ti_drift) * timeline_.time_base();
       for (int d = 0; d < scene_.dimension; ++d) {
-        double* x = p.species[s].data<double>(Field::coordinates, d);
-        const double* v = particles_.species[s].data<double>(Field::velocities, d);
-        for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) x[i] += v[i] * dt;
+        double* x = store.data<double>(Field::coordinates, d) - first;
+        const double* v = from.data<double>(Field::velocities, d);
+        for (std::size_t i = a; i < b; ++i) x[i] += v[i] * dt;
       }
     }
-  }
-  for (int s = 0; s < particles::kSpeciesCount; ++s) {
-    auto& store = p.species[s];
-    const auto& from = particles_.species[s];
-    if (store.empty()) continue;
-    const auto* begin = from.data<std::int64_t>(Field::ti_begin);
-    const auto* end = from.data<std::int64_t>(Field::ti_end);
-    const bool predict_u = store.has(Field::internal_energy) && from.has(Field::internal_energy_rate);
-    for (int d = 0; d < 3; ++d) {
-      if (store.has(Field::velocities) && !synchronised) {
-        double* v = store.data<double>(Field::velocities, d);
-        const double* a = from.data<double>(Field::acceleration, d);
-        double* u = predict_u && d == 0 ? store.data<double>(Field::internal_energy) : nullptr;
-        const double* u_dt = u ? from.data<double>(Field::internal_energy_rate) : nullptr;
-        for (std::size_t i = 0; i < store.size(); ++i) {
-          const double since_mid =
-              (double(ti - begin[i]) - 0.5 * double(end[i] - begin[i])) * timeline_.time_base();
-          v[i] += a[i] * since_mid;
-          if (u) u[i] = std::max(0.0, u[i] + u_dt[i] * since_mid);
-        }
+  const auto* begin = from.data<std::int64_t>(Field::ti_begin) + first;
+  const auto* end = from.data<std::int64_t>(Field::ti_end) + first;
+  const bool predict_u = store.has(Field::internal_energy) && from.has(Field::internal_energy_rate);
+  for (int d = 0; d < 3; ++d) {
+    if (store.has(Field::velocities) && !synchronised) {
+      double* v = store.data<double>(Field::velocities, d);
+      const double* a = from.data<double>(Field::acceleration, d) + first;
+      double* u = predict_u && d == 0 ? store.data<double>(Field::internal_energy) : nullptr;
+      const double* u_dt = u ? from.data<double>(Field::internal_energy_rate) + first : nullptr;
+      for (std::size_t i = 0; i < store.size(); ++i) {
+        const double since_mid = (double(ti - begin[i]) - 0.5 * double(end[i] - begin[i])) * timeline_.time_base();
+        v[i] += a[i] * since_mid;
+        if (u) u[i] = std::max(0.0, u[i] + u_dt[i] * since_mid);
       }
-      if (periodic && d < scene_.dimension && store.has(Field::coordinates)) {
-        double* x = store.data<double>(Field::coordinates, d);
-        const double L = scene_.box_size[d];
-        for (std::size_t i = 0; i < store.size(); ++i) {
-          if (x[i] >= 0 && x[i] < L) continue;
-          const double y = x[i] - L * std::floor(x[i] / L);
-          x[i] = y >= L ? 0 : y;
-        }
+    }
+    if (periodic && d < scene_.dimension && store.has(Field::coordinates)) {
+      double* x = store.data<double>(Field::coordinates, d);
+      const double L = scene_.box_size[d];
+      for (std::size_t i = 0; i < store.size(); ++i) {
+        if (x[i] >= 0 && x[i] < L) continue;
+        const double y = x[i] - L * std::floor(x[i] / L);
+        x[i] = y >= L ? 0 : y;
       }
     }
   }
@@ -91,46 +92,81 @@ std::vector<double> Engine::values_at_time(int species, Field field) const {
   return out;
 }
 
+namespace {
+void add_to(GlobalStatistics& sum, const GlobalStatistics& s) {
+  sum.e_kin += s.e_kin, sum.e_int += s.e_int, sum.e_pot += s.e_pot, sum.mass += s.mass;
+  for (int d = 0; d < 3; ++d) sum.momentum[d] += s.momentum[d], sum.angular_momentum[d] += s.angular_momentum[d];
+}
+}  // namespace
+
 GlobalStatistics Engine::statistics_at(IntegerTime ti) const {
-  auto statistics_of = [&](const particles::Particles& p) {
-    if (comm_ != MPI_COMM_NULL) {
-      // This rank's particles, then the sums over the ranks (in MPI's order: the last bits
-      // depend on the rank count; the particles themselves do not).
-      const auto local = local_particles(p);
-      auto s = compute_statistics(local);
-      for (const auto& m : modules_) s.e_pot += m->potential_energy(local);
-      double v[10] = {s.e_kin, s.e_int, s.e_pot, s.momentum[0], s.momentum[1], s.momentum[2],
-                      s.angular_momentum[0], s.angular_momentum[1], s.angular_momentum[2], s.mass};
-      MPI_Allreduce(MPI_IN_PLACE, v, 10, MPI_DOUBLE, MPI_SUM, comm_);
-      GlobalStatistics out;
-      out.e_kin = v[0], out.e_int = v[1], out.e_pot = v[2];
-      out.momentum = {v[3], v[4], v[5]};
-      out.angular_momentum = {v[6], v[7], v[8]};
-      out.mass = v[9];
-      return out;
-    }
+  auto sum_over_ranks = [&](const GlobalStatistics& s) {
+    if (comm_ == MPI_COMM_NULL) return s;
+    // In MPI's order: the last bits depend on the rank count; the particles themselves do not.
+    double v[10] = {s.e_kin, s.e_int, s.e_pot, s.momentum[0], s.momentum[1], s.momentum[2],
+                    s.angular_momentum[0], s.angular_momentum[1], s.angular_momentum[2], s.mass};
+    MPI_Allreduce(MPI_IN_PLACE, v, 10, MPI_DOUBLE, MPI_SUM, comm_);
+    GlobalStatistics out;
+    out.e_kin = v[0], out.e_int = v[1], out.e_pot = v[2];
+    out.momentum = {v[3], v[4], v[5]};
+    out.angular_momentum = {v[6], v[7], v[8]};
+    out.mass = v[9];
+    return out;
+  };
+  auto of = [&](const particles::Particles& p) {
     auto s = compute_statistics(p);
     for (const auto& m : modules_) s.e_pot += m->potential_energy(p);
     return s;
   };
-  if (ti == 0 && state_.step == 0) return statistics_of(particles_);
-  // What compute_statistics and the modules' potential_energy read, copied into a buffer kept
-  // between rows (a copy of every field, fresh each row, was ~10 % of a Sedov run).
+  if (ti == 0 && state_.step == 0)
+    return sum_over_ranks(comm_ == MPI_COMM_NULL ? of(particles_) : of(local_particles(particles_)));
+  // This rank's particles (no proxies) predicted to ti, in pieces of at most kPiece: what
+  // compute_statistics and the modules' potential_energy read, copied and predicted piece by
+  // piece (a copy of the whole was as large as a fifth of a gravity run's memory), summed in a
+  // fixed order (top cells, then pieces).
+  constexpr std::size_t kPiece = 16384;
   constexpr Field kRead[] = {Field::masses, Field::coordinates, Field::velocities, Field::internal_energy,
                              Field::potential};
+  GlobalStatistics total;
+  particles::Particles piece;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     const auto& from = particles_.species[s];
-    auto& to = statistics_copy_.species[s];
+    if (from.empty()) continue;
     std::vector<Field> fields;
     for (Field f : kRead)
       if (from.has(f)) fields.push_back(f);
-    if (to.fields() != fields || to.species() != from.species())
-      to = particles::ParticleStore(from.species(), fields);
-    if (to.size() != from.size()) to.resize(from.size());
-    for (Field f : fields) std::memcpy(to.bytes(f).data(), from.bytes(f).data(), from.bytes(f).size());
+    // This rank's ranges of species s, merged where they touch.
+    std::vector<std::pair<std::size_t, std::size_t>> ranges;
+    if (space_.top_cells().empty()) ranges.emplace_back(0, from.size());
+    for (auto t : space_.top_cells()) {
+      const auto& c = space_.cells()[t];
+      if (!space_.is_local(t) || c.count[s] == 0) continue;
+      if (!ranges.empty() && ranges.back().second == c.first[s])
+        ranges.back().second += c.count[s];
+      else
+        ranges.emplace_back(c.first[s], c.first[s] + c.count[s]);
+    }
+    for (auto [a, b] : ranges)
+      for (std::size_t first = a; first < b; first += kPiece) {
+        const std::size_t n = std::min(kPiece, b - first);
+        auto& to = piece.species[s];
+        if (to.size() != n || to.fields() != fields) {
+          to = particles::ParticleStore(from.species(), fields);
+          to.resize(n);
+        }
+        for (Field f : fields) {
+          const auto& fi = particles::info(f);
+          const std::size_t elem = from.bytes(f).size() / (from.size() * std::size_t(fi.components));
+          for (int c = 0; c < fi.components; ++c)
+            std::memcpy(to.bytes(f).data() + c * n * elem, from.bytes(f).data() + (c * from.size() + first) * elem,
+                        n * elem);
+        }
+        predict_range(ti, piece, s, first);
+        add_to(total, of(piece));
+      }
+    piece.species[s] = particles::ParticleStore(from.species(), {});
   }
-  predict(ti, statistics_copy_);
-  return statistics_of(statistics_copy_);
+  return sum_over_ranks(total);
 }
 
 io::SnapshotInfo Engine::snapshot_info(double t) const {
