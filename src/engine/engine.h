@@ -378,8 +378,6 @@ class Engine {
   }
   /// The fields a drift changes: the coordinates and the modules' fields_drifted().
   std::vector<particles::Field> drift_fields_;
-  /// The fields predict() changes, kept while a snapshot is written from the predicted particles.
-  particles::Particles snapshot_saved_;
   RunOptions options_;
   space::Space space_;
   std::vector<std::unique_ptr<PhysicsModule>> modules_;

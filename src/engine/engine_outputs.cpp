@@ -51,17 +51,19 @@ void Engine::predict_range(IntegerTime ti, particles::Particles& p, int s, std::
   const auto* begin = from.data<std::int64_t>(Field::ti_begin) + first;
   const auto* end = from.data<std::int64_t>(Field::ti_end) + first;
   const bool predict_u = store.has(Field::internal_energy) && from.has(Field::internal_energy_rate);
+  auto since_mid = [&](std::size_t i) {
+    return (double(ti - begin[i]) - 0.5 * double(end[i] - begin[i])) * timeline_.time_base();
+  };
+  if (predict_u && !synchronised) {
+    double* u = store.data<double>(Field::internal_energy);
+    const double* u_dt = from.data<double>(Field::internal_energy_rate) + first;
+    for (std::size_t i = 0; i < store.size(); ++i) u[i] = std::max(0.0, u[i] + u_dt[i] * since_mid(i));
+  }
   for (int d = 0; d < 3; ++d) {
     if (store.has(Field::velocities) && !synchronised) {
       double* v = store.data<double>(Field::velocities, d);
       const double* a = from.data<double>(Field::acceleration, d) + first;
-      double* u = predict_u && d == 0 ? store.data<double>(Field::internal_energy) : nullptr;
-      const double* u_dt = u ? from.data<double>(Field::internal_energy_rate) + first : nullptr;
-      for (std::size_t i = 0; i < store.size(); ++i) {
-        const double since_mid = (double(ti - begin[i]) - 0.5 * double(end[i] - begin[i])) * timeline_.time_base();
-        v[i] += a[i] * since_mid;
-        if (u) u[i] = std::max(0.0, u[i] + u_dt[i] * since_mid);
-      }
+      for (std::size_t i = 0; i < store.size(); ++i) v[i] += a[i] * since_mid(i);
     }
     if (periodic && d < scene_.dimension && store.has(Field::coordinates)) {
       double* x = store.data<double>(Field::coordinates, d);
@@ -208,47 +210,56 @@ void Engine::write_snapshot_to(IntegerTime ti, const std::filesystem::path& file
   const bool xdmf = scene_.params.get_bool("Snapshots", "xdmf");
   // Several ranks: this rank's particles (no proxies), written together in top-cell order, the
   // one-rank file (parallel_layout.h).
-  auto write = [&](const particles::Particles& p) {
-    if (comm_ == MPI_COMM_NULL) return io::write_snapshot(file, scene_, p, info, xdmf);
-    io::write_snapshot(file, scene_, local_particles(p), info, xdmf, snapshot_layout());
+  auto write = [&](const particles::Particles& p, const io::FieldSource& source) {
+    if (comm_ == MPI_COMM_NULL) return io::write_snapshot(file, scene_, p, info, xdmf, source);
+    io::write_snapshot(file, scene_, local_particles(p), info, xdmf, snapshot_layout(), source);
   };
   // snapshot_0000 holds the initial velocities exactly (taken before the first half kick).
-  if (as_is) {
-    write(particles_);
-  } else {
-    // The snapshot holds the particles predicted to ti. Rather than a copy of every field (as
-    // much memory again as the particles), the fields predict() changes are kept aside, the
-    // particles predicted in place, written, and given back their values bit for bit.
-    // predict() reads only fields it does not change (times, rates, accelerations) besides the
-    // velocities, which it reads for positions before it changes them.
-    constexpr Field kPredicted[] = {Field::coordinates, Field::velocities, Field::internal_energy};
-    for (int s = 0; s < particles::kSpeciesCount; ++s) {
-      const auto& from = particles_.species[s];
-      std::vector<Field> fields;
-      for (Field f : kPredicted)
-        if (from.has(f)) fields.push_back(f);
-      snapshot_saved_.species[s] = particles::ParticleStore(from.species(), fields);
-      snapshot_saved_.species[s].resize(from.size());
-      for (Field f : fields)
-        std::memcpy(snapshot_saved_.species[s].bytes(f).data(), from.bytes(f).data(), from.bytes(f).size());
+  if (as_is) return write(particles_, {});
+  // The snapshot holds the particles predicted to ti, a block of rows at a time as the writer
+  // asks for them (no copy of the particles, nor of the fields predict() changes). The
+  // writer's row r of species s is particle ranges[s]'s index: this rank's top cells in
+  // order, as local_particles() lays them out (one range on one rank).
+  struct Range {
+    std::size_t row, index, count;
+  };
+  std::array<std::vector<Range>, particles::kSpeciesCount> ranges;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    if (comm_ == MPI_COMM_NULL) {
+      ranges[s].push_back({0, 0, particles_.species[s].size()});
+      continue;
     }
-    auto restore = [&] {
-      for (int s = 0; s < particles::kSpeciesCount; ++s) {
-        auto& to = particles_.species[s];
-        const auto& saved = snapshot_saved_.species[s];
-        for (Field f : saved.fields()) std::memcpy(to.bytes(f).data(), saved.bytes(f).data(), saved.bytes(f).size());
-        snapshot_saved_.species[s] = particles::ParticleStore(saved.species(), {});
-      }
-    };
-    try {
-      predict(ti, particles_);
-      write(particles_);
-    } catch (...) {
-      restore();
-      throw;
+    std::size_t row = 0;
+    for (auto t : space_.top_cells()) {
+      const auto& c = space_.cells()[t];
+      if (!space_.is_local(t) || c.count[s] == 0) continue;
+      ranges[s].push_back({row, c.first[s], c.count[s]});
+      row += c.count[s];
     }
-    restore();
   }
+  particles::Particles piece;
+  const io::FieldSource predicted = [&](int s, Field f, std::size_t first, std::size_t rows, double* out) {
+    if (f != Field::coordinates && f != Field::velocities && f != Field::internal_energy) return false;
+    const auto& from = particles_.species[s];
+    const std::size_t comps = particles::info(f).components;
+    for (const Range& r : ranges[s]) {
+      const std::size_t a = std::max(first, r.row), b = std::min(first + rows, r.row + r.count);
+      if (a >= b) continue;
+      const std::size_t index = r.index + (a - r.row), n = b - a;
+      auto& store = piece.species[s];
+      if (store.size() != n || store.fields() != std::vector<Field>{f}) {
+        store = particles::ParticleStore(from.species(), {f});
+        store.resize(n);
+      }
+      for (std::size_t c = 0; c < comps; ++c)
+        std::memcpy(store.data<double>(f, int(c)), from.data<double>(f, int(c)) + index, n * sizeof(double));
+      predict_range(ti, piece, s, index);
+      for (std::size_t c = 0; c < comps; ++c)
+        std::memcpy(out + c * rows + (a - first), store.data<double>(f, int(c)), n * sizeof(double));
+    }
+    return true;
+  };
+  write(particles_, predicted);
 }
 
 void Engine::write_statistics(IntegerTime ti) {

@@ -444,14 +444,22 @@ void write_unit_attributes(H5Dataset& ds, const FieldInfo& fi, const scene::Unit
 /// Writes one field as an N x components row-major dataset (the store is component-major):
 /// this rank's rows as `plan` says.
 template <class T>
-H5Dataset write_field(H5Group& group, const ParticleStore& store, Field f, double scale,
-                      const SpeciesPlan& plan) {
+H5Dataset write_field(H5Group& group, int species, const ParticleStore& store, Field f, double scale,
+                      const SpeciesPlan& plan, const FieldSource& source) {
   const FieldInfo& fi = particles::info(f);
   const std::size_t comps = fi.components;
   H5Dataset ds = group.create_dataset<T>(fi.name, field_shape(plan.total, fi.components));
+  std::vector<T> given;
   write_planned<T>(ds, plan, comps, [&](std::size_t first, std::size_t rows, T* block, std::uint64_t) {
+    bool from_source = false;
+    if constexpr (std::is_same_v<T, double>) {
+      if (source) {
+        given.resize(rows * comps);
+        from_source = source(species, f, first, rows, given.data());
+      }
+    }
     for (std::size_t c = 0; c < comps; ++c) {
-      const T* src = store.data<T>(f, int(c)) + first;
+      const T* src = from_source ? given.data() + c * rows : store.data<T>(f, int(c)) + first;
       if constexpr (std::is_floating_point_v<T>) {
         if (scale != 1) {
           for (std::size_t r = 0; r < rows; ++r) block[r * comps + c] = static_cast<T>(src[r] * scale);
@@ -468,7 +476,7 @@ H5Dataset write_field(H5Group& group, const ParticleStore& store, Field f, doubl
 /// unit attributes; SmoothingLength times `support_over_h` when > 0. Returns its XDMF grid.
 XdmfGrid write_species(H5File& f, int species, const ParticleStore& store, const std::vector<Field>& fields,
                        const SpeciesPlan& plan, double support_over_h, const scene::UnitSystem* units,
-                       const scene::UnitSystem* internal = nullptr) {
+                       const scene::UnitSystem* internal = nullptr, const FieldSource& source = {}) {
   XdmfGrid grid{group_name(species), std::size_t(plan.total), {}, {}};
   H5Group g = f.create_group(grid.group);
   for (Field field : fields) {
@@ -476,7 +484,7 @@ XdmfGrid write_species(H5File& f, int species, const ParticleStore& store, const
     double scale = units && internal ? unit_scale(*internal, *units, fi.units) : 1.0;
     if (field == Field::smoothing_length && support_over_h > 0) scale *= support_over_h;
     H5Dataset ds = visit_type(
-        fi.type, [&](auto tag) { return write_field<decltype(tag)>(g, store, field, scale, plan); });
+        fi.type, [&](auto tag) { return write_field<decltype(tag)>(g, species, store, field, scale, plan, source); });
     if (units) write_unit_attributes(ds, fi, *units);
   }
   return grid;
@@ -522,12 +530,13 @@ std::vector<Field> ic_fields(const ParticleStore& store) {
 }  // namespace
 
 void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene, const Particles& particles,
-                    const SnapshotInfo& info, bool xdmf) {
-  write_snapshot(file, scene, particles, info, xdmf, whole_layout(particles));
+                    const SnapshotInfo& info, bool xdmf, const FieldSource& source) {
+  write_snapshot(file, scene, particles, info, xdmf, whole_layout(particles), source);
 }
 
 void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene, const Particles& particles,
-                    const SnapshotInfo& info_given, bool xdmf, const SnapshotLayout& layout) {
+                    const SnapshotInfo& info_given, bool xdmf, const SnapshotLayout& layout,
+                    const FieldSource& source) {
   // One rank writes as one process does, with HDF5's default driver: the same bytes.
   const MPI_Comm comm = ranks_in(layout.comm) > 1 ? layout.comm : MPI_COMM_NULL;
   const WritePlan plan = plan_of(layout, particles, comm);
@@ -578,7 +587,7 @@ void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene
       const ParticleStore& store = particles.species[s];
       if (plan[s].total == 0) continue;
       grids.push_back(write_species(f, s, store, info.all_fields ? store.fields() : snapshot_fields(store),
-                                    plan[s], support, &out, &scene.units));
+                                    plan[s], support, &out, &scene.units, source));
       grid_plans.push_back(&plan[s]);
     }
     if (xdmf) write_topology(f, grids, grid_plans);

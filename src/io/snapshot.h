@@ -11,6 +11,7 @@
 #include <array>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <string>
 
 #include "io/parallel_layout.h"
@@ -34,10 +35,20 @@ struct SnapshotInfo {
   bool all_fields = false;
 };
 
+/// Values of a double field written instead of the store's, block by block (the engine's
+/// particles predicted to the output time, computed a block at a time rather than for a copy of
+/// the particles): fills `out` with rows [first, first + rows) of the field of `species`,
+/// component-major (component c at out + c rows), and returns true; false: the store's values
+/// are written.
+using FieldSource =
+    std::function<bool(int species, particles::Field field, std::size_t first, std::size_t rows, double* out)>;
+
 /// Writes a snapshot atomically; with `xdmf`, also its vertex lists (/XdmfTopology), its .xmf
-/// sidecar and, for a file named BASE_NNNN.hdf5, the run's time series BASEs.xmf.
+/// sidecar and, for a file named BASE_NNNN.hdf5, the run's time series BASEs.xmf. `source`, if
+/// set, gives the values of the double fields it accepts.
 void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene,
-                    const particles::Particles& particles, const SnapshotInfo& info, bool xdmf);
+                    const particles::Particles& particles, const SnapshotInfo& info, bool xdmf,
+                    const FieldSource& source = {});
 
 /// The same file written by the ranks of `layout.comm` together, each passing its own particles
 /// and where they go (layout_by_top_cell): the datasets are created with the layout's totals
@@ -50,7 +61,7 @@ void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene
 /// do not match) throws std::invalid_argument on every rank before the file is created.
 void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene,
                     const particles::Particles& particles, const SnapshotInfo& info, bool xdmf,
-                    const SnapshotLayout& layout);
+                    const SnapshotLayout& layout, const FieldSource& source = {});
 
 /// What an IC file's SmoothingLength holds, and how the reader told.
 enum class SmoothingLengthConvention {

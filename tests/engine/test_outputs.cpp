@@ -1,7 +1,9 @@
 // Writing outputs changes nothing: a snapshot is written from the particles predicted to its
-// time in place (the fields prediction changes are kept aside and given back), so a run that
-// writes a snapshot every few steps ends where a run that writes none does, to the roundings of
-// the drifts a snapshot splits (a snapshot that left its predicted values behind: 4e-2).
+// time block by block as the writer asks for its rows (the particles themselves are not
+// touched), so a run that writes a snapshot every few steps ends where a run that writes none
+// does, to the roundings of the drifts a snapshot splits (a snapshot that left its predicted
+// values behind: 4e-2). And what a snapshot holds inside a step is the particles predicted to its
+// time: the same bits as Engine::values_at_time, which predicts a whole copy.
 #include <boost/test/unit_test.hpp>
 
 #include <cmath>
@@ -9,6 +11,7 @@
 
 #include "engine/engine.h"
 #include "ics/initial_conditions.h"
+#include "io/hdf5_file.h"
 #include "support/test_support.h"
 
 using namespace banyan;
@@ -65,4 +68,47 @@ BOOST_AUTO_TEST_CASE(snapshots_inside_steps_leave_the_run_unchanged_to_roundings
   }
   BOOST_TEST_MESSAGE("largest difference " << worst << " of the field's scale, in " << worst_field);
   BOOST_TEST(worst < 1e-12);
+}
+
+BOOST_AUTO_TEST_CASE(a_snapshot_inside_a_step_holds_the_predicted_particles_bit_for_bit) {
+  // 42^3 = 74 088 particles: more than the writer's 65 536 rows a write, so the prediction runs
+  // over two blocks, the second starting inside the store.
+  auto scene = scene::Scene::load(testing::source_path("inputs/sedov_3d.yml").string(),
+                                  {"InitialConditions:n:42", "TimeIntegration:time_end:0.01",
+                                   "Scheduler:deterministic:true", "Restarts:enable:false",
+                                   "Snapshots:delta_time:1e300", "Snapshots:units:internal"});
+  auto particles = ics::load_initial_conditions(scene);
+  engine::RunOptions opt;
+  opt.output_dir = testing::scratch_dir("outputs_predicted");
+  opt.quiet = true;
+  opt.threads = 2;
+  engine::Engine e(std::move(scene), std::move(particles), opt);
+  e.begin();
+  // Step until some particles are inside their steps (the blast's centre takes shorter ones).
+  for (int k = 0; k < 40 && (e.synchronised() || e.step() == 0); ++k) e.advance();
+  BOOST_REQUIRE(!e.synchronised());
+  const auto file = opt.output_dir / "inside_a_step.hdf5";
+  e.write_snapshot_file(file);
+  const auto h5 = io::H5File::open(file);
+  const std::size_t n = e.particles().gas().size();
+  BOOST_REQUIRE(n > 65536);
+  for (Field f : {Field::coordinates, Field::velocities, Field::internal_energy}) {
+    const int comps = particles::info(f).components;
+    std::vector<double> rows(n * std::size_t(comps));
+    h5.open_dataset("PartType0/" + std::string(particles::info(f).name)).read_rows(0, n, rows.data());
+    const std::vector<double> expected = e.values_at_time(0, f);  // component-major
+    const double* stored = e.particles().gas().data<double>(f);   // mid-step values, not predicted
+    std::size_t differ = 0, moved = 0;
+    for (std::size_t i = 0; i < n; ++i)
+      for (int c = 0; c < comps; ++c) {
+        const double x = rows[i * std::size_t(comps) + std::size_t(c)];
+        differ += x != expected[std::size_t(c) * n + i];
+        moved += x != stored[std::size_t(c) * n + i];
+      }
+    BOOST_TEST_MESSAGE(particles::info(f).name << ": " << moved << " of " << n * comps << " values predicted");
+    BOOST_TEST(differ == 0u, particles::info(f).name << ": " << differ << " values differ from the prediction");
+    // The positions were drifted to this time before the write (nothing left to predict); the
+    // velocities and energies of particles inside their steps move from their mid-step values.
+    if (f != Field::coordinates) BOOST_TEST(moved > 0u);
+  }
 }
