@@ -359,7 +359,7 @@ int GravityTree::dimensions(const Cell& cell) {
 
 void GravityTree::build_leaf(std::size_t c, int dim) {
   build_sub_tree(cell_nodes_[c].first, cell_nodes_[c].count, dim, c);
-  cell_multipole(c) = sub_[c].multipoles[0];
+  // (build_sub_tree wrote node 0's multipole, the leaf's, into the cell's slot.)
   cell_nodes_[c] = sub_[c].nodes[0];
 }
 
@@ -507,10 +507,12 @@ void GravityTree::build_sub_tree(std::uint32_t first, std::uint32_t n, int dim, 
 
   // Multipoles bottom-up (children follow their parents): P2M on sub-tree leaves, M2M above,
   // with the exact r_max from the particles.
-  st.multipoles.resize(st.nodes.size());
+  // Node 0 is the leaf itself: its multipole goes to the cell's slot (multipole_of), the others
+  // to st.multipoles[k - 1].
+  st.multipoles.resize(st.nodes.size() - 1);
   for (std::size_t k = st.nodes.size(); k-- > 0;) {
     TreeNode& nd = st.nodes[k];
-    Multipole& mp = st.multipoles[k];
+    Multipole& mp = k == 0 ? cell_multipole(c) : st.multipoles[k - 1];
     nd.lo = {kInf, kInf, kInf};
     nd.hi = {-kInf, -kInf, -kInf};
     if (nd.child_count == 0) {
@@ -526,7 +528,7 @@ void GravityTree::build_sub_tree(std::uint32_t first, std::uint32_t n, int dim, 
       std::array<const Multipole*, 8> kids{};
       for (int j = 0; j < nd.child_count; ++j) {
         const TreeNode& ch = st.nodes[nd.child_first + j];
-        kids[j] = &st.multipoles[nd.child_first + j];
+        kids[j] = &st.multipoles[std::size_t(nd.child_first + j - 1)];
         nd.softening_max = std::max(nd.softening_max, ch.softening_max);
         for (int d = 0; d < 3; ++d)
           nd.lo[d] = std::min(nd.lo[d], ch.lo[d]), nd.hi[d] = std::max(nd.hi[d], ch.hi[d]);
@@ -769,7 +771,7 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
       Images im = Images::one_image;
       if (periodic && (im = images(nd, tg, shift)) == Images::beyond_cut) continue;
       if (im == Images::one_image && accept(nd, tg, shift)) {
-        s.own.push_back(&sub.multipoles[r.sub]);
+        s.own.push_back(&multipole_of(r));
         if (periodic) s.own_shift.push_back(shift);
       } else if (nd.child_count == 0) {
         if (im == Images::one_image)

@@ -299,7 +299,7 @@ class GravityTree {
  private:
   struct SubTree {
     std::vector<TreeNode> nodes;  ///< node 0: the whole leaf; children consecutive
-    std::vector<Multipole> multipoles;
+    std::vector<Multipole> multipoles;  ///< of nodes 1, 2, ... (node 0's is the leaf cell's)
   };
   /// A node of the walk: a space cell (sub < 0) or node `sub` of space leaf `cell`'s sub-tree.
   struct Ref {
@@ -354,7 +354,7 @@ class GravityTree {
 
   const TreeNode& node_of(Ref r) const { return r.sub < 0 ? cell_nodes_[r.cell] : sub_[r.cell].nodes[r.sub]; }
   const Multipole& multipole_of(Ref r) const {
-    return r.sub < 0 ? cell_multipole(std::size_t(r.cell)) : sub_[r.cell].multipoles[r.sub];
+    return r.sub <= 0 ? cell_multipole(std::size_t(r.cell)) : sub_[r.cell].multipoles[std::size_t(r.sub - 1)];
   }
   /// The multipole of the cell at index c of the per-cell arrays (an empty cell: a zero one).
   const Multipole& cell_multipole(std::size_t c) const {
