@@ -52,18 +52,23 @@ void gather(std::byte* dst, const std::byte* src, std::span<const std::size_t> o
 
 void ParticleStore::permute(std::span<const std::size_t> order) {
   assert(order.size() == size_);
-  // One scratch buffer of the largest field serves every field (gather into it, copy back): a
-  // fresh zeroed buffer per field made the page faults of touching new memory most of a rebuild.
+  if (size_ == 0) return;
+  // One scratch buffer of the largest component serves every field, one component at a time
+  // (gather into it, copy back): a fresh zeroed buffer per field made the page faults of touching
+  // new memory most of a rebuild, and a whole field's buffer (3 doubles a particle) was the peak of
+  // a gravity-only run's memory.
   std::size_t largest = 0;
-  for (Field f : fields_) largest = std::max(largest, storage_[static_cast<std::size_t>(f)].size());
+  for (Field f : fields_) largest = std::max(largest, size_ * size_of(info(f).type));
   AlignedVector<std::byte> scratch(largest);
   for (Field f : fields_) {
     const auto& fi = info(f);
     const std::size_t elem = size_of(fi.type);
     auto& buf = storage_[static_cast<std::size_t>(f)];
-    for (int c = 0; c < fi.components; ++c)
-      gather(scratch.data() + c * size_ * elem, buf.data() + c * size_ * elem, order, elem);
-    if (!buf.empty()) std::memcpy(buf.data(), scratch.data(), buf.size());
+    for (int c = 0; c < fi.components; ++c) {
+      std::byte* component = buf.data() + c * size_ * elem;
+      gather(scratch.data(), component, order, elem);
+      std::memcpy(component, scratch.data(), size_ * elem);
+    }
   }
 }
 
