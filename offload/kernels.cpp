@@ -162,19 +162,23 @@ template <int P>
 void m2p_loop(const M2PBatch& b) {
   using O = ScalarOps<double>;
   const double *tx = b.tx, *ty = b.ty, *tz = b.tz;
-  const gravity::Multipole* mp = b.multipoles;
+  constexpr std::size_t S = std::size_t(m2p_record_size(P));
+  const double* mp = b.multipoles;
   const std::uint32_t *group = b.target_group, *first = b.multipole_first, *count = b.multipole_count;
   double *ax = b.ax, *ay = b.ay, *az = b.az, *pot = b.pot;
   const std::size_t nt = b.n_targets, nm = b.n_multipoles, ng = b.n_groups;
   const Launch l = launch(kM2P, nt);
-#pragma omp target teams distribute parallel for if(target : l.dev) device(l.dn) if(parallel : l.dev) map(to : tx[0:nt], ty[0:nt], tz[0:nt], group[0:nt], mp[0:nm], \
+#pragma omp target teams distribute parallel for if(target : l.dev) device(l.dn) if(parallel : l.dev) map(to : tx[0:nt], ty[0:nt], tz[0:nt], group[0:nt], mp[0:nm * S], \
                                                           first[0:ng], count[0:ng])                            \
     map(tofrom : ax[0:nt], ay[0:nt], az[0:nt], pot[0:nt])
   for (std::size_t t = 0; t < nt; ++t) {
     double x = 0, y = 0, z = 0, p = 0;
     const std::uint32_t g = group[t];
-    for (std::uint32_t k = first[g]; k < first[g] + count[g]; ++k)
-      gravity::m2p<O, P>(mp[k], tx[t] - mp[k].com[0], ty[t] - mp[k].com[1], tz[t] - mp[k].com[2], x, y, z, p);
+    for (std::uint32_t k = first[g]; k < first[g] + count[g]; ++k) {
+      const double* r = mp + k * S;
+      gravity::m2p<O, P>(gravity::PackedView{r[0], r + 4, nullptr, nullptr}, tx[t] - r[1], ty[t] - r[2], tz[t] - r[3], x,
+                         y, z, p);
+    }
     ax[t] += x, ay[t] += y, az[t] += z, pot[t] += p;
   }
 }

@@ -79,14 +79,18 @@ struct P2PBatch {
 void gravity_p2p(const P2PBatch<double>& b);
 void gravity_p2p(const P2PBatch<float>& b);
 
+/// Doubles of one multipole's record in M2PBatch::multipoles for order p: mass, centre, the
+/// traceless moments of ranks 0..p (gravity::Multipole::traceless's layout).
+constexpr int m2p_record_size(int order) { return 4 + gravity::moment_count(order); }
+
 /// Gravity M2P of a batch (open boxes, double): target t of group target_group[t] takes the
-/// multipoles multipole_first[g] .. + multipole_count[g] - 1 of `multipoles` (order `order`,
-/// gravity::m2p). Accumulates (+=).
+/// multipoles multipole_first[g] .. + multipole_count[g] - 1 of `multipoles` (records of
+/// m2p_record_size(order) doubles, order `order`, gravity::m2p). Accumulates (+=).
 struct M2PBatch {
   const double *tx, *ty, *tz;
   std::size_t n_targets;
   const std::uint32_t* target_group;
-  const gravity::Multipole* multipoles;
+  const double* multipoles;
   std::size_t n_multipoles;
   const std::uint32_t *multipole_first, *multipole_count;
   std::size_t n_groups;

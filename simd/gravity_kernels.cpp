@@ -98,12 +98,14 @@ HWY_FLATTEN void m2p_loop(const M2PBatch<T>& b) {
   const std::size_t N = hn::Lanes(d);
   const auto inv_2rs = hn::Set(d, static_cast<T>(b.inv_2rs));
   for (std::size_t k = 0; k < b.n_multipoles; ++k) {
-    const gravity::Multipole& mp = *b.multipoles[k];
+    const double* packed = b.multipoles[k];
+    const gravity::PackedView mp = gravity::packed_view(packed, P);
+    const double* com = packed + gravity::PackedMultipole::com;
     // The expansion centre (at its image) relative to the targets' origin, rounded once to T.
     const std::array<double, 3> shift = b.shifts ? b.shifts[k] : std::array<double, 3>{0, 0, 0};
-    const auto cx = hn::Set(d, static_cast<T>(mp.com[0] + shift[0] - b.origin[0]));
-    const auto cy = hn::Set(d, static_cast<T>(mp.com[1] + shift[1] - b.origin[1]));
-    const auto cz = hn::Set(d, static_cast<T>(mp.com[2] + shift[2] - b.origin[2]));
+    const auto cx = hn::Set(d, static_cast<T>(com[0] + shift[0] - b.origin[0]));
+    const auto cy = hn::Set(d, static_cast<T>(com[1] + shift[1] - b.origin[1]));
+    const auto cz = hn::Set(d, static_cast<T>(com[2] + shift[2] - b.origin[2]));
     for (std::size_t t = 0; t < b.n_targets; t += N) {
       auto ax = hn::Load(d, b.ax + t), ay = hn::Load(d, b.ay + t), az = hn::Load(d, b.az + t),
            pot = hn::Load(d, b.pot + t);

@@ -72,7 +72,7 @@ struct M2PBatch {
   const T *tx, *ty, *tz;
   std::size_t n_targets;  ///< any count; arrays readable (and writable) up to a multiple of padding():
                           ///< the lanes beyond n_targets in the last vector are computed and ignored
-  const gravity::Multipole* const* multipoles;
+  const double* const* multipoles;  ///< packed for `order` (gravity::PackedMultipole)
   std::size_t n_multipoles;
   int order;
   double origin[3];

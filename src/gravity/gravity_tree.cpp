@@ -202,6 +202,11 @@ void GravityTree::on_rebuild(const space::Space& space) {
   const auto& cells = space.cells();
   cell_count_ = cells.size();
   rebuild_count_ = space.rebuild_count();
+  // Fresh sub-trees: the builds between rebuilds reuse each leaf's vectors, but after a rebuild
+  // the cells are new, and kept capacities grew with every rebuild (the Plummer sphere's
+  // sub-tree multipoles reached twice what its trees hold). Freed first, so that the old trees
+  // and the new per-cell arrays are never held together (that was a gravity run's peak).
+  sub_.clear();
   cell_offset_.assign(cells.size(), 0);
   // Depth-first order: every cell's particles are one range of the buffer.
   std::uint32_t offset = 0;
@@ -238,15 +243,9 @@ void GravityTree::on_rebuild(const space::Space& space) {
   for (std::size_t c = 0; c < cells.size(); ++c)
     if (cells[c].size()) multipole_slot_[c] = slots++;
   local_multipoles_ = std::size_t(slots);
-  multipoles_.assign(local_multipoles_, Multipole{});
-  if (multipoles_.capacity() > 2 * local_multipoles_) multipoles_.shrink_to_fit();
-  empty_multipole_ = Multipole{};
-  empty_multipole_.order = settings_.order;
+  multipoles_.reset(settings_.order, local_multipoles_);
+  empty_multipole_.assign(std::size_t(PackedMultipole::size(settings_.order)), 0.0);
   cell_nodes_.assign(cells.size(), TreeNode{});
-  // Fresh sub-trees: the builds between rebuilds reuse each leaf's vectors, but after a rebuild
-  // the cells are new, and kept capacities grew with every rebuild (the Plummer sphere's
-  // sub-tree multipoles reached twice what its trees hold).
-  sub_.clear();
   sub_.resize(cells.size());
   foreign_.clear();
   foreign_children_.clear();
@@ -366,13 +365,15 @@ void GravityTree::build_leaf(std::size_t c, int dim) {
 void GravityTree::combine_children(std::size_t c, std::span<const std::int32_t> kids, double width) {
   // M2M from the non-empty children; the bounding box is theirs; r_max exactly from the
   // particles (M2M's r_max is only an upper bound, and the opening criteria want it tight).
+  std::array<Multipole, space::kMaxChildren> loaded;
   std::array<const Multipole*, space::kMaxChildren> mps{};
   TreeNode& out = cell_nodes_[c];
   out.lo = {kInf, kInf, kInf};
   out.hi = {-kInf, -kInf, -kInf};
   for (std::size_t j = 0; j < kids.size(); ++j) {
     const auto k = std::size_t(kids[j]);
-    mps[j] = &cell_multipole(k);
+    loaded[j] = unpack(cell_multipole(k), settings_.order);
+    mps[j] = &loaded[j];
     out.softening_max = std::max(out.softening_max, cell_nodes_[k].softening_max);
     for (int d = 0; d < 3; ++d) {
       out.lo[d] = std::min(out.lo[d], cell_nodes_[k].lo[d]);
@@ -386,7 +387,7 @@ void GravityTree::combine_children(std::size_t c, std::span<const std::int32_t> 
     r2 = std::max(r2, dx * dx + dy * dy + dz * dz);
   }
   mp.r_max = std::sqrt(r2);
-  cell_multipole(c) = mp;
+  store_cell_multipole(c, mp);
   finish_node(out, mp, width);
 }
 
@@ -507,12 +508,13 @@ void GravityTree::build_sub_tree(std::uint32_t first, std::uint32_t n, int dim, 
 
   // Multipoles bottom-up (children follow their parents): P2M on sub-tree leaves, M2M above,
   // with the exact r_max from the particles.
-  // Node 0 is the leaf itself: its multipole goes to the cell's slot (multipole_of), the others
-  // to st.multipoles[k - 1].
-  st.multipoles.resize(st.nodes.size() - 1);
+  // Computed in full form, then packed: node 0 is the leaf itself, its multipole goes to the
+  // cell's slot (multipole_of), the others to st.multipoles[k - 1].
+  thread_local std::vector<Multipole> full;
+  full.resize(st.nodes.size());
   for (std::size_t k = st.nodes.size(); k-- > 0;) {
     TreeNode& nd = st.nodes[k];
-    Multipole& mp = k == 0 ? cell_multipole(c) : st.multipoles[k - 1];
+    Multipole& mp = full[k];
     nd.lo = {kInf, kInf, kInf};
     nd.hi = {-kInf, -kInf, -kInf};
     if (nd.child_count == 0) {
@@ -528,7 +530,7 @@ void GravityTree::build_sub_tree(std::uint32_t first, std::uint32_t n, int dim, 
       std::array<const Multipole*, 8> kids{};
       for (int j = 0; j < nd.child_count; ++j) {
         const TreeNode& ch = st.nodes[nd.child_first + j];
-        kids[j] = &st.multipoles[std::size_t(nd.child_first + j - 1)];
+        kids[j] = &full[std::size_t(nd.child_first + j)];
         nd.softening_max = std::max(nd.softening_max, ch.softening_max);
         for (int d = 0; d < 3; ++d)
           nd.lo[d] = std::min(nd.lo[d], ch.lo[d]), nd.hi[d] = std::max(nd.hi[d], ch.hi[d]);
@@ -543,6 +545,9 @@ void GravityTree::build_sub_tree(std::uint32_t first, std::uint32_t n, int dim, 
     }
     finish_node(nd, mp, 2 * s.boxes[k].half);
   }
+  store_cell_multipole(c, full[0]);
+  st.multipoles.reset(settings_.order, st.nodes.size() - 1);
+  for (std::size_t k = 1; k < st.nodes.size(); ++k) st.multipoles.store(k - 1, full[k]);
 }
 
 bool GravityTree::accept(const TreeNode& node, const Target& t, const std::array<double, 3>& shift) const {
@@ -708,7 +713,7 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
     Images im = Images::one_image;
     if (periodic && (im = images(cell_nodes_[r.cell], tl, shift)) == Images::beyond_cut) continue;
     if (im == Images::one_image && accept(cell_nodes_[r.cell], tl, shift)) {
-      s.shared.push_back(&cell_multipole(std::size_t(r.cell)));
+      s.shared.push_back(cell_multipole(std::size_t(r.cell)));
       if (periodic) s.shared_shift.push_back(shift);
     } else if (std::size_t(r.cell) >= cell_count_) {  // a foreign top cell's node
       const ForeignCell& f = foreign_[std::size_t(r.cell) - cell_count_];
@@ -771,7 +776,7 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
       Images im = Images::one_image;
       if (periodic && (im = images(nd, tg, shift)) == Images::beyond_cut) continue;
       if (im == Images::one_image && accept(nd, tg, shift)) {
-        s.own.push_back(&multipole_of(r));
+        s.own.push_back(multipole_of(r));
         if (periodic) s.own_shift.push_back(shift);
       } else if (nd.child_count == 0) {
         if (im == Images::one_image)
@@ -807,7 +812,7 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
     const Sources src{s.sx.data(), s.sy.data(), s.sz.data(), s.sm.data(), ns, adaptive ? s.sh.data() : nullptr};
     const std::uint64_t nt = s.slot.size();
     if (batched) {
-      s.batch.add_group(s, src);
+      s.batch.add_group(s, src, settings_.order);
     } else {
       run_interactions(s, src, settings_, settings_.order, len, phi_self, inv_2rs);
       if (periodic) {

@@ -91,6 +91,7 @@
 #include "base/aligned.h"
 #include "gravity/mesh.h"
 #include "gravity/multipole.h"
+#include "gravity/multipole_pool.h"
 #include "gravity/softening.h"
 #include "particles/particle_store.h"
 #include "scene/scene.h"
@@ -287,7 +288,7 @@ class GravityTree {
   const PeriodicMesh* mesh() const { return mesh_.get(); }
 
   /// Multipole of space cell c (after build()).
-  const Multipole& multipole(space::CellIndex c) const { return cell_multipole(std::size_t(c)); }
+  Multipole multipole(space::CellIndex c) const { return unpack(cell_multipole(std::size_t(c)), settings_.order); }
   /// Geometry of space cell c (after build()).
   const TreeNode& node(space::CellIndex c) const { return cell_nodes_[c]; }
   /// Number of sub-tree nodes of space leaf c (1: the leaf was not split).
@@ -299,7 +300,7 @@ class GravityTree {
  private:
   struct SubTree {
     std::vector<TreeNode> nodes;  ///< node 0: the whole leaf; children consecutive
-    std::vector<Multipole> multipoles;  ///< of nodes 1, 2, ... (node 0's is the leaf cell's)
+    MultipolePool multipoles;  ///< of nodes 1, 2, ... (node 0's is the leaf cell's)
   };
   /// A node of the walk: a space cell (sub < 0) or node `sub` of space leaf `cell`'s sub-tree.
   struct Ref {
@@ -353,15 +354,16 @@ class GravityTree {
   Images images(const TreeNode& node, const Target& target, std::array<double, 3>& shift) const;
 
   const TreeNode& node_of(Ref r) const { return r.sub < 0 ? cell_nodes_[r.cell] : sub_[r.cell].nodes[r.sub]; }
-  const Multipole& multipole_of(Ref r) const {
-    return r.sub <= 0 ? cell_multipole(std::size_t(r.cell)) : sub_[r.cell].multipoles[std::size_t(r.sub - 1)];
+  /// The packed multipole of a node (PackedMultipole).
+  const double* multipole_of(Ref r) const {
+    return r.sub <= 0 ? cell_multipole(std::size_t(r.cell)) : sub_[r.cell].multipoles.at(std::size_t(r.sub - 1));
   }
-  /// The multipole of the cell at index c of the per-cell arrays (an empty cell: a zero one).
-  const Multipole& cell_multipole(std::size_t c) const {
+  /// The packed multipole of the cell at index c of the per-cell arrays (an empty cell: a zero one).
+  const double* cell_multipole(std::size_t c) const {
     const std::int32_t s = multipole_slot_[c];
-    return s < 0 ? empty_multipole_ : multipoles_[std::size_t(s)];
+    return s < 0 ? empty_multipole_.data() : multipoles_.at(std::size_t(s));
   }
-  Multipole& cell_multipole(std::size_t c) { return multipoles_[std::size_t(multipole_slot_[c])]; }
+  void store_cell_multipole(std::size_t c, const Multipole& mp) { multipoles_.store(std::size_t(multipole_slot_[c]), mp); }
   /// Where a walk's results go: added to the store's particles, or (seed) their G |a| kept as
   /// the previous acceleration.
   enum class WalkOutput { particles, seed };
@@ -402,14 +404,14 @@ class GravityTree {
     double a_old;
   };
   std::vector<Origin> origin_;
-  // Per space cell. A multipole (~1 kB) is stored for the non-empty cells only: a top grid laid
+  // Per space cell. A multipole (0.5 kB at order 2) is stored for the non-empty cells only: a top grid laid
   // over a centrally concentrated scene (the Plummer sphere) is mostly empty cells, whose
   // multipoles were most of the tree's memory. Slots are fixed by on_rebuild (the builds of
   // the top cells run concurrently and each writes its own cells' slots).
   std::vector<std::int32_t> multipole_slot_;  ///< index into multipoles_, -1: an empty cell
-  std::vector<Multipole> multipoles_;
+  MultipolePool multipoles_;
   std::size_t local_multipoles_ = 0;          ///< slots of this rank's cells (foreign nodes follow)
-  Multipole empty_multipole_;                 ///< what an empty cell reads: zero mass, the run's order
+  std::vector<double> empty_multipole_;       ///< what an empty cell reads: a zero packed multipole
   std::vector<TreeNode> cell_nodes_;
   std::vector<SubTree> sub_;  ///< leaves only
   // Top cells.

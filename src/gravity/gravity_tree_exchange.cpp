@@ -45,7 +45,7 @@ bool GravityTree::pack_summary(CellIndex top, std::vector<std::byte>& out) const
   put_bytes(out, cell_nodes_[std::size_t(root)]);
   // Of the multipole what a walk reads of a cell it accepts (M2P: mass, centre, the traceless
   // moments to order p + 1; the node holds the rest): a fifth of the whole at order 2.
-  const Multipole& mp = cell_multipole(std::size_t(root));
+  const Multipole mp = multipole(root);
   put_bytes(out, std::int32_t(mp.order));
   put_bytes(out, mp.mass);
   put_bytes(out, mp.com);
@@ -172,8 +172,8 @@ void GravityTree::build_foreign(CellIndex top) {
   // The owner built the same cell from the same particles: its summary must be these bits.
   const TreeNode& a = cell_nodes_[std::size_t(root)];
   const TreeNode& b = cell_nodes_[std::size_t(top_summary_[std::size_t(top)])];
-  const Multipole& ma = cell_multipole(std::size_t(root));
-  const Multipole& mb = cell_multipole(std::size_t(top_summary_[std::size_t(top)]));
+  const Multipole ma = multipole(root);
+  const Multipole mb = multipole(top_summary_[std::size_t(top)]);
   if (a.lo != b.lo || a.hi != b.hi || a.r_max != b.r_max || ma.com != mb.com || ma.mass != mb.mass ||
       ma.traceless != mb.traceless)
     throw std::logic_error("gravity tree: foreign top cell " + std::to_string(top) +

@@ -70,15 +70,17 @@ void apply(Interactions& b, const Sources& src, SofteningLength len, double phi_
     const auto& list = l == 0 ? b.shared : b.own;
     const auto& shifts = l == 0 ? b.shared_shift : b.own_shift;
     for (std::size_t k = 0; k < list.size(); ++k) {
-      const Multipole* mp = list[k];
-      double cx = mp->com[0], cy = mp->com[1], cz = mp->com[2];
+      const double* packed = list[k];
+      const PackedView mp = packed_view(packed, P);
+      double cx = packed[PackedMultipole::com], cy = packed[PackedMultipole::com + 1],
+             cz = packed[PackedMultipole::com + 2];
       if (!shifts.empty()) cx += shifts[k][0], cy += shifts[k][1], cz += shifts[k][2];
       for (std::size_t t = 0; t < nt; ++t) {
         if (inv_2rs > 0)
-          m2p_short<O, P>(*mp, b.tx[t] - cx, b.ty[t] - cy, b.tz[t] - cz, inv_2rs, b.ax[t], b.ay[t], b.az[t],
+          m2p_short<O, P>(mp, b.tx[t] - cx, b.ty[t] - cy, b.tz[t] - cz, inv_2rs, b.ax[t], b.ay[t], b.az[t],
                           b.pot[t]);
         else
-          m2p<O, P>(*mp, b.tx[t] - cx, b.ty[t] - cy, b.tz[t] - cz, b.ax[t], b.ay[t], b.az[t], b.pot[t]);
+          m2p<O, P>(mp, b.tx[t] - cx, b.ty[t] - cy, b.tz[t] - cz, b.ax[t], b.ay[t], b.az[t], b.pot[t]);
       }
     }
   }
@@ -100,11 +102,12 @@ void m2p_float(Interactions& b, const Interactions::Packed<float>& p, int order,
   // within 1e4 L_m, moments of order (size / L_m)^k <= 1, and r^-(p+2) >= 1e-24.
   double M = 0, size = 0, far = 0;
   for (std::size_t k = 0; k < b.all.size(); ++k) {
-    const Multipole& mp = *b.all[k];
-    M = std::max(M, std::fabs(mp.mass)), size = std::max(size, mp.r_max);
+    const double* mp = b.all[k];
+    const double* com = mp + PackedMultipole::com;
+    M = std::max(M, std::fabs(mp[PackedMultipole::mass])), size = std::max(size, mp[PackedMultipole::r_max]);
     const std::array<double, 3> shift = b.all_shift.empty() ? std::array<double, 3>{0, 0, 0} : b.all_shift[k];
-    far = std::max({far, std::fabs(mp.com[0] + shift[0] - ox), std::fabs(mp.com[1] + shift[1] - oy),
-                    std::fabs(mp.com[2] + shift[2] - oz)});
+    far = std::max({far, std::fabs(com[0] + shift[0] - ox), std::fabs(com[1] + shift[1] - oy),
+                    std::fabs(com[2] + shift[2] - oz)});
   }
   if (!(M > 0)) M = 1;
   double Lm = std::max({extent, size, 1e-4 * far});
@@ -113,16 +116,17 @@ void m2p_float(Interactions& b, const Interactions::Packed<float>& p, int order,
   const std::size_t n_moments = std::size_t(moment_count(order)), stride = 4 + n_moments;
   b.compact_moments.resize(nm * stride);
   for (std::size_t k = 0; k < nm; ++k) {
-    const Multipole& from = *b.all[k];
+    const double* from = b.all[k];
+    const double *com = from + PackedMultipole::com, *traceless = from + PackedMultipole::traceless;
     float* to = b.compact_moments.data() + k * stride;
-    to[0] = float(from.mass * M_inv);
+    to[0] = float(from[PackedMultipole::mass] * M_inv);
     const std::array<double, 3> shift = b.all_shift.empty() ? std::array<double, 3>{0, 0, 0} : b.all_shift[k];
-    to[1] = float((from.com[0] + shift[0] - ox) * Lm_inv);
-    to[2] = float((from.com[1] + shift[1] - oy) * Lm_inv);
-    to[3] = float((from.com[2] + shift[2] - oz) * Lm_inv);
+    to[1] = float((com[0] + shift[0] - ox) * Lm_inv);
+    to[2] = float((com[1] + shift[1] - oy) * Lm_inv);
+    to[3] = float((com[2] + shift[2] - oz) * Lm_inv);
     double f = M_inv;  // 1 / (M_m L_m^rank)
     for (int rank = 0; rank <= order; ++rank, f *= Lm_inv)
-      for (int c = moment_count(rank - 1); c < moment_count(rank); ++c) to[4 + c] = float(from.traceless[c] * f);
+      for (int c = moment_count(rank - 1); c < moment_count(rank); ++c) to[4 + c] = float(traceless[c] * f);
   }
   // The targets in units of L_m: the P2P's (units of L) times L / L_m.
   thread_local AlignedVector<float> qx, qy, qz;
@@ -277,7 +281,7 @@ void OffloadBatch::clear() {
   multipoles.clear();
 }
 
-void OffloadBatch::add_group(const Interactions& b, const Sources& src) {
+void OffloadBatch::add_group(const Interactions& b, const Sources& src, int order) {
   const auto g = static_cast<std::uint32_t>(groups());
   slot.insert(slot.end(), b.slot.begin(), b.slot.end());
   target_group.insert(target_group.end(), b.slot.size(), g);
@@ -287,10 +291,16 @@ void OffloadBatch::add_group(const Interactions& b, const Sources& src) {
   source_count.push_back(static_cast<std::uint32_t>(src.n));
   sx.insert(sx.end(), src.x, src.x + src.n), sy.insert(sy.end(), src.y, src.y + src.n);
   sz.insert(sz.end(), src.z, src.z + src.n), sm.insert(sm.end(), src.m, src.m + src.n);
-  multipole_first.push_back(static_cast<std::uint32_t>(multipoles.size()));
+  const auto record = std::size_t(offload::m2p_record_size(order));
+  multipole_first.push_back(static_cast<std::uint32_t>(multipoles.size() / record));
   multipole_count.push_back(static_cast<std::uint32_t>(b.shared.size() + b.own.size()));
-  for (const Multipole* mp : b.shared) multipoles.push_back(*mp);
-  for (const Multipole* mp : b.own) multipoles.push_back(*mp);
+  for (const auto* list : {&b.shared, &b.own})
+    for (const double* mp : *list) {
+      multipoles.push_back(mp[PackedMultipole::mass]);
+      multipoles.insert(multipoles.end(), mp + PackedMultipole::com, mp + PackedMultipole::com + 3);
+      multipoles.insert(multipoles.end(), mp + PackedMultipole::traceless,
+                        mp + PackedMultipole::traceless + moment_count(order));
+    }
 }
 
 void OffloadBatch::run(Interactions& b, const GravitySettings& set, int order, SofteningLength len,
@@ -304,7 +314,8 @@ void OffloadBatch::run(Interactions& b, const GravitySettings& set, int order, S
                                                  pot.data()});
   if (!multipoles.empty())
     offload::gravity_m2p(offload::M2PBatch{tx.data(), ty.data(), tz.data(), nt, target_group.data(),
-                                           multipoles.data(), multipoles.size(), multipole_first.data(),
+                                           multipoles.data(), multipoles.size() / std::size_t(offload::m2p_record_size(order)),
+                                           multipole_first.data(),
                                            multipole_count.data(), groups(), order, ax.data(), ay.data(), az.data(),
                                            pot.data()});
   b.clear_targets();

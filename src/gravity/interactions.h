@@ -23,8 +23,9 @@ struct Interactions {
   AlignedVector<double> th;  ///< adaptive softening: the targets' signed kernel lengths
   // P2P sources, gathered contiguously (tree) or the whole buffer (direct).
   AlignedVector<double> sx, sy, sz, sm, sh;
-  // M2P: multipoles accepted for the whole leaf, and for this group.
-  std::vector<const Multipole*> shared, own, all;
+  // M2P: multipoles accepted for the whole leaf, and for this group (packed for the run's
+  // order, gravity::PackedMultipole).
+  std::vector<const double*> shared, own, all;
   // Periodic runs: the image shift of each (parallel to shared, own, all; empty otherwise).
   std::vector<std::array<double, 3>> shared_shift, own_shift, all_shift;
   // The SIMD loops' padded copies (simd/kernels.h), in double or float (mixed precision).
@@ -73,12 +74,14 @@ struct OffloadBatch {
   std::vector<double> tx, ty, tz, tm, ax, ay, az, pot;
   std::vector<double> sx, sy, sz, sm;
   std::vector<std::uint32_t> source_first, source_count, multipole_first, multipole_count;
-  std::vector<Multipole> multipoles;
+  /// What M2P reads of each multipole, offload::M2PBatch's records (mass, com, the traceless
+  /// moments to the order).
+  std::vector<double> multipoles;
 
   void clear();
   std::size_t groups() const { return source_first.size(); }
-  /// Appends the group of b (its targets, b.shared and b.own) with P2P sources src.
-  void add_group(const Interactions& b, const Sources& src);
+  /// Appends the group of b (its targets, b.shared and b.own, of order `order`) with P2P sources src.
+  void add_group(const Interactions& b, const Sources& src, int order);
   /// P2P then M2P of every group in one launch each, then the self term m_i phi(0) taken out;
   /// the results into b's targets (b.slot, b.ax, ... replaced by the whole batch's).
   void run(Interactions& b, const GravitySettings& set, int order, SofteningLength len, double phi_self);

@@ -249,6 +249,37 @@ Multipole m2m(std::span<const Multipole> children) {
   return m2m_of(children.size(), [&](std::size_t i) -> const Multipole& { return children[i]; });
 }
 
+void pack(const Multipole& mp, int order, double* out) {
+  assert(order >= 1 && order <= kMaxMultipoleOrder && mp.order == order);
+  using L = PackedMultipole;
+  out[L::mass] = mp.mass;
+  for (int d = 0; d < 3; ++d) out[L::com + d] = mp.com[std::size_t(d)];
+  out[L::r_max] = mp.r_max;
+  const auto nm = std::size_t(moment_count(order + 1));
+  std::copy_n(mp.traceless.begin(), nm, out + L::traceless);
+  std::copy_n(mp.moments.begin(), nm, out + L::moments(order));
+  std::copy_n(mp.abs_moments.begin(), order + 3, out + L::abs_moments(order));
+  std::copy_n(mp.power.begin(), order + 2, out + L::power(order));
+  std::copy_n(mp.traces.begin(), mp.traces.size(), out + L::traces(order));
+}
+
+Multipole unpack(const double* in, int order) {
+  assert(order >= 1 && order <= kMaxMultipoleOrder);
+  using L = PackedMultipole;
+  Multipole mp;
+  mp.order = order;
+  mp.mass = in[L::mass];
+  for (int d = 0; d < 3; ++d) mp.com[std::size_t(d)] = in[L::com + d];
+  mp.r_max = in[L::r_max];
+  const auto nm = std::size_t(moment_count(order + 1));
+  std::copy_n(in + L::traceless, nm, mp.traceless.begin());
+  std::copy_n(in + L::moments(order), nm, mp.moments.begin());
+  std::copy_n(in + L::abs_moments(order), order + 3, mp.abs_moments.begin());
+  std::copy_n(in + L::power(order), order + 2, mp.power.begin());
+  std::copy_n(in + L::traces(order), mp.traces.size(), mp.traces.begin());
+  return mp;
+}
+
 double m2p_force_error_bound(const Multipole& mp, int order, double d) {
   assert(order >= 1 && order <= mp.order);
   if (mp.abs_moments[order + 1] == 0) return 0.0;

@@ -87,6 +87,34 @@ struct CompactMoments {
   const float* traceless;
 };
 
+/// A multipole packed for the order p it was built for: what the tree stores (Multipole, with
+/// room for order 4 whatever the run's order, is the form P2M and M2M compute in). One run of
+/// doubles holding Multipole's fields up to what order p fills, at these offsets: mass, com,
+/// r_max, traceless and trace-full moments (ranks 0..p+1), abs_moments (0..p+2), power
+/// (0..p+1), traces (all 11). At order 2 (the default) 65 doubles, 0.46 of a Multipole.
+struct PackedMultipole {
+  static constexpr int mass = 0, com = 1, r_max = 4, traceless = 5;
+  static constexpr int moments(int p) { return traceless + moment_count(p + 1); }
+  static constexpr int abs_moments(int p) { return moments(p) + moment_count(p + 1); }
+  static constexpr int power(int p) { return abs_moments(p) + p + 3; }
+  static constexpr int traces(int p) { return power(p) + p + 2; }
+  static constexpr int size(int p) { return traces(p) + 11; }
+};
+/// Writes mp (built for order p) at out[0 .. PackedMultipole::size(p)).
+void pack(const Multipole& mp, int order, double* out);
+/// The Multipole packed at in for order p (the entries above the order zero).
+Multipole unpack(const double* in, int order);
+
+/// What M2P reads of a packed multipole (m2p: mass and traceless; m2p_short: moments and traces).
+struct PackedView {
+  double mass;
+  const double *traceless, *moments, *traces;
+};
+inline PackedView packed_view(const double* p, int order) {
+  return {p[PackedMultipole::mass], p + PackedMultipole::traceless, p + PackedMultipole::moments(order),
+          p + PackedMultipole::traces(order)};
+}
+
 /// Calls f(std::integral_constant<int, P>{}) for the multipole order 1..4 (above 4: 4): the back
 /// ends' loops are compiled per order.
 template <class F>
@@ -228,7 +256,7 @@ inline void m2p_terms(const MP& mp, typename Ops::V x, typename Ops::V y, typena
 /// M2P: adds the order-P multipole's Newtonian acceleration and potential at the targets
 /// dx = x_target - com (P <= mp.order; formulas in the file comment; Dehnen 2014).
 /// The multipole's values are broadcast scalars; vectorises over targets. A target at com adds 0.
-/// MP: a Multipole, or any type with its `mass` and `traceless[]` (CompactMoments).
+/// MP: a Multipole, or any type with its `mass` and `traceless[]` (PackedView, CompactMoments).
 template <class Ops, int P, class MP>
 inline void m2p(const MP& mp, typename Ops::V dx, typename Ops::V dy, typename Ops::V dz,
                 typename Ops::V& ax, typename Ops::V& ay, typename Ops::V& az, typename Ops::V& pot) {
@@ -320,15 +348,19 @@ inline void m2p_short_term(const double* A, typename Ops::V x, typename Ops::V y
   }
 }
 
-template <class Ops, int n>
-inline void m2p_short_rank(const Multipole& mp, typename Ops::V x, typename Ops::V y, typename Ops::V z,
+inline const double* data_of(const double* p) { return p; }
+template <std::size_t N>
+inline const double* data_of(const std::array<double, N>& a) { return a.data(); }
+
+template <class Ops, int n, class MP>
+inline void m2p_short_rank(const MP& mp, typename Ops::V x, typename Ops::V y, typename Ops::V z,
                            typename Ops::V r_inv, const ErfcGauss<Ops>& e, typename Ops::V u,
                            typename Ops::V& ax, typename Ops::V& ay, typename Ops::V& az, typename Ops::V& pot) {
-  m2p_short_term<Ops, n, 0>(mp.moments.data() + moment_count(n - 1), x, y, z, r_inv, e, u, ax, ay, az, pot);
+  m2p_short_term<Ops, n, 0>(data_of(mp.moments) + moment_count(n - 1), x, y, z, r_inv, e, u, ax, ay, az, pot);
   if constexpr (n >= 2)
-    m2p_short_term<Ops, n, 1>(mp.traces.data() + trace_offset(n, 1), x, y, z, r_inv, e, u, ax, ay, az, pot);
+    m2p_short_term<Ops, n, 1>(data_of(mp.traces) + trace_offset(n, 1), x, y, z, r_inv, e, u, ax, ay, az, pot);
   if constexpr (n >= 4)
-    m2p_short_term<Ops, n, 2>(mp.traces.data() + trace_offset(n, 2), x, y, z, r_inv, e, u, ax, ay, az, pot);
+    m2p_short_term<Ops, n, 2>(data_of(mp.traces) + trace_offset(n, 2), x, y, z, r_inv, e, u, ax, ay, az, pot);
 }
 
 }  // namespace detail
@@ -337,9 +369,9 @@ inline void m2p_short_rank(const Multipole& mp, typename Ops::V x, typename Ops:
 /// dx = x_target - com: the Taylor series of phi_short(|x - s|) about the centre of mass with the
 /// trace-full moments, D^(n) = sum_j N(n, j) g_{n-j} Sym(delta^j r^(n-2j)) (the derivatives of a
 /// radial function; for the Newtonian kernel the trace terms vanish and this is m2p()).
-/// As m2p(), a target at com adds 0.
-template <class Ops, int P>
-inline void m2p_short(const Multipole& mp, typename Ops::V dx, typename Ops::V dy, typename Ops::V dz,
+/// As m2p(), a target at com adds 0. MP: a Multipole or a PackedView.
+template <class Ops, int P, class MP>
+inline void m2p_short(const MP& mp, typename Ops::V dx, typename Ops::V dy, typename Ops::V dz,
                       typename Ops::V inv_2rs, typename Ops::V& ax, typename Ops::V& ay, typename Ops::V& az,
                       typename Ops::V& pot) {
   static_assert(GravityOps<Ops>);
@@ -349,15 +381,15 @@ inline void m2p_short(const Multipole& mp, typename Ops::V dx, typename Ops::V d
   const auto x = Ops::mul(dx, r_inv), y = Ops::mul(dy, r_inv), z = Ops::mul(dz, r_inv);
   const auto u = Ops::mul(Ops::mul(r2, r_inv), inv_2rs);
   const ErfcGauss<Ops> e = erfc_gauss<Ops>(u);
-  detail::m2p_short_term<Ops, 0, 0>(mp.moments.data(), x, y, z, r_inv, e, u, ax, ay, az, pot);
+  detail::m2p_short_term<Ops, 0, 0>(detail::data_of(mp.moments), x, y, z, r_inv, e, u, ax, ay, az, pot);
   if constexpr (P >= 2) detail::m2p_short_rank<Ops, 2>(mp, x, y, z, r_inv, e, u, ax, ay, az, pot);
   if constexpr (P >= 3) detail::m2p_short_rank<Ops, 3>(mp, x, y, z, r_inv, e, u, ax, ay, az, pot);
   if constexpr (P >= 4) detail::m2p_short_rank<Ops, 4>(mp, x, y, z, r_inv, e, u, ax, ay, az, pot);
 }
 
 /// m2p_short() with the order chosen at run time.
-template <class Ops>
-inline void m2p_short(int order, const Multipole& mp, typename Ops::V dx, typename Ops::V dy, typename Ops::V dz,
+template <class Ops, class MP>
+inline void m2p_short(int order, const MP& mp, typename Ops::V dx, typename Ops::V dy, typename Ops::V dz,
                       typename Ops::V inv_2rs, typename Ops::V& ax, typename Ops::V& ay, typename Ops::V& az,
                       typename Ops::V& pot) {
   switch (order) {
@@ -373,8 +405,8 @@ inline void m2p_short(int order, const Multipole& mp, typename Ops::V dx, typena
 }
 
 /// m2p() with the order chosen at run time (scalar reference path and tests).
-template <class Ops>
-inline void m2p(int order, const Multipole& mp, typename Ops::V dx, typename Ops::V dy, typename Ops::V dz,
+template <class Ops, class MP>
+inline void m2p(int order, const MP& mp, typename Ops::V dx, typename Ops::V dy, typename Ops::V dz,
                 typename Ops::V& ax, typename Ops::V& ay, typename Ops::V& az, typename Ops::V& pot) {
   switch (order) {
     case 1:

@@ -78,15 +78,18 @@ void m2p(benchmark::State& state, const std::string& target) {
       z(src.z.begin(), src.z.end()), m(src.m.begin(), src.m.end());
   for (auto& v : x) v = 0.1 * v + 5;
   const gravity::Multipole mp = gravity::p2m(x, y, z, m, P);
-  std::vector<const gravity::Multipole*> list(kTargets, &mp);
+  std::vector<double> packed(std::size_t(gravity::PackedMultipole::size(P)));
+  gravity::pack(mp, P, packed.data());
+  std::vector<const double*> list(kTargets, packed.data());
   AlignedVector<T> ax(kSources), ay(kSources), az(kSources), pot(kSources);
   for (auto _ : state) {
     if (target == "scalar") {
-      for (const auto* q : list)
+      for (const double* q : list)
         for (std::size_t i = 0; i < kSources; ++i) {
           double a0 = ax[i], a1 = ay[i], a2 = az[i], p = pot[i];
-          gravity::m2p<ScalarOps<double>, P>(*q, t.x[i] - q->com[0], t.y[i] - q->com[1], t.z[i] - q->com[2],
-                                             a0, a1, a2, p);
+          const double* c = q + gravity::PackedMultipole::com;
+          gravity::m2p<ScalarOps<double>, P>(gravity::packed_view(q, P), t.x[i] - c[0], t.y[i] - c[1],
+                                             t.z[i] - c[2], a0, a1, a2, p);
           ax[i] = T(a0), ay[i] = T(a1), az[i] = T(a2), pot[i] = T(p);
         }
     } else {

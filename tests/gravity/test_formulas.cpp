@@ -415,6 +415,49 @@ BOOST_AUTO_TEST_CASE(m2m_of_children_equals_p2m_of_the_union) {
   BOOST_CHECK_THROW(p2m_of(all, 5), std::invalid_argument);
 }
 
+BOOST_AUTO_TEST_CASE(a_packed_multipole_holds_every_value_its_order_fills) {
+  // The tree stores multipoles packed for the run's order (PackedMultipole): unpacking must give
+  // back every field bit for bit (P2M leaves the entries above the order zero), the M2P view
+  // must read the same moments, and neighbouring entries of a pool must not overlap.
+  std::mt19937_64 rng(17);
+  const Cloud c = ellipsoid(rng, 50, 0.3, 0.2, 0.25, {0.1, -0.2, 0.3});
+  const Cloud d = ellipsoid(rng, 30, 0.2, 0.3, 0.1, {-0.4, 0.2, 0.1});
+  for (int order = 1; order <= kMaxMultipoleOrder; ++order) {
+    const Multipole a = p2m_of(c, order), b = p2m_of(d, order);
+    std::vector<double> pool(2 * std::size_t(PackedMultipole::size(order)), std::nan(""));
+    pack(a, order, pool.data());
+    pack(b, order, pool.data() + PackedMultipole::size(order));
+    for (const double v : pool) BOOST_TEST(!std::isnan(v));  // every slot written, none twice-claimed
+    for (int k = 0; k < 2; ++k) {
+      const Multipole& want = k == 0 ? a : b;
+      const Multipole got = unpack(pool.data() + k * PackedMultipole::size(order), order);
+      BOOST_TEST(got.order == want.order);
+      BOOST_TEST(got.mass == want.mass);
+      BOOST_TEST(got.r_max == want.r_max);
+      BOOST_TEST((got.com == want.com));
+      BOOST_TEST((got.moments == want.moments), "order " << order);
+      BOOST_TEST((got.traceless == want.traceless), "order " << order);
+      BOOST_TEST((got.abs_moments == want.abs_moments), "order " << order);
+      BOOST_TEST((got.power == want.power), "order " << order);
+      BOOST_TEST((got.traces == want.traces), "order " << order);
+    }
+    const PackedView v = packed_view(pool.data(), order);
+    BOOST_TEST(v.mass == a.mass);
+    for (int i = 0; i < moment_count(order); ++i) BOOST_TEST(v.traceless[i] == a.traceless[std::size_t(i)]);
+    for (int i = 0; i < moment_count(order); ++i) BOOST_TEST(v.moments[i] == a.moments[std::size_t(i)]);
+    for (std::size_t i = 0; i < a.traces.size(); ++i) BOOST_TEST(v.traces[i] == a.traces[i]);
+    const PointField full = m2p_at(a, order, 3, -2, 1);
+    double ax = 0, ay = 0, az = 0, pot = 0;
+    m2p<D>(order, v, 3 - a.com[0], -2 - a.com[1], 1 - a.com[2], ax, ay, az, pot);
+    BOOST_TEST(ax == full.ax);
+    BOOST_TEST(ay == full.ay);
+    BOOST_TEST(az == full.az);
+    BOOST_TEST(pot == full.pot);
+  }
+  // Order 2, the default: the packed form is under half the full one.
+  BOOST_TEST(PackedMultipole::size(2) * sizeof(double) < sizeof(Multipole) / 2);
+}
+
 BOOST_AUTO_TEST_CASE(m2p_error_falls_with_order_as_a_power_law) {
   // A random cluster (r_max ~ 1); targets on 400 nearly uniform directions at distance d.
   // Mean-square relative error over directions: e_p(d)^2 = sum_{n>p} A_n^2 d^-2n, since the

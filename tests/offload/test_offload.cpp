@@ -159,7 +159,15 @@ BOOST_AUTO_TEST_CASE(gravity_m2p_batch_matches_the_scalar_reference) {
   for (std::uint32_t k = 0; k < 60; ++k) group.push_back(k % 3);
   for (int order = 1; order <= 4; ++order) {
     std::vector<double> ax(60, 0), ay(60, 0), az(60, 0), pot(60, 0);
-    offload::gravity_m2p({t.x.data(), t.y.data(), t.z.data(), 60, group.data(), mps.data(), mps.size(), first.data(),
+    // The batch's records: mass, centre, traceless moments to the order.
+    std::vector<double> records;
+    for (const auto& mp : mps) {
+      records.push_back(mp.mass);
+      records.insert(records.end(), mp.com.begin(), mp.com.end());
+      records.insert(records.end(), mp.traceless.begin(), mp.traceless.begin() + gravity::moment_count(order));
+    }
+    BOOST_TEST(records.size() == mps.size() * std::size_t(offload::m2p_record_size(order)));
+    offload::gravity_m2p({t.x.data(), t.y.data(), t.z.data(), 60, group.data(), records.data(), mps.size(), first.data(),
                           count.data(), first.size(), order, ax.data(), ay.data(), az.data(), pot.data()});
     for (std::size_t k = 0; k < 60; ++k) {
       double r[4] = {0, 0, 0, 0}, s[4] = {0, 0, 0, 0};

@@ -25,6 +25,7 @@
 #include "base/aligned.h"
 #include "gravity/gravity_tree.h"
 #include "gravity/interactions.h"
+#include "gravity/multipole_pool.h"
 #include "gravity/multipole.h"
 #include "gravity/p2p.h"
 #include "hydro/kernels.h"
@@ -242,7 +243,9 @@ BOOST_AUTO_TEST_CASE(m2p_matches_scalar_on_every_target) {
         AlignedVector<T> tx(n_pad, 0), ty(n_pad, 0), tz(n_pad, 0), ax(n_pad, 0), ay(n_pad, 0), az(n_pad, 0),
             pot(n_pad, 0);
         for (std::size_t k = 0; k < n; ++k) tx[k] = T(tgt.x[k]), ty[k] = T(tgt.y[k]), tz[k] = T(tgt.z[k]);
-        const gravity::Multipole* list[2] = {&mp, &mp};
+        std::vector<double> packed(std::size_t(gravity::PackedMultipole::size(order)));
+        gravity::pack(mp, order, packed.data());
+        const double* list[2] = {packed.data(), packed.data()};
         const std::array<double, 3> shifts[2] = {{0.25, 0, 0}, {0, -0.25, 0.125}};
         simd::gravity_m2p(simd::M2PBatch<T>{tx.data(),
                                             ty.data(),
@@ -785,7 +788,9 @@ BOOST_AUTO_TEST_CASE(mixed_precision_m2p_matches_double_in_any_units) {
       const std::size_t n_targets = lone ? 1 : 40;
       for (std::uint32_t t = 0; t < n_targets; ++t)
         b.add_target(t, 0.01 * L * u(rng), 0.01 * L * u(rng), 0.01 * L * u(rng), M);
-      for (const auto& mp : mps) b.shared.push_back(&mp);
+      gravity::MultipolePool pool;  // what the tree stores
+      pool.reset(order, mps.size());
+      for (std::size_t k = 0; k < mps.size(); ++k) pool.store(k, mps[k]), b.shared.push_back(pool.at(k));
       const gravity::Sources none{nullptr, nullptr, nullptr, nullptr, 0};
       gravity::GravitySettings set;
       set.order = order;
