@@ -34,7 +34,7 @@ struct SnapshotLayout {
   /// particles once.
   std::array<std::vector<FileSegment>, particles::kSpeciesCount> segments;
   /// Most rows one rank writes per dataset in one collective write (the writer's buffer); 0:
-  /// 65536. Tests set it small to make ranks write in several, unequal, rounds.
+  /// io::kBlockRows. Tests set it small to make ranks write in several, unequal, rounds.
   std::uint64_t max_rows_per_write = 0;
 };
 

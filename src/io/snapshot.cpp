@@ -38,7 +38,7 @@
 //    gamma_K). yt's SWIFT frontend does the same for SWIFT snapshots.
 //  - Many ranks (io/parallel_layout.h): one writer for both cases, the rows a process writes
 //    being the only difference (one process: one segment of everything, written in blocks of
-//    65536 rows exactly as before). Attributes and dataset creation are collective in parallel
+//    kBlockRows rows exactly as before). Attributes and dataset creation are collective in parallel
 //    HDF5, so every rank writes rank 0's SnapshotInfo and the ranks' scene and field lists are
 //    compared by digest first; the layout is checked (every row written once) before the file
 //    exists, and each collective write tells every rank whether some rank failed, so that a

@@ -25,7 +25,10 @@ using particles::ParticleStore;
 /// GADGET's particle types PartType0..5; Banyan uses 0 (gas) and 1 (collisionless).
 constexpr int kGadgetTypes = 6;
 /// Rows converted per block between the store's component-major and the file's row-major layout.
-constexpr std::size_t kBlockRows = std::size_t(1) << 16;
+/// A write holds up to three blocks of a field at once (the row-major buffer, a predicted
+/// field's values, the prediction's piece): at 16384 rows 1.2 MB for a vector of doubles, small
+/// beside the particles, and large enough that HDF5's per-call cost does not show.
+constexpr std::size_t kBlockRows = std::size_t(1) << 14;
 /// /Code "SmoothingLength convention" values.
 constexpr const char* kSupportRadius = "support radius";
 constexpr const char* kSmoothingLengthH = "h";

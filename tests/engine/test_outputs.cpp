@@ -12,6 +12,7 @@
 #include "engine/engine.h"
 #include "ics/initial_conditions.h"
 #include "io/hdf5_file.h"
+#include "io/snapshot_format.h"
 #include "support/test_support.h"
 
 using namespace banyan;
@@ -71,8 +72,8 @@ BOOST_AUTO_TEST_CASE(snapshots_inside_steps_leave_the_run_unchanged_to_roundings
 }
 
 BOOST_AUTO_TEST_CASE(a_snapshot_inside_a_step_holds_the_predicted_particles_bit_for_bit) {
-  // 42^3 = 74 088 particles: more than the writer's 65 536 rows a write, so the prediction runs
-  // over two blocks, the second starting inside the store.
+  // 42^3 = 74 088 particles: more than the writer's io::detail::kBlockRows rows a write, so the
+  // prediction runs over several blocks, the later ones starting inside the store.
   auto scene = scene::Scene::load(testing::source_path("inputs/sedov_3d.yml").string(),
                                   {"InitialConditions:n:42", "TimeIntegration:time_end:0.01",
                                    "Scheduler:deterministic:true", "Restarts:enable:false",
@@ -91,7 +92,7 @@ BOOST_AUTO_TEST_CASE(a_snapshot_inside_a_step_holds_the_predicted_particles_bit_
   e.write_snapshot_file(file);
   const auto h5 = io::H5File::open(file);
   const std::size_t n = e.particles().gas().size();
-  BOOST_REQUIRE(n > 65536);
+  BOOST_REQUIRE(n > io::detail::kBlockRows);
   for (Field f : {Field::coordinates, Field::velocities, Field::internal_energy}) {
     const int comps = particles::info(f).components;
     std::vector<double> rows(n * std::size_t(comps));
