@@ -74,8 +74,7 @@ Sph::Sph(const scene::Scene& scene, particles::Particles& particles, const times
 }
 
 std::vector<std::string> Sph::task_type_names() const {
-  std::vector<std::string> n = {"sph_density_init", "sph_density_self", "sph_density_pair",
-                                "sph_ghost",        "sph_force_self",   "sph_force_pair"};
+  std::vector<std::string> n = {"sph_density_init", "sph_density", "sph_ghost", "sph_force"};
   if (settings_.limiter) {
     n.push_back("sph_limiter_self");
     n.push_back("sph_limiter_pair");
@@ -87,15 +86,9 @@ void Sph::register_task_types(engine::TaskRegistry& r) {
   auto cell = [this](const engine::Task& t) -> const space::Cell& { return space_->cells()[t.ci]; };
   t_init_ = r.register_type("sph_density_init",
                             [this, cell](const engine::Task& t, int) { density_init(cell(t)); });
-  t_dself_ = r.register_type("sph_density_self",
-                             [this, cell](const engine::Task& t, int) { density_self(cell(t)); });
-  t_dpair_ = r.register_type("sph_density_pair",
-                             [this](const engine::Task& t, int) { density_pair(density_pairs_[t.payload]); });
+  t_density_ = r.register_type("sph_density", [this](const engine::Task& t, int) { density_cell(t.ci); });
   t_ghost_ = r.register_type("sph_ghost", [this](const engine::Task& t, int) { ghost(t.ci); });
-  t_fself_ =
-      r.register_type("sph_force_self", [this, cell](const engine::Task& t, int) { force_self(cell(t)); });
-  t_fpair_ = r.register_type("sph_force_pair",
-                             [this](const engine::Task& t, int) { force_pair(force_pairs_[t.payload]); });
+  t_force_ = r.register_type("sph_force", [this](const engine::Task& t, int) { force_cell(t.ci); });
   if (settings_.limiter) {
     t_lself_ = r.register_type("sph_limiter_self",
                                [this, cell](const engine::Task& t, int) { limiter_self(cell(t)); });

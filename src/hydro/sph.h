@@ -100,11 +100,13 @@ class Sph final : public engine::PhysicsModule {
     std::array<double, 3> shift;
   };
   void density_init(const space::Cell& c);
-  void density_self(const space::Cell& c);
-  void density_pair(const space::CellPair& p);
+  /// The "sph_density" task: the density sums of the leaf's active particles over its own cell
+  /// and its neighbour cells (neighbours_), written to those particles only.
+  void density_cell(space::CellIndex leaf);
   void ghost(space::CellIndex leaf);
-  void force_self(const space::Cell& c);
-  void force_pair(const space::CellPair& p);
+  /// The "sph_force" task: the forces on the leaf's active particles from its own cell and its
+  /// neighbour cells (force_neighbours_), written to those particles only.
+  void force_cell(space::CellIndex leaf);
   void limiter_self(const space::Cell& c);
   void limiter_pair(const space::CellPair& p);
   /// Density sums of particle i at smoothing length h over the leaf's neighbour cells.
@@ -135,11 +137,13 @@ class Sph final : public engine::PhysicsModule {
   const space::Space* space_ = nullptr;
   timestep::IntegerTime ti_ = 0;
   std::span<std::uint8_t> particles_changed_;  ///< the step's flags of leaves woken up
-  engine::TaskTypeId t_init_ = 0, t_dself_ = 0, t_dpair_ = 0, t_ghost_ = 0, t_fself_ = 0, t_fpair_ = 0,
-                     t_lself_ = 0, t_lpair_ = 0;
-  std::vector<space::CellPair> density_pairs_, force_pairs_, limiter_pairs_;
-  std::vector<std::vector<Neighbour>> neighbours_;  ///< per cell index: for ghost iterations
-  std::vector<space::CellIndex> neighbour_lists_;   ///< the cells whose list is filled
+  engine::TaskTypeId t_init_ = 0, t_density_ = 0, t_ghost_ = 0, t_force_ = 0, t_lself_ = 0, t_lpair_ = 0;
+  std::vector<space::CellPair> limiter_pairs_;
+  /// Per cell index, the neighbour cells of the density loop (and the ghost's iterations) and of
+  /// the force loop (their pairs reach further: max(H_i, H_j)); filled for this rank's active
+  /// leaves.
+  std::vector<std::vector<Neighbour>> neighbours_, force_neighbours_;
+  std::vector<space::CellIndex> neighbour_lists_, force_lists_;  ///< the cells whose lists are filled
   std::vector<double> search_radius_;               ///< per cell index: radius the pairs used
   std::atomic<bool> rerun_{false};
 };

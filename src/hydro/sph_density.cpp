@@ -36,33 +36,12 @@ void scan_packed(const Gas& g, const Cells& cells, space::CellIndex leaf, const 
   for (const auto& n : neighbours) scan(n.cell, n.shift);
 }
 
-/// Density loop on the SIMD back end, gather form: the active particles of `a` over the
-/// neighbours in `b` (shift applied to b), i side only.
+/// Density loop on the SIMD back end in double, gather form: the active particles of `a` over
+/// the neighbours in `b` (shift applied to b), i side only.
 void density_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b,
                          const std::array<double, 3>& shift, timestep::IntegerTime ti, bool self,
-                         Kernel kernel, int dim, bool mixed) {
+                         Kernel kernel, int dim) {
   if (!any_active(g, a, ti)) return;
-  if (mixed) {
-    const TargetReach reach = active_reach(g, a, ti, kernel_info(kernel, dim).support_factor, false);
-    PackedCellF& pf = t_packed_float;
-    select_candidates(g, b, shift, 0, self ? nullptr : &reach, pf.index);
-    ForceScales k;
-    k.origin = reach.lo;
-    k.L = reach.reach;
-    const auto& targets = active_targets(g, a, ti);
-    finish_scales(g, targets, pf, false, dim, k);
-    if (k.valid()) {
-      pf.pack_density(g, shift, k);
-      for (std::size_t i : targets) {
-        double out[6] = {g.rho[i], g.rho_dh[i], g.div_v[i], g.curl[0][i], g.curl[1][i], g.curl[2][i]};
-        add_float_density(g, i, g.h[i], self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1, k, pf,
-                          kernel, dim, out);
-        g.rho[i] = out[0], g.rho_dh[i] = out[1], g.div_v[i] = out[2];
-        for (int d = 0; d < 3; ++d) g.curl[d][i] = out[3 + d];
-      }
-      return;
-    }
-  }
   const PackedCell& pc =
       pack_candidates(g, a, b, shift, ti, self, false, 0, kernel_info(kernel, dim).support_factor);
   const simd::SphNeighbours nb = pc.view();
@@ -76,6 +55,31 @@ void density_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b,
     g.rho[i] = out[0], g.rho_dh[i] = out[1], g.div_v[i] = out[2];
     for (int d = 0; d < 3; ++d) g.curl[d][i] = out[3 + d];
   }
+}
+
+/// Density loop (SIMD, float: Scheduler:sph_precision mixed) of leaf a's active particles over
+/// its own cell and its neighbour cells at once (gather_candidates): one pass of the float loop
+/// per target. False when the scales are not representable (nothing done).
+template <class Cells, class Neighbours>
+bool density_gather_float(Gas& g, const Cells& cells, const space::Cell& a, const Neighbours& neighbours,
+                          timestep::IntegerTime ti, Kernel kernel, int dim) {
+  const TargetReach reach = active_reach(g, a, ti, kernel_info(kernel, dim).support_factor, false);
+  PackedCellF& pf = t_packed_float;
+  gather_candidates(g, cells, a, neighbours, 0, reach, pf);
+  ForceScales k;
+  k.origin = reach.lo;
+  k.L = reach.reach;
+  const auto& targets = active_targets(g, a, ti);
+  finish_scales(g, targets, pf, false, dim, k);
+  if (!k.valid()) return false;
+  pf.pack_density(g, k);
+  for (std::size_t i : targets) {
+    double out[6] = {g.rho[i], g.rho_dh[i], g.div_v[i], g.curl[0][i], g.curl[1][i], g.curl[2][i]};
+    add_float_density(g, i, g.h[i], static_cast<std::ptrdiff_t>(i - a.first[0]), k, pf, kernel, dim, out);
+    g.rho[i] = out[0], g.rho_dh[i] = out[1], g.div_v[i] = out[2];
+    for (int d = 0; d < 3; ++d) g.curl[d][i] = out[3 + d];
+  }
+  return true;
 }
 
 }  // namespace
@@ -136,45 +140,31 @@ void density_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std
 
 }  // namespace
 
-void Sph::density_self(const space::Cell& c) {
-  Gas g(particles_.gas());
-  if (settings_.offload &&
-      density_gather_offload(g, c, c, {0, 0, 0}, ti_, true, settings_.kernel, settings_.dimension))
-    return;
-  if (simd::enabled())
-    return density_gather_simd(g, c, c, {0, 0, 0}, ti_, true, settings_.kernel, settings_.dimension,
-                               settings_.mixed_precision);
-  dispatch_kernel(settings_.kernel, settings_.dimension, [&](auto k) {
-    density_cells<decltype(k)>(g, c, c, {0, 0, 0}, ti_, true);
-  });
-}
-
-void Sph::density_pair(const space::CellPair& p) {
+void Sph::density_cell(space::CellIndex leaf) {
+  // The leaf's active particles over its own cell and its neighbour cells, i side only: the
+  // task writes nothing but its own targets' sums.
   Gas g(particles_.gas());
   const auto& cells = space_->cells();
-  bool i_local = space_->is_local(p.ci), j_local = space_->is_local(p.cj);
-  if (settings_.offload) {
-    // Each side on the offload loops when it has enough active targets; the rest below.
-    const std::array<double, 3> back = {-p.shift[0], -p.shift[1], -p.shift[2]};
-    const Kernel k = settings_.kernel;
-    const int dim = settings_.dimension;
-    if (i_local && density_gather_offload(g, cells[p.ci], cells[p.cj], p.shift, ti_, false, k, dim)) i_local = false;
-    if (j_local && density_gather_offload(g, cells[p.cj], cells[p.ci], back, ti_, false, k, dim)) j_local = false;
-    if (!i_local && !j_local) return;
-  }
-  if (simd::enabled()) {
-    const std::array<double, 3> back = {-p.shift[0], -p.shift[1], -p.shift[2]};
-    if (i_local)
-      density_gather_simd(g, cells[p.ci], cells[p.cj], p.shift, ti_, false, settings_.kernel,
-                          settings_.dimension, settings_.mixed_precision);
-    if (j_local)
-      density_gather_simd(g, cells[p.cj], cells[p.ci], back, ti_, false, settings_.kernel, settings_.dimension,
-                          settings_.mixed_precision);
+  const space::Cell& a = cells[leaf];
+  if (!any_active(g, a, ti_)) return;
+  const auto& neighbours = neighbours_[leaf];
+  const Kernel kernel = settings_.kernel;
+  const int dim = settings_.dimension;
+  auto cpu_side = [&](const space::Cell& b, const std::array<double, 3>& shift, bool self) {
+    if (simd::enabled()) return density_gather_simd(g, a, b, shift, ti_, self, kernel, dim);
+    dispatch_kernel(kernel, dim, [&](auto k) { density_cells<decltype(k)>(g, a, b, shift, ti_, self, true, self); });
+  };
+  if (settings_.offload && density_gather_offload(g, a, a, {0, 0, 0}, ti_, true, kernel, dim)) {
+    // Each side a launch (the same targets: each takes the offload loops as the first did).
+    for (const auto& n : neighbours)
+      if (!density_gather_offload(g, a, cells[n.cell], n.shift, ti_, false, kernel, dim))
+        cpu_side(cells[n.cell], n.shift, false);
     return;
   }
-  dispatch_kernel(settings_.kernel, settings_.dimension, [&](auto k) {
-    density_cells<decltype(k)>(g, cells[p.ci], cells[p.cj], p.shift, ti_, false, i_local, j_local);
-  });
+  if (simd::enabled() && settings_.mixed_precision && density_gather_float(g, cells, a, neighbours, ti_, kernel, dim))
+    return;
+  cpu_side(a, {0, 0, 0}, true);
+  for (const auto& n : neighbours) cpu_side(cells[n.cell], n.shift, false);
 }
 
 void Sph::density_of(std::size_t i, double h, space::CellIndex leaf, double* out) const {
@@ -381,33 +371,27 @@ void Sph::densities_at(Iterates& pending, space::CellIndex leaf) const {
   TargetReach reach;
   for (const auto& p : pending) reach.add(g.x, p.i, info_.support_factor * p.h);
   if (settings_.mixed_precision) {
-    // Float loops on values made dimensionless per scanned cell (see add_float_density).
+    // One float pass per iterate over the leaf's own cell and its neighbour cells at once, as
+    // the density task makes it (density_gather_float; values made dimensionless as
+    // add_float_density says).
     std::vector<std::size_t>& targets = t_targets;
     targets.clear();
     for (const auto& p : pending) targets.push_back(p.i);
+    const space::Cell& a = cells[leaf];
     PackedCellF& pf = t_packed_float;
-    bool all_valid = true;
-    auto scan_float = [&](space::CellIndex cell, const std::array<double, 3>& shift) {
-      const space::Cell& c = cells[cell];
-      const bool own = cell == leaf && shift[0] == 0 && shift[1] == 0 && shift[2] == 0;
-      select_candidates(g, c, shift, 0, own ? nullptr : &reach, pf.index);
-      ForceScales k;
-      k.origin = reach.lo;
-      k.L = reach.reach;
-      finish_scales(g, targets, pf, false, settings_.dimension, k);
-      if (!k.valid()) return all_valid = false;
-      pf.pack_density(g, shift, k);
+    gather_candidates(g, cells, a, neighbours_[leaf], 0, reach, pf);
+    ForceScales k;
+    k.origin = reach.lo;
+    k.L = reach.reach;
+    finish_scales(g, targets, pf, false, settings_.dimension, k);
+    if (k.valid()) {
+      pf.pack_density(g, k);
       for (auto& p : pending)
-        add_float_density(g, p.i, p.h, own ? static_cast<std::ptrdiff_t>(p.i - c.first[0]) : -1, k, pf,
-                          settings_.kernel, settings_.dimension, p.sums);
-      return true;
-    };
-    if (scan_float(leaf, {0, 0, 0}))
-      for (const auto& n : neighbours_[leaf])
-        if (!scan_float(n.cell, n.shift)) break;
-    if (all_valid) return;
-    for (auto& p : pending)  // scales not representable: the double loops below, from zero
-      for (double& v : p.sums) v = 0;
+        add_float_density(g, p.i, p.h, static_cast<std::ptrdiff_t>(p.i - a.first[0]), k, pf, settings_.kernel,
+                          settings_.dimension, p.sums);
+      return;
+    }
+    // Scales not representable: the double loops below (the sums are still zero).
   }
   scan_packed(g, cells, leaf, neighbours_[leaf], reach,
               [&](const simd::SphNeighbours& nb, const space::Cell& c, bool own) {

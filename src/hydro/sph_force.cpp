@@ -17,57 +17,57 @@ using namespace detail;
 
 namespace {
 
-/// Force loop on the SIMD back end, gather form (i side only, pairs within max(H_i, H_j)).
+/// The float force loop (Scheduler:sph_precision mixed) of cell a's active particles over the
+/// candidates selected in pf (index and segments; own: a's particles are pf's first entries, in
+/// order). False when the task's scales are not representable (nothing done).
+bool force_float_targets(Gas& g, const space::Cell& a, timestep::IntegerTime ti, bool own,
+                         const TargetReach& reach, const SphSettings& set, PackedCellF& pf) {
+  ForceScales k;
+  k.origin = reach.lo;
+  k.L = reach.reach;
+  finish_scales(g, active_targets(g, a, ti), pf, true, set.dimension, k);
+  if (!k.valid()) return false;
+  pf.pack(g, set.alpha, k);
+  const simd::SphNeighboursT<float> nb = pf.view();
+  const double L_inv = 1 / k.L, V_inv = 1 / k.V;
+  const double acc_scale = k.V * k.V / k.L, du_scale = acc_scale * k.V, laplace_scale = k.u / (k.L * k.L);
+  for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) {
+    if (g.ti_end[i] != ti) continue;
+    simd::SphForceTarget t{(g.x[0][i] - k.origin[0]) * L_inv,
+                           (g.x[1][i] - k.origin[1]) * L_inv,
+                           (g.x[2][i] - k.origin[2]) * L_inv,
+                           (g.v[0][i] - k.v_ref[0]) * V_inv,
+                           (g.v[1][i] - k.v_ref[1]) * V_inv,
+                           (g.v[2][i] - k.v_ref[2]) * V_inv,
+                           k.L / g.h[i],
+                           g.f[i] * g.p[i] / (g.rho[i] * g.rho[i]) / k.pressure_term,
+                           g.rho[i] / k.R,
+                           g.p[i] / k.pressure,
+                           g.c[i] * V_inv,
+                           (g.alpha ? g.alpha[i] : set.alpha) * g.balsara[i],
+                           g.u_pred[i] / k.u,
+                           own ? static_cast<std::ptrdiff_t>(i - a.first[0]) : -1,
+                           g.zeta ? g.gravity_term(i) / k.pressure_term : 0.0,
+                           g.alpha_d ? g.alpha_d[i] : 0.0};
+    simd::SphForceResult r{0, 0, 0, 0, g.v_sig[i] * V_inv, double(g.min_bin[i])};
+    simd::sph_force(set.kernel, set.dimension, set.conduction, set.beta, set.conduction_alpha, t, nb, r);
+    g.a[0][i] += r.ax * acc_scale, g.a[1][i] += r.ay * acc_scale, g.a[2][i] += r.az * acc_scale;
+    g.u_dt[i] += r.du_dt * du_scale;
+    g.v_sig[i] = std::max(g.v_sig[i], r.v_signal * k.V);
+    g.min_bin[i] = static_cast<std::int8_t>(r.min_bin);
+    if (g.alpha_d) {
+      g.laplace_u[i] += r.laplace_u * laplace_scale;
+      g.viscosity_max[i] = std::max(g.viscosity_max[i], r.viscosity_max);
+    }
+  }
+  return true;
+}
+
+/// Force loop on the SIMD back end in double, gather form (i side only, pairs within
+/// max(H_i, H_j)), of a's active particles over the candidates of b (shift applied; self: a == b).
 void force_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b, const std::array<double, 3>& shift,
                        timestep::IntegerTime ti, bool self, const SphSettings& set) {
   if (!any_active(g, a, ti)) return;
-  if (set.mixed_precision) {
-    const double H = kernel_info(set.kernel, set.dimension).support_factor;
-    const TargetReach reach = active_reach(g, a, ti, H, true);
-    PackedCellF& pf = t_packed_float;
-    select_candidates(g, b, shift, H, self ? nullptr : &reach, pf.index);
-    ForceScales k;
-    k.origin = reach.lo;
-    k.L = reach.reach;
-    finish_scales(g, active_targets(g, a, ti), pf, true, set.dimension, k);
-    if (k.valid()) {
-      pf.pack(g, shift, set.alpha, k);
-      const simd::SphNeighboursT<float> nb = pf.view();
-      const double L_inv = 1 / k.L, V_inv = 1 / k.V;
-      const double acc_scale = k.V * k.V / k.L, du_scale = acc_scale * k.V, laplace_scale = k.u / (k.L * k.L);
-      for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) {
-        if (g.ti_end[i] != ti) continue;
-        simd::SphForceTarget t{(g.x[0][i] - k.origin[0]) * L_inv,
-                               (g.x[1][i] - k.origin[1]) * L_inv,
-                               (g.x[2][i] - k.origin[2]) * L_inv,
-                               (g.v[0][i] - k.v_ref[0]) * V_inv,
-                               (g.v[1][i] - k.v_ref[1]) * V_inv,
-                               (g.v[2][i] - k.v_ref[2]) * V_inv,
-                               k.L / g.h[i],
-                               g.f[i] * g.p[i] / (g.rho[i] * g.rho[i]) / k.pressure_term,
-                               g.rho[i] / k.R,
-                               g.p[i] / k.pressure,
-                               g.c[i] * V_inv,
-                               (g.alpha ? g.alpha[i] : set.alpha) * g.balsara[i],
-                               g.u_pred[i] / k.u,
-                               self ? static_cast<std::ptrdiff_t>(i - b.first[0]) : -1,
-                               g.zeta ? g.gravity_term(i) / k.pressure_term : 0.0,
-                               g.alpha_d ? g.alpha_d[i] : 0.0};
-        simd::SphForceResult r{0, 0, 0, 0, g.v_sig[i] * V_inv, double(g.min_bin[i])};
-        simd::sph_force(set.kernel, set.dimension, set.conduction, set.beta, set.conduction_alpha, t, nb, r);
-        g.a[0][i] += r.ax * acc_scale, g.a[1][i] += r.ay * acc_scale, g.a[2][i] += r.az * acc_scale;
-        g.u_dt[i] += r.du_dt * du_scale;
-        g.v_sig[i] = std::max(g.v_sig[i], r.v_signal * k.V);
-        g.min_bin[i] = static_cast<std::int8_t>(r.min_bin);
-        if (g.alpha_d) {
-          g.laplace_u[i] += r.laplace_u * laplace_scale;
-          g.viscosity_max[i] = std::max(g.viscosity_max[i], r.viscosity_max);
-        }
-      }
-      return;
-    }
-    // Scales not representable (a zero or non-finite value): the double loop below.
-  }
 
   const PackedCell& pc = pack_candidates(g, a, b, shift, ti, self, true, set.alpha,
                                          kernel_info(set.kernel, set.dimension).support_factor);
@@ -206,35 +206,37 @@ void with_conduction(const SphSettings& set, F&& f) {
 
 }  // namespace
 
-void Sph::force_self(const space::Cell& c) {
+void Sph::force_cell(space::CellIndex leaf) {
+  // The leaf's active particles over its own cell and every neighbour cell of the force
+  // pairs, i side only: the task writes nothing but its own targets.
   Gas g(particles_.gas());
-  if (settings_.offload && force_gather_offload(g, c, c, {0, 0, 0}, ti_, true, settings_)) return;
-  if (simd::enabled()) return force_gather_simd(g, c, c, {0, 0, 0}, ti_, true, settings_);
-  with_conduction(settings_, [&](auto k, auto c_form) {
-    force_cells<decltype(k), decltype(c_form)::value>(g, c, c, {0, 0, 0}, ti_, true, settings_);
-  });
-}
-
-void Sph::force_pair(const space::CellPair& p) {
-  Gas g(particles_.gas());
-  const auto& a = space_->cells()[p.ci];
-  const auto& b = space_->cells()[p.cj];
-  bool i_local = space_->is_local(p.ci), j_local = space_->is_local(p.cj);
-  if (settings_.offload) {
-    // Each side on the offload loops when it has enough active targets; the rest below.
-    const std::array<double, 3> back = {-p.shift[0], -p.shift[1], -p.shift[2]};
-    if (i_local && force_gather_offload(g, a, b, p.shift, ti_, false, settings_)) i_local = false;
-    if (j_local && force_gather_offload(g, b, a, back, ti_, false, settings_)) j_local = false;
-    if (!i_local && !j_local) return;
-  }
-  if (simd::enabled()) {
-    if (i_local) force_gather_simd(g, a, b, p.shift, ti_, false, settings_);
-    if (j_local) force_gather_simd(g, b, a, {-p.shift[0], -p.shift[1], -p.shift[2]}, ti_, false, settings_);
+  const auto& cells = space_->cells();
+  const space::Cell& a = cells[leaf];
+  if (!any_active(g, a, ti_)) return;
+  const auto& neighbours = force_neighbours_[leaf];
+  auto cpu_side = [&](const space::Cell& b, const std::array<double, 3>& shift, bool self) {
+    if (simd::enabled()) return force_gather_simd(g, a, b, shift, ti_, self, settings_);
+    with_conduction(settings_, [&](auto k, auto c_form) {
+      force_cells<decltype(k), decltype(c_form)::value>(g, a, b, shift, ti_, self, settings_, true, self);
+    });
+  };
+  if (settings_.offload && force_gather_offload(g, a, a, {0, 0, 0}, ti_, true, settings_)) {
+    // Each side a launch (the same targets: each takes the offload loops as the first did).
+    for (const auto& n : neighbours)
+      if (!force_gather_offload(g, a, cells[n.cell], n.shift, ti_, false, settings_))
+        cpu_side(cells[n.cell], n.shift, false);
     return;
   }
-  with_conduction(settings_, [&](auto k, auto c_form) {
-    force_cells<decltype(k), decltype(c_form)::value>(g, a, b, p.shift, ti_, false, settings_, i_local, j_local);
-  });
+  if (simd::enabled() && settings_.mixed_precision) {
+    const double H = info_.support_factor;
+    const TargetReach reach = active_reach(g, a, ti_, H, true);
+    PackedCellF& pf = t_packed_float;
+    gather_candidates(g, cells, a, neighbours, H, reach, pf);
+    if (force_float_targets(g, a, ti_, true, reach, settings_, pf)) return;
+    // Scales not representable (a zero or non-finite value): the double loops, side by side.
+  }
+  cpu_side(a, {0, 0, 0}, true);
+  for (const auto& n : neighbours) cpu_side(cells[n.cell], n.shift, false);
 }
 
 double Sph::max_timestep(const particles::ParticleStore& store, std::size_t i) const {

@@ -272,21 +272,38 @@ struct PackedCellF : PackedArrays<float> {
       m_max = std::max(m_max, g.m[j]);
     }
   }
-  /// The density loop's values only (positions, velocities, masses).
+  /// A run of `index` (up to entry `end`) whose cell sits at periodic shift `shift`.
+  struct Segment {
+    std::size_t end;
+    std::array<double, 3> shift;
+  };
+  /// The candidates of several cells gathered for one target cell (pack_density / pack with
+  /// segments): `index` in order, each cell's run ending at its Segment.
+  std::vector<Segment> segments;
+
+  /// The density loop's values only (positions, velocities, masses), every entry at `shift`.
   void pack_density(const Gas& g, const std::array<double, 3>& shift, const ForceScales& k) {
+    segments.assign(1, Segment{index.size(), shift});
+    pack_density(g, k);
+  }
+  /// The same, each run of `index` at its segment's shift.
+  void pack_density(const Gas& g, const ForceScales& k) {
     const std::size_t n = index.size(), n_pad = simd::padded(n);
     for (auto* v : {&x, &y, &z, &vx, &vy, &vz, &m}) v->resize(n_pad);
     const double L_inv = 1 / k.L, V_inv = 1 / k.V, M_inv = 1 / k.M;
-    const double o[3] = {k.origin[0] - shift[0], k.origin[1] - shift[1], k.origin[2] - shift[2]};
-    for (std::size_t q = 0; q < n; ++q) {
-      const std::size_t j = index[q];
-      x[q] = float((g.x[0][j] - o[0]) * L_inv);
-      y[q] = float((g.x[1][j] - o[1]) * L_inv);
-      z[q] = float((g.x[2][j] - o[2]) * L_inv);
-      vx[q] = float((g.v[0][j] - k.v_ref[0]) * V_inv);
-      vy[q] = float((g.v[1][j] - k.v_ref[1]) * V_inv);
-      vz[q] = float((g.v[2][j] - k.v_ref[2]) * V_inv);
-      m[q] = float(g.m[j] * M_inv);
+    std::size_t q = 0;
+    for (const Segment& s : segments) {
+      const double o[3] = {k.origin[0] - s.shift[0], k.origin[1] - s.shift[1], k.origin[2] - s.shift[2]};
+      for (; q < s.end; ++q) {
+        const std::size_t j = index[q];
+        x[q] = float((g.x[0][j] - o[0]) * L_inv);
+        y[q] = float((g.x[1][j] - o[1]) * L_inv);
+        z[q] = float((g.x[2][j] - o[2]) * L_inv);
+        vx[q] = float((g.v[0][j] - k.v_ref[0]) * V_inv);
+        vy[q] = float((g.v[1][j] - k.v_ref[1]) * V_inv);
+        vz[q] = float((g.v[2][j] - k.v_ref[2]) * V_inv);
+        m[q] = float(g.m[j] * M_inv);
+      }
     }
     // Padding lanes: zero mass (and, in pack(), 1/h), far outside every support (1e15: r^2
     // stays finite in float).
@@ -296,7 +313,12 @@ struct PackedCellF : PackedArrays<float> {
   }
   /// The force loop's values: those of the density loop, then the rest.
   void pack(const Gas& g, const std::array<double, 3>& shift, double alpha, const ForceScales& k) {
-    pack_density(g, shift, k);
+    segments.assign(1, Segment{index.size(), shift});
+    pack(g, alpha, k);
+  }
+  /// The same with the segments' shifts.
+  void pack(const Gas& g, double alpha, const ForceScales& k) {
+    pack_density(g, k);
     const std::size_t n = index.size(), n_pad = simd::padded(n);
     const double R_inv = 1 / k.R, V_inv = 1 / k.V;
     const double pt_inv = 1 / k.pressure_term, p_inv = 1 / k.pressure, u_inv = 1 / k.u;
@@ -325,6 +347,27 @@ struct PackedCellF : PackedArrays<float> {
 };
 
 inline thread_local PackedCellF t_packed_float;
+
+/// The candidates of leaf a's active particles (reach) over a's own cell, whole and first (a
+/// target i's own entry is then i - a.first[0]), and each neighbour cell {cell, shift} cut to
+/// what reach can touch (support_factor > 0 with reach.neighbour_support: the force loop's
+/// neighbour supports), into pf.index and pf.segments: one list for the whole leaf, so each
+/// target is one pass of the loop instead of one per neighbour cell.
+template <class Cells, class Neighbours>
+inline void gather_candidates(const Gas& g, const Cells& cells, const space::Cell& a, const Neighbours& neighbours,
+                              double support_factor, const TargetReach& reach, PackedCellF& pf) {
+  thread_local std::vector<std::size_t> part;
+  pf.index.clear();
+  pf.segments.clear();
+  for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i) pf.index.push_back(i);
+  pf.segments.push_back({pf.index.size(), {0, 0, 0}});
+  for (const auto& n : neighbours) {
+    select_candidates(g, cells[n.cell], n.shift, support_factor, &reach, part);
+    if (part.empty()) continue;
+    pf.index.insert(pf.index.end(), part.begin(), part.end());
+    pf.segments.push_back({pf.index.size(), n.shift});
+  }
+}
 
 /// Completes the scales of a float task whose origin and L are set: v_ref the first target's
 /// velocity; V the largest speed relative to it (and, with `sound_speed`, the largest sound

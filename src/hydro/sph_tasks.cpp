@@ -1,6 +1,6 @@
-// The SPH module's tasks in the step's graphs (sph.h): which cell pairs each loop runs over, on
-// several ranks which of them this rank computes, and their dependencies. The loops themselves
-// are sph.cpp's.
+// The SPH module's tasks in the step's graphs (sph.h): which neighbour cells each leaf's loops
+// gather from, on several ranks which leaves this rank computes, and their dependencies. The
+// loops themselves are sph_density.cpp's and sph_force.cpp's.
 #include <algorithm>
 
 #include "hydro/sph.h"
@@ -13,6 +13,56 @@ using particles::Field;
 // Graph building
 // ---------------------------------------------------------------------------------------
 
+namespace {
+
+/// Adds before -> t for each distinct cell of `neighbours` whose `before` task exists (the
+/// leaf's own is added by the caller).
+template <class Neighbours>
+void depend_on_neighbours(engine::TaskGraph& g, space::CellIndex leaf, const Neighbours& neighbours,
+                          std::span<const engine::TaskId> before, engine::TaskId t, bool after = false) {
+  thread_local std::vector<space::CellIndex> seen;
+  seen.clear();
+  for (const auto& n : neighbours) {
+    if (n.cell == leaf || before[n.cell] < 0) continue;
+    if (std::find(seen.begin(), seen.end(), n.cell) != seen.end()) continue;  // several images
+    seen.push_back(n.cell);
+    if (after)
+      g.add_dependency(t, before[n.cell]);
+    else
+      g.add_dependency(before[n.cell], t);
+  }
+}
+
+/// Fills lists[c] with the neighbour cells {cj, shift} of each pair whose cell c is a local
+/// active leaf (both directions), after clearing the lists filled last time (`filled`).
+template <class Lists>
+void fill_neighbours(Lists& lists, std::vector<space::CellIndex>& filled, const engine::StepTasks& step,
+                     const std::vector<space::CellPair>& pairs) {
+  const auto& cells = step.space.cells();
+  if (lists.size() != cells.size()) {
+    lists.assign(cells.size(), {});
+  } else {
+    for (auto c : filled) lists[c].clear();  // a step with few active leaves pays for those
+  }
+  filled.assign(step.active_leaves.begin(), step.active_leaves.end());
+  auto local_active = [&](space::CellIndex c) { return step.cell_active[c] && step.space.is_local(c); };
+  for (const auto& p : pairs) {
+    if (!cells[p.ci].count[0] || !cells[p.cj].count[0]) continue;
+    if (local_active(p.ci)) lists[p.ci].push_back({p.cj, p.shift});
+    if (local_active(p.cj)) lists[p.cj].push_back({p.ci, {-p.shift[0], -p.shift[1], -p.shift[2]}});
+  }
+}
+
+/// A leaf's loop cost before it was measured: its gas particles times those it gathers from.
+template <class Neighbours>
+double gather_weight(const std::vector<space::Cell>& cells, space::CellIndex leaf, const Neighbours& neighbours) {
+  double sources = double(cells[leaf].count[0]);
+  for (const auto& n : neighbours) sources += double(cells[n.cell].count[0]);
+  return double(cells[leaf].count[0]) * sources;
+}
+
+}  // namespace
+
 void Sph::add_pre_force_tasks(engine::StepTasks& step) {
   space_ = &step.space;
   ti_ = step.ti;
@@ -21,54 +71,30 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
   const double factor = neighbour_search_factor();
   search_radius_.assign(cells.size(), 0);
   for (std::size_t c = 0; c < cells.size(); ++c) search_radius_[c] = factor * cells[c].h_max;
-  auto all =
-      step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true, step.cell_active);
-  // Densities of this rank's active particles only (a proxy's are its owner's).
-  auto local_active = [&](space::CellIndex c) { return step.cell_active[c] && step.space.is_local(c); };
-  density_pairs_.clear();
-  for (const auto& p : all)
-    if ((local_active(p.ci) || local_active(p.cj)) && cells[p.ci].count[0] && cells[p.cj].count[0])
-      density_pairs_.push_back(p);
-  // Only the lists filled last time are cleared (a step with few active leaves pays for those).
-  if (neighbours_.size() != cells.size()) {
-    neighbours_.assign(cells.size(), {});
-  } else {
-    for (auto c : neighbour_lists_) neighbours_[c].clear();
-  }
-  neighbour_lists_.assign(step.active_leaves.begin(), step.active_leaves.end());
-  for (const auto& p : density_pairs_) {
-    if (local_active(p.ci)) neighbours_[p.ci].push_back({p.cj, p.shift});
-    if (local_active(p.cj)) neighbours_[p.cj].push_back({p.ci, {-p.shift[0], -p.shift[1], -p.shift[2]}});
-  }
+  // Densities of this rank's active particles only (a proxy's are its owner's), each leaf
+  // gathering from its neighbour cells: one task per leaf, writing that leaf only.
+  fill_neighbours(neighbours_, neighbour_lists_, step,
+                  step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true,
+                                        step.cell_active));
   auto& g = step.graph;
-  std::vector<engine::TaskId> init(cells.size(), -1), ghost_task(cells.size(), -1);
-  for (auto leaf : step.active_leaves) {
-    if (cells[leaf].count[0] == 0) continue;
-    const double w = double(cells[leaf].count[0]);
-    init[leaf] = g.add_task(t_init_, leaf, -1, 0, w);
-    const auto self = g.add_task(t_dself_, leaf, -1, 0, w * w);
-    ghost_task[leaf] = g.add_task(t_ghost_, leaf, -1, 0, w);
-    g.add_dependency(init[leaf], self);
-    g.add_dependency(self, ghost_task[leaf]);
-    g.add_write(self, leaf);
-    if (!step.leaf_settled.empty()) step.leaf_settled[leaf] = ghost_task[leaf];
-  }
+  std::vector<engine::TaskId> init(cells.size(), -1);
+  for (auto leaf : step.active_leaves)
+    if (cells[leaf].count[0]) init[leaf] = g.add_task(t_init_, leaf, -1, 0, double(cells[leaf].count[0]));
   // An active proxy's predicted velocities are set as its owner sets them (density_init, at a
   // particle's first step) before the density tasks of its local neighbours read them.
   for (auto leaf : step.space.leaves())
     if (cells[leaf].foreign && step.cell_active[leaf] && cells[leaf].count[0])
       init[leaf] = g.add_task(t_init_, leaf, -1, 0, double(cells[leaf].count[0]));
-  for (std::size_t k = 0; k < density_pairs_.size(); ++k) {
-    const auto& p = density_pairs_[k];
-    const auto t =
-        g.add_task(t_dpair_, p.ci, p.cj, k, double(cells[p.ci].count[0]) * double(cells[p.cj].count[0]));
-    for (auto c : {p.ci, p.cj}) {
-      if (init[c] < 0) continue;  // not active: nothing of it is written
-      g.add_dependency(init[c], t);
-      if (!step.space.is_local(c)) continue;  // an active proxy: read, not written
-      g.add_dependency(t, ghost_task[c]);
-      g.add_write(t, c);
-    }
+  for (auto leaf : step.active_leaves) {
+    if (cells[leaf].count[0] == 0) continue;
+    const auto density = g.add_task(t_density_, leaf, -1, 0, gather_weight(cells, leaf, neighbours_[leaf]));
+    const auto ghost = g.add_task(t_ghost_, leaf, -1, 0, double(cells[leaf].count[0]));
+    // A neighbour's init sets the predicted velocities this task reads (its first step).
+    g.add_dependency(init[leaf], density);
+    depend_on_neighbours(g, leaf, neighbours_[leaf], init, density);
+    g.add_dependency(density, ghost);
+    g.add_write(density, leaf);
+    if (!step.leaf_settled.empty()) step.leaf_settled[leaf] = ghost;
   }
 }
 
@@ -82,38 +108,32 @@ void Sph::add_tasks(engine::StepTasks& step) {
   const double factor = info_.support_factor;
   auto all =
       step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true, step.cell_active);
-  // Forces for this rank's active particles; the limiter (add_post_timestep_tasks) also wakes
-  // this rank's inactive particles beside an active proxy.
-  auto local_active = [&](space::CellIndex c) { return step.cell_active[c] && step.space.is_local(c); };
-  force_pairs_.clear();
+  // Forces on this rank's active particles, each leaf gathering from its neighbour cells; the
+  // limiter (add_post_timestep_tasks) also wakes this rank's inactive particles beside an
+  // active proxy.
+  fill_neighbours(force_neighbours_, force_lists_, step, all);
   limiter_pairs_.clear();
   for (const auto& p : all) {
     if (!cells[p.ci].count[0] || !cells[p.cj].count[0]) continue;
-    if (local_active(p.ci) || local_active(p.cj)) force_pairs_.push_back(p);
     if ((step.cell_active[p.ci] && step.space.is_local(p.cj)) || (step.cell_active[p.cj] && step.space.is_local(p.ci)))
       limiter_pairs_.push_back(p);
   }
   auto& g = step.graph;
   for (auto leaf : step.active_leaves) {
     if (cells[leaf].count[0] == 0) continue;
-    const double w = double(cells[leaf].count[0]);
-    const auto t = g.add_task(t_fself_, leaf, -1, 0, w * w);
-    g.add_dependency(step.forces_begin[leaf], t);
-    g.add_dependency(t, step.forces_end[leaf]);
+    const auto& neighbours = force_neighbours_[leaf];
+    const auto t = g.add_task(t_force_, leaf, -1, 0, gather_weight(cells, leaf, neighbours));
     g.add_write(t, leaf);
-  }
-  for (std::size_t k = 0; k < force_pairs_.size(); ++k) {
-    const auto& p = force_pairs_[k];
-    const double w = double(cells[p.ci].count[0]) * double(cells[p.cj].count[0]);
-    const auto t = g.add_task(t_fpair_, p.ci, p.cj, k, w);
-    for (auto c : {p.ci, p.cj}) {
-      if (!step.proxy_ready.empty() && step.proxy_ready[c] >= 0) g.add_dependency(step.proxy_ready[c], t);
-      if (step.forces_begin[c] < 0) continue;  // not active: nothing of it is written
-      g.add_dependency(step.forces_begin[c], t);
-      if (!step.space.is_local(c)) continue;  // an active proxy: read after its init, not written
-      g.add_write(t, c);
-      g.add_dependency(t, step.forces_end[c]);
+    // The neighbours' fields are read after their proxies arrive and their init_particle (the
+    // viscosity switch's step) ran, and before their closing kick changes them.
+    if (!step.proxy_ready.empty()) {
+      if (step.proxy_ready[leaf] >= 0) g.add_dependency(step.proxy_ready[leaf], t);
+      depend_on_neighbours(g, leaf, neighbours, step.proxy_ready, t);
     }
+    g.add_dependency(step.forces_begin[leaf], t);
+    depend_on_neighbours(g, leaf, neighbours, step.forces_begin, t);
+    g.add_dependency(t, step.forces_end[leaf]);
+    depend_on_neighbours(g, leaf, neighbours, step.forces_end, t, true);
   }
 }
 

@@ -69,8 +69,8 @@ BOOST_AUTO_TEST_CASE(check_lists_the_task_types_of_the_modules_on) {
   BOOST_TEST(st == 0, out);
   auto types = task_types_in(out);
   for (const char* t :
-       {"drift", "init_forces", "kick2", "timestep", "kick1", "sph_density_self", "sph_density_pair",
-        "sph_ghost", "sph_force_self", "sph_force_pair", "sph_limiter_self"})
+       {"drift", "init_forces", "kick2", "timestep", "kick1", "sph_density", "sph_ghost", "sph_force",
+        "sph_limiter_self"})
     BOOST_TEST(types.count(t) == 1u, t << " in " << out);
   BOOST_TEST(!any_starts_with(types, "grav"), out);
   BOOST_TEST(!types.count("external_gravity"), out);
@@ -90,7 +90,7 @@ BOOST_AUTO_TEST_CASE(check_lists_the_task_types_of_the_modules_on) {
   BOOST_TEST(st == 0, out);
   types = task_types_in(out);
   for (const char* t :
-       {"grav_gather", "grav_direct", "sph_density_self", "global_timestep", "external_gravity"})
+       {"grav_gather", "grav_direct", "sph_density", "global_timestep", "external_gravity"})
     BOOST_TEST(types.count(t) == 1u, t << " in " << out);
   BOOST_TEST(!types.count("sph_limiter_self"), out);
   BOOST_TEST(!types.count("grav_multipoles"), out);
@@ -111,8 +111,8 @@ BOOST_AUTO_TEST_CASE(a_run_creates_only_the_tasks_of_its_modules) {
   BOOST_TEST(log.find("bytes/particle") != std::string::npos, log);  // the scene summary heads run.log
   const auto listed = task_types_in(log);
   auto ran = task_types_run(hydro);
-  BOOST_TEST(ran.count("sph_density_self") == 1u);
-  BOOST_TEST(ran.count("sph_force_pair") == 1u);
+  BOOST_TEST(ran.count("sph_density") == 1u);
+  BOOST_TEST(ran.count("sph_force") == 1u);
   for (const auto& t : ran) BOOST_TEST(listed.count(t) == 1u, t << " ran but is not in run.log's summary");
   // Hydro only: no multipoles built, no tree walked, no gravity field allocated.
   BOOST_TEST(!any_starts_with(ran, "grav"));

@@ -534,10 +534,31 @@ BOOST_AUTO_TEST_CASE(a_non_finite_value_on_one_of_two_ranks_ends_the_job_with_ex
   int st;
   auto out = mpirun(2, args, st);
   BOOST_TEST(st == 3, out);
-  // The rank that stopped names the value, the particle and the task, as one rank does.
-  const std::regex named("non-finite [A-Za-z]+\\[[0-2]\\]=-?(inf|nan) of particle ID 30[12] \\(PartType0\\) at step 0");
-  BOOST_TEST(std::regex_search(one, named), one);
-  BOOST_TEST(std::regex_search(out, named), out);
+  // The rank that stopped names the value, the particle and the task, as one rank does: the
+  // overflow is in particle 301 or 302 or in a neighbour within the kernel support of them
+  // (its force loop reads their pressures), written by a force task.
+  const std::regex named(
+      "non-finite [A-Za-z]+\\[[0-2]\\]=-?(inf|nan) of particle ID ([0-9]+) \\(PartType0\\) at step 0, t=0, "
+      "written by task sph_force");
+  auto near_the_pair = [&](const std::string& text) {
+    std::smatch m;
+    if (!std::regex_search(text, m, named)) return false;
+    const std::size_t i = std::stoul(m[2]) - 1;  // IDs are index + 1
+    const double support = 1.8257418583505538 * 1.2348 / n;  // cubic spline gamma_K h
+    for (const std::size_t j : {std::size_t(300), std::size_t(301)}) {
+      double r2 = 0;
+      const std::size_t a[3] = {i / (n * n), (i / n) % n, i % n}, b[3] = {j / (n * n), (j / n) % n, j % n};
+      for (int d = 0; d < 3; ++d) {
+        double dx = std::fabs(double(a[d]) - double(b[d])) / n;
+        dx = std::min(dx, 1 - dx);  // periodic unit box
+        r2 += dx * dx;
+      }
+      if (r2 < support * support) return true;
+    }
+    return false;
+  };
+  BOOST_TEST(near_the_pair(one), one);
+  BOOST_TEST(near_the_pair(out), out);
   BOOST_TEST(count(out, "of 2): ") >= 1, out);
 }
 

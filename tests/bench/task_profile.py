@@ -105,12 +105,12 @@ def read_tasks(path):
 
 # Stage of each type in its graph: edges go from a lower stage to a higher one only.
 DENSITY_STAGE = {"sph_density_init": 0, "grav_multipoles": 0, "grav_gather": 0,
-                 "sph_density_self": 1, "sph_density_pair": 1, "sph_ghost": 2}
-FORCE_STAGE = {"init_forces": 0, "grav_seed": 1, "sph_force_self": 2, "sph_force_pair": 2, "grav_walk": 2,
+                 "sph_density": 1, "sph_ghost": 2}
+FORCE_STAGE = {"init_forces": 0, "grav_seed": 1, "sph_force": 2, "grav_walk": 2,
                "grav_direct": 2, "kick2": 3, "timestep": 4, "global_timestep": 5, "sph_limiter_self": 6,
                "sph_limiter_pair": 6, "kick1": 7}
 PER_CELL = {"sph_density_init", "sph_ghost", "init_forces", "kick2", "timestep", "kick1", "grav_seed"}
-FORCE_LOCKS = {"sph_force_self", "sph_force_pair", "grav_walk", "grav_direct"}
+FORCE_LOCKS = {"sph_force", "grav_walk", "grav_direct"}
 LIMITER_LOCKS = {"sph_limiter_self", "sph_limiter_pair"}
 
 
@@ -132,22 +132,18 @@ def rebuild_edges(tk):
         src.append(a)
         dst.append(b)
 
-    last_force = {}  # (ci, cj) of a force pair -> its id (a limiter pair follows it)
     for t in range(n):
         ty, a, b = types[t], int(ci[t]), int(cj[t])
-        if ty == "sph_density_self":
+        # An SPH leaf task also waits for its neighbour leaves' init (and, for the force, their
+        # init_forces and kick2 wait the other way); the dump does not name the neighbours, so
+        # only the leaf's own edges are rebuilt: the prediction is optimistic by that much.
+        if ty == "sph_density":
             if a in init:
                 edge(init[a], t)
             if a in ghost:
                 edge(t, ghost[a])
             writes.append((t, a))
-        elif ty == "sph_density_pair":
-            for c in (a, b):
-                if c in init:
-                    edge(init[c], t)
-                    edge(t, ghost[c])
-                    writes.append((t, c))
-        elif ty in ("sph_force_self", "grav_walk", "grav_direct") or (
+        elif ty in ("sph_force", "grav_walk", "grav_direct") or (
                 ty not in FORCE_STAGE and ty not in DENSITY_STAGE and a >= 0 and b < 0 and a in begin):
             if a in begin:
                 edge(begin[a], t)
@@ -155,13 +151,6 @@ def rebuild_edges(tk):
             writes.append((t, a))
             if ty in ("grav_walk", "grav_direct") and a in seed:
                 edge(seed[a], t)
-        elif ty == "sph_force_pair":
-            last_force[(a, b)] = t
-            for c in (a, b):
-                writes.append((t, c))
-                if c in begin:
-                    edge(begin[c], t)
-                    edge(t, end[c])
         elif ty == "sph_limiter_self":
             if a in tstep:
                 edge(tstep[a], t)
@@ -174,8 +163,6 @@ def rebuild_edges(tk):
                 if c in begin and c in kick1:
                     edge(tstep[c], t)
                     edge(t, kick1[c])
-            if (a, b) in last_force:
-                edge(last_force[(a, b)], t)
         elif ty == "kick2":
             if a in begin:
                 edge(begin[a], t)

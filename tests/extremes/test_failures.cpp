@@ -376,7 +376,7 @@ BOOST_AUTO_TEST_CASE(nan_detector_names_the_task_that_wrote_the_value) {
   //    in the SPH force loop, at step 0. The task named holds the particle in its cells.
   const std::regex named(
       "non-finite ([A-Za-z]+)\\[[0-2]\\]=-?(inf|nan) of particle ID ([0-9]+) \\(PartType0\\) at step 0, t=0, "
-      "written by task (sph_force_self|sph_force_pair) \\(cells? ([0-9]+)( and ([0-9]+))?\\)");
+      "written by task (sph_force) \\(cells? ([0-9]+)( and ([0-9]+))?\\)");
   auto expect_force_task = [&](scene::Scene scene, particles::Particles p, const std::string& name) {
     auto e = testing::make_engine(std::move(scene), std::move(p), name, 4);
     try {
@@ -399,14 +399,14 @@ BOOST_AUTO_TEST_CASE(nan_detector_names_the_task_that_wrote_the_value) {
         in_cells = in_cells || (i >= cell.first[0] && i < cell.first[0] + cell.count[0]);
       }
       BOOST_TEST(in_cells, msg);
-      BOOST_TEST((m[4] == "sph_force_pair") == !m[7].str().empty(), msg);
+      BOOST_TEST(m[7].str().empty(), msg);  // a force task writes its own leaf only: one cell named
       check_dump(msg, testing::run_dir(name), 0, id, m[1]);
       return m[4].str();
     }
     return std::string();
   };
   {
-    // Two particles, one leaf: the self task of that leaf.
+    // Two particles, one leaf: the force task of that leaf.
     auto scene = testing::scene_of(kTwoGas);
     testing::GasParticle a, b;
     a.x = {2 - 0.025, 2, 2};
@@ -415,11 +415,11 @@ BOOST_AUTO_TEST_CASE(nan_detector_names_the_task_that_wrote_the_value) {
     b.v = {-1e154, 0, 0};
     a.u = b.u = 1e300;
     BOOST_TEST(expect_force_task(scene, testing::gas_particles(scene, {a, b}), "nan_sph_force_self") ==
-               "sph_force_self");
+               "sph_force");
   }
   {
-    // A lattice of 512 with leaves of 8: particle 100 and its neighbours in other leaves, so a
-    // self or a pair task may see it first.
+    // A lattice of 512 with leaves of 8: particle 100 and its neighbours in other leaves, so
+    // its own leaf's force task or a neighbour leaf's may see a non-finite value first.
     auto scene = testing::scene_of(kLattice);
     auto p = ics::load_initial_conditions(scene);
     auto& g = p.gas();
