@@ -155,16 +155,22 @@ HWY_FLATTEN void force_loop(double beta, double alpha_u, const SphForceTarget& t
 
 HWY_FLATTEN std::size_t candidates(const SphCandidateQuery& q, std::uint64_t* out) {
   const DD d;
-  const hn::RebindToUnsigned<DD> du;
   const std::size_t N = hn::Lanes(d);
   const auto sx = hn::Set(d, q.shift[0]), sy = hn::Set(d, q.shift[1]), sz = hn::Set(d, q.shift[2]);
   std::size_t count = 0, k = 0;
+  // The passing lanes' indices from the mask's bits, one per set bit: Highway 1.0's
+  // CompressStore of 64-bit lanes on AVX2 copied its permutation table to the stack at every
+  // call (a third of this loop's time there).
+  std::uint8_t bits[8] = {};
   for (; k + N <= q.n; k += N) {
     const std::size_t j = q.first + k;
     const auto pass = hydro::within_reach<OD>(
         hn::Add(hn::LoadU(d, q.x + j), sx), hn::Add(hn::LoadU(d, q.y + j), sy),
         hn::Add(hn::LoadU(d, q.z + j), sz), hn::LoadU(d, q.h + j), q.lo, q.hi, q.reach, q.support_factor);
-    count += hn::CompressStore(hn::Iota(du, j), hn::RebindMask(du, pass), du, out + count);
+    hn::StoreMaskBits(d, pass, bits);
+    std::uint64_t set = 0;
+    for (std::size_t b = 0; b < (N + 7) / 8; ++b) set |= std::uint64_t(bits[b]) << (8 * b);
+    for (; set; set &= set - 1) out[count++] = j + std::size_t(__builtin_ctzll(set));
   }
   for (; k < q.n; ++k) {  // the tail: the same formula on scalars
     const std::size_t j = q.first + k;

@@ -1,8 +1,11 @@
 // The SPH module: density loop with the smoothing-length iteration (ghost), force loop with
 // artificial viscosity and conduction, the CFL time-step and the Saitoh & Makino (2009)
 // time-step limiter with wake-up of inactive neighbours. All of it runs as tasks over the
-// cells of the space: self tasks per active leaf, pair tasks per neighbouring leaf pair. On
-// several MPI ranks a task computes for this rank's particles only and reads the proxies.
+// cells of the space: the density and force loops one task per active leaf, gathering from the
+// leaf's own cell and its neighbour cells and writing the leaf's particles only (each pair is
+// computed from both sides, as in GADGET's per-particle neighbour gathering); the limiter self tasks
+// per leaf and pair tasks per neighbouring leaf pair. On several MPI ranks a task computes for
+// this rank's particles only and reads the proxies.
 #pragma once
 
 #include <atomic>
