@@ -75,10 +75,7 @@ Sph::Sph(const scene::Scene& scene, particles::Particles& particles, const times
 
 std::vector<std::string> Sph::task_type_names() const {
   std::vector<std::string> n = {"sph_density_init", "sph_density", "sph_ghost", "sph_force"};
-  if (settings_.limiter) {
-    n.push_back("sph_limiter_self");
-    n.push_back("sph_limiter_pair");
-  }
+  if (settings_.limiter) n.push_back("sph_limiter");
   return n;
 }
 
@@ -89,12 +86,8 @@ void Sph::register_task_types(engine::TaskRegistry& r) {
   t_density_ = r.register_type("sph_density", [this](const engine::Task& t, int) { density_cell(t.ci); });
   t_ghost_ = r.register_type("sph_ghost", [this](const engine::Task& t, int) { ghost(t.ci); });
   t_force_ = r.register_type("sph_force", [this](const engine::Task& t, int) { force_cell(t.ci); });
-  if (settings_.limiter) {
-    t_lself_ = r.register_type("sph_limiter_self",
-                               [this, cell](const engine::Task& t, int) { limiter_self(cell(t)); });
-    t_lpair_ = r.register_type("sph_limiter_pair",
-                               [this](const engine::Task& t, int) { limiter_pair(limiter_pairs_[t.payload]); });
-  }
+  if (settings_.limiter)
+    t_limiter_ = r.register_type("sph_limiter", [this](const engine::Task& t, int) { limiter_leaf(t.ci); });
 }
 
 // ---------------------------------------------------------------------------------------

@@ -3,9 +3,9 @@
 // time-step limiter with wake-up of inactive neighbours. All of it runs as tasks over the
 // cells of the space: the density and force loops one task per active leaf, gathering from the
 // leaf's own cell and its neighbour cells and writing the leaf's particles only (each pair is
-// computed from both sides, as in GADGET's per-particle neighbour gathering); the limiter self tasks
-// per leaf and pair tasks per neighbouring leaf pair. On several MPI ranks a task computes for
-// this rank's particles only and reads the proxies.
+// computed from both sides, as in GADGET's per-particle neighbour gathering); the limiter one
+// task per leaf beside an active one, waking that leaf's particles. On several MPI ranks a task
+// computes for this rank's particles only and reads the proxies.
 #pragma once
 
 #include <atomic>
@@ -110,8 +110,9 @@ class Sph final : public engine::PhysicsModule {
   /// The "sph_force" task: the forces on the leaf's active particles from its own cell and its
   /// neighbour cells (force_neighbours_), written to those particles only.
   void force_cell(space::CellIndex leaf);
-  void limiter_self(const space::Cell& c);
-  void limiter_pair(const space::CellPair& p);
+  /// The "sph_limiter" task: the leaf's inactive particles woken by the active ones of its own
+  /// cell and its neighbour cells (limiter_neighbours_), written to those particles only.
+  void limiter_leaf(space::CellIndex leaf);
   /// Density sums of particle i at smoothing length h over the leaf's neighbour cells.
   void density_of(std::size_t i, double h, space::CellIndex leaf, double* out) const;
   /// density_of() for every iterate {i, h, sums} of the ghost at once (the SIMD back end packs
@@ -140,13 +141,14 @@ class Sph final : public engine::PhysicsModule {
   const space::Space* space_ = nullptr;
   timestep::IntegerTime ti_ = 0;
   std::span<std::uint8_t> particles_changed_;  ///< the step's flags of leaves woken up
-  engine::TaskTypeId t_init_ = 0, t_density_ = 0, t_ghost_ = 0, t_force_ = 0, t_lself_ = 0, t_lpair_ = 0;
-  std::vector<space::CellPair> limiter_pairs_;
+  engine::TaskTypeId t_init_ = 0, t_density_ = 0, t_ghost_ = 0, t_force_ = 0, t_limiter_ = 0;
   /// Per cell index, the neighbour cells of the density loop (and the ghost's iterations) and of
-  /// the force loop (their pairs reach further: max(H_i, H_j)); filled for this rank's active
-  /// leaves.
-  std::vector<std::vector<Neighbour>> neighbours_, force_neighbours_;
-  std::vector<space::CellIndex> neighbour_lists_, force_lists_;  ///< the cells whose lists are filled
+  /// the force loop (their pairs reach further: max(H_i, H_j)), filled for this rank's active
+  /// leaves; and the active neighbour cells of the limiter, filled for this rank's leaves beside
+  /// an active one (an inactive leaf may be woken).
+  std::vector<std::vector<Neighbour>> neighbours_, force_neighbours_, limiter_neighbours_;
+  /// The cells whose lists are filled; the leaves that take a limiter task.
+  std::vector<space::CellIndex> neighbour_lists_, force_lists_, limiter_leaves_;
   std::vector<double> search_radius_;               ///< per cell index: radius the pairs used
   std::atomic<bool> rerun_{false};
 };

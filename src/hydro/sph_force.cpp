@@ -3,6 +3,7 @@
 #include "hydro/sph.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -278,27 +279,19 @@ bool Sph::wake_up(std::size_t j, int bin_i) {
     g.x[d][j] -= dv * drifted;
   }
   g.u[j] = std::max(g.u[j] - g.u_dt[j] * removed_half, settings_.u_min);
-  g.ti_end[j] = t_wake;
+  // Relaxed atomic: the limiter tasks of neighbour leaves read step ends of this leaf's
+  // particles to find its active ones (a woken particle stays inactive: t_wake > ti).
+  std::atomic_ref<timestep::IntegerTime>(g.ti_end[j]).store(t_wake, std::memory_order_relaxed);
   return true;
 }
 
 namespace {
-/// What decides whether a cell's particles can wake another cell's: the smallest time bin of its
-/// active particles and the latest step end of its inactive ones.
-struct WakeRange {
-  int active_min_bin = 127;
-  timestep::IntegerTime inactive_max_end = 0;
-};
-inline WakeRange wake_range(const Gas& g, const space::Cell& c, timestep::IntegerTime ti) {
-  WakeRange r;
-  for (std::size_t i = c.first[0]; i < c.first[0] + c.count[0]; ++i) {
-    if (g.ti_end[i] == ti)
-      r.active_min_bin = std::min<int>(r.active_min_bin, g.bin[i]);
-    else
-      r.inactive_max_end = std::max(r.inactive_max_end, g.ti_end[i]);
-  }
-  return r;
+/// Whether particle i's step ends at ti, read as the limiter tasks of other leaves may be
+/// waking it (wake_up's relaxed store).
+inline bool ends_at(const Gas& g, std::size_t i, timestep::IntegerTime ti) {
+  return std::atomic_ref<timestep::IntegerTime>(g.ti_end[i]).load(std::memory_order_relaxed) == ti;
 }
+
 /// The earliest end wake_up() would give a neighbour of an active particle of bin `bin`
 /// (the next multiple of 2^(bin+2) ticks; later for larger bins), or no limit.
 inline timestep::IntegerTime wake_end(int bin, timestep::IntegerTime ti) {
@@ -307,99 +300,86 @@ inline timestep::IntegerTime wake_end(int bin, timestep::IntegerTime ti) {
   return (ti / step + 1) * step;
 }
 
+/// The limiter of leaf b's inactive particles against the active ones of cell a, whose
+/// positions plus `shift` are in b's frame (a == b with a zero shift: the leaf's own). Calls
+/// wake(j, bin) for each j of b that an active particle of a within reach wakes, with the
+/// smallest such bin.
 template <class F>
-void limiter_cells(Gas& g, const space::Cell& a, const space::Cell& b, const std::array<double, 3>& shift,
-                   timestep::IntegerTime ti, bool self, double H, F&& wake) {
-  // Nothing to do unless some inactive particle's step ends after the earliest end an active
-  // particle of the other cell would give it (wake_up's own test, over the cells: O(n) before
-  // the O(n^2) pair loop; a particle woken earlier keeps its bin but no longer qualifies).
-  const WakeRange ra = wake_range(g, a, ti), rb = self ? ra : wake_range(g, b, ti);
-  if (rb.inactive_max_end <= wake_end(ra.active_min_bin, ti) &&
-      ra.inactive_max_end <= wake_end(rb.active_min_bin, ti))
-    return;
-  // Active: its step ends now (the limiter runs after the new time bins are set and before
-  // the opening kick moves ti_end on). Only the pairs of an active particle and an inactive one
-  // that could still be woken are visited.
-  thread_local std::vector<std::size_t> active_a, active_b, wakeable_a, wakeable_b;
-  // Wakeable: inactive, ending after the earliest wake-up end, and within reach of the other
-  // cell's active particles (their box and largest support, or the particle's own support).
-  const TargetReach reach_a = active_reach(g, a, ti, H, true);
-  const TargetReach reach_b = self ? reach_a : active_reach(g, b, ti, H, true);
-  auto split = [&](const space::Cell& c, timestep::IntegerTime limit, const TargetReach& other,
-                   const std::array<double, 3>& to_other, std::vector<std::size_t>& act,
-                   std::vector<std::size_t>& wak) {
-    act.clear(), wak.clear();
-    for (std::size_t i = c.first[0]; i < c.first[0] + c.count[0]; ++i) {
-      if (g.ti_end[i] == ti) {
-        act.push_back(i);
-      } else if (g.ti_end[i] > limit) {
-        const double d2 =
-            other.distance2(g.x[0][i] + to_other[0], g.x[1][i] + to_other[1], g.x[2][i] + to_other[2]);
-        const double r = std::max(other.reach, H * g.h[i]);
-        if (d2 < r * r) wak.push_back(i);
-      }
+void limiter_from(const Gas& g, const space::Cell& b, const space::Cell& a, const std::array<double, 3>& shift,
+                  timestep::IntegerTime ti, double H, timestep::IntegerTime b_latest_end, F&& wake) {
+  // a's active particles (their step ends now: the limiter runs after the new time bins are
+  // set and before the opening kick moves ti_end on), their reach and smallest bin.
+  thread_local std::vector<std::size_t> active, wakeable;
+  active.clear();
+  TargetReach reach;
+  reach.neighbour_support = true;
+  int min_bin = 127;
+  for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i)
+    if (ends_at(g, i, ti)) {
+      active.push_back(i);
+      reach.add(g.x, i, H * g.h[i]);
+      min_bin = std::min<int>(min_bin, g.bin[i]);
     }
-  };
-  split(a, wake_end(rb.active_min_bin, ti), reach_b, {-shift[0], -shift[1], -shift[2]}, active_a, wakeable_a);
-  if (!self) split(b, wake_end(ra.active_min_bin, ti), reach_a, shift, active_b, wakeable_b);
+  // Nothing to do unless some inactive particle of b ends after the earliest end a's actives
+  // would give it (wake_up's own test, over the cells: O(n) before the O(n^2) loop).
+  const timestep::IntegerTime limit = wake_end(min_bin, ti);
+  if (active.empty() || b_latest_end <= limit) return;
+  // Wakeable: inactive, ending after that, and within reach of a's actives (their box and
+  // largest support, or the particle's own support); b's particles in a's frame: x - shift.
+  wakeable.clear();
+  for (std::size_t j = b.first[0]; j < b.first[0] + b.count[0]; ++j) {
+    if (g.ti_end[j] == ti || g.ti_end[j] <= limit) continue;  // b's own: this task writes them
+    const double d2 = reach.distance2(g.x[0][j] - shift[0], g.x[1][j] - shift[1], g.x[2][j] - shift[2]);
+    const double r = std::max(reach.reach, H * g.h[j]);
+    if (d2 < r * r) wakeable.push_back(j);
+  }
+  if (wakeable.empty()) return;
   // Each wakeable j is woken once, by the smallest bin among the actives within reach
   // (hydro::limiter_min_bin; waking by each of them in turn ends at the same step end).
   thread_local AlignedVector<double> px, py, pz, psupport, pbin;
-  auto visit = [&](const std::vector<std::size_t>& act, const std::vector<std::size_t>& wak,
-                   const std::array<double, 3>& s) {
-    if (act.empty() || wak.empty()) return;
-    const std::size_t n = act.size(), np = simd::padded(n);
-    for (auto* v : {&px, &py, &pz, &psupport}) v->assign(np, 0.0);
-    pbin.assign(np, std::numeric_limits<double>::infinity());
-    for (std::size_t k = 0; k < n; ++k) {
-      const std::size_t i = act[k];
-      px[k] = g.x[0][i], py[k] = g.x[1][i], pz[k] = g.x[2][i];
-      psupport[k] = H * g.h[i];
-      pbin[k] = g.bin[i];
-    }
-    const simd::LimiterActives packed{px.data(), py.data(), pz.data(), psupport.data(), pbin.data(), n};
-    const bool vector = simd::enabled();
-    for (std::size_t j : wak) {
-      // Only an active particle more than two bins below j wakes it.
-      const double below = double(g.bin[j]) - 2;
-      const double xj = g.x[0][j] + s[0], yj = g.x[1][j] + s[1], zj = g.x[2][j] + s[2], sj = H * g.h[j];
-      double best = below;
-      if (vector) {
-        best = simd::sph_limiter_min_bin(packed, xj, yj, zj, sj, below);
-      } else {
-        for (std::size_t k = 0; k < n; ++k)
-          best = limiter_min_bin<Ops>(px[k] - xj, py[k] - yj, pz[k] - zj, psupport[k], sj, pbin[k], best);
-      }
-      if (best < below) wake(j, int(best));
-    }
-  };
-  if (self) {
-    // In a self task the two lists are the same cell's (the limits: ra = rb).
-    visit(active_a, wakeable_a, shift);
-    return;
+  const std::size_t n = active.size(), np = simd::padded(n);
+  for (auto* v : {&px, &py, &pz, &psupport}) v->assign(np, 0.0);
+  pbin.assign(np, std::numeric_limits<double>::infinity());
+  for (std::size_t k = 0; k < n; ++k) {
+    const std::size_t i = active[k];
+    px[k] = g.x[0][i], py[k] = g.x[1][i], pz[k] = g.x[2][i];
+    psupport[k] = H * g.h[i];
+    pbin[k] = g.bin[i];
   }
-  visit(active_a, wakeable_b, shift);
-  visit(active_b, wakeable_a, {-shift[0], -shift[1], -shift[2]});
+  const simd::LimiterActives packed{px.data(), py.data(), pz.data(), psupport.data(), pbin.data(), n};
+  const bool vector = simd::enabled();
+  for (std::size_t j : wakeable) {
+    // Only an active particle more than two bins below j wakes it.
+    const double below = double(g.bin[j]) - 2;
+    const double xj = g.x[0][j] - shift[0], yj = g.x[1][j] - shift[1], zj = g.x[2][j] - shift[2], sj = H * g.h[j];
+    double best = below;
+    if (vector) {
+      best = simd::sph_limiter_min_bin(packed, xj, yj, zj, sj, below);
+    } else {
+      for (std::size_t k = 0; k < n; ++k)
+        best = limiter_min_bin<Ops>(px[k] - xj, py[k] - yj, pz[k] - zj, psupport[k], sj, pbin[k], best);
+    }
+    if (best < below) wake(j, int(best));
+  }
 }
 }  // namespace
 
-void Sph::limiter_self(const space::Cell& c) {
+void Sph::limiter_leaf(space::CellIndex leaf) {
+  // The leaf's inactive particles woken by the active ones of its own cell and its neighbour
+  // cells: the task writes this leaf's particles only.
   Gas g(particles_.gas());
-  limiter_cells(g, c, c, {0, 0, 0}, ti_, true, info_.support_factor,
-                [&](std::size_t j, int b) { wake_up(j, b); });
-}
-
-void Sph::limiter_pair(const space::CellPair& p) {
-  Gas g(particles_.gas());
-  const auto& a = space_->cells()[p.ci];
-  limiter_cells(g, a, space_->cells()[p.cj], p.shift, ti_, false, info_.support_factor,
-                [&](std::size_t j, int b) {
-                  const auto c = j >= a.first[0] && j < a.first[0] + a.count[0] ? p.ci : p.cj;
-                  // A proxy's particles are woken by their owner, which has this pair too.
-                  if (!space_->is_local(c) || !wake_up(j, b) || particles_changed_.empty()) return;
-                  // This task locks both local cells: a plain store is race-free.
-                  particles_changed_[c] = 1;
-                });
+  const auto& cells = space_->cells();
+  const space::Cell& b = cells[leaf];
+  timestep::IntegerTime latest = 0;  // b's latest inactive step end (it only falls here)
+  for (std::size_t j = b.first[0]; j < b.first[0] + b.count[0]; ++j)
+    if (g.ti_end[j] != ti_) latest = std::max(latest, g.ti_end[j]);
+  if (latest == 0) return;
+  auto wake = [&](std::size_t j, int bin) {
+    if (wake_up(j, bin) && !particles_changed_.empty()) particles_changed_[leaf] = 1;
+  };
+  const double H = info_.support_factor;
+  limiter_from(g, b, b, {0, 0, 0}, ti_, H, latest, wake);
+  for (const auto& n : limiter_neighbours_[leaf]) limiter_from(g, b, cells[n.cell], n.shift, ti_, H, latest, wake);
 }
 
 }  // namespace banyan::hydro

@@ -112,11 +112,28 @@ void Sph::add_tasks(engine::StepTasks& step) {
   // limiter (add_post_timestep_tasks) also wakes this rank's inactive particles beside an
   // active proxy.
   fill_neighbours(force_neighbours_, force_lists_, step, all);
-  limiter_pairs_.clear();
-  for (const auto& p : all) {
-    if (!cells[p.ci].count[0] || !cells[p.cj].count[0]) continue;
-    if ((step.cell_active[p.ci] && step.space.is_local(p.cj)) || (step.cell_active[p.cj] && step.space.is_local(p.ci)))
-      limiter_pairs_.push_back(p);
+  // The limiter's: each local leaf with gas beside an active cell (or active itself) lists the
+  // active neighbour cells that may wake its particles.
+  if (settings_.limiter) {
+    if (limiter_neighbours_.size() != cells.size()) {
+      limiter_neighbours_.assign(cells.size(), {});
+    } else {
+      for (auto c : limiter_leaves_) limiter_neighbours_[c].clear();
+    }
+    std::vector<std::uint8_t> listed(cells.size(), 0);
+    limiter_leaves_.clear();
+    auto take = [&](space::CellIndex c) {
+      if (!listed[c]) listed[c] = 1, limiter_leaves_.push_back(c);
+    };
+    for (auto leaf : step.active_leaves)
+      if (cells[leaf].count[0]) take(leaf);
+    for (const auto& p : all) {
+      if (!cells[p.ci].count[0] || !cells[p.cj].count[0]) continue;
+      if (step.cell_active[p.ci] && step.space.is_local(p.cj))
+        take(p.cj), limiter_neighbours_[p.cj].push_back({p.ci, {-p.shift[0], -p.shift[1], -p.shift[2]}});
+      if (step.cell_active[p.cj] && step.space.is_local(p.ci))
+        take(p.ci), limiter_neighbours_[p.ci].push_back({p.cj, p.shift});
+    }
   }
   auto& g = step.graph;
   for (auto leaf : step.active_leaves) {
@@ -160,23 +177,15 @@ void Sph::add_post_timestep_tasks(engine::StepTasks& step) {
   particles_changed_ = step.particles_changed;
   const auto& cells = step.space.cells();
   auto& g = step.graph;
-  for (auto leaf : step.active_leaves) {
-    if (cells[leaf].count[0] == 0) continue;
-    const auto l = g.add_task(t_lself_, leaf, -1, 0, double(cells[leaf].count[0]));
-    g.add_dependency(l, step.kick1_begin[leaf]);
+  for (auto leaf : limiter_leaves_) {
+    const auto& neighbours = limiter_neighbours_[leaf];
+    const auto l = g.add_task(t_limiter_, leaf, -1, 0, gather_weight(cells, leaf, neighbours) * 0.1);
     g.add_write(l, leaf);
-  }
-  for (std::size_t k = 0; k < limiter_pairs_.size(); ++k) {
-    const auto& p = limiter_pairs_[k];
-    const auto l =
-        g.add_task(t_lpair_, p.ci, p.cj, k, 0.1 * double(cells[p.ci].count[0]) * double(cells[p.cj].count[0]));
-    for (auto c : {p.ci, p.cj}) {
-      if (!step.proxy_ready.empty() && step.proxy_ready[c] >= 0) g.add_dependency(step.proxy_ready[c], l);
-      // Both local cells are locked: an inactive one may be woken up here.
-      if (!step.space.is_local(c)) continue;
-      g.add_write(l, c);
-      if (step.kick1_begin[c] >= 0) g.add_dependency(l, step.kick1_begin[c]);
-    }
+    // The active neighbours' new bins are read after their proxies arrive and before their
+    // opening kick moves their step on; this leaf's kick follows its wake-ups.
+    if (!step.proxy_ready.empty()) depend_on_neighbours(g, leaf, neighbours, step.proxy_ready, l);
+    if (step.kick1_begin[leaf] >= 0) g.add_dependency(l, step.kick1_begin[leaf]);
+    depend_on_neighbours(g, leaf, neighbours, step.kick1_begin, l, true);
   }
 }
 

@@ -70,7 +70,7 @@ BOOST_AUTO_TEST_CASE(check_lists_the_task_types_of_the_modules_on) {
   auto types = task_types_in(out);
   for (const char* t :
        {"drift", "init_forces", "kick2", "timestep", "kick1", "sph_density", "sph_ghost", "sph_force",
-        "sph_limiter_self"})
+        "sph_limiter"})
     BOOST_TEST(types.count(t) == 1u, t << " in " << out);
   BOOST_TEST(!any_starts_with(types, "grav"), out);
   BOOST_TEST(!types.count("external_gravity"), out);
@@ -92,7 +92,7 @@ BOOST_AUTO_TEST_CASE(check_lists_the_task_types_of_the_modules_on) {
   for (const char* t :
        {"grav_gather", "grav_direct", "sph_density", "global_timestep", "external_gravity"})
     BOOST_TEST(types.count(t) == 1u, t << " in " << out);
-  BOOST_TEST(!types.count("sph_limiter_self"), out);
+  BOOST_TEST(!types.count("sph_limiter"), out);
   BOOST_TEST(!types.count("grav_multipoles"), out);
 }
 

@@ -107,11 +107,11 @@ def read_tasks(path):
 DENSITY_STAGE = {"sph_density_init": 0, "grav_multipoles": 0, "grav_gather": 0,
                  "sph_density": 1, "sph_ghost": 2}
 FORCE_STAGE = {"init_forces": 0, "grav_seed": 1, "sph_force": 2, "grav_walk": 2,
-               "grav_direct": 2, "kick2": 3, "timestep": 4, "global_timestep": 5, "sph_limiter_self": 6,
-               "sph_limiter_pair": 6, "kick1": 7}
+               "grav_direct": 2, "kick2": 3, "timestep": 4, "global_timestep": 5, "sph_limiter": 6,
+               "kick1": 7}
 PER_CELL = {"sph_density_init", "sph_ghost", "init_forces", "kick2", "timestep", "kick1", "grav_seed"}
 FORCE_LOCKS = {"sph_force", "grav_walk", "grav_direct"}
-LIMITER_LOCKS = {"sph_limiter_self", "sph_limiter_pair"}
+LIMITER_LOCKS = {"sph_limiter"}
 
 
 def rebuild_edges(tk):
@@ -151,18 +151,12 @@ def rebuild_edges(tk):
             writes.append((t, a))
             if ty in ("grav_walk", "grav_direct") and a in seed:
                 edge(seed[a], t)
-        elif ty == "sph_limiter_self":
+        elif ty == "sph_limiter":
             if a in tstep:
                 edge(tstep[a], t)
             if a in kick1:
                 edge(t, kick1[a])
             writes.append((t, a))
-        elif ty == "sph_limiter_pair":
-            for c in (a, b):
-                writes.append((t, c))
-                if c in begin and c in kick1:
-                    edge(tstep[c], t)
-                    edge(t, kick1[c])
         elif ty == "kick2":
             if a in begin:
                 edge(begin[a], t)
