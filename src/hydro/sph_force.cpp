@@ -18,11 +18,11 @@ using namespace detail;
 
 namespace {
 
-/// The float force loop (Scheduler:sph_precision mixed) of cell a's active particles over the
-/// candidates selected in pf (index and segments; own: a's particles are pf's first entries, in
-/// order). False when the task's scales are not representable (nothing done).
-bool force_float_targets(Gas& g, const space::Cell& a, timestep::IntegerTime ti, bool own,
-                         const TargetReach& reach, const SphSettings& set, PackedCellF& pf) {
+/// The float force loop (Scheduler:sph_precision mixed) of leaf a's active particles over the
+/// candidates gather_candidates() selected in pf (a's own particles first, in order). False when
+/// the task's scales are not representable (nothing done).
+bool force_float_targets(Gas& g, const space::Cell& a, timestep::IntegerTime ti, const TargetReach& reach,
+                         const SphSettings& set, PackedCellF& pf) {
   ForceScales k;
   k.origin = reach.lo;
   k.L = reach.reach;
@@ -47,7 +47,7 @@ bool force_float_targets(Gas& g, const space::Cell& a, timestep::IntegerTime ti,
                            g.c[i] * V_inv,
                            (g.alpha ? g.alpha[i] : set.alpha) * g.balsara[i],
                            g.u_pred[i] / k.u,
-                           own ? static_cast<std::ptrdiff_t>(i - a.first[0]) : -1,
+                           static_cast<std::ptrdiff_t>(i - a.first[0]),
                            g.zeta ? g.gravity_term(i) / k.pressure_term : 0.0,
                            g.alpha_d ? g.alpha_d[i] : 0.0};
     simd::SphForceResult r{0, 0, 0, 0, g.v_sig[i] * V_inv, double(g.min_bin[i])};
@@ -233,7 +233,7 @@ void Sph::force_cell(space::CellIndex leaf) {
     const TargetReach reach = active_reach(g, a, ti_, H, true);
     PackedCellF& pf = t_packed_float;
     gather_candidates(g, cells, a, neighbours, H, reach, pf);
-    if (force_float_targets(g, a, ti_, true, reach, settings_, pf)) return;
+    if (force_float_targets(g, a, ti_, reach, settings_, pf)) return;
     // Scales not representable (a zero or non-finite value): the double loops, side by side.
   }
   cpu_side(a, {0, 0, 0}, true);

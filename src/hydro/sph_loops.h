@@ -277,16 +277,12 @@ struct PackedCellF : PackedArrays<float> {
     std::size_t end;
     std::array<double, 3> shift;
   };
-  /// The candidates of several cells gathered for one target cell (pack_density / pack with
-  /// segments): `index` in order, each cell's run ending at its Segment.
+  /// The candidates of several cells gathered for one target cell (gather_candidates): `index`
+  /// in order, each cell's run ending at its Segment.
   std::vector<Segment> segments;
 
-  /// The density loop's values only (positions, velocities, masses), every entry at `shift`.
-  void pack_density(const Gas& g, const std::array<double, 3>& shift, const ForceScales& k) {
-    segments.assign(1, Segment{index.size(), shift});
-    pack_density(g, k);
-  }
-  /// The same, each run of `index` at its segment's shift.
+  /// The density loop's values only (positions, velocities, masses), each run of `index` at its
+  /// segment's shift.
   void pack_density(const Gas& g, const ForceScales& k) {
     const std::size_t n = index.size(), n_pad = simd::padded(n);
     for (auto* v : {&x, &y, &z, &vx, &vy, &vz, &m}) v->resize(n_pad);
@@ -312,11 +308,6 @@ struct PackedCellF : PackedArrays<float> {
     size = n;
   }
   /// The force loop's values: those of the density loop, then the rest.
-  void pack(const Gas& g, const std::array<double, 3>& shift, double alpha, const ForceScales& k) {
-    segments.assign(1, Segment{index.size(), shift});
-    pack(g, alpha, k);
-  }
-  /// The same with the segments' shifts.
   void pack(const Gas& g, double alpha, const ForceScales& k) {
     pack_density(g, k);
     const std::size_t n = index.size(), n_pad = simd::padded(n);
