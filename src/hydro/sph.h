@@ -148,7 +148,7 @@ class Sph final : public engine::PhysicsModule {
   /// an active one (an inactive leaf may be woken).
   std::vector<std::vector<Neighbour>> neighbours_, force_neighbours_, limiter_neighbours_;
   /// The cells whose lists are filled; the leaves that take a limiter task.
-  std::vector<space::CellIndex> neighbour_lists_, force_lists_, limiter_leaves_;
+  std::vector<space::CellIndex> neighbour_lists_, force_lists_, limiter_leaves_, limiter_tasks_;
   std::vector<double> search_radius_;               ///< per cell index: radius the pairs used
   std::atomic<bool> rerun_{false};
 };

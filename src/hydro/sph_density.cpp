@@ -57,22 +57,34 @@ void density_gather_simd(Gas& g, const space::Cell& a, const space::Cell& b,
   }
 }
 
+/// The float density loop's candidates of leaf a over its own cell and its neighbour cells
+/// (gather_candidates), packed into t_packed_float on the scales k of `targets` within `reach`
+/// (values made dimensionless as add_float_density says). False when the scales are not
+/// representable (nothing packed).
+template <class Cells, class Neighbours>
+bool pack_float_density(const Gas& g, const Cells& cells, const space::Cell& a, const Neighbours& neighbours,
+                        const TargetReach& reach, const std::vector<std::size_t>& targets, int dim, ForceScales& k) {
+  PackedCellF& pf = t_packed_float;
+  gather_candidates(g, cells, a, neighbours, 0, reach, pf);
+  k.origin = reach.lo;
+  k.L = reach.reach;
+  finish_scales(g, targets, pf, false, dim, k);
+  if (!k.valid()) return false;
+  pf.pack_density(g, k);
+  return true;
+}
+
 /// Density loop (SIMD, float: Scheduler:sph_precision mixed) of leaf a's active particles over
-/// its own cell and its neighbour cells at once (gather_candidates): one pass of the float loop
-/// per target. False when the scales are not representable (nothing done).
+/// its own cell and its neighbour cells at once: one pass of the float loop per target. False
+/// when the scales are not representable (nothing done).
 template <class Cells, class Neighbours>
 bool density_gather_float(Gas& g, const Cells& cells, const space::Cell& a, const Neighbours& neighbours,
                           timestep::IntegerTime ti, Kernel kernel, int dim) {
   const TargetReach reach = active_reach(g, a, ti, kernel_info(kernel, dim).support_factor, false);
-  PackedCellF& pf = t_packed_float;
-  gather_candidates(g, cells, a, neighbours, 0, reach, pf);
-  ForceScales k;
-  k.origin = reach.lo;
-  k.L = reach.reach;
   const auto& targets = active_targets(g, a, ti);
-  finish_scales(g, targets, pf, false, dim, k);
-  if (!k.valid()) return false;
-  pf.pack_density(g, k);
+  ForceScales k;
+  if (!pack_float_density(g, cells, a, neighbours, reach, targets, dim, k)) return false;
+  const PackedCellF& pf = t_packed_float;
   for (std::size_t i : targets) {
     double out[6] = {g.rho[i], g.rho_dh[i], g.div_v[i], g.curl[0][i], g.curl[1][i], g.curl[2][i]};
     add_float_density(g, i, g.h[i], static_cast<std::ptrdiff_t>(i - a.first[0]), k, pf, kernel, dim, out);
@@ -372,20 +384,14 @@ void Sph::densities_at(Iterates& pending, space::CellIndex leaf) const {
   for (const auto& p : pending) reach.add(g.x, p.i, info_.support_factor * p.h);
   if (settings_.mixed_precision) {
     // One float pass per iterate over the leaf's own cell and its neighbour cells at once, as
-    // the density task makes it (density_gather_float; values made dimensionless as
-    // add_float_density says).
+    // the density task makes it (density_gather_float).
     std::vector<std::size_t>& targets = t_targets;
     targets.clear();
     for (const auto& p : pending) targets.push_back(p.i);
     const space::Cell& a = cells[leaf];
-    PackedCellF& pf = t_packed_float;
-    gather_candidates(g, cells, a, neighbours_[leaf], 0, reach, pf);
     ForceScales k;
-    k.origin = reach.lo;
-    k.L = reach.reach;
-    finish_scales(g, targets, pf, false, settings_.dimension, k);
-    if (k.valid()) {
-      pf.pack_density(g, k);
+    if (pack_float_density(g, cells, a, neighbours_[leaf], reach, targets, settings_.dimension, k)) {
+      const PackedCellF& pf = t_packed_float;
       for (auto& p : pending)
         add_float_density(g, p.i, p.h, static_cast<std::ptrdiff_t>(p.i - a.first[0]), k, pf, settings_.kernel,
                           settings_.dimension, p.sums);

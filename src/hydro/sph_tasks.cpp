@@ -33,23 +33,27 @@ void depend_on_neighbours(engine::TaskGraph& g, space::CellIndex leaf, const Nei
   }
 }
 
-/// Fills lists[c] with the neighbour cells {cj, shift} of each pair whose cell c is a local
-/// active leaf (both directions), after clearing the lists filled last time (`filled`).
-template <class Lists>
-void fill_neighbours(Lists& lists, std::vector<space::CellIndex>& filled, const engine::StepTasks& step,
-                     const std::vector<space::CellPair>& pairs) {
-  const auto& cells = step.space.cells();
+/// Fills lists[c] with the neighbour cells {s, shift} (s's positions plus shift in c's frame)
+/// of each pair of cells with gas, in both directions, where wanted(c, s); `filled` becomes the
+/// cells whose list is not empty, after the lists filled last time were cleared (a step with few
+/// active leaves pays for those only).
+template <class Lists, class Wanted>
+void fill_neighbours(Lists& lists, std::vector<space::CellIndex>& filled, const std::vector<space::Cell>& cells,
+                     const std::vector<space::CellPair>& pairs, Wanted&& wanted) {
   if (lists.size() != cells.size()) {
     lists.assign(cells.size(), {});
   } else {
-    for (auto c : filled) lists[c].clear();  // a step with few active leaves pays for those
+    for (auto c : filled) lists[c].clear();
   }
-  filled.assign(step.active_leaves.begin(), step.active_leaves.end());
-  auto local_active = [&](space::CellIndex c) { return step.cell_active[c] && step.space.is_local(c); };
+  filled.clear();
+  auto add = [&](space::CellIndex c, space::CellIndex s, const std::array<double, 3>& shift) {
+    if (lists[c].empty()) filled.push_back(c);
+    lists[c].push_back({s, shift});
+  };
   for (const auto& p : pairs) {
     if (!cells[p.ci].count[0] || !cells[p.cj].count[0]) continue;
-    if (local_active(p.ci)) lists[p.ci].push_back({p.cj, p.shift});
-    if (local_active(p.cj)) lists[p.cj].push_back({p.ci, {-p.shift[0], -p.shift[1], -p.shift[2]}});
+    if (wanted(p.ci, p.cj)) add(p.ci, p.cj, p.shift);
+    if (wanted(p.cj, p.ci)) add(p.cj, p.ci, {-p.shift[0], -p.shift[1], -p.shift[2]});
   }
 }
 
@@ -73,9 +77,13 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
   for (std::size_t c = 0; c < cells.size(); ++c) search_radius_[c] = factor * cells[c].h_max;
   // Densities of this rank's active particles only (a proxy's are its owner's), each leaf
   // gathering from its neighbour cells: one task per leaf, writing that leaf only.
-  fill_neighbours(neighbours_, neighbour_lists_, step,
+  auto local_active = [&](space::CellIndex c, space::CellIndex) {
+    return step.cell_active[c] && step.space.is_local(c);
+  };
+  fill_neighbours(neighbours_, neighbour_lists_, cells,
                   step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true,
-                                        step.cell_active));
+                                        step.cell_active),
+                  local_active);
   auto& g = step.graph;
   std::vector<engine::TaskId> init(cells.size(), -1);
   for (auto leaf : step.active_leaves)
@@ -111,29 +119,18 @@ void Sph::add_tasks(engine::StepTasks& step) {
   // Forces on this rank's active particles, each leaf gathering from its neighbour cells; the
   // limiter (add_post_timestep_tasks) also wakes this rank's inactive particles beside an
   // active proxy.
-  fill_neighbours(force_neighbours_, force_lists_, step, all);
-  // The limiter's: each local leaf with gas beside an active cell (or active itself) lists the
-  // active neighbour cells that may wake its particles.
+  fill_neighbours(force_neighbours_, force_lists_, cells, all, [&](space::CellIndex c, space::CellIndex) {
+    return step.cell_active[c] && step.space.is_local(c);
+  });
+  // The limiter's: each local leaf with gas beside an active cell lists the active neighbour
+  // cells that may wake its particles; an active leaf takes a task for its own actives too.
   if (settings_.limiter) {
-    if (limiter_neighbours_.size() != cells.size()) {
-      limiter_neighbours_.assign(cells.size(), {});
-    } else {
-      for (auto c : limiter_leaves_) limiter_neighbours_[c].clear();
-    }
-    std::vector<std::uint8_t> listed(cells.size(), 0);
-    limiter_leaves_.clear();
-    auto take = [&](space::CellIndex c) {
-      if (!listed[c]) listed[c] = 1, limiter_leaves_.push_back(c);
-    };
+    fill_neighbours(limiter_neighbours_, limiter_leaves_, cells, all, [&](space::CellIndex c, space::CellIndex s) {
+      return step.space.is_local(c) && step.cell_active[s];
+    });
+    limiter_tasks_ = limiter_leaves_;
     for (auto leaf : step.active_leaves)
-      if (cells[leaf].count[0]) take(leaf);
-    for (const auto& p : all) {
-      if (!cells[p.ci].count[0] || !cells[p.cj].count[0]) continue;
-      if (step.cell_active[p.ci] && step.space.is_local(p.cj))
-        take(p.cj), limiter_neighbours_[p.cj].push_back({p.ci, {-p.shift[0], -p.shift[1], -p.shift[2]}});
-      if (step.cell_active[p.cj] && step.space.is_local(p.ci))
-        take(p.ci), limiter_neighbours_[p.ci].push_back({p.cj, p.shift});
-    }
+      if (cells[leaf].count[0] && limiter_neighbours_[leaf].empty()) limiter_tasks_.push_back(leaf);
   }
   auto& g = step.graph;
   for (auto leaf : step.active_leaves) {
@@ -177,7 +174,7 @@ void Sph::add_post_timestep_tasks(engine::StepTasks& step) {
   particles_changed_ = step.particles_changed;
   const auto& cells = step.space.cells();
   auto& g = step.graph;
-  for (auto leaf : limiter_leaves_) {
+  for (auto leaf : limiter_tasks_) {
     const auto& neighbours = limiter_neighbours_[leaf];
     const auto l = g.add_task(t_limiter_, leaf, -1, 0, gather_weight(cells, leaf, neighbours) * 0.1);
     g.add_write(l, leaf);
