@@ -150,6 +150,7 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
   async_fields_ = comm_ != MPI_COMM_NULL && !proxies_everywhere_;
   register_task_types();
   scheduler_ = std::make_unique<Scheduler>(options_.threads);
+  space_.set_parallel(scheduler_->parallel_for());  // the rebuild and the leaves' measures
 
   wall_at_start_ = state_.wall_seconds;
   last_checkpoint_wall_ = state_.wall_seconds;
@@ -221,8 +222,14 @@ double Engine::interaction_radius() const {
   const auto& gas = particles_.gas();
   if (factor == 0 || !gas.has(Field::smoothing_length)) return 0;
   const double* h = gas.data<double>(Field::smoothing_length);
-  double r = 0;
-  for (std::size_t i = 0; i < gas.size(); ++i) r = std::max(r, h[i]);
+  const double r = scheduler_->parallel_for().reduce(
+      gas.size(), 16384, 0.0,
+      [h](std::size_t first, std::size_t last) {
+        double m = 0;
+        for (std::size_t i = first; i < last; ++i) m = std::max(m, h[i]);
+        return m;
+      },
+      [](double a, double b) { return std::max(a, b); });
   return factor * r;
 }
 
@@ -332,14 +339,25 @@ void Engine::refresh_space(IntegerTime ti) {
 
 void Engine::find_active(IntegerTime ti) {
   const auto& cells = space_.cells();
+  const auto& leaves = space_.leaves();
   cell_active_.assign(cells.size(), 0);
-  active_leaves_.clear();
+  // Blocks of leaves in parallel, each listing its active ones; joined in leaf order.
+  const ParallelFor parallel = scheduler_->parallel_for();
+  const auto split = parallel.split(leaves.size(), 256);
+  std::vector<std::vector<space::CellIndex>> found(split.count);
+  parallel(split.count, [&](std::size_t b, int) {
+    for (std::size_t k = split.first(b); k < split.last(b, leaves.size()); ++k) {
+      const auto leaf = leaves[k];
+      if (cells[leaf].size() && cells[leaf].ti_end_min == ti) found[b].push_back(leaf);
+    }
+  });
   // Active proxies too (a local leaf beside one is read by its owner); tasks only for local ones.
-  for (auto leaf : space_.leaves()) {
-    if (cells[leaf].size() == 0 || cells[leaf].ti_end_min != ti) continue;
-    if (!cells[leaf].foreign) active_leaves_.push_back(leaf);
-    for (auto k = leaf; k != space::kNoCell && !cell_active_[k]; k = cells[k].parent) cell_active_[k] = 1;
-  }
+  active_leaves_.clear();
+  for (const auto& list : found)
+    for (auto leaf : list) {
+      if (!cells[leaf].foreign) active_leaves_.push_back(leaf);
+      for (auto k = leaf; k != space::kNoCell && !cell_active_[k]; k = cells[k].parent) cell_active_[k] = 1;
+    }
 }
 
 void Engine::drift_leaves(IntegerTime ti, const std::vector<space::CellIndex>& leaves) {
@@ -407,7 +425,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
   // cells' states now (the next pairs are built on them), the fields the force tasks read now
   // or, after the last pass, while the force graph runs.
   auto measure_active = [&](bool last) {
-    for (auto leaf : active_leaves) space_.measure_positions(particles_, leaf);
+    space_.measure_positions(particles_, active_leaves);
     sync_proxies(async_fields_ ? Sync::states : Sync::for_forces);
     if (last && async_fields_) post_proxy_fields(force_fields_);
     space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
@@ -554,9 +572,18 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
 
 IntegerTime Engine::next_step_end() const {
   // Every leaf's earliest step end is kept by the tasks that change them (measure_leaf).
-  IntegerTime end = timestep::kMaxTicks;
-  for (auto leaf : space_.leaves())
-    if (space_.cells()[leaf].size() && space_.is_local(leaf)) end = std::min(end, space_.cells()[leaf].ti_end_min);
+  const auto& leaves = space_.leaves();
+  const IntegerTime end = scheduler_->parallel_for().reduce(
+      leaves.size(), 256, timestep::kMaxTicks,
+      [&](std::size_t first, std::size_t last) {
+        IntegerTime e = timestep::kMaxTicks;
+        for (std::size_t k = first; k < last; ++k) {
+          const auto& c = space_.cells()[leaves[k]];
+          if (c.size() && space_.is_local(leaves[k])) e = std::min(e, c.ti_end_min);
+        }
+        return e;
+      },
+      [](IntegerTime a, IntegerTime b) { return std::min(a, b); });
   return comm_ == MPI_COMM_NULL ? end : domain::min_over_ranks(end, comm_);
 }
 

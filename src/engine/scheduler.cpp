@@ -82,6 +82,12 @@ struct alignas(64) ThreadState {
 
 constexpr int kSpins = 12;   // idle rounds with 2^round pauses (capped) before yielding
 constexpr int kYields = 16;  // idle rounds with a yield before sleeping
+// Between runs a worker (and, at the end of a run, the caller waiting for the workers) looks
+// for the next run this long before sleeping: a step runs several graphs and passes with a
+// little serial work between them, and a sleep's wake-up (a futex round trip each way, ~40 us
+// a run on a virtual machine) would cost more than the work of a small step's graphs. It
+// yields while looking, so a core shared with other processes is given up.
+constexpr auto kLinger = std::chrono::microseconds(500);
 
 }  // namespace
 
@@ -119,6 +125,12 @@ struct Scheduler::Impl {
   ScheduleStats stats;
   bool running = false;
 
+  // ---- for_each: one task type whose tasks run pieces of the body given
+  TaskRegistry loop_types;
+  TaskGraph loop_graph{loop_types};
+  TaskTypeId loop_type = 0;
+  const ParallelFor::Body* loop_body = nullptr;
+
   // ---- asynchronous tasks (those whose type has a poll)
   std::mutex inflight_mutex;
   std::vector<TaskId> inflight;
@@ -134,9 +146,9 @@ struct Scheduler::Impl {
   std::vector<std::thread> workers;
   std::mutex control_mutex;
   std::condition_variable start_cv, done_cv;
-  std::uint64_t generation = 0;  // guarded by control_mutex
-  int active = 0;                // workers inside the current run
-  bool stop = false;
+  std::atomic<std::uint64_t> generation{0};  // written under control_mutex
+  std::atomic<int> active{0};                // workers inside the current run
+  std::atomic<bool> stop{false};             // written under control_mutex
 
   std::int64_t now_ns() const {
     return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - t0).count();
@@ -442,19 +454,37 @@ struct Scheduler::Impl {
     flush_done(self);
   }
 
+  // Waits until ready() (a look at atomics) holds: looks for kLinger, then sleeps on `cv`.
+  template <class Ready>
+  void linger_then_wait(std::condition_variable& cv, const Ready& ready) {
+    const auto until = Clock::now() + kLinger;
+    for (int k = 0; !ready(); ++k) {
+      if (k < 64) {
+        cpu_relax();
+        continue;
+      }
+      if (Clock::now() >= until) {
+        std::unique_lock<std::mutex> g(control_mutex);
+        cv.wait(g, ready);
+        return;
+      }
+      std::this_thread::yield();
+    }
+  }
+
   void worker_main(int self) {
     std::uint64_t seen = 0;
     for (;;) {
-      {
-        std::unique_lock<std::mutex> g(control_mutex);
-        start_cv.wait(g, [&] { return stop || generation != seen; });
-        if (stop) return;
-        seen = generation;
-      }
+      linger_then_wait(start_cv, [&] {
+        return stop.load(std::memory_order_acquire) || generation.load(std::memory_order_acquire) != seen;
+      });
+      if (stop.load(std::memory_order_acquire)) return;
+      seen = generation.load(std::memory_order_acquire);
       work(self);
-      {
+      if (active.fetch_sub(1, std::memory_order_acq_rel) == 1) {
+        // The caller checks `active` under the mutex before it sleeps: no lost wake-up.
         std::lock_guard<std::mutex> g(control_mutex);
-        if (--active == 0) done_cv.notify_one();
+        done_cv.notify_one();
       }
     }
   }
@@ -516,6 +546,9 @@ Scheduler::Scheduler(int threads) {
   if (threads < 1)
     throw std::invalid_argument("Scheduler: threads must be >= 1, got " + std::to_string(threads));
   impl_ = std::make_unique<Impl>(threads);
+  Impl* s = impl_.get();
+  s->loop_type = s->loop_types.register_type(
+      "parallel_for", [s](const Task& task, int thread) { (*s->loop_body)(std::size_t(task.payload), thread); });
   impl_->workers.reserve(static_cast<std::size_t>(threads - 1));
   for (int k = 1; k < threads; ++k) impl_->workers.emplace_back([this, k] { impl_->worker_main(k); });
 }
@@ -523,7 +556,7 @@ Scheduler::Scheduler(int threads) {
 Scheduler::~Scheduler() {
   {
     std::lock_guard<std::mutex> g(impl_->control_mutex);
-    impl_->stop = true;
+    impl_->stop.store(true, std::memory_order_release);
   }
   impl_->start_cv.notify_all();
   for (auto& w : impl_->workers) w.join();
@@ -552,16 +585,15 @@ void Scheduler::run(TaskGraph& graph, const ScheduleOptions& options) {
   if (s.nthreads > 1) {
     {
       std::lock_guard<std::mutex> g(s.control_mutex);
-      s.active = s.nthreads - 1;
-      ++s.generation;
+      s.active.store(s.nthreads - 1, std::memory_order_relaxed);
+      s.generation.fetch_add(1, std::memory_order_release);  // publishes the prepared run
     }
     s.start_cv.notify_all();
   }
   s.work(0);
   s.stats.wall_ns = s.now_ns();
   if (s.nthreads > 1) {
-    std::unique_lock<std::mutex> g(s.control_mutex);
-    s.done_cv.wait(g, [&] { return s.active == 0; });
+    s.linger_then_wait(s.done_cv, [&] { return s.active.load(std::memory_order_acquire) == 0; });
   }
   s.running = false;
   for (int k = 0; k < s.nthreads; ++k) {
@@ -573,6 +605,36 @@ void Scheduler::run(TaskGraph& graph, const ScheduleOptions& options) {
     s.records_valid = 0;
     std::rethrow_exception(s.error);
   }
+}
+
+void Scheduler::for_each(std::size_t n, const ParallelFor::Body& body) {
+  Impl& s = *impl_;
+  if (s.running) throw std::logic_error("Scheduler::for_each: already running (a task must not call it)");
+  if (s.nthreads == 1 || n <= 1) {
+    for (std::size_t i = 0; i < n; ++i) body(i, 0);
+    return;
+  }
+  // The last graph's statistics and records stay readable (the engine reads them after its run).
+  const ScheduleStats stats = s.stats;
+  const std::size_t records_valid = s.records_valid;
+  s.loop_graph.clear();
+  for (std::size_t i = 0; i < n; ++i) s.loop_graph.add_task(s.loop_type, -1, -1, i);
+  s.loop_body = &body;
+  struct Restore {
+    Impl& s;
+    const ScheduleStats& stats;
+    std::size_t records_valid;
+    ~Restore() {
+      s.stats = stats;
+      s.records_valid = records_valid;
+      s.loop_body = nullptr;
+    }
+  } restore{s, stats, records_valid};
+  run(s.loop_graph);
+}
+
+ParallelFor Scheduler::parallel_for() {
+  return ParallelFor{threads(), [this](std::size_t n, const ParallelFor::Body& body) { for_each(n, body); }};
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -26,6 +26,7 @@
 #include <span>
 #include <string>
 
+#include "base/parallel.h"
 #include "engine/task_graph.h"
 
 namespace banyan::engine {
@@ -123,6 +124,12 @@ class Scheduler {
   /// no new task starts, the running ones finish, and the first error is rethrown as a
   /// TaskErrorOf<...> naming the task. Not reentrant (a task must not call run).
   void run(TaskGraph& graph, const ScheduleOptions& options = {});
+  /// Runs body(i, thread) for each i in [0, n) as independent tasks on the pool (serially when
+  /// one thread or one piece); the statistics and records of the last run() are kept. Not
+  /// reentrant, as run(); an exception from a piece is rethrown as run() rethrows a task's.
+  void for_each(std::size_t n, const ParallelFor::Body& body);
+  /// A ParallelFor running on this pool (valid while the scheduler lives).
+  ParallelFor parallel_for();
   /// Statistics of the last run.
   const ScheduleStats& stats() const;
   /// Records of the last run, indexed by task id (empty unless it ran with record = true).

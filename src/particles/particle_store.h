@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "base/aligned.h"
+#include "base/parallel.h"
 #include "particles/fields.h"
 
 namespace banyan::particles {
@@ -51,8 +52,9 @@ class ParticleStore {
   std::span<std::byte> bytes(Field f);
   std::span<const std::byte> bytes(Field f) const;
 
-  /// Reorders every field: new particle i is old particle order[i].
-  void permute(std::span<const std::size_t> order);
+  /// Reorders every field: new particle i is old particle order[i]; the field components are
+  /// moved on `parallel`'s workers (one scratch component each).
+  void permute(std::span<const std::size_t> order, const ParallelFor& parallel = {});
   /// A new store of this one's fields holding the particles `order` lists, in that order
   /// (repeats allowed): its particle i is this store's order[i].
   ParticleStore subset(std::span<const std::size_t> order) const;

@@ -35,14 +35,21 @@ GridInputs Space::grid_inputs(const particles::Particles& particles, double inte
   GridInputs in;
   in.particles = particles.total();
   in.interaction_radius = interaction_radius;
+  using Range = std::pair<double, double>;
   if (!settings_.periodic)
     for (const auto& store : particles.species)
       for (int d = 0; d < settings_.dimension; ++d) {
         const double* x = store.data<double>(Field::coordinates, d);
-        for (std::size_t i = 0; i < store.size(); ++i) {
-          in.lo[d] = std::min(in.lo[d], x[i]);
-          in.hi[d] = std::max(in.hi[d], x[i]);
-        }
+        const Range r = parallel_.reduce(
+            store.size(), 16384, Range{in.lo[d], in.hi[d]},
+            [&](std::size_t first, std::size_t last) {
+              Range p{kInf, -kInf};
+              for (std::size_t i = first; i < last; ++i) p = {std::min(p.first, x[i]), std::max(p.second, x[i])};
+              return p;
+            },
+            [](Range a, Range b) { return Range{std::min(a.first, b.first), std::max(a.second, b.second)}; });
+        in.lo[d] = r.first;
+        in.hi[d] = r.second;
       }
   return in;
 }
@@ -102,16 +109,20 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
   rebuild_radius_ = global.interaction_radius;
 
   // 1. In a periodic box, positions wrapped into [0, L).
+  // Blocks of rows for the passes over particles (large enough that a piece's start-up is noise).
+  constexpr std::size_t kRows = 8192;
   if (settings_.periodic)
     for (auto& store : particles.species)
       for (int d = 0; d < dim; ++d) {
         const double L = settings_.box[d];
         double* x = store.data<double>(Field::coordinates, d);
-        for (std::size_t i = 0; i < store.size(); ++i) {
-          if (x[i] >= 0 && x[i] < L) continue;
-          double y = x[i] - L * std::floor(x[i] / L);
-          x[i] = y >= L ? 0 : y;
-        }
+        parallel_.blocks(store.size(), kRows, [&](std::size_t first, std::size_t last, int) {
+          for (std::size_t i = first; i < last; ++i) {
+            if (x[i] >= 0 && x[i] < L) continue;
+            double y = x[i] - L * std::floor(x[i] / L);
+            x[i] = y >= L ? 0 : y;
+          }
+        });
       }
 
   // 2. The top-level grid and its owners.
@@ -147,26 +158,31 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
     const auto& store = particles.species[s];
     const std::size_t n = store.size();
     std::vector<std::uint32_t> key(n);
-    for (std::size_t i = 0; i < n; ++i) {
-      std::size_t k = 0, stride = 1;
-      for (int d = 0; d < 3; ++d) {
-        int c = 0;
-        if (d < dim) {
-          const double x = store.data<double>(Field::coordinates, d)[i];
-          c = std::clamp(static_cast<int>(std::floor((x - grid.origin[d]) / grid.width[d])), 0,
-                         grid.dims[d] - 1);
+    parallel_.blocks(n, kRows, [&](std::size_t first, std::size_t last, int) {
+      for (std::size_t i = first; i < last; ++i) {
+        std::size_t k = 0, stride = 1;
+        for (int d = 0; d < 3; ++d) {
+          int c = 0;
+          if (d < dim) {
+            const double x = store.data<double>(Field::coordinates, d)[i];
+            c = std::clamp(static_cast<int>(std::floor((x - grid.origin[d]) / grid.width[d])), 0,
+                           grid.dims[d] - 1);
+          }
+          k += stride * c;
+          stride *= grid.dims[d];
         }
-        k += stride * c;
-        stride *= grid.dims[d];
+        key[i] = static_cast<std::uint32_t>(k);
       }
-      key[i] = static_cast<std::uint32_t>(k);
+    });
+    starts[s].assign(ntop + 1, 0);
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::size_t k = key[i];
+      ++starts[s][k + 1];
       if (owner[k] != ownership.rank && !(ownership.proxies && proxy_cell[k])) {
         ++misplaced;
         first_misplaced = std::min(first_misplaced, k);
       }
     }
-    starts[s].assign(ntop + 1, 0);
-    for (std::size_t i = 0; i < n; ++i) ++starts[s][key[i] + 1];
     for (std::size_t c = 0; c < ntop; ++c) starts[s][c + 1] += starts[s][c];
     order[s].resize(n);
     auto pos = starts[s];
@@ -174,9 +190,13 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
     // ParticleIDs order inside each top cell (see rebuild's comment in space.h).
     if (n && store.has(Field::particle_ids)) {
       const auto* id = store.data<std::uint64_t>(Field::particle_ids);
-      for (std::size_t c = 0; c < ntop; ++c)
-        std::sort(order[s].begin() + std::ptrdiff_t(starts[s][c]), order[s].begin() + std::ptrdiff_t(starts[s][c + 1]),
-                  [id](std::size_t a, std::size_t b) { return id[a] < id[b]; });
+      auto& ord = order[s];
+      const auto& start = starts[s];
+      parallel_.blocks(ntop, 16, [&](std::size_t first, std::size_t last, int) {
+        for (std::size_t c = first; c < last; ++c)
+          std::sort(ord.begin() + std::ptrdiff_t(start[c]), ord.begin() + std::ptrdiff_t(start[c + 1]),
+                    [id](std::size_t a, std::size_t b) { return id[a] < id[b]; });
+      });
     }
   }
   if (misplaced)
@@ -214,22 +234,50 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
         cells_.push_back(c);
       }
   // Local top cells are split, and foreign ones holding proxies; the others stay empty leaves.
-  for (CellIndex t : top_)
-    if (!cells_[t].foreign || cells_[t].size()) split_cell(t, particles, order);
+  // Each top cell's tree is built on its own (its particles' ranges of `order` are its own),
+  // then the trees are appended in top cell order: the cells numbered as one depth-first
+  // split after another would number them.
+  std::vector<std::vector<Cell>> trees(ntop);
+  parallel_.blocks(ntop, 4, [&](std::size_t first, std::size_t last, int) {
+    for (std::size_t t = first; t < last; ++t) {
+      if (cells_[t].foreign && !cells_[t].size()) continue;
+      trees[t].push_back(cells_[t]);
+      split_cell(trees[t], 0, particles, order);
+    }
+  });
+  std::vector<std::size_t> base(ntop + 1, ntop);  // where the descendants of top cell t start
+  for (std::size_t t = 0; t < ntop; ++t) base[t + 1] = base[t] + (trees[t].empty() ? 0 : trees[t].size() - 1);
+  cells_.resize(base[ntop]);
+  parallel_.blocks(ntop, 4, [&](std::size_t first, std::size_t last, int) {
+    for (std::size_t t = first; t < last; ++t) {
+      auto& tree = trees[t];
+      // Index k of the tree is cell t for k = 0, else cell base[t] + k - 1.
+      auto global = [&](CellIndex k) { return k == 0 ? CellIndex(t) : CellIndex(base[t] + std::size_t(k) - 1); };
+      for (std::size_t k = 0; k < tree.size(); ++k) {
+        Cell& c = tree[k];
+        if (k > 0) c.parent = global(c.parent);
+        for (auto& child : c.children)
+          if (child != kNoCell) child = global(child);
+        cells_[std::size_t(global(CellIndex(k)))] = c;
+      }
+      std::vector<Cell>().swap(tree);
+    }
+  });
 
   // 5. Particles sorted by cell: every cell's particles are contiguous.
-  for (int s = 0; s < particles::kSpeciesCount; ++s) particles.species[s].permute(order[s]);
+  for (int s = 0; s < particles::kSpeciesCount; ++s) particles.species[s].permute(order[s], parallel_);
   for (std::size_t c = 0; c < cells_.size(); ++c)
     if (cells_[c].is_leaf()) leaves_.push_back(static_cast<CellIndex>(c));
+  index_descendants();
   apply_ownership();
   set_drifted(ti);
   update_bounds(particles);
 }
 
-void Space::split_cell(CellIndex ci, const particles::Particles& particles,
-                       std::array<std::vector<std::size_t>, particles::kSpeciesCount>& order) {
+void Space::split_cell(std::vector<Cell>& cells, CellIndex ci, const particles::Particles& particles,
+                       std::array<std::vector<std::size_t>, particles::kSpeciesCount>& order) const {
   const int dim = settings_.dimension;
-  const Cell c = cells_[ci];
+  const Cell c = cells[ci];
   const double radius =
       max_radius(particles.gas(), order[0], c.first[0], c.count[0], settings_.kernel_support_factor);
   double half = kInf;
@@ -262,7 +310,7 @@ void Space::split_cell(CellIndex ci, const particles::Particles& particles,
     for (std::size_t k = 0; k < count; ++k) sorted[pos[octant[k]]++] = ord[first + k];
     std::copy(sorted.begin(), sorted.end(), ord.begin() + static_cast<std::ptrdiff_t>(first));
   }
-  cells_[ci].split = true;
+  cells[ci].split = true;
   for (int o = 0; o < nchild; ++o) {
     Cell child;
     for (int d = 0; d < 3; ++d) {
@@ -275,11 +323,11 @@ void Space::split_cell(CellIndex ci, const particles::Particles& particles,
     }
     child.parent = ci;
     child.depth = static_cast<std::int16_t>(c.depth + 1);
-    kids[o] = static_cast<CellIndex>(cells_.size());
-    cells_.push_back(child);
+    kids[o] = static_cast<CellIndex>(cells.size());
+    cells.push_back(child);
   }
-  cells_[ci].children = kids;
-  for (int o = 0; o < nchild; ++o) split_cell(kids[o], particles, order);
+  cells[ci].children = kids;
+  for (int o = 0; o < nchild; ++o) split_cell(cells, kids[o], particles, order);
 }
 
 void Space::measure_leaf(const particles::Particles& particles, CellIndex leaf) {
@@ -334,8 +382,16 @@ void Space::measure_positions(const particles::Particles& particles, CellIndex l
   }
 }
 
+void Space::measure_positions(const particles::Particles& particles, std::span<const CellIndex> leaves) {
+  parallel_.blocks(leaves.size(), 64, [&](std::size_t first, std::size_t last, int) {
+    for (std::size_t k = first; k < last; ++k) measure_positions(particles, leaves[k]);
+  });
+}
+
 void Space::update_bounds(const particles::Particles& particles) {
-  for (CellIndex l : leaves_) measure_leaf(particles, l);
+  parallel_.blocks(leaves_.size(), 64, [&](std::size_t first, std::size_t last, int) {
+    for (std::size_t k = first; k < last; ++k) measure_leaf(particles, leaves_[k]);
+  });
   combine_bounds(0, 0, 1, true);
 }
 
@@ -347,11 +403,27 @@ void Space::set_drifted(std::int64_t ti) {
   for (CellIndex l : leaves_) cells_[l].ti_drift = ti;
 }
 
+void Space::index_descendants() {
+  // Every layout this class builds puts the top cells first, then each top cell's descendants
+  // as one run of cells in top cell order; a cell's top cell follows its parent's.
+  const std::size_t ntop = top_.size();
+  descendants_.assign(ntop + 1, CellIndex(ntop));
+  std::vector<CellIndex> top_of(cells_.size());
+  std::size_t t_last = 0;
+  for (std::size_t c = 0; c < cells_.size(); ++c) {
+    const CellIndex p = cells_[c].parent;
+    top_of[c] = p == kNoCell ? CellIndex(c) : top_of[std::size_t(p)];
+    if (c < ntop) continue;
+    const std::size_t t = std::size_t(top_of[c]);
+    if (t < t_last || p == kNoCell) throw std::logic_error("Space: the cells of a top cell are not one run");
+    for (; t_last < t; ++t_last) descendants_[t_last + 1] = CellIndex(c);
+  }
+  for (; t_last < ntop; ++t_last) descendants_[t_last + 1] = CellIndex(cells_.size());
+}
+
 void Space::combine_bounds(std::int64_t ti, double time_base, double h_growth, bool all_drifted) {
   const int dim = settings_.dimension;
-  // Children are created after their parents, so a reverse sweep is bottom-up.
-  for (std::size_t ci = cells_.size(); ci-- > 0;) {
-    Cell& c = cells_[ci];
+  auto combine = [&](Cell& c) {
     c.bbox_lo = {kInf, kInf, kInf};
     c.bbox_hi = {-kInf, -kInf, -kInf};
     c.h_max = 0;
@@ -380,7 +452,15 @@ void Space::combine_bounds(std::int64_t ti, double time_base, double h_growth, b
     if (c.size() > 0)
       for (int d = 0; d < dim; ++d)
         c.dx_max = std::max({c.dx_max, c.loc[d] - c.bbox_lo[d], c.bbox_hi[d] - (c.loc[d] + c.width[d])});
-  }
+  };
+  // Each top cell's tree on its own: children are created after their parents, so a reverse
+  // sweep of its descendants is bottom-up, and the top cell comes last.
+  parallel_.blocks(top_.size(), 16, [&](std::size_t first, std::size_t last, int) {
+    for (std::size_t t = first; t < last; ++t) {
+      for (std::size_t c = std::size_t(descendants_[t + 1]); c-- > std::size_t(descendants_[t]);) combine(cells_[c]);
+      combine(cells_[t]);
+    }
+  });
 }
 
 bool Space::needs_rebuild(double interaction_radius) const {
@@ -394,13 +474,26 @@ Space::DriftMeasure Space::drift_measure() const {
   DriftMeasure m;
   for (CellIndex t : top_)
     if (!cells_[t].foreign) m.top_drift = std::max(m.top_drift, cells_[t].dx_max);
-  for (CellIndex l : leaves_) {
-    const Cell& c = cells_[l];
-    if (c.foreign) continue;
-    m.h_max = std::max(m.h_max, c.h_max);
-    // Efficiency: a leaf whose particles strayed by more than half its width.
-    if (c.size() && c.dx_max > 0.5 * c.width[0]) m.leaf_strayed = true;
-  }
+  const DriftMeasure leaves = parallel_.reduce(
+      leaves_.size(), 256, DriftMeasure{},
+      [&](std::size_t first, std::size_t last) {
+        DriftMeasure p;
+        for (std::size_t k = first; k < last; ++k) {
+          const Cell& c = cells_[leaves_[k]];
+          if (c.foreign) continue;
+          p.h_max = std::max(p.h_max, c.h_max);
+          // Efficiency: a leaf whose particles strayed by more than half its width.
+          if (c.size() && c.dx_max > 0.5 * c.width[0]) p.leaf_strayed = true;
+        }
+        return p;
+      },
+      [](DriftMeasure a, const DriftMeasure& b) {
+        a.h_max = std::max(a.h_max, b.h_max);
+        a.leaf_strayed = a.leaf_strayed || b.leaf_strayed;
+        return a;
+      });
+  m.h_max = leaves.h_max;
+  m.leaf_strayed = leaves.leaf_strayed;
   return m;
 }
 
@@ -476,6 +569,7 @@ void Space::deserialize(std::span<const std::byte> in) {
   }
   rank_ = 0;
   owner_.assign(ntop, 0);
+  index_descendants();
   apply_ownership();
 }
 
@@ -563,6 +657,7 @@ void Space::restore(const particles::Particles& particles, const TopGeometry& ge
   leaves_.clear();
   for (std::size_t c = 0; c < cells_.size(); ++c)
     if (cells_[c].is_leaf()) leaves_.push_back(CellIndex(c));
+  index_descendants();
   apply_ownership();
 }
 
@@ -666,42 +761,56 @@ void Space::pair_recurse(CellIndex ci, CellIndex cj, const std::array<double, 3>
 
 std::vector<CellPair> Space::leaf_pairs(const std::function<double(const Cell&)>& radius_of, bool symmetric,
                                         std::span<const std::uint8_t> active) const {
-  std::vector<CellPair> out;
   // Pairs inside one top-level cell: children of every split cell against each other.
-  std::function<void(CellIndex)> self_recurse = [&](CellIndex c) {
+  std::function<void(CellIndex, std::vector<CellPair>&)> self_recurse = [&](CellIndex c, std::vector<CellPair>& out) {
     const Cell& cell = cells_[c];
     if (cell.is_leaf() || (!active.empty() && !active[c])) return;
     for (int i = 0; i < kMaxChildren; ++i) {
       if (cell.children[i] == kNoCell) continue;
-      self_recurse(cell.children[i]);
+      self_recurse(cell.children[i], out);
       for (int j = i + 1; j < kMaxChildren; ++j)
         if (cell.children[j] != kNoCell)
           pair_recurse(cell.children[i], cell.children[j], {0, 0, 0}, radius_of, active, out);
     }
   };
-  // Foreign top cells: their own pairs are their owner's.
-  for (CellIndex t : top_)
-    if (!cells_[t].foreign) self_recurse(t);
   // Pairs of adjacent top-level cells, each unordered pair once (with its periodic shift),
   // but none between two foreign cells.
-  for (int k = 0; k < cdim_[2]; ++k)
-    for (int j = 0; j < cdim_[1]; ++j)
-      for (int i = 0; i < cdim_[0]; ++i) {
-        const CellIndex ci = top_[i + cdim_[0] * (j + cdim_[1] * k)];
-        if (!active.empty() && !active[ci]) continue;  // its pairs with active cells: theirs
-        const bool ci_foreign = cells_[ci].foreign;
-        for_each_stencil_cell(i, j, k, [&](CellIndex cj, const std::array<double, 3>& shift) {
-          if (ci_foreign && cells_[cj].foreign) return;
-          // Each unordered pair once, as (lower, higher) with the shift of the higher;
-          // cj == ci is the self case. From an active ci, a lower cj that is not active
-          // (it skips its own loop) is emitted here, with the shift it would have given.
-          if (cj > ci) {
-            pair_recurse(ci, cj, shift, radius_of, active, out);
-          } else if (cj < ci && !active.empty() && !active[cj]) {
-            pair_recurse(cj, ci, {-shift[0], -shift[1], -shift[2]}, radius_of, active, out);
-          }
-        });
+  auto stencil_pairs = [&](std::size_t t, std::vector<CellPair>& out) {
+    const int i = int(t % std::size_t(cdim_[0])), j = int(t / std::size_t(cdim_[0]) % std::size_t(cdim_[1])),
+              k = int(t / (std::size_t(cdim_[0]) * std::size_t(cdim_[1])));
+    const CellIndex ci = top_[t];
+    if (!active.empty() && !active[ci]) return;  // its pairs with active cells: theirs
+    const bool ci_foreign = cells_[ci].foreign;
+    for_each_stencil_cell(i, j, k, [&](CellIndex cj, const std::array<double, 3>& shift) {
+      if (ci_foreign && cells_[cj].foreign) return;
+      // Each unordered pair once, as (lower, higher) with the shift of the higher;
+      // cj == ci is the self case. From an active ci, a lower cj that is not active
+      // (it skips its own loop) is emitted here, with the shift it would have given.
+      if (cj > ci) {
+        pair_recurse(ci, cj, shift, radius_of, active, out);
+      } else if (cj < ci && !active.empty() && !active[cj]) {
+        pair_recurse(cj, ci, {-shift[0], -shift[1], -shift[2]}, radius_of, active, out);
       }
+    });
+  };
+  // Blocks of top cells on the workers, each its own list; joined in order (every self pair
+  // of the top cells in order, then their stencil pairs), as one serial sweep lists them.
+  // Foreign top cells: their own pairs are their owner's.
+  const std::size_t ntop = top_.size();
+  const auto split = parallel_.split(ntop, 8);
+  std::vector<std::vector<CellPair>> self(split.count), across(split.count);
+  parallel_(split.count, [&](std::size_t b, int) {
+    for (std::size_t t = split.first(b); t < split.last(b, ntop); ++t) {
+      if (!cells_[top_[t]].foreign) self_recurse(top_[t], self[b]);
+      stencil_pairs(t, across[b]);
+    }
+  });
+  std::size_t total = 0;
+  for (std::size_t b = 0; b < split.count; ++b) total += self[b].size() + across[b].size();
+  std::vector<CellPair> out;
+  out.reserve(symmetric ? total : 2 * total);
+  for (const auto& list : self) out.insert(out.end(), list.begin(), list.end());
+  for (const auto& list : across) out.insert(out.end(), list.begin(), list.end());
   if (!symmetric) {
     const std::size_t n = out.size();
     for (std::size_t p = 0; p < n; ++p)

@@ -10,6 +10,7 @@
 #include <span>
 #include <vector>
 
+#include "base/parallel.h"
 #include "particles/particle_store.h"
 #include "scene/scene.h"
 #include "space/cell.h"
@@ -110,6 +111,10 @@ class Space {
   /// This rank's own inputs: its particles' bounds (open box) and count, and `interaction_radius`.
   GridInputs grid_inputs(const particles::Particles& particles, double interaction_radius) const;
 
+  /// How the rebuild and the measures of many leaves run their independent pieces (the
+  /// engine's threads; serial by default). The results do not depend on it.
+  void set_parallel(ParallelFor parallel) { parallel_ = std::move(parallel); }
+
   /// Measures every leaf (all particles drifted to one tick) and sets every cell's bounds.
   void update_bounds(const particles::Particles& particles);
   /// Measures one leaf after its particles moved or were kicked: its box, h_max, speed and
@@ -117,6 +122,8 @@ class Space {
   void measure_leaf(const particles::Particles& particles, CellIndex leaf);
   /// Measures only what a drift or the density loop changes: the box and h_max.
   void measure_positions(const particles::Particles& particles, CellIndex leaf);
+  /// measure_positions of each of `leaves` (distinct), on the workers of set_parallel.
+  void measure_positions(const particles::Particles& particles, std::span<const CellIndex> leaves);
   /// Every cell's bounds at tick `ti` (bottom-up): measured for leaves drifted to ti; for the
   /// others the measured box grown by v_max (ti - ti_drift) time_base and h_max by
   /// `h_growth` (the most one drift can grow a smoothing length).
@@ -202,8 +209,9 @@ class Space {
   double box_distance(const Cell& a, const Cell& b, const std::array<double, 3>& shift) const;
 
  private:
-  void split_cell(CellIndex c, const particles::Particles& particles,
-                  std::array<std::vector<std::size_t>, particles::kSpeciesCount>& order);
+  /// Splits cells[c] recursively, appending its descendants to `cells` (indices into it).
+  void split_cell(std::vector<Cell>& cells, CellIndex c, const particles::Particles& particles,
+                  std::array<std::vector<std::size_t>, particles::kSpeciesCount>& order) const;
   void pair_recurse(CellIndex ci, CellIndex cj, const std::array<double, 3>& shift,
                     const std::function<double(const Cell&)>& radius_of, std::span<const std::uint8_t> active,
                     std::vector<CellPair>& out) const;
@@ -221,6 +229,8 @@ class Space {
   void for_each_stencil(int i, int j, int k, F&& f) const;
   /// Cell::foreign of every cell and foreign_neighbours() from owner_ and rank_.
   void apply_ownership();
+  /// descendants_ from the cells (throws std::logic_error if a top cell's are not one run).
+  void index_descendants();
 
   SpaceSettings settings_;
   std::array<int, 3> cdim_{1, 1, 1};
@@ -234,6 +244,9 @@ class Space {
   int rank_ = 0;
   std::vector<std::int32_t> owner_;
   std::vector<CellIndex> foreign_neighbours_;
+  ParallelFor parallel_;
+  /// The descendants of top cell t are cells descendants_[t] .. descendants_[t + 1] - 1.
+  std::vector<CellIndex> descendants_;
 };
 
 }  // namespace banyan::space

@@ -615,6 +615,67 @@ BOOST_AUTO_TEST_CASE(records_stats_and_measured_weights) {
   BOOST_CHECK_THROW(use_measured_weights(graph, rec.first(3)), std::invalid_argument);
 }
 
+BOOST_AUTO_TEST_CASE(for_each_runs_every_piece_once_and_keeps_the_last_runs_records) {
+  // The passes outside the graph (the rebuild, the leaves' measures) run as for_each pieces:
+  // each exactly once, on a thread index in range, without touching what the engine reads of
+  // the graph it ran before (its records and statistics).
+  TaskRegistry types;
+  const auto k = types.register_type("work", [](const Task&, int) { spin_ns(2000); });
+  TaskGraph graph(types);
+  for (int i = 0; i < 10; ++i) graph.add_task(k, i);
+  for (int threads : kThreadCounts) {
+    Scheduler scheduler(threads);
+    scheduler.run(graph, {.record = true});
+    const auto wall = scheduler.stats().wall_ns;
+    const std::vector<TaskRecord> before(scheduler.records().begin(), scheduler.records().end());
+    for (std::size_t n : {0, 1, 7, 1000}) {
+      std::vector<std::atomic<int>> runs(n);
+      std::atomic<int> bad_thread{0};
+      scheduler.for_each(n, [&](std::size_t i, int thread) {
+        runs[i].fetch_add(1);
+        if (thread < 0 || thread >= threads) bad_thread.fetch_add(1);
+      });
+      BOOST_TEST(std::all_of(runs.begin(), runs.end(), [](const auto& r) { return r.load() == 1; }));
+      BOOST_TEST(bad_thread.load() == 0);
+    }
+    BOOST_TEST(scheduler.stats().wall_ns == wall);
+    BOOST_REQUIRE(scheduler.records().size() == before.size());
+    for (std::size_t t = 0; t < before.size(); ++t) BOOST_TEST(scheduler.records()[t].end_ns == before[t].end_ns);
+    // Through the ParallelFor handed to the lower layers: the same, in blocks covering the range once.
+    const ParallelFor parallel = scheduler.parallel_for();
+    BOOST_TEST(parallel.workers == threads);
+    std::vector<int> covered(12345, 0);
+    parallel.blocks(covered.size(), 100, [&](std::size_t first, std::size_t last, int) {
+      for (std::size_t i = first; i < last; ++i) ++covered[i];
+    });
+    BOOST_TEST(std::all_of(covered.begin(), covered.end(), [](int c) { return c == 1; }));
+    // A piece's exception comes back to the caller; the pool runs the next call as usual.
+    BOOST_CHECK_THROW(scheduler.for_each(50,
+                                         [](std::size_t i, int) {
+                                           if (i == 17) throw std::runtime_error("piece 17");
+                                         }),
+                      std::runtime_error);
+    std::atomic<int> after{0};
+    scheduler.for_each(20, [&](std::size_t, int) { after.fetch_add(1); });
+    BOOST_TEST(after.load() == 20);
+  }
+  // Not from inside a task (run is not reentrant): refused, not deadlocked.
+  Scheduler scheduler(2);
+  std::atomic<int> refused{0};
+  TaskRegistry inner;
+  const auto t = inner.register_type("nested", [&](const Task&, int) {
+    try {
+      scheduler.for_each(4, [](std::size_t, int) {});
+    } catch (const std::logic_error&) {
+      refused.fetch_add(1);
+    }
+  });
+  TaskGraph g(inner);
+  for (int i = 0; i < 3; ++i) g.add_task(t, i);
+  with_watchdog([&] { scheduler.run(g); });
+  BOOST_TEST(refused.load() == 3);
+}
+
 BOOST_AUTO_TEST_CASE(csv_writer_expected_lines) {
   TaskRegistry types;
   const auto density = types.register_type("density");

@@ -11,6 +11,7 @@
 #include <random>
 #include <set>
 #include <stdexcept>
+#include <thread>
 
 #include "base/error.h"
 #include "space/space.h"
@@ -152,6 +153,62 @@ BOOST_AUTO_TEST_CASE(rebuild_is_the_fixed_grid_rebuild_of_its_own_inputs) {
         const auto pa = a.leaf_pairs(rad), pb = b.leaf_pairs(rad);
         BOOST_TEST(pa.size() == pb.size());
         BOOST_TEST(std::memcmp(pa.data(), pb.data(), pa.size() * sizeof(space::CellPair)) == 0);
+      }
+}
+
+BOOST_AUTO_TEST_CASE(a_rebuild_on_several_workers_is_the_serial_rebuild_bit_for_bit) {
+  // The rebuild's passes (wrap, keys, ID sort, the top cells' trees, the permutation), the
+  // leaves' measures, the bounds, the drift measure and the leaf pairs split into pieces on threads: the cells,
+  // the particles' order and every measure are those of the serial space, bit for bit.
+  ParallelFor threaded{3, [](std::size_t n, const ParallelFor::Body& body) {
+                         std::atomic<std::size_t> next{0};
+                         std::vector<std::thread> pool;
+                         for (int w = 0; w < 3; ++w)
+                           pool.emplace_back([&, w] {
+                             for (std::size_t i; (i = next.fetch_add(1)) < n;) body(i, w);
+                           });
+                         for (auto& t : pool) t.join();
+                       }};
+  for (int dim : {1, 2, 3})
+    for (bool periodic : {true, false})
+      for (bool clustered : {false, true}) {
+        auto p = make_set(dim, clustered, 5000, 7 * dim + clustered);
+        // Some particles outside the box: the wrap has work to do.
+        for (std::size_t i = 0; i < p.gas().size(); i += 97) p.gas().data<double>(Field::coordinates, 0)[i] += 1.5;
+        auto q = p;
+        const double r = radius_of(p, 2);
+        space::Space a(settings_for(dim, periodic)), b(settings_for(dim, periodic));
+        b.set_parallel(threaded);
+        a.rebuild(p, r, 5);
+        b.rebuild(q, r, 5);
+        BOOST_TEST(a.serialize() == b.serialize());
+        for (int s = 0; s < particles::kSpeciesCount; ++s)
+          for (Field f : p.species[s].fields()) {
+            const auto x = p.species[s].bytes(f), y = q.species[s].bytes(f);
+            BOOST_TEST(std::equal(x.begin(), x.end(), y.begin(), y.end()));
+          }
+        // Half the leaves drifted to a later tick: bounds grown for the others, as serially.
+        for (space::Space* sp : {&a, &b}) {
+          auto& cells = sp->cells();
+          for (std::size_t k = 0; k < sp->leaves().size(); k += 2) cells[sp->leaves()[k]].ti_drift = 9;
+          sp->measure_positions(sp == &a ? p : q, std::span<const CellIndex>(sp->leaves()));
+          sp->bounds_at(9, 0.01, 1.2);
+        }
+        BOOST_TEST(a.serialize() == b.serialize());
+        const auto ma = a.drift_measure(), mb = b.drift_measure();
+        BOOST_TEST(same_bits(ma.h_max, mb.h_max));
+        BOOST_TEST(same_bits(ma.top_drift, mb.top_drift));
+        BOOST_TEST(ma.leaf_strayed == mb.leaf_strayed);
+        // The leaf pairs, all and those of active cells, in the same order.
+        std::vector<std::uint8_t> active(a.cells().size(), 0);
+        for (std::size_t c = 0; c < active.size(); c += 3) active[c] = 1;
+        auto rad = [](const Cell& c) { return 2 * c.h_max; };
+        for (bool symmetric : {true, false})
+          for (std::span<const std::uint8_t> act : {std::span<const std::uint8_t>(), std::span<const std::uint8_t>(active)}) {
+            const auto pa = a.leaf_pairs(rad, symmetric, act), pb = b.leaf_pairs(rad, symmetric, act);
+            BOOST_TEST(pa.size() == pb.size());
+            BOOST_TEST(std::memcmp(pa.data(), pb.data(), pa.size() * sizeof(space::CellPair)) == 0);
+          }
       }
 }
 
