@@ -337,6 +337,13 @@ void Engine::refresh_space(IntegerTime ti) {
   timers_.rebuild_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
+void Engine::write_task_dump(long long step, const std::string& phase, std::span<const TaskRecord> records) const {
+  // Several ranks: each writes its own graphs and task records.
+  const std::string suffix = "_" + phase + (comm_ == MPI_COMM_NULL ? "" : "_rank" + std::to_string(rank_)) + ".csv";
+  write_task_csv(options_.output_dir / ("tasks_" + std::to_string(step) + suffix), registry_, records);
+  write_graph_csv(options_.output_dir / ("edges_" + std::to_string(step) + suffix), graph_);
+}
+
 void Engine::find_active(IntegerTime ti) {
   const auto& cells = space_.cells();
   const auto& leaves = space_.leaves();
@@ -375,8 +382,10 @@ void Engine::drift_leaves(IntegerTime ti, const std::vector<space::CellIndex>& l
     }
   }
   if (!graph_.empty()) {
-    run_tasks("drift", false, true);
+    const bool dump = dump_step_ >= 0;
+    run_tasks("drift", dump, true);
     timers_.tasks += graph_.size();
+    if (dump) write_task_dump(dump_step_, "drift" + std::to_string(++drift_dumps_), scheduler_->records());
   }
   space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
 }
@@ -463,11 +472,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
         if (i_local) top_cost_[std::size_t(top_of_cell_[std::size_t(task.ci)])] += share * cost;
         if (j_local) top_cost_[std::size_t(top_of_cell_[std::size_t(task.cj)])] += share * cost;
       }
-    if (dump) {
-      auto name = task_csv_name(state_.step);
-      name.insert(name.size() - 4, std::string("_") + phase + rank_suffix);
-      write_task_csv(options_.output_dir / name, registry_, records);
-    }
+    if (dump) write_task_dump(state_.step, phase, records);
   };
   const std::vector<TaskId> none(cells.size(), -1);
 
@@ -481,7 +486,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     for (auto& m : modules_) m->add_pre_force_tasks(pre);
     // (Several ranks run it when empty too: every rank takes part in the same exchanges.)
     if (graph_.empty() && (comm_ == MPI_COMM_NULL || !sph_)) break;
-    run_graph("density", "pre-force");
+    run_graph(attempt == 0 ? "density" : ("density_rerun" + std::to_string(attempt)).c_str(), "pre-force");
     bool again = false;
     for (auto& m : modules_) again = m->pre_force_needs_rerun() || again;
     if (!any_rank(again)) break;
@@ -701,6 +706,12 @@ void Engine::one_step() {
   const auto t0 = std::chrono::steady_clock::now();
   timers_ = {};
   busy_ns_ = wall_ns_ = 0;
+  // A dumped step: its drift graphs and passes outside the graphs are recorded too.
+  const long long step = state_.step + 1;
+  dump_step_ = dump_tasks_every_ > 0 && step % dump_tasks_every_ == 0 ? step : -1;
+  drift_dumps_ = 0;
+  pass_log_.clear();
+  scheduler_->log_passes(dump_step_ >= 0 ? &pass_log_ : nullptr);
   const IntegerTime ti_end = next_step_end();
   // Snapshots that fall inside this step: drift everything to them (as SWIFT's drift_all).
   // Statistics rows wait for a step end where every particle is synchronised.
@@ -728,6 +739,12 @@ void Engine::one_step() {
   const long long total = total_particles();
   total_particles_now_ = total;
   write_outputs_at(ti_end, is_end, updated == total);
+  if (dump_step_ >= 0) {
+    scheduler_->log_passes(nullptr);
+    const std::string rank_suffix = comm_ == MPI_COMM_NULL ? "" : "_rank" + std::to_string(rank_);
+    write_pass_csv(options_.output_dir / ("passes_" + std::to_string(dump_step_) + rank_suffix + ".csv"), pass_log_);
+    dump_step_ = -1;
+  }
 
   timers_.step_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const double wall = session_seconds();

@@ -130,6 +130,7 @@ struct Scheduler::Impl {
   TaskGraph loop_graph{loop_types};
   TaskTypeId loop_type = 0;
   const ParallelFor::Body* loop_body = nullptr;
+  std::vector<PassRecord>* pass_log = nullptr;
 
   // ---- asynchronous tasks (those whose type has a poll)
   std::mutex inflight_mutex;
@@ -610,6 +611,31 @@ void Scheduler::run(TaskGraph& graph, const ScheduleOptions& options) {
 void Scheduler::for_each(std::size_t n, const ParallelFor::Body& body) {
   Impl& s = *impl_;
   if (s.running) throw std::logic_error("Scheduler::for_each: already running (a task must not call it)");
+  if (s.pass_log) {
+    // Logged: each piece timed, the pass recorded once it is over.
+    auto ns = [] { return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count(); };
+    std::atomic<std::int64_t> work{0}, longest{0};
+    const ParallelFor::Body timed = [&](std::size_t i, int thread) {
+      const std::int64_t a = ns();
+      body(i, thread);
+      const std::int64_t d = ns() - a;
+      work.fetch_add(d, std::memory_order_relaxed);
+      for (std::int64_t m = longest.load(); d > m && !longest.compare_exchange_weak(m, d);) {
+      }
+    };
+    std::vector<PassRecord>* log = s.pass_log;
+    s.pass_log = nullptr;
+    const std::int64_t start = ns();
+    try {
+      for_each(n, timed);
+    } catch (...) {
+      s.pass_log = log;
+      throw;
+    }
+    s.pass_log = log;
+    log->push_back({start, ns(), work.load(), longest.load(), n});
+    return;
+  }
   if (s.nthreads == 1 || n <= 1) {
     for (std::size_t i = 0; i < n; ++i) body(i, 0);
     return;
@@ -632,6 +658,8 @@ void Scheduler::for_each(std::size_t n, const ParallelFor::Body& body) {
   } restore{s, stats, records_valid};
   run(s.loop_graph);
 }
+
+void Scheduler::log_passes(std::vector<PassRecord>* log) { impl_->pass_log = log; }
 
 ParallelFor Scheduler::parallel_for() {
   return ParallelFor{threads(), [this](std::size_t n, const ParallelFor::Body& body) { for_each(n, body); }};
@@ -670,5 +698,21 @@ void write_task_csv(const std::filesystem::path& path, const TaskRegistry& types
 }
 
 std::string task_csv_name(long long step) { return "tasks_" + std::to_string(step) + ".csv"; }
+
+void write_graph_csv(const std::filesystem::path& path, const TaskGraph& graph) {
+  std::ostringstream text;
+  text << "kind,a,b\n";
+  for (const auto& [before, after] : graph.dependencies()) text << "dependency," << before << ',' << after << '\n';
+  for (const auto& [task, resource] : graph.writes()) text << "write," << task << ',' << resource << '\n';
+  io::write_text_atomic(path, text.str());
+}
+
+void write_pass_csv(const std::filesystem::path& path, std::span<const PassRecord> passes) {
+  std::ostringstream text;
+  text << "start_ns,end_ns,work_ns,longest_ns,pieces\n";
+  for (const auto& p : passes)
+    text << p.start_ns << ',' << p.end_ns << ',' << p.work_ns << ',' << p.longest_ns << ',' << p.pieces << '\n';
+  io::write_text_atomic(path, text.str());
+}
 
 }  // namespace banyan::engine

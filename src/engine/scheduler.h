@@ -25,6 +25,7 @@
 #include <ostream>
 #include <span>
 #include <string>
+#include <vector>
 
 #include "base/parallel.h"
 #include "engine/task_graph.h"
@@ -54,6 +55,14 @@ struct TaskRecord {
   std::int32_t ci = -1, cj = -1;
   std::int32_t thread = -1;
   std::int64_t start_ns = 0, end_ns = 0;
+};
+
+/// One for_each call, when a log is set (Scheduler::log_passes): steady_clock nanoseconds.
+struct PassRecord {
+  std::int64_t start_ns = 0, end_ns = 0;
+  /// Sum of the pieces' durations, and the longest piece.
+  std::int64_t work_ns = 0, longest_ns = 0;
+  std::size_t pieces = 0;
 };
 
 /// Summary of the last run.
@@ -130,6 +139,9 @@ class Scheduler {
   void for_each(std::size_t n, const ParallelFor::Body& body);
   /// A ParallelFor running on this pool (valid while the scheduler lives).
   ParallelFor parallel_for();
+  /// From now on each for_each appends its PassRecord to `*log` (two clock reads a piece);
+  /// nullptr stops it. For the task dumps' picture of a whole step.
+  void log_passes(std::vector<PassRecord>* log);
   /// Statistics of the last run.
   const ScheduleStats& stats() const;
   /// Records of the last run, indexed by task id (empty unless it ran with record = true).
@@ -154,5 +166,10 @@ void write_task_csv(const std::filesystem::path& path, const TaskRegistry& types
                     std::span<const TaskRecord> records);
 /// File name of the task records of step `step`: "tasks_STEP.csv".
 std::string task_csv_name(long long step);
+/// Writes a graph's dependencies and resource writes as CSV: header "kind,a,b", rows
+/// "dependency,BEFORE,AFTER" and "write,TASK,RESOURCE" (task ids as in the records), atomically.
+void write_graph_csv(const std::filesystem::path& path, const TaskGraph& graph);
+/// Writes pass records as CSV: header "start_ns,end_ns,work_ns,longest_ns,pieces", atomically.
+void write_pass_csv(const std::filesystem::path& path, std::span<const PassRecord> passes);
 
 }  // namespace banyan::engine

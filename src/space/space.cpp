@@ -174,19 +174,49 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
         key[i] = static_cast<std::uint32_t>(k);
       }
     });
-    starts[s].assign(ntop + 1, 0);
-    for (std::size_t i = 0; i < n; ++i) {
-      const std::size_t k = key[i];
-      ++starts[s][k + 1];
-      if (owner[k] != ownership.rank && !(ownership.proxies && proxy_cell[k])) {
-        ++misplaced;
-        first_misplaced = std::min(first_misplaced, k);
+    // Counting sort in blocks of particles: each block counts its keys, the counts give each
+    // block's place in each top cell (blocks in particle order: stable, as one pass is), then
+    // each block scatters its own. Few blocks (a couple per worker): a block's counts are ntop.
+    const std::size_t most = std::size_t(std::max(parallel_.workers, 1)) * 2;
+    const std::size_t rows = std::max<std::size_t>(65536, (n + most - 1) / most);
+    const std::size_t nblocks = n ? (n + rows - 1) / rows : 0;
+    std::vector<std::vector<std::uint32_t>> count(nblocks);
+    std::vector<std::size_t> block_misplaced(nblocks, 0), block_first(nblocks, ntop);
+    parallel_(nblocks, [&](std::size_t b, int) {
+      auto& cnt = count[b];
+      cnt.assign(ntop, 0);
+      for (std::size_t i = b * rows; i < std::min(n, (b + 1) * rows); ++i) {
+        const std::size_t k = key[i];
+        ++cnt[k];
+        if (owner[k] != ownership.rank && !(ownership.proxies && proxy_cell[k])) {
+          ++block_misplaced[b];
+          block_first[b] = std::min(block_first[b], k);
+        }
       }
+    });
+    for (std::size_t b = 0; b < nblocks; ++b) {
+      misplaced += block_misplaced[b];
+      first_misplaced = std::min(first_misplaced, block_first[b]);
     }
-    for (std::size_t c = 0; c < ntop; ++c) starts[s][c + 1] += starts[s][c];
+    // count[b][c] becomes where block b's particles of cell c start.
+    starts[s].assign(ntop + 1, 0);
+    for (std::size_t c = 0; c < ntop; ++c) {
+      std::size_t at = starts[s][c];
+      for (std::size_t b = 0; b < nblocks; ++b) {
+        const std::size_t m = count[b][c];
+        count[b][c] = std::uint32_t(at - starts[s][c]);
+        at += m;
+      }
+      starts[s][c + 1] = at;
+    }
     order[s].resize(n);
-    auto pos = starts[s];
-    for (std::size_t i = 0; i < n; ++i) order[s][pos[key[i]]++] = i;
+    parallel_(nblocks, [&](std::size_t b, int) {
+      auto& at = count[b];
+      for (std::size_t i = b * rows; i < std::min(n, (b + 1) * rows); ++i) {
+        const std::size_t k = key[i];
+        order[s][starts[s][k] + at[k]++] = i;
+      }
+    });
     // ParticleIDs order inside each top cell (see rebuild's comment in space.h).
     if (n && store.has(Field::particle_ids)) {
       const auto* id = store.data<std::uint64_t>(Field::particle_ids);

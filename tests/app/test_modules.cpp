@@ -2,9 +2,11 @@
 // types a run creates, a hydro-only run creates no gravity task (so computes no multipoles), a
 // gravity-only run no SPH task and no SPH field, and the bytes per particle of every module
 // combination are those the stores allocate (the table of README.md, "Memory per particle").
+#include <algorithm>
 #include <boost/test/unit_test.hpp>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <regex>
 #include <set>
 #include <sstream>
@@ -216,4 +218,83 @@ BOOST_AUTO_TEST_CASE(memory_per_particle_of_each_module_combination) {
   const auto dir = scratch_dir("memory_per_particle");
   std::ofstream(dir / "memory_per_particle.md") << table.str();
   BOOST_TEST_MESSAGE("memory per particle:\n" << table.str());
+}
+
+namespace {
+/// Rows of a CSV file after its header, split at commas.
+std::vector<std::vector<std::string>> csv_rows(const fs::path& f) {
+  std::vector<std::vector<std::string>> rows;
+  std::ifstream in(f);
+  std::string line;
+  std::getline(in, line);
+  while (std::getline(in, line)) {
+    std::vector<std::string> row;
+    std::stringstream ss(line);
+    for (std::string cell; std::getline(ss, cell, ',');) row.push_back(cell);
+    rows.push_back(row);
+  }
+  return rows;
+}
+}  // namespace
+
+BOOST_AUTO_TEST_CASE(a_task_dump_holds_each_graphs_edges_and_the_passes_between_graphs) {
+  // What tests/bench/task_profile.py predicts speed-ups from: with the records of every graph
+  // (drift graphs too), its edges, against which the records must agree (every dependency's
+  // first task ended before the second started; writers of one resource never overlap), and
+  // the passes outside the graphs (Scheduler::for_each) of each dumped step.
+  int st;
+  const auto dir = scratch_dir("task_dump_edges");
+  auto out = banyan_cli("run " + scene("sedov_3d.yml") + " --quiet --threads 2 --output " + dir.string() +
+                            " -P InitialConditions:n:12 -P TimeIntegration:time_end:0.004 -P Scheduler:dump_tasks:1"
+                            " -P Snapshots:delta_time:1",
+                        st);
+  BOOST_TEST(st == 0, out);
+  int graphs = 0, dependencies = 0, drifts = 0, passes = 0;
+  std::set<long long> dumped_steps;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind("edges_", 0) != 0) continue;
+    const auto tasks = dir / ("tasks_" + name.substr(6));
+    BOOST_REQUIRE_MESSAGE(fs::exists(tasks), name << " without its records");
+    const auto records = csv_rows(tasks);
+    ++graphs;
+    drifts += name.find("_drift") != std::string::npos;
+    dumped_steps.insert(std::stoll(name.substr(6)));
+    std::map<long long, std::vector<std::size_t>> writers;
+    for (const auto& e : csv_rows(entry.path())) {
+      BOOST_REQUIRE(e.size() == 3u);
+      const std::size_t a = std::stoull(e[1]);
+      BOOST_REQUIRE_MESSAGE(a < records.size(), name << ": task " << a << " of " << records.size());
+      if (e[0] == "dependency") {
+        const std::size_t b = std::stoull(e[2]);
+        BOOST_REQUIRE(b < records.size());
+        BOOST_TEST(std::stoll(records[a][5]) <= std::stoll(records[b][4]), name << ": " << a << " -> " << b);
+        ++dependencies;
+      } else {
+        BOOST_TEST(e[0] == "write");
+        writers[std::stoll(e[2])].push_back(a);
+      }
+    }
+    for (auto& [resource, ts] : writers) {
+      std::sort(ts.begin(), ts.end(), [&](std::size_t x, std::size_t y) { return std::stoll(records[x][4]) < std::stoll(records[y][4]); });
+      for (std::size_t k = 1; k < ts.size(); ++k)
+        BOOST_TEST(std::stoll(records[ts[k - 1]][5]) <= std::stoll(records[ts[k]][4]), name << ": resource " << resource);
+    }
+  }
+  BOOST_TEST(graphs > 0);
+  BOOST_TEST(dependencies > 0);
+  BOOST_TEST(drifts > 0);
+  for (long long step : dumped_steps) {
+    if (step == 0) continue;  // the initial forces, before the first step
+    const auto f = dir / ("passes_" + std::to_string(step) + ".csv");
+    BOOST_REQUIRE_MESSAGE(fs::exists(f), f);
+    for (const auto& p : csv_rows(f)) {
+      BOOST_REQUIRE(p.size() == 5u);
+      BOOST_TEST(std::stoll(p[0]) <= std::stoll(p[1]));
+      BOOST_TEST(std::stoll(p[2]) >= std::stoll(p[3]));  // the work holds its longest piece
+      BOOST_TEST(std::stoull(p[4]) >= 1u);
+      ++passes;
+    }
+  }
+  BOOST_TEST(passes > 0);
 }

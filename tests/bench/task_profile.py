@@ -12,28 +12,34 @@ Optional inputs in RUN_DIR, from `perf record -k CLOCK_MONOTONIC --switch-events
 perf.folded gives the serial code by function and the cost of the dump's own CSV writing;
 switches.txt the time each thread was off its CPU, to remove preemption by other jobs.
 
-A run made with `-P Scheduler:dump_tasks:N` writes, every N steps, tasks_STEP_density.csv and
-tasks_STEP_force.csv: one row per task of the step's two recorded graphs (type, cell_i, cell_j,
-thread, start_ns, end_ns; times from the start of that graph's run). The dependencies are not
-in the dump; they are rebuilt here from the rules of Engine::run_force_graph, Sph::add_*tasks and
-SelfGravity::add_*tasks (same type names, same cells), and checked against the Graphviz file
-of `--dump-graph` (graph_1_*.dot, step 1) when a dump of step 1 is there too.
+A run made with `-P Scheduler:dump_tasks:N` writes, every N steps, tasks_STEP_PHASE.csv: one row
+per task of each of the step's graphs (density and its reruns, force, kick, the drift graphs;
+type, cell_i, cell_j, thread, start_ns, end_ns; times from the start of that graph's run);
+edges_STEP_PHASE.csv, that graph's dependencies and resource writes as the engine built them;
+and passes_STEP.csv, the step's passes outside the graphs (Scheduler::for_each: the rebuild's,
+the bounds', the pair searches'), each with its pieces' summed and longest durations. Dumps
+without edges files (older runs): the dependencies are rebuilt from the rules of
+Engine::run_force_graph, Sph::add_*tasks and SelfGravity::add_*tasks (same type names, same
+cells), and checked against the Graphviz file of `--dump-graph` (graph_1_*.dot) when there.
 
 Per sampled step k (run.log gives every step's wall time, rebuild time and updated count):
-  W_k   sum of the task durations of the recorded graphs (the parallel work);
-  span  the graphs' wall times (the last task end of each);
+  W_k   sum of the task durations of the recorded graphs and of the passes' pieces (the
+        parallel work);
+  span  the graphs' and passes' wall times;
   S_k   wall_k - sum of spans - the dump's own CSV writing (measured by perf, else not removed):
-        the code outside the recorded graphs: the rebuild R_k (refresh_space, from run.log), and
-        S1_k = find_active, drift_for_step's search and its drift graph (not recorded), graph
-        building and finalisation, measure_active, statistics rows;
-  C_k   sum over the graphs (a barrier separates them) of max(longest dependency chain,
-        longest chain through one cell's lock): a lower bound of the span on infinitely many
-        threads with the measured durations. C_max_task (the longest single task) is the
-        weakest bound, given for comparison.
+        the code outside the recorded graphs and passes, of which R_k is counted to the rebuild
+        (at most refresh_space's time in run.log) and S1_k is the rest (graph building and
+        finalisation, the per-step bookkeeping, statistics rows);
+  C_k   sum over the graphs and passes (a barrier separates them) of max(longest dependency
+        chain, longest chain through one resource's writers), a pass's longest piece: a lower
+        bound of the span on infinitely many threads with the measured durations. C_max_task
+        (the longest single task) is the weakest bound, given for comparison.
   T_k(p) = S_k + max(W_k/p, C_k)  (lower bound; Brent's upper bound S_k + W_k/p + C_k also given)
-Over the run: every step's rebuild is counted from run.log; for the rest, the steps are grouped
-by updated count (factors of 4) and a sampled step stands for its group's wall time outside
-rebuilds (a ratio estimator); groups without a sample join the nearest group that has one.
+Over the run: the steps are grouped by updated count (factors of 4), the steps that rebuilt in
+groups of their own, and a sampled step stands for its group's wall time (a ratio estimator);
+groups without a sample join the nearest group of the same kind that has one. Dumps without
+passes files (older runs): every step's rebuild is counted whole, as serial, from run.log, and
+the groups are of wall time outside rebuilds.
 Step 0 (the initial forces, not a step of run.log) and steps that wrote a snapshot are left out.
 
 De-preempted figures (with switches.txt): each graph's start is placed on CLOCK_MONOTONIC where
@@ -76,8 +82,8 @@ def read_log(run):
                 continue
             if line.startswith("snapshot ") and steps:  # snapshot_0000 is written before step 1
                 snapshot_pending = True
-            m = re.search(r"threads (\d+)", line)
-            if m and threads is None and "particles:" in line:
+            m = re.match(r"\s+threads (\d+)", line)
+            if m and threads is None:
                 threads = int(m.group(1))
             if line.startswith("scene ") and scene is None:
                 scene = line.split()[1]
@@ -224,6 +230,70 @@ def lock_bound(tk, d, writes):
         # init .. ghost; force: init_forces .. kick2 .. timestep .. kick1).
         best = max(best, w + (own[c] if ("sph_density_init" in has[c] or "init_forces" in has[c]) else 0.0))
     return best
+
+
+def read_graph_edges(path):
+    """edges_STEP_PHASE.csv (the engine's dump of the graph): dependencies and resource writes."""
+    src, dst, writes = [], [], []
+    with open(path) as f:
+        r = csv.reader(f)
+        next(r)
+        for kind, a, b in r:
+            if kind == "dependency":
+                src.append(int(a))
+                dst.append(int(b))
+            elif kind == "write":
+                writes.append((int(a), int(b)))
+    return np.array(src, dtype=np.int64), np.array(dst, dtype=np.int64), writes
+
+
+def longest_path_dumped(d, src, dst):
+    """Longest chain of durations d along the dumped dependencies (Kahn's topological order)."""
+    n = len(d)
+    if n == 0:
+        return 0.0
+    succ = [[] for _ in range(n)]
+    indeg = np.zeros(n, dtype=np.int64)
+    for a, b in zip(src.tolist(), dst.tolist()):
+        succ[a].append(b)
+        indeg[b] += 1
+    ef = d.astype(np.float64).copy()  # earliest finish
+    ready = [t for t in range(n) if indeg[t] == 0]
+    seen = 0
+    while ready:
+        t = ready.pop()
+        seen += 1
+        for u in succ[t]:
+            if ef[t] + d[u] > ef[u]:
+                ef[u] = ef[t] + d[u]
+            indeg[u] -= 1
+            if indeg[u] == 0:
+                ready.append(u)
+    if seen != n:
+        raise RuntimeError("the dumped dependencies have a cycle")
+    return float(ef.max())
+
+
+def lock_bound_dumped(d, writes):
+    """Longest chain through one resource: its writers run one at a time."""
+    locked = defaultdict(float)
+    for t, r in writes:
+        locked[r] += d[t]
+    return max(locked.values(), default=0.0)
+
+
+def read_passes(path):
+    """passes_STEP.csv: the step's passes outside the graphs (Scheduler::for_each), in ns."""
+    work = span = longest = 0.0
+    count = 0
+    with open(path) as f:
+        r = csv.DictReader(f)
+        for row in r:
+            work += float(row["work_ns"])
+            span += float(row["end_ns"]) - float(row["start_ns"])
+            longest += float(row["longest_ns"])
+            count += 1
+    return dict(work=work, span=span, longest=longest, count=count)
 
 
 def read_dot_edges(path):
@@ -374,14 +444,24 @@ def align(tk, sw, guess, before, after):
 def profile_graph(path, sw=None):
     tk = read_tasks(path)
     d = (tk["end"] - tk["start"]).astype(np.float64)
-    src, dst, writes = rebuild_edges(tk)
+    # The graph's own edges when the engine dumped them (edges_STEP_PHASE.csv), else rebuilt.
+    edges = os.path.join(os.path.dirname(path), os.path.basename(path).replace("tasks_", "edges_", 1))
+    dumped = os.path.exists(edges)
+    if dumped:
+        src, dst, writes = read_graph_edges(edges)
+        dag = lambda dd: longest_path_dumped(dd, src, dst)
+        lock = lambda dd: lock_bound_dumped(dd, writes)
+    else:
+        src, dst, writes = rebuild_edges(tk)
+        dag = lambda dd: longest_path(tk, dd, src, dst)
+        lock = lambda dd: lock_bound(tk, dd, writes)
     by_type = defaultdict(float)
     for ty, x in zip(tk["type"], d):
         by_type[ty] += x
     imax = int(np.argmax(d)) if len(d) else 0
     g = dict(tasks=len(d), work=float(d.sum()), span=float(tk["end"].max()) if len(d) else 0.0,
              max_task=float(d.max()) if len(d) else 0.0, max_task_type=tk["type"][imax] if len(d) else "",
-             dag=longest_path(tk, d, src, dst), lock=lock_bound(tk, d, writes), by_type=by_type)
+             dag=dag(d), lock=lock(d), by_type=by_type, dumped_edges=dumped)
     if sw is None or not len(d):
         return g
     # The file's mtime is a little after the graph's end (records kept, CSV formatted and written).
@@ -400,7 +480,7 @@ def profile_graph(path, sw=None):
         pre_span += float(th.off_between([t0], [t0 + int(g["span"])], preempt_only=True)[0])
     dc = np.maximum(d - off, 0.0)
     g.update(t0=t0, bad_events=bad, events=nev, plateau=plateau, align_lag=mtime - (t0 + g["span"]), work_cpu=float(dc.sum()),
-             max_task_cpu=float(dc.max()), dag_cpu=longest_path(tk, dc, src, dst), lock_cpu=lock_bound(tk, dc, writes),
+             max_task_cpu=float(dc.max()), dag_cpu=dag(dc), lock_cpu=lock(dc),
              preempted_in_span=pre_span)
     return g
 
@@ -498,27 +578,34 @@ def read_folded(path):
 
 
 # ------------------------------------------------------------------------------------------
-def strata_weights(steps, sampled):
+def strata_weights(steps, sampled, rebuilds_sampled=False):
     """Ratio-estimator weights: a sampled step stands for its group's wall time outside rebuilds
-    (run.log gives every step's rebuild time, counted exactly)."""
-    def group(u):
-        return int(math.floor(math.log(max(u, 1), 4)))
+    (run.log gives every step's rebuild time, counted exactly). rebuilds_sampled: the dumps hold
+    the rebuilds' own passes and drift graphs, so a rebuild is sampled as any step is: steps that
+    rebuilt form groups of their own and a sampled one stands for their whole wall time."""
+    def group(u, rebuilt=False):
+        g = int(math.floor(math.log(max(u, 1), 4)))
+        return (rebuilt and rebuilds_sampled, g)
 
     def aux(s):
-        return max(s["wall"] - s["rebuild"], 1e-9)
+        return max(s["wall"] if rebuilds_sampled else s["wall"] - s["rebuild"], 1e-9)
+
+    def key(s):
+        return group(s["updated"], s["rebuilt"])
 
     wall_of = defaultdict(float)
     for s in steps.values():
-        wall_of[group(s["updated"])] += aux(s)
+        wall_of[key(s)] += aux(s)
     sampled_wall = defaultdict(float)
     for k in sampled:
-        sampled_wall[group(steps[k]["updated"])] += aux(steps[k])
+        sampled_wall[key(steps[k])] += aux(steps[k])
     have = sorted(sampled_wall)
     target = defaultdict(float)
     for g, w in wall_of.items():
-        near = min(have, key=lambda h: (abs(h - g), h))
+        # The nearest sampled group of the same kind (rebuilt or not) if there is one.
+        near = min(have, key=lambda h: (h[0] != g[0], abs(h[1] - g[1]), h))
         target[near] += w
-    return {k: target[group(steps[k]["updated"])] / sampled_wall[group(steps[k]["updated"])] for k in sampled}
+    return {k: target[key(steps[k])] / sampled_wall[key(steps[k])] for k in sampled}
 
 
 def analyse(run, name, ps):
@@ -546,11 +633,17 @@ def analyse(run, name, ps):
     for k in sampled:
         gs = {ph: profile_graph(p, sw) for ph, p in sorted(files[k].items())}
         s = steps[k]
-        work = sum(g["work"] for g in gs.values())
-        span = sum(g["span"] for g in gs.values())
-        c = sum(max(g["dag"], g["lock"]) for g in gs.values())
+        # The step's passes outside the graphs (the rebuild's, the bounds', the searches'), when
+        # dumped: their pieces are parallel work, their longest pieces part of the critical path.
+        pp = os.path.join(run, "passes_%d.csv" % k)
+        passes = read_passes(pp) if os.path.exists(pp) else dict(work=0.0, span=0.0, longest=0.0, count=0)
+        work = sum(g["work"] for g in gs.values()) + passes["work"]
+        span = sum(g["span"] for g in gs.values()) + passes["span"]
+        c = sum(max(g["dag"], g["lock"]) for g in gs.values()) + passes["longest"]
         ntasks = sum(g["tasks"] for g in gs.values())
         rows.append(dict(step=k, t=s["t"], updated=s["updated"], total=s["total"], wall=s["wall"], tasks=ntasks,
+                         passes=passes["count"], W_passes=passes["work"] * 1e-9, span_passes=passes["span"] * 1e-9,
+                         edges_dumped=all(g["dumped_edges"] for g in gs.values()),
                          W=work * 1e-9, span=span * 1e-9, C=c * 1e-9,
                          C_dag=sum(g["dag"] for g in gs.values()) * 1e-9,
                          C_lock=sum(g["lock"] for g in gs.values()) * 1e-9,
@@ -600,13 +693,17 @@ def analyse(run, name, ps):
             r["align_lag"] = max(g["align_lag"] for g in gs) * 1e-9
             r["align_lag_min"] = min(g["align_lag"] for g in gs) * 1e-9
             r["ambiguous_work"] = sum(g["work"] for g in gs if g["plateau"] > 1000000) * 1e-9
-    w = strata_weights(steps, sampled)
+    # Dumps that hold the passes outside the graphs (passes_STEP.csv) hold the rebuilds' too.
+    rebuilds_sampled = bool(rows) and all(r["passes"] > 0 for r in rows) and any(
+        r["rebuild"] > 0 for r in rows)
+    w = strata_weights(steps, sampled, rebuilds_sampled)
     for r in rows:
         r["weight"] = w[r["step"]]
         r["weight_naive"] = dump_every or 1
     cpu = bool(rows) and all("W_cpu" in r for r in rows)
     return dict(name=name, run=run, scene=scene, threads=threads, steps=steps, left_out=left_out,
                 rows=rows, ps=ps, perf=perf, dump_per_row=dump_per_row, dump_every=dump_every,
+                rebuilds_sampled=rebuilds_sampled,
                 dot=check_against_dot(run), cpu=cpu)
 
 
@@ -634,7 +731,7 @@ def summary(a, weight="weight", cpu=False):
     if cpu:
         f = sum(r["serial_off"] * (r["wall"] - r["span"]) for r in rows) / sum(r["wall"] - r["span"] for r in rows)
         r_tot *= 1 - f
-    if naive:
+    if naive or a.get("rebuilds_sampled"):
         r_tot = float(np.dot(ws, [r[R] for r in rows]))
 
     def tot(f):
