@@ -6,6 +6,7 @@
 #include <cstring>
 #include <limits>
 #include <numeric>
+#include <type_traits>
 #include <sstream>
 
 #include "base/mpi.h"
@@ -131,6 +132,19 @@ void alltoallv_rounds(std::span<const std::int64_t> send_count, std::span<const 
       if (rc[r]) unpack(r, first, std::int64_t(rc[r]), rbuf.data() + std::size_t(rd[r]) * unit);
   }
   MPI_Type_free(&type);
+}
+
+/// Calls f(std::integral_constant<std::size_t, E>) with E = `elem` for the field types' sizes
+/// (a memcpy of a size known at compile time is a move; of a run-time size, a library call).
+template <class F>
+void with_element_size(std::size_t elem, F&& f) {
+  switch (elem) {
+    case 8: return f(std::integral_constant<std::size_t, 8>{});
+    case 4: return f(std::integral_constant<std::size_t, 4>{});
+    case 2: return f(std::integral_constant<std::size_t, 2>{});
+    case 1: return f(std::integral_constant<std::size_t, 1>{});
+    default: throw std::logic_error("particle exchange: a field element of " + std::to_string(elem) + " bytes");
+  }
 }
 
 /// Sorts a store by ParticleIDs (ties, which unique IDs never have, by position).
@@ -284,7 +298,10 @@ ExchangeReport exchange_particles(Particles& local, const Destinations& destinat
         report.received += recv_count[r];
       }
     }
-    const int rounds = rounds_for(send_count, limit, comm);
+    // The particles that stay are copied here, not sent to this rank through MPI.
+    std::vector<std::int64_t> send_mpi = send_count, recv_mpi = recv_count;
+    send_mpi[rank] = recv_mpi[rank] = 0;
+    const int rounds = rounds_for(send_mpi, limit, comm);
     report.rounds = std::max(report.rounds, rounds);
 
     // The received particles, by source rank, then in the sender's order.
@@ -301,28 +318,37 @@ ExchangeReport exchange_particles(Particles& local, const Destinations& destinat
       std::byte* dst = next.bytes(f).data();
       // On the wire a particle's components are adjacent (one unit per particle); in the
       // stores each component is its own array.
-      alltoallv_rounds(
-          send_count, recv_count, unit, limit, rounds, comm,
-          [&](int r, std::int64_t first, std::int64_t count, std::byte* out) {
-            const std::size_t* idx = order.data() + send_start[r] + std::size_t(first);
-            for (std::int64_t j = 0; j < count; ++j)
-              for (std::size_t c = 0; c < comps; ++c)
-                std::memcpy(out + (std::size_t(j) * comps + c) * elem, src + (c * n + idx[j]) * elem, elem);
-          },
-          [&](int r, std::int64_t first, std::int64_t count, const std::byte* in) {
-            const std::size_t base = recv_start[r] + std::size_t(first);
-            for (std::int64_t j = 0; j < count; ++j)
-              for (std::size_t c = 0; c < comps; ++c)
-                std::memcpy(dst + (c * n_new + base + std::size_t(j)) * elem,
-                            in + (std::size_t(j) * comps + c) * elem, elem);
-          });
+      with_element_size(elem, [&](auto size) {
+        constexpr std::size_t E = decltype(size)::value;
+        {
+          const std::size_t* idx = order.data() + send_start[rank];
+          const std::size_t base = recv_start[rank], kept = std::size_t(send_count[rank]);
+          for (std::size_t c = 0; c < comps; ++c)
+            for (std::size_t j = 0; j < kept; ++j)
+              std::memcpy(dst + (c * n_new + base + j) * E, src + (c * n + idx[j]) * E, E);
+        }
+        alltoallv_rounds(
+            send_mpi, recv_mpi, unit, limit, rounds, comm,
+            [&](int r, std::int64_t first, std::int64_t count, std::byte* out) {
+              const std::size_t* idx = order.data() + send_start[r] + std::size_t(first);
+              for (std::int64_t j = 0; j < count; ++j)
+                for (std::size_t c = 0; c < comps; ++c)
+                  std::memcpy(out + (std::size_t(j) * comps + c) * E, src + (c * n + idx[j]) * E, E);
+            },
+            [&](int r, std::int64_t first, std::int64_t count, const std::byte* in) {
+              const std::size_t base = recv_start[r] + std::size_t(first);
+              for (std::int64_t j = 0; j < count; ++j)
+                for (std::size_t c = 0; c < comps; ++c)
+                  std::memcpy(dst + (c * n_new + base + std::size_t(j)) * E, in + (std::size_t(j) * comps + c) * E, E);
+            });
+      });
     }
     // Sorted by ID: the arrival order (by source rank) depends on how many ranks there are and
     // which held what, and the space's sort into cells is stable, so within a cell the order
     // would too, and with it every sum over a cell's particles. A global order makes 1 rank and
     // N ranks hold each cell's particles in the same order, the condition for bitwise identical
     // results; ParticleIDs are unique, so sorting by them gives one.
-    sort_by_id(next);
+    if (options.sort_by_id) sort_by_id(next);
     store = std::move(next);
   }
   return report;

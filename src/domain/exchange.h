@@ -84,6 +84,11 @@ struct ExchangeOptions {
   /// keeps every count and displacement of a round within int. Tests set it small to exercise
   /// the rounds.
   std::int64_t max_particles_per_message = 0;
+  /// Sort each species by ParticleIDs afterwards (see exchange_particles). A caller that puts
+  /// the particles in an order of its own next (Space::rebuild: by top cell, then by ID) skips
+  /// the sort; the order is then the kept particles in their order, then the received ones by
+  /// source rank in the sender's order.
+  bool sort_by_id = true;
 };
 
 /// What an exchange did on this rank.
@@ -96,9 +101,9 @@ struct ExchangeReport {
 
 /// Moves every particle to its destination rank. Per species: the counts first
 /// (MPI_Alltoall), then one MPI_Alltoallv per field (every allocated field, all components, as
-/// bytes; per round when counts exceed ExchangeOptions). The received particles are laid out by
-/// source rank, then in the sender's order, then each species is sorted by ParticleIDs (see
-/// exchange.cpp for why). Every rank must hold the same fields per species (else ExchangeError
+/// bytes; per round when counts exceed ExchangeOptions) of the particles that change rank (those
+/// that stay are copied). The particles are laid out by source rank, then in the sender's order,
+/// then each species is sorted by ParticleIDs unless the options say not (see exchange.cpp). Every rank must hold the same fields per species (else ExchangeError
 /// naming the ranks and fields); destinations must match the store sizes and lie in [0, ranks).
 /// A rank may hold or receive no particles.
 ExchangeReport exchange_particles(particles::Particles& local, const Destinations& destinations,

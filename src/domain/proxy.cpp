@@ -152,7 +152,8 @@ ProxyPlan proxy_plan(const TopGrid& grid, std::span<const std::int32_t> owner, i
   return plan;
 }
 
-std::int64_t fetch_proxies(Particles& local, const TopGrid& grid, const ProxyPlan& plan, MPI_Comm comm) {
+std::int64_t fetch_proxies(Particles& local, const TopGrid& grid, const ProxyPlan& plan, MPI_Comm comm,
+                           bool sort_by_id) {
   // The ranks each top cell goes to.
   std::vector<std::vector<std::int32_t>> to(grid.cells());
   for (const auto& link : plan.links)
@@ -173,7 +174,9 @@ std::int64_t fetch_proxies(Particles& local, const TopGrid& grid, const ProxyPla
     }
     copies.species[s] = store.subset(picked);
   }
-  exchange_particles(copies, dest, comm);
+  ExchangeOptions options;
+  options.sort_by_id = sort_by_id;
+  exchange_particles(copies, dest, comm, options);
   std::int64_t received = 0;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     local.species[s].append(copies.species[s]);

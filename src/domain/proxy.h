@@ -54,10 +54,11 @@ ProxyPlan proxy_plan(const TopGrid& grid, std::span<const std::int32_t> owner, i
 
 /// Appends to `local` (this rank's own particles, any order) copies of the particles that the
 /// plan says this rank receives, fetched from their owners: every field of every species
-/// (collective: one MPI_Alltoallv per field, domain::exchange_particles). Returns the number of
-/// proxies appended.
+/// (collective: one MPI_Alltoallv per field, domain::exchange_particles), sorted by ParticleIDs
+/// unless `sort_by_id` is false (then by source rank, in the sender's order: for a caller that
+/// orders them itself next, as Space::rebuild does). Returns the number of proxies appended.
 std::int64_t fetch_proxies(particles::Particles& local, const TopGrid& grid, const ProxyPlan& plan,
-                           MPI_Comm comm);
+                           MPI_Comm comm, bool sort_by_id = true);
 
 /// Copies every field of the particles of each leaf of the sent top cells whose `changed` byte
 /// (per cell index) is set (every leaf when `changed` is empty), and the leaf's state (bounds,

@@ -248,9 +248,14 @@ void Engine::rebuild_space(IntegerTime ti) {
   // 4. Migration to the owners, then the proxies.
   const auto t0 = std::chrono::steady_clock::now();
   const auto tg = domain::top_grid_of(space_.settings(), grid);
-  const auto moved = domain::exchange_particles(particles_, domain::owner_of_particles(particles_, tg, owner_), comm_);
+  // Unsorted: Space::rebuild puts every top cell's particles in ParticleIDs order, whatever
+  // order they arrive in (the one-rank order, so the results are the one-rank bits).
+  domain::ExchangeOptions unsorted;
+  unsorted.sort_by_id = false;
+  const auto moved =
+      domain::exchange_particles(particles_, domain::owner_of_particles(particles_, tg, owner_), comm_, unsorted);
   proxies_ = domain::proxy_plan(tg, owner_, rank_, proxies_everywhere_);
-  proxies_.proxy_particles = domain::fetch_proxies(particles_, tg, proxies_, comm_);
+  proxies_.proxy_particles = domain::fetch_proxies(particles_, tg, proxies_, comm_, false);
   migration_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   space_.rebuild(particles_, global, space::Ownership{rank_, owner_, true, proxies_everywhere_}, ti);
   index_top_cells();

@@ -360,9 +360,20 @@ BOOST_AUTO_TEST_CASE(ranks_without_particles) {
   check_distribution(local, full, grid, on_zero, "all on rank 0");
   ExchangeOptions small;
   small.max_particles_per_message = 101;
-  const ExchangeReport rep =
-      exchange_particles(local, owner_of_particles(local, grid, scattered), world(), small);
-  if (ranks() > 1) BOOST_TEST(everywhere(rep.rounds >= int(full.total() / ranks() / 101)));
+  // The rounds a field takes: the largest number of particles one rank sends to another, in
+  // messages of 101 (the particles that stay are copied, not sent).
+  const Destinations back = owner_of_particles(local, grid, scattered);
+  std::int64_t most = 0;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    std::vector<std::int64_t> to(std::size_t(ranks()), 0);
+    for (auto r : back.rank[s]) ++to[std::size_t(r)];
+    for (int r = 0; r < ranks(); ++r)
+      if (r != my_rank()) most = std::max(most, to[std::size_t(r)]);
+  }
+  MPI_Allreduce(MPI_IN_PLACE, &most, 1, MPI_INT64_T, MPI_MAX, world());
+  const ExchangeReport rep = exchange_particles(local, back, world(), small);
+  BOOST_TEST(rep.rounds == int((most + 100) / 101), on_rank());
+  if (ranks() > 1) BOOST_TEST(rep.rounds > 1);
   check_distribution(local, full, grid, scattered, "back from rank 0 in rounds");
 
   // No particle anywhere.
