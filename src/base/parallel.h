@@ -34,9 +34,11 @@ struct ParallelFor {
     std::size_t first(std::size_t block) const { return block * size; }
     std::size_t last(std::size_t block, std::size_t items) const { return std::min(items, (block + 1) * size); }
   };
-  /// Blocks of at least `grain` items, a few per worker (for balance).
+  /// Blocks of `grain` items (the last one shorter), fewer and larger when that would make more
+  /// than 64 a worker: pieces small enough that no one of them holds the pass up (a pass's
+  /// critical path is its longest piece) and their count bounded (each costs ~1 us to hand out).
   Split split(std::size_t items, std::size_t grain) const {
-    const std::size_t wanted = std::size_t(std::max(workers, 1)) * 4;
+    const std::size_t wanted = std::size_t(std::max(workers, 1)) * 64;
     Split out;
     out.size = std::max<std::size_t>({grain, (items + wanted - 1) / wanted, 1});
     out.count = (items + out.size - 1) / out.size;

@@ -337,11 +337,13 @@ void Engine::refresh_space(IntegerTime ti) {
   timers_.rebuild_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-void Engine::write_task_dump(long long step, const std::string& phase, std::span<const TaskRecord> records) const {
+void Engine::write_task_dump(long long step, const std::string& phase, std::span<const TaskRecord> records) {
   // Several ranks: each writes its own graphs and task records.
+  const auto t0 = std::chrono::steady_clock::now();
   const std::string suffix = "_" + phase + (comm_ == MPI_COMM_NULL ? "" : "_rank" + std::to_string(rank_)) + ".csv";
   write_task_csv(options_.output_dir / ("tasks_" + std::to_string(step) + suffix), registry_, records);
   write_graph_csv(options_.output_dir / ("edges_" + std::to_string(step) + suffix), graph_);
+  dump_write_ns_ += std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0).count();
 }
 
 void Engine::find_active(IntegerTime ti) {
@@ -711,6 +713,7 @@ void Engine::one_step() {
   dump_step_ = dump_tasks_every_ > 0 && step % dump_tasks_every_ == 0 ? step : -1;
   drift_dumps_ = 0;
   pass_log_.clear();
+  dump_write_ns_ = 0;
   scheduler_->log_passes(dump_step_ >= 0 ? &pass_log_ : nullptr);
   const IntegerTime ti_end = next_step_end();
   // Snapshots that fall inside this step: drift everything to them (as SWIFT's drift_all).
@@ -743,6 +746,9 @@ void Engine::one_step() {
     scheduler_->log_passes(nullptr);
     const std::string rank_suffix = comm_ == MPI_COMM_NULL ? "" : "_rank" + std::to_string(rank_);
     write_pass_csv(options_.output_dir / ("passes_" + std::to_string(dump_step_) + rank_suffix + ".csv"), pass_log_);
+    // The time the step spent writing its dumps (part of its wall time in run.log).
+    io::write_text_atomic(options_.output_dir / ("dump_" + std::to_string(dump_step_) + rank_suffix + ".csv"),
+                          "write_ns\n" + std::to_string(dump_write_ns_) + "\n");
     dump_step_ = -1;
   }
 

@@ -277,7 +277,7 @@ class Engine {
   timestep::IntegerTime next_step_end() const;
   /// Writes the records of the graph just run (graph_) as tasks_STEP_PHASE.csv and its edges
   /// as edges_STEP_PHASE.csv (a rank suffix with several ranks).
-  void write_task_dump(long long step, const std::string& phase, std::span<const TaskRecord> records) const;
+  void write_task_dump(long long step, const std::string& phase, std::span<const TaskRecord> records);
   /// Outputs due at tick ti: the snapshot when one falls there; the statistics row when one is
   /// due and every particle is `synchronised` at ti (ends its step there); both at the end.
   void write_outputs_at(timestep::IntegerTime ti, bool is_end, bool synchronised);
@@ -399,6 +399,7 @@ class Engine {
   long long dump_step_ = -1;         ///< the step being dumped (-1: none)
   int drift_dumps_ = 0;              ///< drift graphs dumped in it so far
   std::vector<PassRecord> pass_log_;  ///< its passes outside the graphs (Scheduler::for_each)
+  std::int64_t dump_write_ns_ = 0;    ///< the time it spent writing its dumps so far
   bool check_finite_ = false;  ///< Scheduler:check_finite
   std::string offload_line_;   ///< run.log: where the interaction loops run
   /// The NaN detector's columns and rule for the graph being run (see run_tasks).

@@ -53,32 +53,28 @@ void gather(std::byte* dst, const std::byte* src, std::span<const std::size_t> o
 void ParticleStore::permute(std::span<const std::size_t> order, const ParallelFor& parallel) {
   assert(order.size() == size_);
   if (size_ == 0) return;
-  // One scratch buffer of the largest component per worker serves every field, one component
-  // at a time (gather into it, copy back): a fresh zeroed buffer per field made the page faults
-  // of touching new memory most of a rebuild, and a whole field's buffer (3 doubles a particle)
-  // was the peak of a gravity-only run's memory. The components are independent: one a piece.
-  struct Component {
-    std::byte* data;
-    std::size_t elem;
-  };
-  std::vector<Component> components;
+  // One scratch buffer of the largest component serves every field, one component at a time
+  // (gather into it, copy back), each step in blocks of rows on `parallel`'s workers: a fresh
+  // zeroed buffer per field made the page faults of touching new memory most of a rebuild, and
+  // a whole field's buffer (3 doubles a particle) was the peak of a gravity-only run's memory.
   std::size_t largest = 0;
+  for (Field f : fields_) largest = std::max(largest, size_ * size_of(info(f).type));
+  AlignedVector<std::byte> scratch(largest);
+  constexpr std::size_t kRows = 16384;
   for (Field f : fields_) {
     const auto& fi = info(f);
     const std::size_t elem = size_of(fi.type);
-    largest = std::max(largest, size_ * elem);
     auto& buf = storage_[static_cast<std::size_t>(f)];
-    for (int c = 0; c < fi.components; ++c) components.push_back({buf.data() + c * size_ * elem, elem});
+    for (int c = 0; c < fi.components; ++c) {
+      std::byte* component = buf.data() + c * size_ * elem;
+      parallel.blocks(size_, kRows, [&](std::size_t first, std::size_t last, int) {
+        gather(scratch.data() + first * elem, component, order.subspan(first, last - first), elem);
+      });
+      parallel.blocks(size_, kRows, [&](std::size_t first, std::size_t last, int) {
+        std::memcpy(component + first * elem, scratch.data() + first * elem, (last - first) * elem);
+      });
+    }
   }
-  // Allocated by the workers that take a piece (at most one buffer per component).
-  std::vector<AlignedVector<std::byte>> scratch(std::size_t(std::max(parallel.workers, 1)));
-  parallel(components.size(), [&](std::size_t k, int worker) {
-    auto& buf = scratch[std::size_t(worker)];
-    if (buf.size() < largest) buf = AlignedVector<std::byte>(largest);
-    const Component& c = components[k];
-    gather(buf.data(), c.data, order, c.elem);
-    std::memcpy(c.data, buf.data(), size_ * c.elem);
-  });
 }
 
 ParticleStore ParticleStore::subset(std::span<const std::size_t> order) const {

@@ -52,8 +52,8 @@ class ParticleStore {
   std::span<std::byte> bytes(Field f);
   std::span<const std::byte> bytes(Field f) const;
 
-  /// Reorders every field: new particle i is old particle order[i]; the field components are
-  /// moved on `parallel`'s workers (one scratch component each).
+  /// Reorders every field: new particle i is old particle order[i]; each field component is
+  /// moved in blocks of rows on `parallel`'s workers.
   void permute(std::span<const std::size_t> order, const ParallelFor& parallel = {});
   /// A new store of this one's fields holding the particles `order` lists, in that order
   /// (repeats allowed): its particle i is this store's order[i].

@@ -26,7 +26,8 @@ Per sampled step k (run.log gives every step's wall time, rebuild time and updat
   W_k   sum of the task durations of the recorded graphs and of the passes' pieces (the
         parallel work);
   span  the graphs' and passes' wall times;
-  S_k   wall_k - sum of spans - the dump's own CSV writing (measured by perf, else not removed):
+  S_k   wall_k - sum of spans - the dump's own CSV writing (dump_STEP.csv, the engine's own
+        measure; for older dumps perf's, else not removed):
         the code outside the recorded graphs and passes, of which R_k is counted to the rebuild
         (at most refresh_space's time in run.log) and S1_k is the rest (graph building and
         finalisation, the per-step bookkeeping, statistics rows);
@@ -588,7 +589,8 @@ def strata_weights(steps, sampled, rebuilds_sampled=False):
         return (rebuilt and rebuilds_sampled, g)
 
     def aux(s):
-        return max(s["wall"] if rebuilds_sampled else s["wall"] - s["rebuild"], 1e-9)
+        wall = s["wall"] - s.get("dump_s", 0.0)  # a sampled step's time without its dump writing
+        return max(wall if rebuilds_sampled else wall - s["rebuild"], 1e-9)
 
     def key(s):
         return group(s["updated"], s["rebuilt"])
@@ -660,7 +662,14 @@ def analyse(run, name, ps):
     if perf and perf["dump"] and rows_written:
         dump_per_row = perf["dump"] * 1e-9 / rows_written  # CPU seconds per row
     for r in rows:
-        r["dump_s"] = dump_per_row * r["tasks"]
+        # The engine's own measure of its dump writing when there (dump_STEP.csv), else perf's.
+        dp = os.path.join(run, "dump_%d.csv" % r["step"])
+        if os.path.exists(dp):
+            with open(dp) as f:
+                r["dump_s"] = float(list(csv.DictReader(f))[0]["write_ns"]) * 1e-9
+        else:
+            r["dump_s"] = dump_per_row * r["tasks"]
+        steps[r["step"]]["dump_s"] = r["dump_s"]  # the sampled step's own wall, for the weights
         r["S"] = max(r["wall"] - r["span"] - r["dump_s"], 0.0)
         r["R"] = min(r["rebuild"], r["S"])  # the rebuild (refresh_space), part of S
         r["S1"] = r["S"] - r["R"]
