@@ -1,5 +1,6 @@
 // The engine's outputs between steps: particles predicted to an output time, statistics rows,
 // snapshots and checkpoints (engine.h; the step loop is engine.cpp).
+#include <chrono>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -309,6 +310,15 @@ void Engine::write_checkpoint_to(const std::filesystem::path& dir) {
   }
   last_checkpoint_wall_ = wall;
   log("checkpoint written at step " + std::to_string(state_.step) + ", t=" + std::to_string(time()), false);
+}
+
+void Engine::write_task_dump(long long step, const std::string& phase, std::span<const TaskRecord> records) {
+  // Several ranks: each writes its own graphs and task records.
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::string suffix = "_" + phase + (comm_ == MPI_COMM_NULL ? "" : "_rank" + std::to_string(rank_)) + ".csv";
+  write_task_csv(options_.output_dir / ("tasks_" + std::to_string(step) + suffix), registry_, records);
+  write_graph_csv(options_.output_dir / ("edges_" + std::to_string(step) + suffix), graph_);
+  dump_write_ns_ += std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0).count();
 }
 
 }  // namespace banyan::engine
