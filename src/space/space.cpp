@@ -271,6 +271,8 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
   parallel_.blocks(ntop, 4, [&](std::size_t first, std::size_t last, int) {
     for (std::size_t t = first; t < last; ++t) {
       if (cells_[t].foreign && !cells_[t].size()) continue;
+      // (A top cell that split_cell leaves whole needs no tree of its own.)
+      if (cells_[t].size() <= std::size_t(settings_.cell_split_size)) continue;
       trees[t].push_back(cells_[t]);
       split_cell(trees[t], 0, particles, order);
     }
