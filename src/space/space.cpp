@@ -277,24 +277,7 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
       split_cell(trees[t], 0, particles, order);
     }
   });
-  std::vector<std::size_t> base(ntop + 1, ntop);  // where the descendants of top cell t start
-  for (std::size_t t = 0; t < ntop; ++t) base[t + 1] = base[t] + (trees[t].empty() ? 0 : trees[t].size() - 1);
-  cells_.resize(base[ntop]);
-  parallel_.blocks(ntop, 4, [&](std::size_t first, std::size_t last, int) {
-    for (std::size_t t = first; t < last; ++t) {
-      auto& tree = trees[t];
-      // Index k of the tree is cell t for k = 0, else cell base[t] + k - 1.
-      auto global = [&](CellIndex k) { return k == 0 ? CellIndex(t) : CellIndex(base[t] + std::size_t(k) - 1); };
-      for (std::size_t k = 0; k < tree.size(); ++k) {
-        Cell& c = tree[k];
-        if (k > 0) c.parent = global(c.parent);
-        for (auto& child : c.children)
-          if (child != kNoCell) child = global(child);
-        cells_[std::size_t(global(CellIndex(k)))] = c;
-      }
-      std::vector<Cell>().swap(tree);
-    }
-  });
+  adopt_trees(trees);
 
   // 5. Particles sorted by cell: every cell's particles are contiguous.
   for (int s = 0; s < particles::kSpeciesCount; ++s) particles.species[s].permute(order[s], parallel_);
@@ -433,6 +416,28 @@ void Space::bounds_at(std::int64_t ti, double time_base, double h_growth) {
 
 void Space::set_drifted(std::int64_t ti) {
   for (CellIndex l : leaves_) cells_[l].ti_drift = ti;
+}
+
+void Space::adopt_trees(std::vector<std::vector<Cell>>& trees) {
+  const std::size_t ntop = trees.size();
+  std::vector<std::size_t> base(ntop + 1, ntop);  // where the descendants of top cell t start
+  for (std::size_t t = 0; t < ntop; ++t) base[t + 1] = base[t] + (trees[t].empty() ? 0 : trees[t].size() - 1);
+  cells_.resize(base[ntop]);
+  parallel_.blocks(ntop, 4, [&](std::size_t first, std::size_t last, int) {
+    for (std::size_t t = first; t < last; ++t) {
+      auto& tree = trees[t];
+      // Index k of the tree is cell t for k = 0, else cell base[t] + k - 1.
+      auto global = [&](CellIndex k) { return k == 0 ? CellIndex(t) : CellIndex(base[t] + std::size_t(k) - 1); };
+      for (std::size_t k = 0; k < tree.size(); ++k) {
+        Cell& c = tree[k];
+        if (k > 0) c.parent = global(c.parent);
+        for (auto& child : c.children)
+          if (child != kNoCell) child = global(child);
+        cells_[std::size_t(global(CellIndex(k)))] = c;
+      }
+      std::vector<Cell>().swap(tree);
+    }
+  });
 }
 
 void Space::index_descendants() {

@@ -231,6 +231,11 @@ class Space {
   void apply_ownership();
   /// descendants_ from the cells (throws std::logic_error if a top cell's are not one run).
   void index_descendants();
+  /// With the top cells in cells_[0, trees.size()): each non-empty trees[t] (top cell t at its
+  /// index 0, its descendants after it, parents and children as indices into it) replaces top
+  /// cell t and appends its descendants, in top cell order, renumbered: the cells one depth-
+  /// first split after another numbers. Empties the trees.
+  void adopt_trees(std::vector<std::vector<Cell>>& trees);
 
   SpaceSettings settings_;
   std::array<int, 3> cdim_{1, 1, 1};

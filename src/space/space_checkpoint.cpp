@@ -135,27 +135,21 @@ void Space::restore(const particles::Particles& particles, const TopGeometry& ge
       for (int s = 0; s < particles::kSpeciesCount; ++s) c.first[s] = next[s];
       continue;
     }
-    const auto& list = tree[t];
-    std::vector<CellIndex> index(list.size());
-    index[0] = CellIndex(t);
-    for (std::size_t k = 1; k < list.size(); ++k) index[k] = CellIndex(cells_.size() + k - 1);
-    cells_.resize(cells_.size() + list.size() - 1);
+    // Checked (each cell's parent before it, children after the root and inside the tree) and
+    // its particle ranges placed after the previous top cells'; adopt_trees renumbers it.
+    auto& list = tree[t];
     for (std::size_t k = 0; k < list.size(); ++k) {
-      Cell c = list[k];
+      Cell& c = list[k];
       if ((k == 0) != (c.parent == kNoCell) || (k > 0 && (c.parent < 0 || std::size_t(c.parent) >= k)))
         throw std::runtime_error("space tree of top cell " + std::to_string(t) + " is malformed");
-      for (int s = 0; s < particles::kSpeciesCount; ++s) c.first[s] += next[s];
-      c.parent = k == 0 ? kNoCell : index[std::size_t(c.parent)];
-      for (auto& ch : c.children) {
-        if (ch == kNoCell) continue;
-        if (ch <= 0 || std::size_t(ch) >= list.size())
+      for (auto ch : c.children)
+        if (ch != kNoCell && (ch <= 0 || std::size_t(ch) >= list.size()))
           throw std::runtime_error("space tree of top cell " + std::to_string(t) + " is malformed");
-        ch = index[std::size_t(ch)];
-      }
-      cells_[std::size_t(index[k])] = c;
+      for (int s = 0; s < particles::kSpeciesCount; ++s) c.first[s] += next[s];
     }
     for (int s = 0; s < particles::kSpeciesCount; ++s) next[s] += list[0].count[s];
   }
+  adopt_trees(tree);
   for (int s = 0; s < particles::kSpeciesCount; ++s)
     if (next[s] != particles.species[s].size())
       throw std::runtime_error("space trees hold " + std::to_string(next[s]) + " PartType" + std::to_string(s) +
