@@ -350,9 +350,8 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     if (last && async_fields_) post_proxy_fields(force_fields_);
     space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
   };
-  const bool dump = dump_tasks_every_ > 0 && state_.step % dump_tasks_every_ == 0;
-  // Several ranks: each writes its own graphs and task records.
-  const std::string rank_suffix = comm_ == MPI_COMM_NULL ? "" : "_rank" + std::to_string(rank_);
+  const bool dump = dumps_step(state_.step);
+  const std::string rank_suffix = file_rank_suffix();
   auto run_graph = [&](const char* phase, const char* what) {
     if (options_.dump_graph && state_.step <= 1 && !first) {
       std::ostringstream dot;
@@ -619,7 +618,7 @@ void Engine::one_step() {
   busy_ns_ = wall_ns_ = 0;
   // A dumped step: its drift graphs and passes outside the graphs are recorded too.
   const long long step = state_.step + 1;
-  dump_step_ = dump_tasks_every_ > 0 && step % dump_tasks_every_ == 0 ? step : -1;
+  dump_step_ = dumps_step(step) ? step : -1;
   drift_dumps_ = 0;
   pass_log_.clear();
   dump_write_ns_ = 0;
@@ -653,7 +652,7 @@ void Engine::one_step() {
   write_outputs_at(ti_end, is_end, updated == total);
   if (dump_step_ >= 0) {
     scheduler_->log_passes(nullptr);
-    const std::string rank_suffix = comm_ == MPI_COMM_NULL ? "" : "_rank" + std::to_string(rank_);
+    const std::string rank_suffix = file_rank_suffix();
     write_pass_csv(options_.output_dir / ("passes_" + std::to_string(dump_step_) + rank_suffix + ".csv"), pass_log_);
     // The time the step spent writing its dumps (part of its wall time in run.log).
     io::write_text_atomic(options_.output_dir / ("dump_" + std::to_string(dump_step_) + rank_suffix + ".csv"),

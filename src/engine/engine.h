@@ -278,6 +278,10 @@ class Engine {
   /// Writes the records of the graph just run (graph_) as tasks_STEP_PHASE.csv and its edges
   /// as edges_STEP_PHASE.csv (a rank suffix with several ranks).
   void write_task_dump(long long step, const std::string& phase, std::span<const TaskRecord> records);
+  /// Whether step `step` dumps its tasks (Scheduler:dump_tasks).
+  bool dumps_step(long long step) const { return dump_tasks_every_ > 0 && step % dump_tasks_every_ == 0; }
+  /// "_rankR" on several ranks (each writes its own graphs, task records and dumps), else "".
+  std::string file_rank_suffix() const { return comm_ == MPI_COMM_NULL ? "" : "_rank" + std::to_string(rank_); }
   /// Outputs due at tick ti: the snapshot when one falls there; the statistics row when one is
   /// due and every particle is `synchronised` at ti (ends its step there); both at the end.
   void write_outputs_at(timestep::IntegerTime ti, bool is_end, bool synchronised);

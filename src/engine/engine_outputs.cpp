@@ -315,7 +315,7 @@ void Engine::write_checkpoint_to(const std::filesystem::path& dir) {
 void Engine::write_task_dump(long long step, const std::string& phase, std::span<const TaskRecord> records) {
   // Several ranks: each writes its own graphs and task records.
   const auto t0 = std::chrono::steady_clock::now();
-  const std::string suffix = "_" + phase + (comm_ == MPI_COMM_NULL ? "" : "_rank" + std::to_string(rank_)) + ".csv";
+  const std::string suffix = "_" + phase + file_rank_suffix() + ".csv";
   write_task_csv(options_.output_dir / ("tasks_" + std::to_string(step) + suffix), registry_, records);
   write_graph_csv(options_.output_dir / ("edges_" + std::to_string(step) + suffix), graph_);
   dump_write_ns_ += std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - t0).count();

@@ -283,7 +283,6 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
   for (int s = 0; s < particles::kSpeciesCount; ++s) particles.species[s].permute(order[s], parallel_);
   for (std::size_t c = 0; c < cells_.size(); ++c)
     if (cells_[c].is_leaf()) leaves_.push_back(static_cast<CellIndex>(c));
-  index_descendants();
   apply_ownership();
   set_drifted(ti);
   update_bounds(particles);
@@ -423,6 +422,7 @@ void Space::adopt_trees(std::vector<std::vector<Cell>>& trees) {
   std::vector<std::size_t> base(ntop + 1, ntop);  // where the descendants of top cell t start
   for (std::size_t t = 0; t < ntop; ++t) base[t + 1] = base[t] + (trees[t].empty() ? 0 : trees[t].size() - 1);
   cells_.resize(base[ntop]);
+  descendants_.assign(base.begin(), base.end());
   parallel_.blocks(ntop, 4, [&](std::size_t first, std::size_t last, int) {
     for (std::size_t t = first; t < last; ++t) {
       auto& tree = trees[t];

@@ -229,12 +229,13 @@ class Space {
   void for_each_stencil(int i, int j, int k, F&& f) const;
   /// Cell::foreign of every cell and foreign_neighbours() from owner_ and rank_.
   void apply_ownership();
-  /// descendants_ from the cells (throws std::logic_error if a top cell's are not one run).
+  /// descendants_ from the cells as deserialize() reads them (throws std::logic_error if a top
+  /// cell's are not one run; rebuild() and restore() set it in adopt_trees).
   void index_descendants();
   /// With the top cells in cells_[0, trees.size()): each non-empty trees[t] (top cell t at its
   /// index 0, its descendants after it, parents and children as indices into it) replaces top
   /// cell t and appends its descendants, in top cell order, renumbered: the cells one depth-
-  /// first split after another numbers. Empties the trees.
+  /// first split after another numbers, and descendants_. Empties the trees.
   void adopt_trees(std::vector<std::vector<Cell>>& trees);
 
   SpaceSettings settings_;

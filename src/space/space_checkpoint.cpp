@@ -157,7 +157,6 @@ void Space::restore(const particles::Particles& particles, const TopGeometry& ge
   leaves_.clear();
   for (std::size_t c = 0; c < cells_.size(); ++c)
     if (cells_[c].is_leaf()) leaves_.push_back(CellIndex(c));
-  index_descendants();
   apply_ownership();
 }
 
