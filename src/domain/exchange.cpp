@@ -318,15 +318,12 @@ ExchangeReport exchange_particles(Particles& local, const Destinations& destinat
       std::byte* dst = next.bytes(f).data();
       // On the wire a particle's components are adjacent (one unit per particle); in the
       // stores each component is its own array.
+      // The particles that stay: gathered into their place, component by component.
+      const std::span<const std::size_t> kept(order.data() + send_start[rank], std::size_t(send_count[rank]));
+      for (std::size_t c = 0; c < comps; ++c)
+        particles::gather(dst + (c * n_new + recv_start[rank]) * elem, src + c * n * elem, kept, elem);
       with_element_size(elem, [&](auto size) {
         constexpr std::size_t E = decltype(size)::value;
-        {
-          const std::size_t* idx = order.data() + send_start[rank];
-          const std::size_t base = recv_start[rank], kept = std::size_t(send_count[rank]);
-          for (std::size_t c = 0; c < comps; ++c)
-            for (std::size_t j = 0; j < kept; ++j)
-              std::memcpy(dst + (c * n_new + base + j) * E, src + (c * n + idx[j]) * E, E);
-        }
         alltoallv_rounds(
             send_mpi, recv_mpi, unit, limit, rounds, comm,
             [&](int r, std::int64_t first, std::int64_t count, std::byte* out) {

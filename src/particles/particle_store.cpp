@@ -42,13 +42,14 @@ template <std::size_t Elem>
 void gather_fixed(std::byte* dst, const std::byte* src, std::span<const std::size_t> order) {
   for (std::size_t i = 0; i < order.size(); ++i) std::memcpy(dst + i * Elem, src + order[i] * Elem, Elem);
 }
+}  // namespace
+
 void gather(std::byte* dst, const std::byte* src, std::span<const std::size_t> order, std::size_t elem) {
   if (elem == 8) return gather_fixed<8>(dst, src, order);
   if (elem == 4) return gather_fixed<4>(dst, src, order);
   if (elem == 1) return gather_fixed<1>(dst, src, order);
   for (std::size_t i = 0; i < order.size(); ++i) std::memcpy(dst + i * elem, src + order[i] * elem, elem);
 }
-}  // namespace
 
 void ParticleStore::permute(std::span<const std::size_t> order, const ParallelFor& parallel) {
   assert(order.size() == size_);

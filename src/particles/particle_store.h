@@ -24,6 +24,10 @@ template <> constexpr DataType data_type_of<std::int64_t>() { return DataType::i
 template <> constexpr DataType data_type_of<std::uint64_t>() { return DataType::u64; }
 template <> constexpr DataType data_type_of<std::int8_t>() { return DataType::i8; }
 
+/// dst[i] = src[order[i]] for i < order.size(), elements of `elem` bytes (one component of a
+/// field: the permutation's and the particle exchange's copy).
+void gather(std::byte* dst, const std::byte* src, std::span<const std::size_t> order, std::size_t elem);
+
 class ParticleStore {
  public:
   ParticleStore() = default;
