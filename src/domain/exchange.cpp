@@ -246,45 +246,35 @@ Destinations owner_of_particles(const Particles& local, const TopGrid& grid,
   return out;
 }
 
-ExchangeReport exchange_particles(Particles& local, const Destinations& destinations, MPI_Comm comm,
-                                  const ExchangeOptions& options) {
+namespace {
+
+/// The exchange behind exchange_particles and exchange_copies: per species, entry k sends
+/// particle index[k] (k itself when `index` is empty: one entry per particle) to rank[k].
+/// Checked by the callers.
+ExchangeReport exchange_entries(Particles& local,
+                                const std::array<std::span<const std::size_t>, particles::kSpeciesCount>& index,
+                                const std::array<std::span<const std::int32_t>, particles::kSpeciesCount>& ranks,
+                                MPI_Comm comm, const ExchangeOptions& options) {
   const int rank = comm_rank(comm), size = comm_size(comm);
-  {
-    std::string error;
-    for (int s = 0; s < particles::kSpeciesCount && error.empty(); ++s) {
-      const auto& dest = destinations.rank[s];
-      if (dest.size() != local.species[s].size()) {
-        error = "particle exchange: " + std::to_string(dest.size()) + " destinations for " +
-                std::to_string(local.species[s].size()) + " " + species_name(s) + " particles";
-        break;
-      }
-      for (std::size_t i = 0; i < dest.size(); ++i)
-        if (dest[i] < 0 || dest[i] >= size) {
-          error = "particle exchange: " + species_name(s) + " particle " + std::to_string(i) +
-                  " has destination " + std::to_string(dest[i]) + ", not a rank of " + std::to_string(size);
-          break;
-        }
-    }
-    agree(error, comm);
-  }
   check_field_sets(local, comm);
 
   const std::int64_t limit = round_limit(options.max_particles_per_message, size);
   ExchangeReport report;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     ParticleStore& store = local.species[s];
-    const auto& dest = destinations.rank[s];
-    const std::size_t n = store.size();
+    const auto dest = ranks[s];
+    const auto which = index[s];
+    const std::size_t n = store.size(), entries = dest.size();
 
     // Stable counting sort by destination: the sender's order within each destination.
     std::vector<std::int64_t> send_count(size, 0), recv_count(size, 0);
-    for (std::size_t i = 0; i < n; ++i) ++send_count[dest[i]];
+    for (std::size_t k = 0; k < entries; ++k) ++send_count[dest[k]];
     std::vector<std::size_t> send_start(size + 1, 0);
     for (int r = 0; r < size; ++r) send_start[r + 1] = send_start[r] + std::size_t(send_count[r]);
-    std::vector<std::size_t> order(n);
+    std::vector<std::size_t> order(entries);
     {
       auto pos = send_start;
-      for (std::size_t i = 0; i < n; ++i) order[pos[dest[i]]++] = i;
+      for (std::size_t k = 0; k < entries; ++k) order[pos[dest[k]]++] = which.empty() ? k : which[k];
     }
     MPI_Alltoall(send_count.data(), 1, MPI_INT64_T, recv_count.data(), 1, MPI_INT64_T, comm);
     std::vector<std::size_t> recv_start(size + 1, 0);
@@ -349,6 +339,58 @@ ExchangeReport exchange_particles(Particles& local, const Destinations& destinat
     store = std::move(next);
   }
   return report;
+}
+
+}  // namespace
+
+ExchangeReport exchange_particles(Particles& local, const Destinations& destinations, MPI_Comm comm,
+                                  const ExchangeOptions& options) {
+  const int size = comm_size(comm);
+  std::string error;
+  for (int s = 0; s < particles::kSpeciesCount && error.empty(); ++s) {
+    const auto& dest = destinations.rank[s];
+    if (dest.size() != local.species[s].size()) {
+      error = "particle exchange: " + std::to_string(dest.size()) + " destinations for " +
+              std::to_string(local.species[s].size()) + " " + species_name(s) + " particles";
+      break;
+    }
+    for (std::size_t i = 0; i < dest.size(); ++i)
+      if (dest[i] < 0 || dest[i] >= size) {
+        error = "particle exchange: " + species_name(s) + " particle " + std::to_string(i) +
+                " has destination " + std::to_string(dest[i]) + ", not a rank of " + std::to_string(size);
+        break;
+      }
+  }
+  agree(error, comm);
+  std::array<std::span<const std::int32_t>, particles::kSpeciesCount> ranks;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) ranks[s] = destinations.rank[s];
+  return exchange_entries(local, {}, ranks, comm, options);
+}
+
+ExchangeReport exchange_copies(Particles& local, const Copies& copies, MPI_Comm comm, const ExchangeOptions& options) {
+  const int size = comm_size(comm);
+  std::string error;
+  for (int s = 0; s < particles::kSpeciesCount && error.empty(); ++s) {
+    const auto& index = copies.index[s];
+    const auto& dest = copies.rank[s];
+    if (index.size() != dest.size()) {
+      error = "particle copies: " + std::to_string(index.size()) + " particles for " + std::to_string(dest.size()) +
+              " destinations of " + species_name(s);
+      break;
+    }
+    for (std::size_t k = 0; k < dest.size(); ++k)
+      if (index[k] >= local.species[s].size() || dest[k] < 0 || dest[k] >= size) {
+        error = "particle copies: " + species_name(s) + " entry " + std::to_string(k) + " sends particle " +
+                std::to_string(index[k]) + " of " + std::to_string(local.species[s].size()) + " to " +
+                std::to_string(dest[k]) + ", not a rank of " + std::to_string(size);
+        break;
+      }
+  }
+  agree(error, comm);
+  std::array<std::span<const std::size_t>, particles::kSpeciesCount> index;
+  std::array<std::span<const std::int32_t>, particles::kSpeciesCount> ranks;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) index[s] = copies.index[s], ranks[s] = copies.rank[s];
+  return exchange_entries(local, index, ranks, comm, options);
 }
 
 SlabRange slab_range(std::uint64_t n, int rank, int size) {

@@ -109,6 +109,21 @@ struct ExchangeReport {
 ExchangeReport exchange_particles(particles::Particles& local, const Destinations& destinations,
                                   MPI_Comm comm, const ExchangeOptions& options = {});
 
+/// Copies to make of local particles: per species, entry k sends particle index[k] of the
+/// store to rank rank[k]. A particle may be listed for several ranks (each gets a copy) or for
+/// none (it is dropped); listed for this rank, it stays.
+struct Copies {
+  std::array<std::vector<std::size_t>, particles::kSpeciesCount> index;
+  std::array<std::vector<std::int32_t>, particles::kSpeciesCount> rank;
+};
+
+/// exchange_particles for copies: every rank ends with the copies sent to it (those it kept
+/// first, in entry order, then the received ones by source rank, in the sender's entry order,
+/// or sorted by ParticleIDs as the options say). Indices must lie in the stores and ranks in
+/// [0, ranks) (else ExchangeError on every rank, naming the rank and the entry).
+ExchangeReport exchange_copies(particles::Particles& local, const Copies& copies, MPI_Comm comm,
+                               const ExchangeOptions& options = {});
+
 /// [first, first + count) of a set of `n` particles cut into `size` slabs: rank r gets
 /// [n r / size, n (r + 1) / size). Local.
 struct SlabRange {

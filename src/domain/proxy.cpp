@@ -152,37 +152,61 @@ ProxyPlan proxy_plan(const TopGrid& grid, std::span<const std::int32_t> owner, i
   return plan;
 }
 
-std::int64_t fetch_proxies(Particles& local, const TopGrid& grid, const ProxyPlan& plan, MPI_Comm comm,
-                           bool sort_by_id) {
-  // The ranks each top cell goes to.
-  std::vector<std::vector<std::int32_t>> to(grid.cells());
-  for (const auto& link : plan.links)
-    for (auto c : link.send) to[std::size_t(c)].push_back(link.rank);
-  Particles copies;
-  Destinations dest;
+ProxyRanks proxy_ranks(const TopGrid& grid, std::span<const std::int32_t> owner, int ranks, bool every_cell) {
+  if (owner.size() != grid.cells())
+    throw ExchangeError("proxy_ranks: " + std::to_string(owner.size()) + " owners for " +
+                        std::to_string(grid.cells()) + " top cells");
+  ProxyRanks out;
+  out.first.assign(grid.cells() + 1, 0);
+  std::vector<std::int32_t> here;
+  for (int k = 0; k < grid.dims[2]; ++k)
+    for (int j = 0; j < grid.dims[1]; ++j)
+      for (int i = 0; i < grid.dims[0]; ++i) {
+        const std::size_t c = std::size_t(i) + std::size_t(grid.dims[0]) * (std::size_t(j) + std::size_t(grid.dims[1]) * k);
+        here.clear();
+        if (every_cell) {
+          for (int r = 0; r < ranks; ++r)
+            if (r != owner[c]) here.push_back(r);
+        } else {
+          // As proxy_plan: c goes to the owner of each stencil neighbour on another rank.
+          for_each_stencil(grid, i, j, k, [&](std::size_t n) {
+            if (owner[n] != owner[c]) here.push_back(owner[n]);
+          });
+          std::sort(here.begin(), here.end());
+          here.erase(std::unique(here.begin(), here.end()), here.end());
+        }
+        out.rank.insert(out.rank.end(), here.begin(), here.end());
+        out.first[c + 1] = out.rank.size();
+      }
+  return out;
+}
+
+Copies rebuild_copies(const Particles& local, const particles::RowRanges& own, const TopGrid& grid,
+                      std::span<const std::int32_t> owner, const ProxyRanks& proxies, int rank,
+                      std::int64_t* migrating) {
+  if (owner.size() != grid.cells() || proxies.first.size() != grid.cells() + 1)
+    throw ExchangeError("rebuild_copies: " + std::to_string(owner.size()) + " owners and " +
+                        std::to_string(proxies.first.size()) + " proxy offsets for " + std::to_string(grid.cells()) +
+                        " top cells");
+  Copies out;
+  std::int64_t moving = 0;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     const auto& store = local.species[s];
-    std::vector<std::size_t> picked;
-    if (!store.empty()) {
-      const double* x[3] = {store.data<double>(Field::coordinates, 0), store.data<double>(Field::coordinates, 1),
-                            store.data<double>(Field::coordinates, 2)};
-      for (std::size_t i = 0; i < store.size(); ++i)
-        for (auto r : to[grid.cell_of({x[0][i], x[1][i], x[2][i]})]) {
-          picked.push_back(i);
-          dest.rank[s].push_back(r);
-        }
-    }
-    copies.species[s] = store.subset(picked);
+    if (store.empty()) continue;
+    const double* x[3] = {store.data<double>(Field::coordinates, 0), store.data<double>(Field::coordinates, 1),
+                          store.data<double>(Field::coordinates, 2)};
+    auto& index = out.index[s];
+    auto& dest = out.rank[s];
+    for (const auto& [first, last] : own[s])
+      for (std::size_t i = first; i < last; ++i) {
+        const std::size_t c = grid.cell_of({x[0][i], x[1][i], x[2][i]});
+        index.push_back(i), dest.push_back(owner[c]);
+        moving += owner[c] != rank;
+        for (auto r : proxies.of(c)) index.push_back(i), dest.push_back(r);
+      }
   }
-  ExchangeOptions options;
-  options.sort_by_id = sort_by_id;
-  exchange_particles(copies, dest, comm, options);
-  std::int64_t received = 0;
-  for (int s = 0; s < particles::kSpeciesCount; ++s) {
-    local.species[s].append(copies.species[s]);
-    received += std::int64_t(copies.species[s].size());
-  }
-  return received;
+  if (migrating) *migrating = moving;
+  return out;
 }
 
 void index_proxy_cells(ProxyPlan& plan, const space::Space& space) {

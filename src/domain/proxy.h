@@ -52,13 +52,25 @@ void index_proxy_cells(ProxyPlan& plan, const space::Space& space);
 /// rank: the exchange of multipoles and of the opened subtrees only is not written yet).
 ProxyPlan proxy_plan(const TopGrid& grid, std::span<const std::int32_t> owner, int rank, bool every_cell = false);
 
-/// Appends to `local` (this rank's own particles, any order) copies of the particles that the
-/// plan says this rank receives, fetched from their owners: every field of every species
-/// (collective: one MPI_Alltoallv per field, domain::exchange_particles), sorted by ParticleIDs
-/// unless `sort_by_id` is false (then by source rank, in the sender's order: for a caller that
-/// orders them itself next, as Space::rebuild does). Returns the number of proxies appended.
-std::int64_t fetch_proxies(particles::Particles& local, const TopGrid& grid, const ProxyPlan& plan,
-                           MPI_Comm comm, bool sort_by_id = true);
+/// The ranks that hold each top cell as a proxy: every rank other than the cell's owner that
+/// owns a cell of its pair stencil (all ranks but the owner with `every_cell`). Local; the same
+/// sets proxy_plan gives each rank in its links' `recv`.
+struct ProxyRanks {
+  std::vector<std::size_t> first;  ///< cell c's ranks are rank[first[c], first[c + 1]), increasing
+  std::vector<std::int32_t> rank;
+  std::span<const std::int32_t> of(std::size_t c) const { return {rank.data() + first[c], first[c + 1] - first[c]}; }
+};
+ProxyRanks proxy_ranks(const TopGrid& grid, std::span<const std::int32_t> owner, int ranks, bool every_cell = false);
+
+/// A rebuild's particle moves as one exchange (exchange_copies): each particle of `own` (the
+/// rows this rank owns; the rest of what it holds, the proxies of the last build, is dropped)
+/// goes to the owner of its top cell in `grid` and, as a proxy, to the ranks of `proxies` for
+/// that cell (this rank included: it keeps a copy). Afterwards every rank holds the particles
+/// of its top cells and a copy of every particle of its proxy cells, whatever rank held them
+/// before. `migrating` (when given) gets the number of particles whose owner changes. Local.
+Copies rebuild_copies(const particles::Particles& local, const particles::RowRanges& own, const TopGrid& grid,
+                      std::span<const std::int32_t> owner, const ProxyRanks& proxies, int rank,
+                      std::int64_t* migrating = nullptr);
 
 /// Copies every field of the particles of each leaf of the sent top cells whose `changed` byte
 /// (per cell index) is set (every leaf when `changed` is empty), and the leaf's state (bounds,

@@ -217,19 +217,31 @@ void Engine::register_task_types() {
 
 std::vector<std::string> Engine::task_type_names() const { return task_types_of(scene_, modules_); }
 
-double Engine::interaction_radius() const {
+double Engine::interaction_radius(const particles::RowRanges* rows) const {
   const double factor = space_.settings().kernel_support_factor;
   const auto& gas = particles_.gas();
   if (factor == 0 || !gas.has(Field::smoothing_length)) return 0;
   const double* h = gas.data<double>(Field::smoothing_length);
-  const double r = scheduler_->parallel_for().reduce(
-      gas.size(), 16384, 0.0,
-      [h](std::size_t first, std::size_t last) {
-        double m = 0;
-        for (std::size_t i = first; i < last; ++i) m = std::max(m, h[i]);
-        return m;
-      },
-      [](double a, double b) { return std::max(a, b); });
+  const auto largest = [h](std::size_t first, std::size_t last) {
+    double m = 0;
+    for (std::size_t i = first; i < last; ++i) m = std::max(m, h[i]);
+    return m;
+  };
+  const auto larger = [](double a, double b) { return std::max(a, b); };
+  double r = 0;
+  if (!rows) {
+    r = scheduler_->parallel_for().reduce(gas.size(), 16384, 0.0, largest, larger);
+  } else {
+    const auto& ranges = (*rows)[0];
+    r = scheduler_->parallel_for().reduce(
+        ranges.size(), std::max<std::size_t>(1, ranges.size() * 16384 / std::max<std::size_t>(1, gas.size())), 0.0,
+        [&](std::size_t first, std::size_t last) {
+          double m = 0;
+          for (std::size_t k = first; k < last; ++k) m = std::max(m, largest(ranges[k].first, ranges[k].second));
+          return m;
+        },
+        larger);
+  }
   return factor * r;
 }
 

@@ -258,7 +258,9 @@ class Engine {
   /// time-step criteria, opening kick. The ticks of earlier segments are not touched: a run
   /// resumed inside one is bitwise the run that was checkpointed.
   void begin_segment();
-  double interaction_radius() const;
+  /// The largest search radius: the kernel support of the largest h (of the gas `rows` when
+  /// given: a rank's own particles among its proxies).
+  double interaction_radius(const particles::RowRanges* rows = nullptr) const;
   void refresh_space(timestep::IntegerTime ti);
   void run_force_graph(timestep::IntegerTime ti, bool first);
   /// Finds the leaves with particles whose step ends at ti (active_leaves_, cell_active_).

@@ -227,10 +227,22 @@ void Engine::rebuild_space(IntegerTime ti) {
     space_.rebuild(particles_, interaction_radius(), ti);
     return;
   }
-  // 1. This rank's own particles: the proxies are dropped (their owners hold them).
-  if (!space_.top_cells().empty()) particles_ = local_particles(particles_);
+  // 1. This rank's own particles: the rows of its top cells (all it holds before the first
+  // build); the rest are the proxies of the last build, which their owners send again below.
+  particles::RowRanges own;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    if (space_.top_cells().empty()) {
+      own[s] = {{0, particles_.species[s].size()}};
+      continue;
+    }
+    for (auto t : space_.top_cells())
+      if (space_.is_local(t)) {
+        const auto& c = space_.cells()[t];
+        if (c.count[s]) own[s].push_back({c.first[s], c.first[s] + c.count[s]});
+      }
+  }
   // 2. The grid from every rank's particles: exact reductions, so every rank computes its bits.
-  space::GridInputs in = space_.grid_inputs(particles_, interaction_radius());
+  space::GridInputs in = space_.grid_inputs(particles_, interaction_radius(&own), &own);
   space::GridInputs global = in;
   MPI_Allreduce(in.lo.data(), global.lo.data(), 3, MPI_DOUBLE, MPI_MIN, comm_);
   MPI_Allreduce(in.hi.data(), global.hi.data(), 3, MPI_DOUBLE, MPI_MAX, comm_);
@@ -245,21 +257,28 @@ void Engine::rebuild_space(IntegerTime ti) {
     ++repartitions_;
   }
   repartition_pending_ = false;
-  // 4. Migration to the owners, then the proxies.
+  // 4. One exchange: each own particle to its cell's owner and to the ranks that hold the cell
+  // as a proxy (migration and proxies together; the old proxies dropped). Unsorted:
+  // Space::rebuild puts every top cell's particles in ParticleIDs order, whatever order they
+  // arrive in (the one-rank order, so the results are the one-rank bits).
   const auto t0 = std::chrono::steady_clock::now();
   const auto tg = domain::top_grid_of(space_.settings(), grid);
-  // Unsorted: Space::rebuild puts every top cell's particles in ParticleIDs order, whatever
-  // order they arrive in (the one-rank order, so the results are the one-rank bits).
-  domain::ExchangeOptions unsorted;
-  unsorted.sort_by_id = false;
-  const auto moved =
-      domain::exchange_particles(particles_, domain::owner_of_particles(particles_, tg, owner_), comm_, unsorted);
   proxies_ = domain::proxy_plan(tg, owner_, rank_, proxies_everywhere_);
-  proxies_.proxy_particles = domain::fetch_proxies(particles_, tg, proxies_, comm_, false);
+  std::int64_t moving = 0;
+  {
+    const auto copies = domain::rebuild_copies(
+        particles_, own, tg, owner_, domain::proxy_ranks(tg, owner_, ranks_, proxies_everywhere_), rank_, &moving);
+    domain::ExchangeOptions unsorted;
+    unsorted.sort_by_id = false;
+    domain::exchange_copies(particles_, copies, comm_, unsorted);
+  }
   migration_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   space_.rebuild(particles_, global, space::Ownership{rank_, owner_, true, proxies_everywhere_}, ti);
   index_top_cells();
-  const long long migrated = sum_over_ranks(moved.sent), proxies = sum_over_ranks(proxies_.proxy_particles);
+  proxies_.proxy_particles = 0;
+  for (auto t : space_.top_cells())
+    if (!space_.is_local(t)) proxies_.proxy_particles += std::int64_t(space_.cells()[t].size());
+  const long long migrated = sum_over_ranks(moving), proxies = sum_over_ranks(proxies_.proxy_particles);
   if (space_.rebuild_count() > 1)
     log("rebuild at step " + std::to_string(state_.step) + ": " + std::to_string(migrated) +
             " particles migrated to their new owners, " + std::to_string(proxies) + " proxies",

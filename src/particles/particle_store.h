@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <span>
+#include <utility>
 #include <vector>
 
 #include "base/aligned.h"
@@ -91,5 +92,9 @@ struct Particles {
   /// Empty stores with the fields the modules need.
   static Particles for_modules(const scene::ModuleSet& modules);
 };
+
+/// Rows of each species' store as [first, last) ranges: e.g. the particles a rank owns, among
+/// the copies of other ranks' particles it holds.
+using RowRanges = std::array<std::vector<std::pair<std::size_t, std::size_t>>, kSpeciesCount>;
 
 }  // namespace banyan::particles

@@ -31,26 +31,40 @@ double max_radius(const particles::ParticleStore& gas, const std::vector<std::si
 
 }  // namespace
 
-GridInputs Space::grid_inputs(const particles::Particles& particles, double interaction_radius) const {
+GridInputs Space::grid_inputs(const particles::Particles& particles, double interaction_radius,
+                              const particles::RowRanges* rows) const {
   GridInputs in;
-  in.particles = particles.total();
   in.interaction_radius = interaction_radius;
+  particles::RowRanges all;
+  if (!rows) {
+    for (int s = 0; s < particles::kSpeciesCount; ++s) all[s] = {{0, particles.species[s].size()}};
+    rows = &all;
+  }
+  for (int s = 0; s < particles::kSpeciesCount; ++s)
+    for (const auto& [first, last] : (*rows)[s]) in.particles += last - first;
+  if (settings_.periodic) return in;
+  // Pieces of rows of about 16 384 particles: ranges are joined or split to make them.
   using Range = std::pair<double, double>;
-  if (!settings_.periodic)
-    for (const auto& store : particles.species)
-      for (int d = 0; d < settings_.dimension; ++d) {
-        const double* x = store.data<double>(Field::coordinates, d);
-        const Range r = parallel_.reduce(
-            store.size(), 16384, Range{in.lo[d], in.hi[d]},
-            [&](std::size_t first, std::size_t last) {
-              Range p{kInf, -kInf};
-              for (std::size_t i = first; i < last; ++i) p = {std::min(p.first, x[i]), std::max(p.second, x[i])};
-              return p;
-            },
-            [](Range a, Range b) { return Range{std::min(a.first, b.first), std::max(a.second, b.second)}; });
-        in.lo[d] = r.first;
-        in.hi[d] = r.second;
-      }
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    const auto& store = particles.species[s];
+    const auto& ranges = (*rows)[s];
+    for (int d = 0; d < settings_.dimension; ++d) {
+      const double* x = store.empty() ? nullptr : store.data<double>(Field::coordinates, d);
+      const Range r = parallel_.reduce(
+          ranges.size(), std::max<std::size_t>(1, ranges.size() * 16384 / std::max<std::size_t>(1, in.particles)),
+          Range{in.lo[d], in.hi[d]},
+          [&](std::size_t first, std::size_t last) {
+            Range p{kInf, -kInf};
+            for (std::size_t k = first; k < last; ++k)
+              for (std::size_t i = ranges[k].first; i < ranges[k].second; ++i)
+                p = {std::min(p.first, x[i]), std::max(p.second, x[i])};
+            return p;
+          },
+          [](Range a, Range b) { return Range{std::min(a.first, b.first), std::max(a.second, b.second)}; });
+      in.lo[d] = r.first;
+      in.hi[d] = r.second;
+    }
+  }
   return in;
 }
 

@@ -108,8 +108,10 @@ class Space {
   /// radius exceeds a third of the box), about particles / cell_split_size of them, at most
   /// max_top_cells per dimension; an open box's grid is a cube over [lo, hi], slightly padded.
   static TopGeometry top_grid(const SpaceSettings& settings, const GridInputs& in);
-  /// This rank's own inputs: its particles' bounds (open box) and count, and `interaction_radius`.
-  GridInputs grid_inputs(const particles::Particles& particles, double interaction_radius) const;
+  /// This rank's own inputs: its particles' bounds (open box) and count, and `interaction_radius`;
+  /// of the `rows` of the stores only when given (a rank's own particles among its proxies).
+  GridInputs grid_inputs(const particles::Particles& particles, double interaction_radius,
+                         const particles::RowRanges* rows = nullptr) const;
 
   /// How the rebuild and the measures of many leaves run their independent pieces (the
   /// engine's threads; serial by default). The results do not depend on it.

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "domain/exchange.h"
+#include "domain/proxy.h"
 #include "ics/generators.h"
 #include "scene/parameters.h"
 #include "space/space.h"
@@ -306,6 +307,90 @@ BOOST_AUTO_TEST_CASE(migration_in_a_periodic_bulk_flow) {
   if (ranks() > 1) BOOST_TEST(moved > std::int64_t(reference.total()));
   say("bulk flow: " + std::to_string(reference.total()) + " particles, 20 rounds, " + std::to_string(moved) +
       " particle moves between ranks: " + std::to_string(MPI_Wtime() - t0) + " s");
+}
+
+// A rebuild's one exchange (domain::rebuild_copies + exchange_copies): each rank holds its own
+// particles and copies of its proxy cells' particles; after each round of the bulk flow it sends
+// only its own (the proxies are dropped), to their cells' owners and to the ranks that hold the
+// cells as proxies. Afterwards it must hold exactly the particles of its cells and of its proxy
+// cells (proxy_plan's `recv`), each once, every byte equal to the one-rank set's. With
+// `every_cell` (the direct gravity sum), every particle on every rank.
+BOOST_AUTO_TEST_CASE(a_rebuilds_one_exchange_brings_the_owned_particles_and_the_proxies) {
+  for (bool every_cell : {false, true}) {
+    Particles reference = lattice_scene();
+    const TopGrid grid = grid_of(reference, true);
+    const auto owner = scattered_owner(grid, ranks(), 3);
+    const ProxyRanks proxies = proxy_ranks(grid, owner, ranks(), every_cell);
+    // The same sets as every rank's plan receives.
+    bool same_as_plans = true;
+    for (int r = 0; r < ranks(); ++r) {
+      std::vector<std::vector<int>> held_by(grid.cells());
+      for (const auto& link : proxy_plan(grid, owner, r, every_cell).links)
+        for (auto c : link.recv) {
+          held_by[std::size_t(c)].push_back(r);
+          if (owner[std::size_t(c)] != link.rank) same_as_plans = false;
+        }
+      for (std::size_t c = 0; c < grid.cells(); ++c) {
+        const auto of = proxies.of(c);
+        const bool listed = std::find(of.begin(), of.end(), r) != of.end();
+        if (listed != !held_by[c].empty()) same_as_plans = false;
+      }
+    }
+    BOOST_TEST(same_as_plans, "proxy_ranks against proxy_plan, every_cell " << every_cell);
+    const auto mine = [&](const ParticleStore& st, std::size_t i) {
+      const std::size_t c = grid.cell_of(position(st, i));
+      const auto of = proxies.of(c);
+      return owner[c] == my_rank() || std::find(of.begin(), of.end(), my_rank()) != of.end();
+    };
+    Particles held = distribute_initial_conditions(slab_of(reference, my_rank(), ranks()), grid, owner, world());
+    std::int64_t migrated = 0;
+    bool all_ok = true;
+    for (int round = 0; round < 6; ++round) {
+      // The rows this rank owns (before the flow moves them), then the flow on every copy.
+      particles::RowRanges own;
+      for (int s = 0; s < particles::kSpeciesCount; ++s)
+        for (std::size_t i = 0; i < held.species[s].size(); ++i)
+          if (owner[grid.cell_of(position(held.species[s], i))] == my_rank()) {
+            if (!own[s].empty() && own[s].back().second == i) ++own[s].back().second;
+            else own[s].push_back({i, i + 1});
+          }
+      flow(held, round);
+      flow(reference, round);
+      std::int64_t moving = 0;
+      const Copies copies = rebuild_copies(held, own, grid, owner, proxies, my_rank(), &moving);
+      exchange_copies(held, copies, world());
+      migrated += sum_over_ranks(moving);
+      Particles expected;
+      for (int s = 0; s < particles::kSpeciesCount; ++s) {
+        const ParticleStore& st = reference.species[s];
+        std::vector<std::size_t> index;
+        for (std::size_t i = 0; i < st.size(); ++i)
+          if (mine(st, i)) index.push_back(i);
+        std::sort(index.begin(), index.end(), [&](std::size_t a, std::size_t b) { return ids(st)[a] < ids(st)[b]; });
+        expected.species[s] = gather(st, index);
+      }
+      const std::string diff = difference(held, expected);
+      if (!diff.empty()) all_ok = false;
+      BOOST_TEST(diff.empty(), "round " << round << ", every_cell " << every_cell << on_rank() << ": " << diff);
+      if (every_cell) BOOST_TEST(held.total() == reference.total());
+    }
+    BOOST_TEST(everywhere(all_ok));
+    if (ranks() > 1) BOOST_TEST(migrated > 0);
+  }
+  // A copy of a particle the store does not hold is refused on every rank, naming the entry.
+  Particles local = slab_of(lattice_scene(), my_rank(), ranks());
+  Copies bad;
+  bad.index[0] = {local.gas().size()};
+  bad.rank[0] = {0};
+  std::string what;
+  try {
+    exchange_copies(local, bad, world());
+  } catch (const ExchangeError& e) {
+    what = e.what();
+  }
+  BOOST_TEST(everywhere(what.find("rank 0 of " + std::to_string(ranks()) + ": particle copies: PartType0 entry 0 sends particle") !=
+                        std::string::npos),
+             what);
 }
 
 // (b) Migration: a sphere collapsing onto its centre empties whole top cells and, with slab
