@@ -226,7 +226,7 @@ constexpr int kTagSync = 0x5052, kTagFields = 0x5046;  // "PR", "PF"
 
 /// The message to `link`'s rank: the number of leaves, their references, then their particles
 /// (`fields`) and, `with_state`, their states.
-std::vector<std::byte> build_message(Particles& particles, space::Space& space, const ProxyPlan& plan,
+MessageBuffer build_message(Particles& particles, space::Space& space, const ProxyPlan& plan,
                                      const ProxyPlan::Link& link, std::span<const std::uint8_t> changed,
                                      const FieldLists& fields, bool with_state) {
   std::vector<LeafRef> refs;
@@ -240,7 +240,7 @@ std::vector<std::byte> build_message(Particles& particles, space::Space& space, 
       }
   }
   const std::size_t head = sizeof(std::int32_t) + sizeof(LeafRef) * refs.size();
-  std::vector<std::byte> out(head + message_bytes(space, leaves, fields, with_state));
+  MessageBuffer out(head + message_bytes(space, leaves, fields, with_state));
   const auto n = std::int32_t(refs.size());
   std::memcpy(out.data(), &n, sizeof n);
   if (n) std::memcpy(out.data() + sizeof n, refs.data(), sizeof(LeafRef) * refs.size());
@@ -253,7 +253,7 @@ std::vector<std::byte> build_message(Particles& particles, space::Space& space, 
 
 /// Unpacks a message of `link`'s rank (build_message's) into the proxies.
 void read_message(Particles& particles, space::Space& space, const ProxyPlan& plan, const ProxyPlan::Link& link,
-                  const std::vector<std::byte>& in, const FieldLists& fields, bool with_state) {
+                  const MessageBuffer& in, const FieldLists& fields, bool with_state) {
   std::int32_t n = 0;
   if (in.size() < sizeof n) throw ExchangeError("sync_proxies: an empty message from rank " + std::to_string(link.rank));
   std::memcpy(&n, in.data(), sizeof n);
@@ -280,14 +280,14 @@ void read_message(Particles& particles, space::Space& space, const ProxyPlan& pl
 }
 
 /// Receives the next message of `tag` from `rank` whole (its size from MPI_Probe).
-std::vector<std::byte> receive(int rank, int tag, MPI_Comm comm, double* waited) {
+MessageBuffer receive(int rank, int tag, MPI_Comm comm, double* waited) {
   MPI_Status status;
   const double t0 = MPI_Wtime();
   MPI_Probe(rank, tag, comm, &status);
   if (waited) *waited += MPI_Wtime() - t0;
   int bytes = 0;
   MPI_Get_count(&status, MPI_BYTE, &bytes);
-  std::vector<std::byte> in(static_cast<std::size_t>(bytes));
+  MessageBuffer in(static_cast<std::size_t>(bytes));
   MPI_Recv(in.data(), bytes, MPI_BYTE, rank, tag, comm, MPI_STATUS_IGNORE);
   return in;
 }
@@ -298,7 +298,7 @@ std::size_t sync_proxies(Particles& particles, space::Space& space, const ProxyP
                          bool with_particles) {
   if (plan.links.empty()) return 0;
   const FieldLists fields = with_particles ? fields_sent(particles, wanted) : FieldLists{};
-  std::vector<std::vector<std::byte>> out(plan.links.size());
+  std::vector<MessageBuffer> out(plan.links.size());
   std::vector<MPI_Request> requests(plan.links.size());
   std::size_t sent = 0;
   for (std::size_t l = 0; l < plan.links.size(); ++l) {
@@ -319,7 +319,8 @@ std::size_t ProxyFieldsInFlight::post(Particles& particles, space::Space& space,
   plan_ = &plan;
   comm_ = comm;
   wanted_.assign(wanted.begin(), wanted.end());
-  buffers_.assign(plan.links.size(), {});
+  buffers_.clear();
+  buffers_.resize(plan.links.size());
   requests_.assign(plan.links.size(), MPI_REQUEST_NULL);
   received_.assign(plan.links.size(), 0);
   const FieldLists fields = fields_sent(particles, wanted);

@@ -11,7 +11,9 @@
 
 #include <mpi.h>
 
+#include <cstddef>
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <vector>
 
@@ -91,6 +93,21 @@ std::size_t sync_proxies(particles::Particles& particles, space::Space& space, c
 /// states went before, by sync_proxies without particles): each rank's tasks go on, and a
 /// receive task of the graph (try_receive, from the scheduler's poll) takes each link's
 /// message when it is there, before the tasks that read those proxies.
+/// A message's bytes, not zeroed when allocated: the sender writes every byte before it is sent,
+/// MPI every byte received (zeroing megabytes of each step's messages first was a cost of its
+/// own, and of page faults).
+class MessageBuffer {
+ public:
+  explicit MessageBuffer(std::size_t size = 0) : bytes_(new std::byte[size ? size : 1]), size_(size) {}
+  std::byte* data() { return bytes_.get(); }
+  const std::byte* data() const { return bytes_.get(); }
+  std::size_t size() const { return size_; }
+
+ private:
+  std::unique_ptr<std::byte[]> bytes_;
+  std::size_t size_ = 0;
+};
+
 class ProxyFieldsInFlight {
  public:
   ~ProxyFieldsInFlight() { complete(); }
@@ -106,7 +123,7 @@ class ProxyFieldsInFlight {
   const ProxyPlan* plan_ = nullptr;
   MPI_Comm comm_ = MPI_COMM_NULL;
   std::vector<particles::Field> wanted_;
-  std::vector<std::vector<std::byte>> buffers_;
+  std::vector<MessageBuffer> buffers_;
   std::vector<MPI_Request> requests_;
   std::vector<std::uint8_t> received_;
 };
