@@ -8,7 +8,9 @@
 // computes for this rank's particles only and reads the proxies.
 #pragma once
 
+#include <array>
 #include <atomic>
+#include <cstdint>
 #include <vector>
 
 #include "engine/physics_module.h"
@@ -97,11 +99,51 @@ class Sph final : public engine::PhysicsModule {
   const KernelInfo& kernel() const { return info_; }
 
  private:
-  /// A neighbour cell of a leaf with the periodic shift of its positions.
+  /// A neighbour cell of a leaf and the periodic image its positions are seen at: shift =
+  /// image * box per dimension (-1, 0 or 1 box lengths), the bits of the pair's shift. Eight
+  /// bytes, not the shift's 32: every leaf keeps three lists of tens of these (the lists were
+  /// a quarter of a hydro run's peak memory).
   struct Neighbour {
+    space::CellIndex cell;
+    std::array<std::int8_t, 3> image;
+  };
+  /// The shift of an image along one side (no product with a side that is not finite).
+  static double shift_of(std::int8_t image, double side) { return image == 0 ? 0.0 : image * side; }
+  /// What the loops read of a Neighbour: the cell and its shift.
+  struct ShiftedNeighbour {
     space::CellIndex cell;
     std::array<double, 3> shift;
   };
+  /// A leaf's neighbour list read as ShiftedNeighbour values.
+  class Shifted {
+   public:
+    Shifted(const std::vector<Neighbour>& list, const std::array<double, 3>& box) : list_(&list), box_(box) {}
+    class iterator {
+     public:
+      iterator(const Neighbour* p, const std::array<double, 3>* box) : p_(p), box_(box) {}
+      ShiftedNeighbour operator*() const {
+        const auto& b = *box_;
+        return {p_->cell, {shift_of(p_->image[0], b[0]), shift_of(p_->image[1], b[1]), shift_of(p_->image[2], b[2])}};
+      }
+      iterator& operator++() {
+        ++p_;
+        return *this;
+      }
+      bool operator==(const iterator& o) const { return p_ == o.p_; }
+
+     private:
+      const Neighbour* p_;
+      const std::array<double, 3>* box_;
+    };
+    iterator begin() const { return {list_->data(), &box_}; }
+    iterator end() const { return {list_->data() + list_->size(), &box_}; }
+    bool empty() const { return list_->empty(); }
+
+   private:
+    const std::vector<Neighbour>* list_;
+    std::array<double, 3> box_;
+  };
+  Shifted shifted(const std::vector<Neighbour>& list) const { return {list, space_->settings().box}; }
   void density_init(const space::Cell& c);
   /// The "sph_density" task: the density sums of the leaf's active particles over its own cell
   /// and its neighbour cells (neighbours_), written to those particles only.

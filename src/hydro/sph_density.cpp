@@ -159,7 +159,7 @@ void Sph::density_cell(space::CellIndex leaf) {
   const auto& cells = space_->cells();
   const space::Cell& a = cells[leaf];
   if (!any_active(g, a, ti_)) return;
-  const auto& neighbours = neighbours_[leaf];
+  const auto neighbours = shifted(neighbours_[leaf]);
   const Kernel kernel = settings_.kernel;
   const int dim = settings_.dimension;
   auto cpu_side = [&](const space::Cell& b, const std::array<double, 3>& shift, bool self) {
@@ -197,7 +197,7 @@ void Sph::density_of(std::size_t i, double h, space::CellIndex leaf, double* out
       }
     };
     scan(cells[leaf], {0, 0, 0});
-    for (const auto& n : neighbours_[leaf]) scan(cells[n.cell], n.shift);
+    for (const auto& n : shifted(neighbours_[leaf])) scan(cells[n.cell], n.shift);
     out[0] = s.rho;
     out[1] = s.rho_dh;
     out[2] = s.div_v;
@@ -220,7 +220,7 @@ void Sph::softening_corrections(std::span<const std::size_t> targets, space::Cel
   sums.assign(targets.size(), 0.0);
   TargetReach reach;
   for (std::size_t i : targets) reach.add(g.x, i, info_.support_factor * g.h[i]);
-  scan_packed(g, cells, leaf, neighbours_[leaf], reach,
+  scan_packed(g, cells, leaf, shifted(neighbours_[leaf]), reach,
               [&](const simd::SphNeighbours& nb, const space::Cell& c, bool own) {
                 for (std::size_t q = 0; q < targets.size(); ++q) {
                   const std::size_t i = targets[q];
@@ -258,7 +258,7 @@ double Sph::softening_correction(std::size_t i, space::CellIndex leaf) const {
         }
       };
       scan(cells[leaf], {0, 0, 0});
-      for (const auto& n : neighbours_[leaf]) scan(cells[n.cell], n.shift);
+      for (const auto& n : shifted(neighbours_[leaf])) scan(cells[n.cell], n.shift);
     }
   });
   return sum / (settings_.dimension * g.rho[i]);
@@ -390,7 +390,7 @@ void Sph::densities_at(Iterates& pending, space::CellIndex leaf) const {
     for (const auto& p : pending) targets.push_back(p.i);
     const space::Cell& a = cells[leaf];
     ForceScales k;
-    if (pack_float_density(g, cells, a, neighbours_[leaf], reach, targets, settings_.dimension, k)) {
+    if (pack_float_density(g, cells, a, shifted(neighbours_[leaf]), reach, targets, settings_.dimension, k)) {
       const PackedCellF& pf = t_packed_float;
       for (auto& p : pending)
         add_float_density(g, p.i, p.h, static_cast<std::ptrdiff_t>(p.i - a.first[0]), k, pf, settings_.kernel,
@@ -399,7 +399,7 @@ void Sph::densities_at(Iterates& pending, space::CellIndex leaf) const {
     }
     // Scales not representable: the double loops below (the sums are still zero).
   }
-  scan_packed(g, cells, leaf, neighbours_[leaf], reach,
+  scan_packed(g, cells, leaf, shifted(neighbours_[leaf]), reach,
               [&](const simd::SphNeighbours& nb, const space::Cell& c, bool own) {
                 for (auto& p : pending) {
                   const std::size_t i = p.i;

@@ -214,7 +214,7 @@ void Sph::force_cell(space::CellIndex leaf) {
   const auto& cells = space_->cells();
   const space::Cell& a = cells[leaf];
   if (!any_active(g, a, ti_)) return;
-  const auto& neighbours = force_neighbours_[leaf];
+  const auto neighbours = shifted(force_neighbours_[leaf]);
   auto cpu_side = [&](const space::Cell& b, const std::array<double, 3>& shift, bool self) {
     if (simd::enabled()) return force_gather_simd(g, a, b, shift, ti_, self, settings_);
     with_conduction(settings_, [&](auto k, auto c_form) {
@@ -379,7 +379,7 @@ void Sph::limiter_leaf(space::CellIndex leaf) {
   };
   const double H = info_.support_factor;
   limiter_from(g, b, b, {0, 0, 0}, ti_, H, latest, wake);
-  for (const auto& n : limiter_neighbours_[leaf]) limiter_from(g, b, cells[n.cell], n.shift, ti_, H, latest, wake);
+  for (const auto& n : shifted(limiter_neighbours_[leaf])) limiter_from(g, b, cells[n.cell], n.shift, ti_, H, latest, wake);
 }
 
 }  // namespace banyan::hydro

@@ -2,6 +2,8 @@
 // gather from, on several ranks which leaves this rank computes, and their dependencies. The
 // loops themselves are sph_density.cpp's and sph_force.cpp's.
 #include <algorithm>
+#include <stdexcept>
+#include <string>
 
 #include "hydro/sph.h"
 
@@ -39,21 +41,29 @@ void depend_on_neighbours(engine::TaskGraph& g, space::CellIndex leaf, const Nei
 /// active leaves pays for those only).
 template <class Lists, class Wanted>
 void fill_neighbours(Lists& lists, std::vector<space::CellIndex>& filled, const std::vector<space::Cell>& cells,
-                     const std::vector<space::CellPair>& pairs, Wanted&& wanted) {
+                     const std::array<double, 3>& box, const std::vector<space::CellPair>& pairs, Wanted&& wanted) {
   if (lists.size() != cells.size()) {
     lists.assign(cells.size(), {});
   } else {
     for (auto c : filled) lists[c].clear();
   }
   filled.clear();
-  auto add = [&](space::CellIndex c, space::CellIndex s, const std::array<double, 3>& shift) {
+  auto add = [&](space::CellIndex c, space::CellIndex s, const std::array<std::int8_t, 3>& image) {
     if (lists[c].empty()) filled.push_back(c);
-    lists[c].push_back({s, shift});
+    lists[c].push_back({s, image});
   };
   for (const auto& p : pairs) {
     if (!cells[p.ci].count[0] || !cells[p.cj].count[0]) continue;
-    if (wanted(p.ci, p.cj)) add(p.ci, p.cj, p.shift);
-    if (wanted(p.cj, p.ci)) add(p.cj, p.ci, {-p.shift[0], -p.shift[1], -p.shift[2]});
+    // The pair's shift as an image of the box (Space::leaf_pairs gives 0 or -+ box per dimension).
+    std::array<std::int8_t, 3> image{};
+    for (int d = 0; d < 3; ++d) {
+      image[d] = std::int8_t(p.shift[d] > 0 ? 1 : p.shift[d] < 0 ? -1 : 0);
+      if (p.shift[d] != (image[d] == 0 ? 0.0 : image[d] * box[d]))
+        throw std::logic_error("SPH neighbour lists: a pair shift of " + std::to_string(p.shift[d]) +
+                               " is not an image of the box side " + std::to_string(box[d]));
+    }
+    if (wanted(p.ci, p.cj)) add(p.ci, p.cj, image);
+    if (wanted(p.cj, p.ci)) add(p.cj, p.ci, {std::int8_t(-image[0]), std::int8_t(-image[1]), std::int8_t(-image[2])});
   }
 }
 
@@ -80,7 +90,7 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
   auto local_active = [&](space::CellIndex c, space::CellIndex) {
     return step.cell_active[c] && step.space.is_local(c);
   };
-  fill_neighbours(neighbours_, neighbour_lists_, cells,
+  fill_neighbours(neighbours_, neighbour_lists_, cells, step.space.settings().box,
                   step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true,
                                         step.cell_active),
                   local_active);
@@ -119,13 +129,13 @@ void Sph::add_tasks(engine::StepTasks& step) {
   // Forces on this rank's active particles, each leaf gathering from its neighbour cells; the
   // limiter (add_post_timestep_tasks) also wakes this rank's inactive particles beside an
   // active proxy.
-  fill_neighbours(force_neighbours_, force_lists_, cells, all, [&](space::CellIndex c, space::CellIndex) {
+  fill_neighbours(force_neighbours_, force_lists_, cells, step.space.settings().box, all, [&](space::CellIndex c, space::CellIndex) {
     return step.cell_active[c] && step.space.is_local(c);
   });
   // The limiter's: each local leaf with gas beside an active cell lists the active neighbour
   // cells that may wake its particles; an active leaf takes a task for its own actives too.
   if (settings_.limiter) {
-    fill_neighbours(limiter_neighbours_, limiter_leaves_, cells, all, [&](space::CellIndex c, space::CellIndex s) {
+    fill_neighbours(limiter_neighbours_, limiter_leaves_, cells, step.space.settings().box, all, [&](space::CellIndex c, space::CellIndex s) {
       return step.space.is_local(c) && step.cell_active[s];
     });
     limiter_tasks_ = limiter_leaves_;
