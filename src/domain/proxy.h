@@ -1,7 +1,8 @@
 // Proxies (SWIFT's foreign cells): each rank holds, beside its own particles, copies of the
 // particles of the foreign top cells in the pair stencil of its own ones, so that its pair tasks
-// read them exactly as they read local cells. The copies are fetched whole at each rebuild
-// (after the particles migrated to their owners) and kept equal to their owner's particles and
+// read them exactly as they read local cells. The copies come whole at each rebuild (in the
+// rebuild's one exchange with the migrating particles: rebuild_copies) and are kept equal to
+// their owner's particles and
 // cell state by sync_proxies(): the engine calls it where a phase of the step changed what the
 // next phase reads across cells (engine_domain.cpp says which, and why each is needed).
 //
@@ -37,7 +38,7 @@ struct ProxyPlan {
     std::vector<std::int32_t> recv;
   };
   std::vector<Link> links;  ///< by increasing rank; only ranks with something to exchange
-  /// Particles this rank received as proxies at the last fetch.
+  /// Particles this rank holds as proxies since the last rebuild.
   std::int64_t proxy_particles = 0;
   /// Per top cell sent or received: its leaves in Space::subtree order (index_proxy_cells),
   /// which both sides of a link share (the same tree): a message names a leaf by its top cell

@@ -174,7 +174,8 @@ class Engine {
   // holds proxies of the foreign ones its pair tasks read; one rank: no-ops.
   /// Rebuilds the space at tick ti (every leaf drifted there). Several ranks: the proxies are
   /// dropped, the grid is computed from every rank's particles, the top cells are partitioned
-  /// again when the grid changed, particles migrate to their owners and the proxies are fetched.
+  /// again when the grid changed, and one exchange moves each rank's particles to their owners
+  /// and copies them to the ranks that hold their cells as proxies.
   void rebuild_space(timestep::IntegerTime ti);
   /// What a sync of the proxies sends: the fields the next phase reads (the leaves stay marked
   /// changed), or every field of the changed leaves, or every field of every leaf.

@@ -5,7 +5,8 @@
 // only for its own active leaves, and its tasks write only its own cells; they read proxies
 // exactly as local cells. Proxies are made equal to their owner's particles and cells, each
 // time for the leaves that changed in the step (drifts, active leaves, wake-ups):
-//   - at a rebuild (fetched whole, after migration);
+//   - at a rebuild (sent whole by the rank that held them, in the exchange that migrates the
+//     particles to their new owners);
 //   - after each density pass: the leaves' states (the measured h_max decides the next pass's
 //     pairs and drifts), and the fields the force loop reads (the modules' fields_read_across_
 //     cells) — after the last pass those travel while the force graph runs (recv_proxies);
