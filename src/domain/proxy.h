@@ -2,9 +2,8 @@
 // particles of the foreign top cells in the pair stencil of its own ones, so that its pair tasks
 // read them exactly as they read local cells. The copies come whole at each rebuild (in the
 // rebuild's one exchange with the migrating particles: rebuild_copies) and are kept equal to
-// their owner's particles and
-// cell state by sync_proxies(): the engine calls it where a phase of the step changed what the
-// next phase reads across cells (engine_domain.cpp says which, and why each is needed).
+// their owner's particles and cell state by sync_proxies(): the engine calls it where a phase of
+// the step changed what the next phase reads across cells (engine_domain.cpp says which, and why each is needed).
 //
 // What each rank sends and receives is a function of the owners alone (proxy_plan), so the two
 // sides of every link agree on the message sizes without a message about them.
