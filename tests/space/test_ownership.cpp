@@ -232,6 +232,19 @@ BOOST_AUTO_TEST_CASE(the_grid_is_a_function_of_global_quantities) {
             for (std::size_t i = 0; i < p.species[s].size(); ++i)
               if (int((i * 2654435761u) % parts) == r) part.species[s].append_from(p.species[s], i);
           const auto in = sp.grid_inputs(part, radius_of(part, 2));
+          // The same part read in place as rows of the whole set (a rank's own particles among
+          // its proxies): the same inputs.
+          particles::RowRanges rows;
+          for (int s = 0; s < particles::kSpeciesCount; ++s)
+            for (std::size_t i = 0; i < p.species[s].size(); ++i)
+              if (int((i * 2654435761u) % parts) == r) {
+                if (!rows[s].empty() && rows[s].back().second == i) ++rows[s].back().second;
+                else rows[s].push_back({i, i + 1});
+              }
+          const auto in_rows = sp.grid_inputs(p, radius_of(part, 2), &rows);
+          BOOST_TEST(same_bits(in_rows.lo, in.lo));
+          BOOST_TEST(same_bits(in_rows.hi, in.hi));
+          BOOST_TEST(in_rows.particles == in.particles);
           for (int d = 0; d < 3; ++d) {
             sum.lo[d] = std::min(sum.lo[d], in.lo[d]);
             sum.hi[d] = std::max(sum.hi[d], in.hi[d]);
