@@ -3,6 +3,8 @@ banyan_add_test(test_gravity_tree gravity test_gravity_tree.cpp)
 target_include_directories(test_gravity_tree PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/..)
 banyan_add_test(test_gravity_collapse gravity test_collapse.cpp)
 banyan_add_test(test_gravity_fragmentation gravity test_fragmentation.cpp)
+# Two 40 000-particle collapses (~2.5 min on 2 cores): room for a machine three times slower.
+set_tests_properties(test_gravity_fragmentation PROPERTIES TIMEOUT 1800)
 banyan_add_test(test_gravity_periodic gravity test_periodic.cpp)
 target_include_directories(test_gravity_periodic PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/..)
 banyan_add_test(test_gravity_jeans gravity test_jeans.cpp)
