@@ -39,8 +39,7 @@ constexpr double kRhoUnit = 1.98840987e33 / 1e48;  // g/cm^3
 constexpr double kSoftening = 0.05;               // the scene's Gravity:softening_length, 5e14 cm
 
 const std::vector<std::string> kIsothermal = {"InitialConditions:n:40000",
-                                              "SPH:barotropic_critical_density:502.91",  // 1e-12 g/cm^3
-                                              "Restarts:enable:false", "Snapshots:delta_time:1e300"};
+                                              "SPH:barotropic_critical_density:502.91"};  // 1e-12 g/cm^3
 
 struct Condensations {
   double rho_max = 0;  // g/cm^3
@@ -117,13 +116,8 @@ BOOST_AUTO_TEST_CASE(isothermal_cloud_fragments_with_adaptive_softening_before_i
   auto overrides = kIsothermal;
   overrides.push_back("Gravity:adaptive_softening:true");
   overrides.push_back("TimeIntegration:time_end:1.45");
-  auto scene = scene::Scene::load(testing::source_path("inputs/boss_bodenheimer.yml").string(), overrides);
-  auto ics = ics::load_initial_conditions(scene);
-  engine::RunOptions opt;
-  opt.output_dir = testing::scratch_dir("fragmentation_adaptive");
-  opt.quiet = true;
-  opt.threads = 2;
-  engine::Engine adaptive(std::move(scene), std::move(ics), opt);
+  auto owned = testing::scene_engine("inputs/boss_bodenheimer.yml", overrides, "fragmentation_adaptive", 2);
+  engine::Engine& adaptive = *owned;
   adaptive.begin();
   const auto& gas = adaptive.particles().gas();
   auto rho_max = [&] {
