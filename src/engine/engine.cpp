@@ -222,26 +222,17 @@ double Engine::interaction_radius(const particles::RowRanges* rows) const {
   const auto& gas = particles_.gas();
   if (factor == 0 || !gas.has(Field::smoothing_length)) return 0;
   const double* h = gas.data<double>(Field::smoothing_length);
-  const auto largest = [h](std::size_t first, std::size_t last) {
-    double m = 0;
-    for (std::size_t i = first; i < last; ++i) m = std::max(m, h[i]);
-    return m;
-  };
-  const auto larger = [](double a, double b) { return std::max(a, b); };
-  double r = 0;
-  if (!rows) {
-    r = scheduler_->parallel_for().reduce(gas.size(), 16384, 0.0, largest, larger);
-  } else {
-    const auto& ranges = (*rows)[0];
-    r = scheduler_->parallel_for().reduce(
-        ranges.size(), std::max<std::size_t>(1, ranges.size() * 16384 / std::max<std::size_t>(1, gas.size())), 0.0,
-        [&](std::size_t first, std::size_t last) {
-          double m = 0;
-          for (std::size_t k = first; k < last; ++k) m = std::max(m, largest(ranges[k].first, ranges[k].second));
-          return m;
-        },
-        larger);
-  }
+  const auto work = particles::row_pieces(rows ? (*rows)[0] : std::vector<std::pair<std::size_t, std::size_t>>{{0, gas.size()}},
+                                          16384);
+  const double r = scheduler_->parallel_for().reduce(
+      work.pieces.size(), work.grain, 0.0,
+      [&](std::size_t first, std::size_t last) {
+        double m = 0;
+        for (std::size_t k = first; k < last; ++k)
+          for (std::size_t i = work.pieces[k].first; i < work.pieces[k].second; ++i) m = std::max(m, h[i]);
+        return m;
+      },
+      [](double a, double b) { return std::max(a, b); });
   return factor * r;
 }
 

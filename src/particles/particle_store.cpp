@@ -133,4 +133,16 @@ Particles Particles::for_modules(const scene::ModuleSet& modules) {
   return p;
 }
 
+RowPieces row_pieces(const std::vector<std::pair<std::size_t, std::size_t>>& ranges, std::size_t rows) {
+  RowPieces out;
+  std::size_t total = 0;
+  for (auto [first, last] : ranges)
+    for (std::size_t i = first; i < last; i += rows) {
+      out.pieces.push_back({i, std::min(last, i + rows)});
+      total += std::min(last, i + rows) - i;
+    }
+  if (total) out.grain = std::max<std::size_t>(1, rows * out.pieces.size() / total);
+  return out;
+}
+
 }  // namespace banyan::particles

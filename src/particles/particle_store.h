@@ -97,4 +97,13 @@ struct Particles {
 /// the copies of other ranks' particles it holds.
 using RowRanges = std::array<std::vector<std::pair<std::size_t, std::size_t>>, kSpeciesCount>;
 
+/// Pieces of work over ranges of rows: the ranges longer than `rows` cut into pieces of `rows`
+/// (in order), and `grain` the number of pieces a task takes for about `rows` rows (short ranges,
+/// such as the top cells of a rank, are taken several at a time).
+struct RowPieces {
+  std::vector<std::pair<std::size_t, std::size_t>> pieces;
+  std::size_t grain = 1;
+};
+RowPieces row_pieces(const std::vector<std::pair<std::size_t, std::size_t>>& ranges, std::size_t rows);
+
 }  // namespace banyan::particles

@@ -43,20 +43,18 @@ GridInputs Space::grid_inputs(const particles::Particles& particles, double inte
   for (int s = 0; s < particles::kSpeciesCount; ++s)
     for (const auto& [first, last] : (*rows)[s]) in.particles += last - first;
   if (settings_.periodic) return in;
-  // Pieces of rows of about 16 384 particles: ranges are joined or split to make them.
   using Range = std::pair<double, double>;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     const auto& store = particles.species[s];
-    const auto& ranges = (*rows)[s];
+    const auto work = particles::row_pieces((*rows)[s], 16384);
     for (int d = 0; d < settings_.dimension; ++d) {
       const double* x = store.empty() ? nullptr : store.data<double>(Field::coordinates, d);
       const Range r = parallel_.reduce(
-          ranges.size(), std::max<std::size_t>(1, ranges.size() * 16384 / std::max<std::size_t>(1, in.particles)),
-          Range{in.lo[d], in.hi[d]},
+          work.pieces.size(), work.grain, Range{in.lo[d], in.hi[d]},
           [&](std::size_t first, std::size_t last) {
             Range p{kInf, -kInf};
             for (std::size_t k = first; k < last; ++k)
-              for (std::size_t i = ranges[k].first; i < ranges[k].second; ++i)
+              for (std::size_t i = work.pieces[k].first; i < work.pieces[k].second; ++i)
                 p = {std::min(p.first, x[i]), std::max(p.second, x[i])};
             return p;
           },

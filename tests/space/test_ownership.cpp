@@ -212,6 +212,18 @@ BOOST_AUTO_TEST_CASE(a_rebuild_on_several_workers_is_the_serial_rebuild_bit_for_
       }
 }
 
+BOOST_AUTO_TEST_CASE(row_pieces_cut_long_ranges_and_group_short_ones) {
+  // Every row once, in order; no piece longer than asked; about that many rows a task.
+  const std::vector<std::pair<std::size_t, std::size_t>> ranges = {{0, 40000}, {40000, 40010}, {50000, 50020}, {60000, 60000}};
+  const auto w = particles::row_pieces(ranges, 16384);
+  const std::vector<std::pair<std::size_t, std::size_t>> expected = {
+      {0, 16384}, {16384, 32768}, {32768, 40000}, {40000, 40010}, {50000, 50020}};
+  BOOST_TEST(w.pieces == expected);
+  BOOST_TEST(w.grain == 2u);  // 16384 rows a task over 5 pieces of 40030 rows
+  BOOST_TEST(particles::row_pieces({}, 16384).pieces.empty());
+  BOOST_TEST(particles::row_pieces({{0, 100}, {200, 300}}, 16384).grain == 163u);
+}
+
 BOOST_AUTO_TEST_CASE(the_grid_is_a_function_of_global_quantities) {
   // Inputs combined over parts as MPI would (min, max, sum, max) give the whole set's bits,
   // whatever the cut; and top_grid of equal inputs is equal.
