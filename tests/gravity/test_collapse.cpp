@@ -1,7 +1,7 @@
 // The Boss-Bodenheimer test (Burkert & Bodenheimer 1993, MNRAS 264, 798; Bate & Burkert 1997,
 // MNRAS 288, 1060): a rotating isothermal cloud with an m = 2 density perturbation collapses,
 // stiffens above the barotropic critical density and forms two density maxima at the ends of a
-// bar (1.3-1.5 times denser than the gas at the centre: the stiffening at 1e-14 g/cm^3 and the
+// bar (1.2-1.5 times denser than the gas at the centre: the stiffening at 1e-14 g/cm^3 and the
 // fixed softening hold the bar up; the isothermal test with adaptive softening, where the ends
 // collapse into a binary, is test_fragmentation.cpp). inputs/boss_bodenheimer.yml with its 20 000 particles, run through 1.5 free-fall
 // times (t_ff = 1.07e12 s = 1.07 time units; ~3 min on two cores). Asserted:
