@@ -5,8 +5,9 @@ usage: jobscripts/plot_kh.py RUN_DIR [RUN_DIR ...] [-o OUT.png] [--label TEXT ..
 
 Each RUN_DIR holds the snapshots of inputs/kelvin_helmholtz_2d.yml (write them often, e.g.
 -P Snapshots:delta_time:0.05). M is the estimator of McNally, Lyra & Passy (2012, ApJS 201, 18,
-eqs. 6-9): with d = exp(-4 pi |y - 1/4|) (y < 1/2; 1 - y for y in the upper half),
-s = sum v_y h^2 sin(4 pi x) d, c = the same with cos, D = sum h^2 d, M = 2 sqrt(s^2 + c^2) / D.
+eqs. 6-9; banyan.analytic.kh_mode): with d = exp(-4 pi |y - 1/4|) (y < 1/2; 1 - y for y in the
+upper half), s = sum v_y h^2 sin(4 pi x) d, c = the same with cos, D = sum h^2 d,
+M = 2 sqrt(s^2 + c^2) / D.
 Two references: their Pencil Code 4096^2 curve (fig. 4, read off every 0.1 in t), and the
 linearised compressible equations about the initial state, solved here (Fourier collocation in
 y) from the seeded v_y = 0.01 sin(4 pi x): valid until the mode saturates (t ~ 1). The script
@@ -28,10 +29,9 @@ sys.path.insert(0, os.environ.get("BANYAN_PYTHONPATH", os.path.join(os.path.dirn
                                                                     "build", "python")))
 import banyan  # noqa: E402
 
-# McNally et al. (2012), fig. 4: the Pencil Code reference at 4096^2, t = 0, 0.1, ..., 1.5.
-REFERENCE_T = np.arange(16) * 0.1
-REFERENCE_M = np.array([1.0000e-2, 8.9940e-3, 8.1746e-3, 8.3042e-3, 8.3386e-3, 1.0501e-2, 1.4934e-2, 1.9360e-2,
-                        2.6907e-2, 3.6390e-2, 4.7485e-2, 6.1456e-2, 7.9779e-2, 1.0010e-1, 1.2362e-1, 1.4795e-1])
+# McNally et al. (2012), fig. 4: the Pencil Code reference at 4096^2, t = 0, 0.1, ..., 1.5
+# (src/app/analytic/kelvin_helmholtz.h, the table banyan tradeoff judges by).
+REFERENCE_T, REFERENCE_M = banyan.analytic.kh_reference()
 
 # The initial state (McNally et al. 2012, eq. 1 and section 2): periodic unit box.
 RHO1, RHO2, U1, U2, PRESSURE, GAMMA, L, K = 1.0, 2.0, 0.5, -0.5, 2.5, 5.0 / 3.0, 0.025, 4 * np.pi
@@ -79,15 +79,11 @@ def linear_solution(times, n=512):
 
 
 def mode_amplitude(snapshot):
-    """(t, M) of one snapshot, McNally et al. (2012) eqs. 6-9."""
+    """(t, M) of one snapshot, McNally et al. (2012) eqs. 6-9 (banyan.analytic.kh_mode)."""
     snap = banyan.Snapshot(snapshot)
     xy = snap.gas["Coordinates"]
-    x, y = xy[:, 0], xy[:, 1]
-    vy, h = snap.gas["Velocities"][:, 1], snap.gas["SmoothingLength"]
-    t = snap.time
-    w = h * h * interface_weight(y)
-    s, c = np.sum(vy * w * np.sin(K * x)), np.sum(vy * w * np.cos(K * x))
-    return t, 2 * np.hypot(s, c) / np.sum(w)
+    return snap.time, banyan.analytic.kh_mode(xy[:, 0], xy[:, 1], snap.gas["Velocities"][:, 1],
+                                             snap.gas["SmoothingLength"])
 
 
 def growth_rate(t, m, t0=0.6, t1=1.0):

@@ -5,7 +5,7 @@ usage: jobscripts/plot_tradeoff.py DIR/tradeoff.csv [--error COLUMN] [--cost wal
                                    [--title TEXT]
 
 One panel per error column that has a finite value on at least one setting (acc_err_p99,
-energy_drift, l1_rho, l1_v, ref_l1_rho, ref_l1_pos), log-log against the cost (wall_s, or cpu_s). Each point is a
+energy_drift, l1_rho, l1_v, kh_mode_err, ref_l1_rho, ref_l1_pos), log-log against the cost (wall_s, or cpu_s). Each point is a
 setting, labelled with its values of the varied keys; the line joins the settings no other
 setting beats in both cost and that error (the Pareto front, computed here per panel). The
 reference run is the star (drawn at its cost; on the reference-based errors, where it is 0 by
@@ -23,10 +23,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import FuncFormatter  # noqa: E402
 
-COLUMNS = ["acc_err_p99", "energy_drift", "l1_rho", "l1_v", "ref_l1_rho", "ref_l1_pos"]
+COLUMNS = ["acc_err_p99", "energy_drift", "l1_rho", "l1_v", "kh_mode_err", "ref_l1_rho", "ref_l1_pos"]
 FIXED = {"index", "status", "wall_s", "cpu_s", "steps", "updates", "us_per_update", "peak_rss_mib", "particle_mib",
-         "acc_err_median", "acc_err_p99", "acc_err_max", "energy_drift", "energy_drift_end", "l1_rho", "l1_v", "ref_l1_rho",
-         "ref_l1_pos", "pareto", "overrides"}
+         "acc_err_median", "acc_err_p99", "acc_err_max", "energy_drift", "energy_drift_end", "l1_rho", "l1_v", "kh_mode",
+         "kh_mode_err", "ref_l1_rho", "ref_l1_pos", "pareto", "overrides"}
 
 
 def num(s):

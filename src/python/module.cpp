@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "app/analytic/kelvin_helmholtz.h"
 #include "base/error.h"
 #include "build_info.h"
 #include "engine/engine.h"
@@ -474,4 +475,29 @@ PYBIND11_MODULE(_banyan, m) {
         d["description"] = std::string(fi->description);
         return d;
       });
+
+  // The measures `banyan tradeoff` judges runs by, for scripts that read snapshots themselves.
+  auto analytic_module = m.def_submodule("analytic", "Errors against the standard problems' references");
+  analytic_module.def(
+      "kh_mode",
+      [](py::array_t<double, py::array::c_style | py::array::forcecast> x,
+         py::array_t<double, py::array::c_style | py::array::forcecast> y,
+         py::array_t<double, py::array::c_style | py::array::forcecast> vy,
+         py::array_t<double, py::array::c_style | py::array::forcecast> h) {
+        auto span = [](const py::array_t<double, py::array::c_style | py::array::forcecast>& a) {
+          return std::span<const double>(a.data(), static_cast<std::size_t>(a.size()));
+        };
+        return app::analytic::kh_mode_amplitude(span(x), span(y), span(vy), span(h));
+      },
+      py::arg("x"), py::arg("y"), py::arg("vy"), py::arg("h"),
+      "Kelvin-Helmholtz mode amplitude M of McNally, Lyra & Passy (2012, eqs. 6-9) of gas in the unit box");
+  analytic_module.def(
+      "kh_reference",
+      [] {
+        const auto& curve = app::analytic::kh_reference_curve();
+        py::array_t<double> t(static_cast<py::ssize_t>(curve.size())), mode(static_cast<py::ssize_t>(curve.size()));
+        for (std::size_t i = 0; i < curve.size(); ++i) t.mutable_at(i) = curve[i].first, mode.mutable_at(i) = curve[i].second;
+        return py::make_tuple(t, mode);
+      },
+      "(t, M) of McNally et al.'s Pencil Code 4096^2 reference (their fig. 4), every 0.1 in t");
 }

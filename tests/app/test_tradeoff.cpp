@@ -11,6 +11,7 @@
 #include <map>
 #include <sstream>
 
+#include "app/analytic/kelvin_helmholtz.h"
 #include "app/commands/tradeoff.h"
 #include "support/test_support.h"
 
@@ -60,8 +61,8 @@ Table read_csv(const fs::path& file) {
 const std::vector<std::string> kCostAndErrors = {
     "status",           "wall_s",       "cpu_s",          "steps",       "updates",     "us_per_update",
     "peak_rss_mib",     "particle_mib", "acc_err_median", "acc_err_p99", "acc_err_max", "energy_drift",
-    "energy_drift_end", "l1_rho",       "l1_v",           "ref_l1_rho",  "ref_l1_pos",  "pareto",
-    "overrides"};
+    "energy_drift_end", "l1_rho",       "l1_v",           "kh_mode",     "kh_mode_err", "ref_l1_rho",
+    "ref_l1_pos",       "pareto",       "overrides"};
 
 bool matplotlib_available() {
   return fs::exists("/usr/bin/python3") && run_command("/usr/bin/python3 -c 'import matplotlib'") == 0;
@@ -267,8 +268,71 @@ BOOST_AUTO_TEST_CASE(courant_factor_sweep_against_the_exact_riemann_solution) {
   BOOST_TEST(t.num(1, "ref_l1_rho") > 0.0);
   BOOST_TEST(t.num(1, "ref_l1_rho") < t.num(2, "ref_l1_rho"));
   BOOST_TEST(t.num(1, "energy_drift") < t.num(2, "energy_drift"));
-  // The errors the scene does not allow are said to be absent: none here (hydro, a solution).
+  // The errors the scene does not allow are said to be absent: here only the shear flow's.
   BOOST_TEST(t.rows[1].at("l1_rho") != "nan");
+  BOOST_TEST(t.rows[1].at("kh_mode") == "nan");
+  BOOST_TEST(t.rows[1].at("kh_mode_err") == "nan");
+}
+
+BOOST_AUTO_TEST_CASE(kelvin_helmholtz_mode_of_a_seeded_lattice_is_its_amplitude) {
+  namespace analytic = banyan::app::analytic;
+  // A 64 x 64 lattice with v_y = A sin(4 pi x + phi): over equally spaced x the sums of
+  // sin(kx + phi) sin(kx) and sin(kx + phi) cos(kx) are N/2 cos(phi) and N/2 sin(phi) exactly,
+  // so M = A for every phase, up to rounding; a mode of another wavenumber is orthogonal (M = 0).
+  const int n = 64;
+  const double amplitude = 0.01;
+  for (double phase : {0.0, 0.7, 2.0}) {
+    std::vector<double> x, y, vy, vy_other, h;
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        x.push_back((i + 0.5) / n);
+        y.push_back((j + 0.5) / n);
+        vy.push_back(amplitude * std::sin(4 * M_PI * x.back() + phase));
+        vy_other.push_back(amplitude * std::sin(2 * M_PI * x.back() + phase));
+        h.push_back(1.5 / n);
+      }
+    BOOST_TEST(std::fabs(analytic::kh_mode_amplitude(x, y, vy, h) - amplitude) < 1e-14, "phase " << phase);
+    BOOST_TEST(analytic::kh_mode_amplitude(x, y, vy_other, h) < 1e-15, "phase " << phase);
+    BOOST_CHECK_THROW(analytic::kh_mode_amplitude(x, y, vy, std::span<const double>(h).first(10)),
+                      std::invalid_argument);
+  }
+  // The reference: its tabulated values, and between them the geometric mean at the midpoint
+  // (linear in ln M); none outside [0, 1.5].
+  BOOST_TEST(*analytic::kh_reference_mode(0.0) == 1.0e-2, boost::test_tools::tolerance(1e-14));
+  BOOST_TEST(*analytic::kh_reference_mode(1.0) == 4.7485e-2, boost::test_tools::tolerance(1e-14));
+  BOOST_TEST(*analytic::kh_reference_mode(1.5) == 1.4795e-1, boost::test_tools::tolerance(1e-14));
+  BOOST_TEST(*analytic::kh_reference_mode(0.05) == std::sqrt(1.0e-2 * 8.9940e-3), boost::test_tools::tolerance(1e-12));
+  BOOST_TEST(!analytic::kh_reference_mode(1.6).has_value());
+  BOOST_TEST(!analytic::kh_reference_mode(-0.1).has_value());
+}
+
+BOOST_AUTO_TEST_CASE(kelvin_helmholtz_sweep_is_judged_by_its_mode_against_the_reference) {
+  const auto dir = scratch_dir("tradeoff_kh");
+  int st;
+  // The scene at n = 16 (384 particles) to t = 0.02: the mode as seeded has barely evolved.
+  const auto out = banyan_cli("tradeoff " + source_path("inputs/kelvin_helmholtz_2d.yml").string() +
+                                  " -P InitialConditions:n:16 -P TimeIntegration:time_end:0.02"
+                                  " -P Snapshots:delta_time:0.02 --vary SPH:balsara_switch=true,false"
+                                  " --threads 2 --output " +
+                                  (dir / "sweep").string(),
+                              st);
+  BOOST_TEST_REQUIRE(st == 0, out);
+  // The Pareto front is drawn in the shear flow's own error without --error.
+  BOOST_TEST(out.find("Pareto front in kh_mode_err") != std::string::npos, out);
+  const auto t = read_csv(dir / "sweep" / "tradeoff.csv");
+  BOOST_TEST_REQUIRE(t.rows.size() == 3u);
+  for (std::size_t r = 0; r < 3; ++r) {
+    BOOST_TEST(t.rows[r].at("status") == "ok");
+    // The reference falls from 0.01 to 8.99e-3 over t = 0.1 (the initial transient), 2 % by
+    // t = 0.02; the seeded mode is 0.01 to the lattice's rounding, so any run that keeps the
+    // seed's shape is within a few percent of it at t = 0.02 (5 % here), while a mode lost or
+    // doubled by the noise of a 16-particle row errs by its own size.
+    BOOST_TEST(std::fabs(t.num(r, "kh_mode") - 0.01) < 0.05 * 0.01, "row " << r << ": " << t.num(r, "kh_mode"));
+    BOOST_TEST(t.num(r, "kh_mode_err") < 0.05, "row " << r);
+    BOOST_TEST(t.rows[r].at("l1_rho") == "nan");  // no closed-form solution
+  }
+  // Of two settings at least one is on the front: the cheaper, or the better.
+  BOOST_TEST((t.rows[1].at("pareto") == "1" || t.rows[2].at("pareto") == "1"));
 }
 
 BOOST_AUTO_TEST_CASE(resolution_sweep_converges_and_compares_no_particles) {

@@ -543,3 +543,15 @@ def test_the_sedov_set_up_done_from_python_runs_as_the_generators_bit_for_bit():
     sim.run()
     # (/Parameters differ in InitialConditions:energy.)
     assert same_snapshots(d / "cli", d / "py", exclude_parameters=True) == 3
+
+
+def test_the_kelvin_helmholtz_mode_of_a_seeded_lattice_is_its_amplitude():
+    # v_y = A sin(4 pi x + phase) on a lattice: M = A exactly (the sums of sin(kx + phase) sin(kx)
+    # and ... cos(kx) over equally spaced x are N/2 cos(phase), N/2 sin(phase)); the reference
+    # curve is the one banyan tradeoff judges by (McNally et al. 2012, M(0) = 0.01).
+    x, y = np.meshgrid((np.arange(32) + 0.5) / 32, (np.arange(32) + 0.5) / 32)
+    x, y = x.ravel(), y.ravel()
+    vy = 0.01 * np.sin(4 * np.pi * x + 0.3)
+    assert abs(banyan.analytic.kh_mode(x, y, vy, np.full(x.size, 0.05)) - 0.01) < 1e-14
+    t, m = banyan.analytic.kh_reference()
+    assert len(t) == len(m) == 16 and t[0] == 0 and abs(t[-1] - 1.5) < 1e-12 and abs(m[0] - 0.01) < 1e-15

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <map>
 
+#include "app/analytic/kelvin_helmholtz.h"
 #include "engine/statistics.h"
 #include "io/snapshot.h"
 #include "sph_run.h"
@@ -17,36 +18,20 @@ using particles::Field;
 namespace {
 
 /// McNally et al. (2012) reference mode amplitude M(t) (their fig. 4: Pencil Code, 4096^2),
-/// read off the figure every 0.1 in t. The linearised equations about their initial state,
-/// integrated from the seeded v_y (jobscripts/plot_kh.py), give the same curve within 2 % up
-/// to t = 0.9 and 3 % at t = 1 (non-linear saturation sets in after that); their fastest
-/// eigenmode grows at 2.84.
-const std::map<double, double> kReference = {
-    {0.0, 1.0000e-2}, {0.1, 8.9940e-3}, {0.2, 8.1746e-3}, {0.3, 8.3042e-3},
-    {0.4, 8.3386e-3}, {0.5, 1.0501e-2}, {0.6, 1.4934e-2}, {0.7, 1.9360e-2},
-    {0.8, 2.6907e-2}, {0.9, 3.6390e-2}, {1.0, 4.7485e-2}, {1.1, 6.1456e-2},
-    {1.2, 7.9779e-2}, {1.3, 1.0010e-1}, {1.4, 1.2362e-1}, {1.5, 1.4795e-1}};
+/// every 0.1 in t (src/app/analytic/kelvin_helmholtz.h).
+const std::map<double, double> kReference = [] {
+  const auto& curve = app::analytic::kh_reference_curve();
+  return std::map<double, double>(curve.begin(), curve.end());
+}();
 
-/// The mode amplitude of McNally et al. (2012, eqs. 6-9): with d(y) = exp(-4 pi |y - 1/4|) for
-/// y < 1/2 and exp(-4 pi |(1 - y) - 1/4|) above (weights peaked on the two interfaces),
-///   s = sum v_y h^2 sin(4 pi x) d,  c = sum v_y h^2 cos(4 pi x) d,  D = sum h^2 d,
-///   M = 2 sqrt((s/D)^2 + (c/D)^2).
-/// h^2 is the particle's area up to a constant (h = eta (m/rho)^(1/2) in 2D), which cancels.
-/// The seed v_y = 0.01 sin(4 pi x) gives M = 0.01.
+/// The mode amplitude of McNally et al. (2012, eqs. 6-9) of the gas (the estimator of
+/// src/app/analytic/kelvin_helmholtz.h; the seed v_y = 0.01 sin(4 pi x) gives M = 0.01).
 double mode_amplitude(const particles::ParticleStore& gas) {
-  const double* x = gas.data<double>(Field::coordinates, 0);
-  const double* y = gas.data<double>(Field::coordinates, 1);
-  const double* vy = gas.data<double>(Field::velocities, 1);
-  const double* h = gas.data<double>(Field::smoothing_length);
-  double s = 0, c = 0, d = 0;
-  for (std::size_t i = 0; i < gas.size(); ++i) {
-    const double yy = y[i] < 0.5 ? y[i] : 1 - y[i];
-    const double w = h[i] * h[i] * std::exp(-4 * M_PI * std::fabs(yy - 0.25));
-    s += vy[i] * w * std::sin(4 * M_PI * x[i]);
-    c += vy[i] * w * std::cos(4 * M_PI * x[i]);
-    d += w;
-  }
-  return 2 * std::hypot(s / d, c / d);
+  const std::size_t n = gas.size();
+  return app::analytic::kh_mode_amplitude({gas.data<double>(Field::coordinates, 0), n},
+                                          {gas.data<double>(Field::coordinates, 1), n},
+                                          {gas.data<double>(Field::velocities, 1), n},
+                                          {gas.data<double>(Field::smoothing_length), n});
 }
 
 /// Width of the density transition, integral of 1 - (2 (rho - 3/2))^2 dy over one interface

@@ -31,6 +31,7 @@
 #include <thread>
 #include <unordered_map>
 
+#include "app/analytic/kelvin_helmholtz.h"
 #include "app/analytic/profile_errors.h"
 #include "app/commands/commands.h"
 #include "app/commands/options.h"
@@ -174,6 +175,7 @@ struct Snapshot {
   std::vector<std::uint64_t> ids;
   std::vector<Vec3> x, v, a;
   std::vector<double> rho;  ///< gas only (the first n_gas entries)
+  std::vector<double> h;    ///< gas smoothing lengths (the first n_gas entries)
   std::size_t n_gas = 0;
   bool has_acceleration = false;
 };
@@ -212,6 +214,7 @@ Snapshot read_snapshot(const fs::path& file) {
     if (species == 0) {
       s.n_gas = ids.size();
       if (g.has("Density")) s.rho = g.open_dataset("Density").read_all<double>();
+      if (g.has("SmoothingLength")) s.h = g.open_dataset("SmoothingLength").read_all<double>();
     }
   }
   s.has_acceleration = s.has_acceleration && s.a.size() == s.ids.size();
@@ -461,6 +464,7 @@ struct Row {
   Spread acc{kNaN, kNaN, kNaN};
   Drift drift;
   double l1_rho = kNaN, l1_v = kNaN;
+  double kh_mode = kNaN, kh_mode_err = kNaN;
   FinalDifference ref_diff;
   bool pareto = false;
   double us_per_update() const { return log.updates > 0 ? run.wall_s / log.updates * 1e6 : kNaN; }
@@ -490,6 +494,8 @@ constexpr Column kColumns[] = {
     {"l1_rho",
      "mean |rho - rho_exact| at time_end where the problem has a solution (sod, sedov, noh, gresho)"},
     {"l1_v", "mean |v - v_exact| (vector) at time_end, same particles"},
+    {"kh_mode", "Kelvin-Helmholtz mode amplitude M at time_end (McNally et al. 2012, eqs. 6-9; kelvin_helmholtz)"},
+    {"kh_mode_err", "|M - M_ref| / M_ref against their 4096^2 reference at time_end (t <= 1.5)"},
     {"ref_l1_rho", "sum |rho - rho_ref| / sum rho_ref at time_end over matched ParticleIDs"},
     {"ref_l1_pos", "mean |x - x_ref| at time_end over matched IDs, in units of the reference's rms radius"},
     {"pareto", "1 for the settings on the Pareto front of (the --cost column, the --error column)"},
@@ -517,13 +523,15 @@ double error_of(const Row& r, const std::string& column) {
   if (column == "energy_drift_end") return r.drift.end;
   if (column == "l1_rho") return r.l1_rho;
   if (column == "l1_v") return r.l1_v;
+  if (column == "kh_mode_err") return r.kh_mode_err;
   if (column == "ref_l1_rho") return r.ref_diff.rho;
   return r.ref_diff.pos;
 }
 
 constexpr const char* kErrorColumns[] = {"acc_err_median", "acc_err_p99",      "acc_err_max",
                                          "energy_drift",   "energy_drift_end", "l1_rho",
-                                         "l1_v",           "ref_l1_rho",       "ref_l1_pos"};
+                                         "l1_v",           "kh_mode_err",      "ref_l1_rho",
+                                         "ref_l1_pos"};
 
 void write_csv(const fs::path& file, const std::vector<Knob>& knobs, const std::vector<Row>& rows) {
   std::ostringstream os;
@@ -539,6 +547,7 @@ void write_csv(const fs::path& file, const std::vector<Knob>& knobs, const std::
        << number(r.peak_mib()) << "," << number(r.log.particle_mib) << "," << number(r.acc.median) << ","
        << number(r.acc.p99) << "," << number(r.acc.max) << "," << number(r.drift.max) << ","
        << number(r.drift.end) << "," << number(r.l1_rho) << "," << number(r.l1_v) << ","
+       << number(r.kh_mode) << "," << number(r.kh_mode_err) << ","
        << number(r.ref_diff.rho) << "," << number(r.ref_diff.pos) << "," << (r.pareto ? 1 : 0) << ","
        << csv_field(r.overrides_text) << "\n";
   }
@@ -593,7 +602,8 @@ const char* kHelp =
     "  -P S:k:v            override a scene key in every run (repeatable)\n"
     "  --threads N         worker threads of each run (default: all cores)\n"
     "  --error COLUMN      the error of the Pareto column (default: acc_err_p99 with self-gravity, else\n"
-    "                      l1_rho where the problem has a solution, else ref_l1_rho, else ref_l1_pos)\n"
+    "                      l1_rho where the problem has a solution, kh_mode_err for Kelvin-Helmholtz,\n"
+    "                      else ref_l1_rho, else ref_l1_pos)\n"
     "  --cost COLUMN       the cost of the Pareto front: wall_s (default) or cpu_s\n"
     "  Every run also gets -P Snapshots:units:internal -P Restarts:enable:false.\n"
     "  Columns of tradeoff.csv after index and the knobs:\n";
@@ -727,6 +737,8 @@ int command_tradeoff(const std::vector<std::string>& args) {
       error_column = "acc_err_p99";
     else if (base.modules.hydro && !from_file && analytic::has_analytic_solution(gen, base.dimension))
       error_column = "l1_rho";
+    else if (base.modules.hydro && !from_file && gen == "kelvin_helmholtz" && base.dimension == 2)
+      error_column = "kh_mode_err";
     else
       error_column = base.modules.hydro ? "ref_l1_rho" : "ref_l1_pos";
   }
@@ -822,6 +834,14 @@ int command_tradeoff(const std::vector<std::string>& args) {
         row.l1_rho = e->rho;
         row.l1_v = e->v;
       }
+    }
+    if (problem.generator == "kelvin_helmholtz" && last.dimension == 2 && last.n_gas > 0 &&
+        last.h.size() == last.n_gas) {
+      std::vector<double> x(last.n_gas), y(last.n_gas), vy(last.n_gas);
+      for (std::size_t i = 0; i < last.n_gas; ++i) x[i] = last.x[i][0], y[i] = last.x[i][1], vy[i] = last.v[i][1];
+      row.kh_mode = analytic::kh_mode_amplitude(x, y, vy, last.h);
+      if (auto ref_mode = analytic::kh_reference_mode(last.time))
+        row.kh_mode_err = std::fabs(row.kh_mode - *ref_mode) / *ref_mode;
     }
   };
   measure(ref, dir / "reference");

@@ -33,11 +33,11 @@ import tempfile
 import numpy as np
 
 from . import _banyan
-from ._banyan import InitialConditions, InputError, NumericalError, Scene
+from ._banyan import InitialConditions, InputError, NumericalError, Scene, analytic
 
 __version__ = _banyan.__version__
 __all__ = ["Scene", "Simulation", "InitialConditions", "InputError", "NumericalError", "FieldArray", "Snapshot",
-           "tradeoff"]
+           "tradeoff", "analytic"]
 
 
 class Units:
