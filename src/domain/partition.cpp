@@ -157,7 +157,8 @@ struct Candidate {
   PartitionReport report;
 };
 
-Candidate run_metis(const CellGraph& g, MetisGraph& m, const PartitionOptions& o, bool kway) {
+/// One METIS call: the owners it returned (checked, then repaired where it left a rank empty).
+MetisResult run_metis(const CellGraph& g, MetisGraph& m, const PartitionOptions& o, bool kway) {
   const char* fn = kway ? "METIS_PartGraphKway" : "METIS_PartGraphRecursive";
   const bool volume = o.objective == PartitionOptions::Objective::volume;
   idx_t nvtxs = static_cast<idx_t>(g.cells());
@@ -202,11 +203,24 @@ Candidate run_metis(const CellGraph& g, MetisGraph& m, const PartitionOptions& o
         std::string(fn) + " reported " + (volume ? "a communication volume" : "an edge cut") + " of " +
         std::to_string(objval) + ", the owners it returned give " + std::to_string(recomputed));
   const int moved = repair_empty_ranks(g, c.owner, o.nparts);
+  return MetisResult{std::move(c.owner), static_cast<std::int64_t>(objval), moved};
+}
+
+/// The report of one METIS call's owners (a function of the graph, the options and the result
+/// alone: any rank that holds them computes the same).
+Candidate candidate_of(const CellGraph& g, const MetisGraph& m, const PartitionOptions& o, bool kway,
+                       MetisResult result) {
+  if (result.owner.size() != g.cells())
+    throw PartitionError("a METIS result holds " + std::to_string(result.owner.size()) + " owners for " +
+                         std::to_string(g.cells()) + " top cells");
+  const bool volume = o.objective == PartitionOptions::Objective::volume;
+  Candidate c;
+  c.owner = std::move(result.owner);
   c.report = evaluate(g, c.owner, o.nparts);
   c.report.method = kway ? "kway" : "recursive";
   c.report.objective = volume ? "volume" : "cut";
-  c.report.metis_objval = objval;
-  c.report.moved_cells = moved;
+  c.report.metis_objval = result.objval;
+  c.report.moved_cells = result.moved_cells;
   c.report.vertex_weight_scale = m.vertex_scale;
   c.report.edge_weight_scale = m.edge_scale;
   c.report.edge_cut = static_cast<std::int64_t>(std::llround(cut_of(g, c.owner, m.adjwgt)));
@@ -385,7 +399,7 @@ CellGraph graph_of(const space::Space& space, EdgeWeighting edges, double search
   return g;
 }
 
-Partition partition(const CellGraph& g, const PartitionOptions& o) {
+Partition partition(const CellGraph& g, const PartitionOptions& o, const MetisRunner& runner) {
   const std::size_t non_empty = g.non_empty_cells();
   if (o.nparts < 1) throw InputError("cannot partition over " + std::to_string(o.nparts) + " ranks");
   if (std::size_t(o.nparts) > non_empty)
@@ -410,12 +424,36 @@ Partition partition(const CellGraph& g, const PartitionOptions& o) {
   if (o.method == PartitionMethod::recursive && !cut)
     throw std::invalid_argument("METIS_PartGraphRecursive minimises the edge cut only, not the volume");
   std::vector<Candidate> tried;
-  if (o.method != PartitionMethod::recursive) tried.push_back(run_metis(g, m, o, true));
+  // METIS calls as (k-way?, seed), made by `runner` (one after the other here by default).
+  auto run_calls = [&](const std::vector<std::pair<bool, int>>& calls) {
+    const auto call = [&](std::size_t i) {
+      PartitionOptions oi = o;
+      oi.seed = calls.at(i).second;
+      return run_metis(g, m, oi, calls.at(i).first);
+    };
+    std::vector<MetisResult> results;
+    if (runner) {
+      results = runner(calls.size(), call);
+    } else {
+      for (std::size_t i = 0; i < calls.size(); ++i) results.push_back(call(i));
+    }
+    if (results.size() != calls.size())
+      throw PartitionError("the METIS runner returned " + std::to_string(results.size()) + " results for " +
+                           std::to_string(calls.size()) + " calls");
+    for (std::size_t i = 0; i < calls.size(); ++i) {
+      PartitionOptions oi = o;
+      oi.seed = calls[i].second;
+      tried.push_back(candidate_of(g, m, oi, calls[i].first, std::move(results[i])));
+    }
+  };
+  std::vector<std::pair<bool, int>> first;
+  if (o.method != PartitionMethod::recursive) first.emplace_back(true, o.seed);
   // Recursive bisection is tried for few ranks because it often cuts less there (clustered
   // 24^3 box, 4 ranks: 1.3e6 against k-way's 5.5e6, tests/domain).
   if (o.method == PartitionMethod::recursive ||
       (o.method == PartitionMethod::automatic && o.nparts <= 8 && cut))
-    tried.push_back(run_metis(g, m, o, false));
+    first.emplace_back(false, o.seed);
+  run_calls(first);
   const auto balanced = [](const Candidate& c) {
     return c.report.metis_imbalance <= c.report.balance_target;
   };
@@ -424,9 +462,7 @@ Partition partition(const CellGraph& g, const PartitionOptions& o) {
   // seeds, fixed, so the result stays deterministic.
   if (o.method == PartitionMethod::automatic && std::none_of(tried.begin(), tried.end(), balanced))
     for (int extra = 1; extra <= 3; ++extra) {
-      PartitionOptions again = o;
-      again.seed = o.seed + extra;
-      tried.push_back(run_metis(g, m, again, true));
+      run_calls({{true, o.seed + extra}});
       if (balanced(tried.back())) break;
     }
   // The smaller cut among the balanced ones; if none is, the better balanced.

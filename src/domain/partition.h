@@ -12,6 +12,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -157,6 +158,16 @@ struct Partition {
   PartitionReport report;
 };
 
+/// What one METIS call of partition() gave: the owners (after giving a rank it left empty a
+/// cell), METIS's objective value, and how many cells were moved so.
+struct MetisResult {
+  std::vector<std::int32_t> owner;
+  std::int64_t objval = 0;
+  int moved_cells = 0;
+};
+using MetisRunner =
+    std::function<std::vector<MetisResult>(std::size_t calls, const std::function<MetisResult(std::size_t)>& call)>;
+
 /// Partitions the cells over `options.nparts` ranks: METIS_PartGraphKway, or for nparts <= 8
 /// (automatic) both it and METIS_PartGraphRecursive, keeping the smaller edge cut among the
 /// results balanced to PartitionReport::balance_target (the smaller imbalance if neither is);
@@ -168,7 +179,13 @@ struct Partition {
 /// nparts = 1 makes no METIS call: every cell on rank 0, cut 0. Throws InputError when nparts
 /// < 1 or exceeds the cells holding particles (naming both counts), PartitionError with the
 /// METIS return code when METIS fails. Deterministic: the same graph gives the same owners.
-Partition partition(const CellGraph& graph, const PartitionOptions& options);
+///
+/// `runner` makes the METIS calls (default: one after the other here): given their number and
+/// a function that makes call i (which throws PartitionError when METIS fails), it returns their
+/// results in order. The results, and the choice among them, do not depend on where each call
+/// ran, so a caller with several ranks can make the calls on different ranks at once
+/// (Engine::partition_top_cells: k-way on one, recursive bisection on another).
+Partition partition(const CellGraph& graph, const PartitionOptions& options, const MetisRunner& runner = {});
 
 /// The report of any owner assignment (e.g. a slab split to compare METIS against, or a
 /// partition from an earlier step under new weights). metis_objval, edge_cut and comm_volume

@@ -116,8 +116,9 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
   // particles alone, one rank of a Sedov blast had 1.7x the other's force work (the hot
   // centre's many small steps); with the work alone, one rank held the centre's 7 % of the
   // particles and idled through the steps that update every particle. Before the first step
-  // every particle is on the same bin and the two are one. Edges: the pair stencil. Rank 0
-  // partitions and broadcasts (there is no ParMETIS in Debian; SWIFT does the same without it).
+  // every particle is on the same bin and the two are one. Edges: the pair stencil. There is no
+  // ParMETIS in Debian: the whole top-level graph is partitioned with METIS, as SWIFT does
+  // without ParMETIS, its METIS calls spread over the ranks (below).
   const auto tg = domain::top_grid_of(space_.settings(), grid);
   // fn(species, top cell, time bin) for every particle this rank owns (the proxies are
   // counted by their owners).
@@ -159,10 +160,36 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
     cost = top_cost_;
     MPI_Allreduce(MPI_IN_PLACE, cost.data(), int(cost.size()), MPI_DOUBLE, MPI_SUM, comm_);
   }
+  // Every rank partitions the same graph, so that the METIS calls can run on different ranks
+  // at once (below); the weights as rank 0 has them, in case a reduction rounded differently
+  // elsewhere.
+  if (!work.empty()) MPI_Bcast(work.data(), int(work.size()), MPI_DOUBLE, 0, comm_);
+  if (!cost.empty()) MPI_Bcast(cost.data(), int(cost.size()), MPI_DOUBLE, 0, comm_);
+  // The METIS calls of domain::partition (k-way and recursive bisection for few ranks), call i
+  // on rank i mod ranks, each result then broadcast from its rank: the same owners and the same
+  // choice as one rank making every call, in the time of one call. A call that fails fails on
+  // every rank, with its message (mpi::agreed).
+  const domain::MetisRunner metis_on_ranks = [&](std::size_t calls,
+                                                 const std::function<domain::MetisResult(std::size_t)>& call) {
+    std::vector<domain::MetisResult> results(calls);
+    mpi::agreed(comm_, [&] {
+      for (std::size_t i = std::size_t(rank_); i < calls; i += std::size_t(ranks_)) results[i] = call(i);
+    });
+    for (std::size_t i = 0; i < calls; ++i) {
+      const int from = int(i % std::size_t(ranks_));
+      auto& r = results[i];
+      r.owner.resize(grid.cells());
+      std::int64_t tail[2] = {r.objval, r.moved_cells};
+      MPI_Bcast(r.owner.data(), int(r.owner.size()), MPI_INT32_T, from, comm_);
+      MPI_Bcast(tail, 2, MPI_INT64_T, from, comm_);
+      r.objval = tail[0], r.moved_cells = int(tail[1]);
+    }
+    return results;
+  };
   std::vector<std::int32_t> owner(grid.cells(), 0);
   std::string error, report;
   domain::PartitionReport part_report;
-  if (rank_ == 0) {
+  {
     try {
       auto graph = domain::grid_graph(grid.dims, space_.settings().dimension, space_.settings().periodic,
                                       std::span(all).first(grid.cells()), std::span(all).subspan(grid.cells()));
@@ -204,7 +231,7 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
       if (!inherited) {
         domain::PartitionOptions options;
         options.nparts = ranks_;
-        auto part = domain::partition(graph, options);
+        auto part = domain::partition(graph, options, metis_on_ranks);
         owner = part.owner;
         part_report = part.report;
       }

@@ -321,6 +321,48 @@ BOOST_AUTO_TEST_CASE(automatic_method_tries_recursive_bisection_for_few_ranks) {
   BOOST_TEST(partition(g, {.nparts = 9}).report.method == "kway");
 }
 
+BOOST_AUTO_TEST_CASE(a_runner_that_makes_the_metis_calls_elsewhere_gives_the_same_partition) {
+  // The engine makes partition()'s METIS calls on different ranks at once: a runner given the
+  // calls. Here one that makes them in reverse order and counts them; the owners and the report
+  // must be those of the calls made here in order, whatever order they ran in.
+  const auto g = clustered_grid(24);
+  for (int n : {2, 4, 9}) {
+    std::size_t made = 0, batches = 0;
+    const MetisRunner reverse = [&](std::size_t calls, const std::function<MetisResult(std::size_t)>& call) {
+      std::vector<MetisResult> out(calls);
+      for (std::size_t i = calls; i-- > 0;) out[i] = call(i);
+      made += calls, ++batches;
+      return out;
+    };
+    const auto here = partition(g, {.nparts = n});
+    const auto there = partition(g, {.nparts = n}, reverse);
+    BOOST_TEST(there.owner == here.owner, n << " ranks");
+    BOOST_TEST(there.report.method == here.report.method);
+    BOOST_TEST(there.report.edge_cut == here.report.edge_cut);
+    BOOST_TEST(there.report.metis_objval == here.report.metis_objval);
+    BOOST_TEST(there.report.metis_calls == here.report.metis_calls);
+    // Up to 8 ranks k-way and recursive bisection in one batch (balanced here: no extra seeds).
+    BOOST_TEST(made == std::size_t(here.report.metis_calls));
+    BOOST_TEST(batches == 1u);
+    BOOST_TEST(made == (n <= 8 ? 2u : 1u));
+  }
+  // A runner that loses a result is refused, not read past its end.
+  const MetisRunner lossy = [](std::size_t calls, const std::function<MetisResult(std::size_t)>& call) {
+    std::vector<MetisResult> out;
+    for (std::size_t i = 0; i + 1 < calls; ++i) out.push_back(call(i));
+    return out;
+  };
+  BOOST_CHECK_THROW(partition(g, {.nparts = 2}, lossy), PartitionError);
+  // A failing call's PartitionError reaches the caller through the runner.
+  const MetisRunner pass = [](std::size_t calls, const std::function<MetisResult(std::size_t)>& call) {
+    std::vector<MetisResult> out;
+    for (std::size_t i = 0; i < calls; ++i) out.push_back(call(i));
+    return out;
+  };
+  BOOST_CHECK_THROW(partition(g, {.nparts = 4, .method = PartitionMethod::kway, .ufactor = -5}, pass),
+                    PartitionError);
+}
+
 BOOST_AUTO_TEST_CASE(real_valued_weights_are_scaled_into_metis_range) {
   // Measured costs in seconds (tiny, not integers) and huge edge products: scaled, same owners
   // as the weights times a constant.
