@@ -59,13 +59,9 @@ struct GravityTree::Scratch : Interactions {
   std::vector<Ref> stack, frontier;
   std::vector<std::int32_t> groups, group_stack;
   /// P2P sources: buffer ranges and, periodic runs, their image shift.
-  struct Range {
-    std::uint32_t first, count;
-    std::array<double, 3> shift;
-  };
-  std::vector<Range> p2p;
+  std::vector<SourceRange> p2p;
   /// Periodic runs: sub-tree leaves summed with the nearest image of every pair.
-  std::vector<Range> wrapped;
+  std::vector<SourceRange> wrapped;
   /// Offload:mode: the groups of the leaf gathered into one launch.
   OffloadBatch batch;
 };
@@ -504,29 +500,11 @@ void GravityTree::walk_leaf(const space::Space& space, CellIndex leaf, particles
         for (int k = nd.child_count; k-- > 0;) s.stack.push_back({r.cell, nd.child_first + k});
       }
     }
-    // Gather the P2P sources into one contiguous run (at their images).
+    // The P2P sources: those runs of the buffer, at their images (read in place).
     std::size_t ns = 0;
     for (const auto& rg : s.p2p) ns += rg.count;
-    s.sx.resize(ns), s.sy.resize(ns), s.sz.resize(ns), s.sm.resize(ns);
-    if (adaptive) s.sh.resize(ns);
-    std::size_t j = 0;
-    for (const auto& rg : s.p2p) {
-      const std::uint32_t f = rg.first, n = rg.count;
-      if (rg.shift[0] == 0 && rg.shift[1] == 0 && rg.shift[2] == 0) {
-        std::copy_n(x_.data() + f, n, s.sx.data() + j);
-        std::copy_n(y_.data() + f, n, s.sy.data() + j);
-        std::copy_n(z_.data() + f, n, s.sz.data() + j);
-      } else {
-        for (std::uint32_t q = 0; q < n; ++q)
-          s.sx[j + q] = x_[f + q] + rg.shift[0], s.sy[j + q] = y_[f + q] + rg.shift[1],
-                  s.sz[j + q] = z_[f + q] + rg.shift[2];
-      }
-      std::copy_n(m_.data() + f, n, s.sm.data() + j);
-      if (adaptive) std::copy_n(softening_.data() + f, n, s.sh.data() + j);
-      j += n;
-    }
     const double inv_2rs = periodic ? 0.5 / settings_.r_s() : 0.0;
-    const Sources src{s.sx.data(), s.sy.data(), s.sz.data(), s.sm.data(), ns, adaptive ? s.sh.data() : nullptr};
+    const Sources src{x_.data(), y_.data(), z_.data(), m_.data(), ns, adaptive ? softening_.data() : nullptr, s.p2p};
     const std::uint64_t nt = s.slot.size();
     if (batched) {
       s.batch.add_group(s, src, settings_.order);

@@ -19,6 +19,42 @@ namespace {
 /// 1/|h| (0 for 0): the kernel formulas' h_inv of a signed adaptive length.
 inline double length_inv(double h) { return h == 0 ? 0.0 : 1 / std::fabs(h); }
 
+/// f(k, x, y, z, m, h) for the k-th source of `src` in order (h 0 without adaptive softening):
+/// the first n entries, or the entries of its ranges, each at its image (position + shift,
+/// added only where the shift is not zero: the same bits as a copy).
+template <class F>
+void each_source(const Sources& src, F&& f) {
+  if (src.ranges.empty()) {
+    for (std::size_t k = 0; k < src.n; ++k) f(k, src.x[k], src.y[k], src.z[k], src.m[k], src.h ? src.h[k] : 0.0);
+    return;
+  }
+  std::size_t k = 0;
+  for (const SourceRange& r : src.ranges) {
+    const bool shifted = r.shift[0] != 0 || r.shift[1] != 0 || r.shift[2] != 0;
+    for (std::uint32_t q = 0; q < r.count; ++q, ++k) {
+      const std::size_t i = std::size_t(r.first) + q;
+      const double h = src.h ? src.h[i] : 0.0;
+      if (shifted)
+        f(k, src.x[i] + r.shift[0], src.y[i] + r.shift[1], src.z[i] + r.shift[2], src.m[i], h);
+      else
+        f(k, src.x[i], src.y[i], src.z[i], src.m[i], h);
+    }
+  }
+}
+
+/// The sources as the first n entries of arrays: `src` itself, or its ranges gathered into
+/// b's source arrays (the scalar loops index them so).
+Sources contiguous(Interactions& b, const Sources& src) {
+  if (src.ranges.empty()) return src;
+  b.sx.resize(src.n), b.sy.resize(src.n), b.sz.resize(src.n), b.sm.resize(src.n);
+  if (src.h) b.sh.resize(src.n);
+  each_source(src, [&](std::size_t k, double x, double y, double z, double m, double h) {
+    b.sx[k] = x, b.sy[k] = y, b.sz[k] = z, b.sm[k] = m;
+    if (src.h) b.sh[k] = h;
+  });
+  return Sources{b.sx.data(), b.sy.data(), b.sz.data(), b.sm.data(), src.n, src.h ? b.sh.data() : nullptr};
+}
+
 /// Potential of a unit mass at its own position with kernel length h (the P2P self term).
 template <class Kernel>
 double self_potential(double h) {
@@ -164,11 +200,10 @@ void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src,
   double L = 1, M = 1, group_extent = 0;
   if constexpr (scaled) {
     double extent = 0, m_max = 0;
-    for (std::size_t k = 0; k < src.n; ++k) {
-      extent =
-          std::max({extent, std::fabs(src.x[k] - ox), std::fabs(src.y[k] - oy), std::fabs(src.z[k] - oz)});
-      m_max = std::max(m_max, std::fabs(src.m[k]));
-    }
+    each_source(src, [&](std::size_t, double x, double y, double z, double m, double) {
+      extent = std::max({extent, std::fabs(x - ox), std::fabs(y - oy), std::fabs(z - oz)});
+      m_max = std::max(m_max, std::fabs(m));
+    });
     for (std::size_t k = 0; k < nt; ++k)
       extent = std::max({extent, std::fabs(b.tx[k] - ox), std::fabs(b.ty[k] - oy), std::fabs(b.tz[k] - oz)});
     if (extent > 0) L = extent;
@@ -184,16 +219,25 @@ void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src,
   };
   fill(p.tx, nt_pad, b.tx.data(), nt, ox, L_inv), fill(p.ty, nt_pad, b.ty.data(), nt, oy, L_inv);
   fill(p.tz, nt_pad, b.tz.data(), nt, oz, L_inv);
-  fill(p.sx, ns_pad, src.x, src.n, ox, L_inv), fill(p.sy, ns_pad, src.y, src.n, oy, L_inv);
-  fill(p.sz, ns_pad, src.z, src.n, oz, L_inv), fill(p.sm, ns_pad, src.m, src.n, 0.0, 1 / M);
+  // The sources straight from where they are (SourceRange runs of the tree's buffer), the
+  // values fill() would give a gathered copy of them.
+  const double M_inv = 1 / M;
+  for (auto* v : {&p.sx, &p.sy, &p.sz, &p.sm}) v->resize(ns_pad);
+  if (src.h) p.sh.resize(ns_pad), p.sh_inv.resize(ns_pad);
+  each_source(src, [&](std::size_t k, double x, double y, double z, double m, double h) {
+    p.sx[k] = static_cast<T>((x - ox) * L_inv), p.sy[k] = static_cast<T>((y - oy) * L_inv);
+    p.sz[k] = static_cast<T>((z - oz) * L_inv), p.sm[k] = static_cast<T>((m - 0.0) * M_inv);
+    if (src.h) p.sh[k] = static_cast<T>((h - 0.0) * L_inv), p.sh_inv[k] = static_cast<T>(length_inv(h) * L);
+  });
+  for (auto* v : {&p.sx, &p.sy, &p.sz, &p.sm}) std::fill(v->begin() + std::ptrdiff_t(src.n), v->end(), T(0));
+  if (src.h)
+    for (auto* v : {&p.sh, &p.sh_inv}) std::fill(v->begin() + std::ptrdiff_t(src.n), v->end(), T(0));
   for (auto* v : {&p.ax, &p.ay, &p.az, &p.pot}) v->assign(nt_pad, T(0));
   simd::P2PBatch<T> batch{p.tx.data(), p.ty.data(), p.tz.data(), nt, p.sx.data(), p.sy.data(),
                           p.sz.data(), p.sm.data(), ns_pad, kind, len.h * L_inv, len.h_inv * L,
                           inv_2rs * L, p.ax.data(), p.ay.data(), p.az.data(), p.pot.data()};
   if (src.h) {  // adaptive softening: the signed lengths in the same scale (padding: length 0)
-    fill(p.th, nt_pad, b.th.data(), nt, 0.0, L_inv), fill(p.sh, ns_pad, src.h, src.n, 0.0, L_inv);
-    p.sh_inv.assign(ns_pad, T(0));
-    for (std::size_t k = 0; k < src.n; ++k) p.sh_inv[k] = static_cast<T>(length_inv(src.h[k]) * L);
+    fill(p.th, nt_pad, b.th.data(), nt, 0.0, L_inv);
     batch.th = p.th.data(), batch.sh = p.sh.data(), batch.sh_inv = p.sh_inv.data();
   }
   simd::gravity_p2p(batch);
@@ -246,7 +290,7 @@ void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src,
 
 void run_interactions(Interactions& b, const Sources& src, const GravitySettings& set, int order,
                       SofteningLength len, double phi_self, double inv_2rs) {
-  if (!simd::enabled()) return apply_for(set.softening, order)(b, src, len, phi_self, inv_2rs);
+  if (!simd::enabled()) return apply_for(set.softening, order)(b, contiguous(b, src), len, phi_self, inv_2rs);
   if (set.mixed_precision)
     apply_simd<float>(b, b.packed_float, src, set.softening, order, len, phi_self, inv_2rs);
   else
@@ -289,8 +333,9 @@ void OffloadBatch::add_group(const Interactions& b, const Sources& src, int orde
   tz.insert(tz.end(), b.tz.begin(), b.tz.end()), tm.insert(tm.end(), b.tm.begin(), b.tm.end());
   source_first.push_back(static_cast<std::uint32_t>(sx.size()));
   source_count.push_back(static_cast<std::uint32_t>(src.n));
-  sx.insert(sx.end(), src.x, src.x + src.n), sy.insert(sy.end(), src.y, src.y + src.n);
-  sz.insert(sz.end(), src.z, src.z + src.n), sm.insert(sm.end(), src.m, src.m + src.n);
+  each_source(src, [&](std::size_t, double x, double y, double z, double m, double) {
+    sx.push_back(x), sy.push_back(y), sz.push_back(z), sm.push_back(m);
+  });
   const auto record = std::size_t(offload::m2p_record_size(order));
   multipole_first.push_back(static_cast<std::uint32_t>(multipoles.size() / record));
   multipole_count.push_back(static_cast<std::uint32_t>(b.shared.size() + b.own.size()));

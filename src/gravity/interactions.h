@@ -5,6 +5,7 @@
 
 #include <array>
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "base/aligned.h"
@@ -49,12 +50,24 @@ struct Interactions {
   }
 };
 
-/// Sources of the P2P loop: n particles at (x, y, z) with masses m; adaptive softening: their
-/// signed kernel lengths h (null: every pair softened by the fixed length).
+/// A run of P2P sources in the arrays of Sources: entries first .. first + count - 1, each at
+/// its position plus `shift` (a periodic image; zero otherwise).
+struct SourceRange {
+  std::uint32_t first, count;
+  std::array<double, 3> shift;
+};
+
+/// Sources of the P2P loop: particles at (x, y, z) with masses m; adaptive softening: their
+/// signed kernel lengths h (null: every pair softened by the fixed length). Without `ranges`,
+/// the first n entries of the arrays; with them, those runs of the arrays (n entries in all),
+/// in order: the tree's walk hands its accepted sub-tree leaves so, and the SIMD back end
+/// reads them in place into its packed copies (a gathered double copy of every source was a
+/// thread's largest buffer); the scalar loops and the offload batches gather them first.
 struct Sources {
   const double *x, *y, *z, *m;
   std::size_t n;
   const double* h = nullptr;
+  std::span<const SourceRange> ranges = {};
 };
 
 /// The interaction loops of one group on the back end the run chose (Scheduler:simd, precision):
