@@ -15,8 +15,8 @@
 //
 // Storage. build() gathers positions, masses, activity and the previous |a| of every particle
 // (both species, gas first) into one structure-of-arrays buffer, in tree order: every cell's and
-// every sub-node's particles are one contiguous range of it. P2P sources are then contiguous
-// arrays (what the SIMD back end loads), and the walk reads nothing of the particle stores.
+// every sub-node's particles are one contiguous range of it. P2P sources are then a few runs of
+// it (gravity::SourceRange), read in place, and the walk reads nothing of the particle stores.
 //
 // Walk (Barnes & Hut 1986, Nature 324, 446, with Barnes' 1990 grouping, J. Comput. Phys. 87, 161:
 // one walk for a group of targets). For an active space leaf L a first walk over the space cells
@@ -26,7 +26,7 @@
 // of g's active particles and collects the sub-tree leaves that are not accepted for P2P.
 // Acceptance for L implies acceptance for g (g's box lies in L's; the a_min of g is >= that of L),
 // so sharing the first list loses nothing. The lists are then applied in two tight loops over the
-// group's active particles (P2P over the gathered sources, M2P over the accepted multipoles).
+// group's active particles (P2P over the sources' runs, M2P over the accepted multipoles).
 //
 // Opening criteria, for a cell C (centre of mass z, particles within r_max of z, particle bounding
 // box B) and a target box T, d = distance from z to the nearest point of T:

@@ -1,6 +1,6 @@
 // The interaction loops of one target group of the gravity walk (gravity_tree.cpp): P2P with the
-// gathered sources, then M2P with the accepted multipoles, on the scalar reference or the SIMD
-// back end (simd/kernels.h). The formulas are gravity/p2p.h's and multipole.h's.
+// sources (runs of the tree's buffer), then M2P with the accepted multipoles, on the scalar
+// reference or the SIMD back end (simd/kernels.h). The formulas are gravity/p2p.h's and multipole.h's.
 #pragma once
 
 #include <array>
@@ -22,7 +22,7 @@ struct Interactions {
   std::vector<std::uint32_t> slot;  ///< buffer index of each target
   AlignedVector<double> tx, ty, tz, tm, ax, ay, az, pot;
   AlignedVector<double> th;  ///< adaptive softening: the targets' signed kernel lengths
-  // P2P sources, gathered contiguously (tree) or the whole buffer (direct).
+  // P2P sources gathered contiguously, where the scalar loops need them so (Sources::ranges).
   AlignedVector<double> sx, sy, sz, sm, sh;
   // M2P: multipoles accepted for the whole leaf, and for this group (packed for the run's
   // order, gravity::PackedMultipole).
