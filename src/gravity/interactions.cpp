@@ -150,29 +150,39 @@ void m2p_float(Interactions& b, const Interactions::Packed<float>& p, int order,
   if (!(Lm > 0)) Lm = 1;
   const double Lm_inv = 1 / Lm, M_inv = 1 / M, ratio = L * Lm_inv;
   const std::size_t n_moments = std::size_t(moment_count(order)), stride = 4 + n_moments;
-  b.compact_moments.resize(nm * stride);
-  for (std::size_t k = 0; k < nm; ++k) {
-    const double* from = b.all[k];
-    const double *com = from + PackedMultipole::com, *traceless = from + PackedMultipole::traceless;
-    float* to = b.compact_moments.data() + k * stride;
-    to[0] = float(from[PackedMultipole::mass] * M_inv);
-    const std::array<double, 3> shift = b.all_shift.empty() ? std::array<double, 3>{0, 0, 0} : b.all_shift[k];
-    to[1] = float((com[0] + shift[0] - ox) * Lm_inv);
-    to[2] = float((com[1] + shift[1] - oy) * Lm_inv);
-    to[3] = float((com[2] + shift[2] - oz) * Lm_inv);
-    double f = M_inv;  // 1 / (M_m L_m^rank)
-    for (int rank = 0; rank <= order; ++rank, f *= Lm_inv)
-      for (int c = moment_count(rank - 1); c < moment_count(rank); ++c) to[4 + c] = float(traceless[c] * f);
-  }
   // The targets in units of L_m: the P2P's (units of L) times L / L_m.
   thread_local AlignedVector<float> qx, qy, qz;
   qx.resize(nt_pad), qy.resize(nt_pad), qz.resize(nt_pad);
   for (std::size_t t = 0; t < nt_pad; ++t)
     qx[t] = float(double(p.tx[t]) * ratio), qy[t] = float(double(p.ty[t]) * ratio), qz[t] = float(double(p.tz[t]) * ratio);
   for (auto* v : {&b.m2p_ax, &b.m2p_ay, &b.m2p_az, &b.m2p_pot}) v->assign(nt_pad, 0.0f);
-  simd::gravity_m2p(simd::M2PCompactBatch{qx.data(), qy.data(), qz.data(), nt, b.compact_moments.data(), nm, stride,
-                                          order, b.m2p_ax.data(), b.m2p_ay.data(), b.m2p_az.data(),
-                                          b.m2p_pot.data()});
+  // The multipoles copied and applied a block at a time: the kernel takes each target's sums
+  // from the accumulators and puts them back, multipole after multipole, so the blocks give
+  // the same bits as one pass, and the copy stays a block's size (a group of the Plummer
+  // sphere's centre accepts thousands: a whole copy was one of the largest buffers a worker
+  // kept).
+  constexpr std::size_t kBlock = 512;
+  b.compact_moments.resize(std::min(nm, kBlock) * stride);
+  for (std::size_t first = 0; first < nm; first += kBlock) {
+    const std::size_t count = std::min(kBlock, nm - first);
+    for (std::size_t j = 0; j < count; ++j) {
+      const std::size_t k = first + j;
+      const double* from = b.all[k];
+      const double *com = from + PackedMultipole::com, *traceless = from + PackedMultipole::traceless;
+      float* to = b.compact_moments.data() + j * stride;
+      to[0] = float(from[PackedMultipole::mass] * M_inv);
+      const std::array<double, 3> shift = b.all_shift.empty() ? std::array<double, 3>{0, 0, 0} : b.all_shift[k];
+      to[1] = float((com[0] + shift[0] - ox) * Lm_inv);
+      to[2] = float((com[1] + shift[1] - oy) * Lm_inv);
+      to[3] = float((com[2] + shift[2] - oz) * Lm_inv);
+      double f = M_inv;  // 1 / (M_m L_m^rank)
+      for (int rank = 0; rank <= order; ++rank, f *= Lm_inv)
+        for (int c = moment_count(rank - 1); c < moment_count(rank); ++c) to[4 + c] = float(traceless[c] * f);
+    }
+    simd::gravity_m2p(simd::M2PCompactBatch{qx.data(), qy.data(), qz.data(), nt, b.compact_moments.data(), count,
+                                            stride, order, b.m2p_ax.data(), b.m2p_ay.data(), b.m2p_az.data(),
+                                            b.m2p_pot.data()});
+  }
   const double a_scale = M * Lm_inv * Lm_inv, p_scale = M * Lm_inv;
   for (std::size_t t = 0; t < nt; ++t) {
     b.ax[t] += a_scale * double(b.m2p_ax[t]), b.ay[t] += a_scale * double(b.m2p_ay[t]);
