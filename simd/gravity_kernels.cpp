@@ -30,7 +30,11 @@ HWY_FLATTEN void p2p_loop(const P2PBatch<T>& b) {
   const auto inv_2rs = hn::Set(d, static_cast<T>(b.inv_2rs));
   for (std::size_t t = 0; t < b.n_targets; ++t) {
     const auto xi = hn::Set(d, b.tx[t]), yi = hn::Set(d, b.ty[t]), zi = hn::Set(d, b.tz[t]);
-    auto ax = hn::Zero(d), ay = hn::Zero(d), az = hn::Zero(d), pot = hn::Zero(d);
+    T* carry = b.carry ? b.carry + t * 4 * padding() : nullptr;
+    const bool resume = carry && !b.first_block;
+    auto ax = resume ? hn::LoadU(d, carry) : hn::Zero(d), ay = resume ? hn::LoadU(d, carry + padding()) : hn::Zero(d),
+         az = resume ? hn::LoadU(d, carry + 2 * padding()) : hn::Zero(d),
+         pot = resume ? hn::LoadU(d, carry + 3 * padding()) : hn::Zero(d);
     // pair(dx, dy, dz, m_j, j) for every source vector j.
     auto sources = [&](auto&& pair) {
       for (std::size_t j = 0; j < b.n_sources; j += N) {
@@ -60,6 +64,11 @@ HWY_FLATTEN void p2p_loop(const P2PBatch<T>& b) {
         sources([&](auto dx, auto dy, auto dz, auto m, std::size_t) {
           gravity::p2p<O, Kernel>(dx, dy, dz, m, h_t, h_t_inv, ax, ay, az, pot);
         });
+    }
+    if (carry && !b.last_block) {
+      hn::StoreU(ax, d, carry), hn::StoreU(ay, d, carry + padding()), hn::StoreU(az, d, carry + 2 * padding());
+      hn::StoreU(pot, d, carry + 3 * padding());
+      continue;
     }
     b.ax[t] += hn::GetLane(hn::SumOfLanes(d, ax));
     b.ay[t] += hn::GetLane(hn::SumOfLanes(d, ay));

@@ -61,6 +61,14 @@ struct P2PBatch {
   /// sources. A target with th <= 0 takes p2p() at -th with every source.
   const T* th = nullptr;
   const T *sh = nullptr, *sh_inv = nullptr;
+  /// The sources in blocks, one call each (the caller's packed copy stays a block's size):
+  /// `carry` holds each target's vector sums between the calls (4 * padding() values a target,
+  /// aligned as the buffers are). The first block starts them at zero, each call leaves them
+  /// there, and the last adds their lane sums to ax .. as a single call does: the same
+  /// operations in the same order as one call over every source, when each block but the last
+  /// holds a multiple of padding() sources. Null: one call, every source.
+  T* carry = nullptr;
+  bool first_block = true, last_block = true;
 };
 void gravity_p2p(const P2PBatch<double>& b);
 void gravity_p2p(const P2PBatch<float>& b);

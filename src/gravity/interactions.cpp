@@ -42,6 +42,35 @@ void each_source(const Sources& src, F&& f) {
   }
 }
 
+/// each_source for the sources first .. last - 1 only (whole runs before them skipped).
+template <class F>
+void each_source(const Sources& src, std::size_t first, std::size_t last, F&& f) {
+  if (src.ranges.empty()) {
+    for (std::size_t k = first; k < last; ++k) f(k, src.x[k], src.y[k], src.z[k], src.m[k], src.h ? src.h[k] : 0.0);
+    return;
+  }
+  std::size_t k = 0;
+  for (const SourceRange& r : src.ranges) {
+    if (k >= last) return;
+    if (k + r.count <= first) {
+      k += r.count;
+      continue;
+    }
+    const bool shifted = r.shift[0] != 0 || r.shift[1] != 0 || r.shift[2] != 0;
+    const std::uint32_t q0 = k < first ? std::uint32_t(first - k) : 0;
+    const std::uint32_t q1 = std::uint32_t(std::min<std::size_t>(r.count, last - k));
+    for (std::uint32_t q = q0; q < q1; ++q) {
+      const std::size_t i = std::size_t(r.first) + q;
+      const double h = src.h ? src.h[i] : 0.0;
+      if (shifted)
+        f(k + q, src.x[i] + r.shift[0], src.y[i] + r.shift[1], src.z[i] + r.shift[2], src.m[i], h);
+      else
+        f(k + q, src.x[i], src.y[i], src.z[i], src.m[i], h);
+    }
+    k += r.count;
+  }
+}
+
 /// The sources as the first n entries of arrays: `src` itself, or its ranges gathered into
 /// b's source arrays (the scalar loops index them so).
 Sources contiguous(Interactions& b, const Sources& src) {
@@ -204,7 +233,7 @@ void m2p_float(Interactions& b, const Interactions::Packed<float>& p, int order,
 template <class T>
 void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src, SofteningKind kind,
                 int order, SofteningLength len, double phi_self, double inv_2rs) {
-  const std::size_t nt = b.tx.size(), nt_pad = padded(nt), ns_pad = padded(src.n);
+  const std::size_t nt = b.tx.size(), nt_pad = padded(nt);
   constexpr bool scaled = std::is_same_v<T, float>;
   const double ox = scaled ? b.tx[0] : 0.0, oy = scaled ? b.ty[0] : 0.0, oz = scaled ? b.tz[0] : 0.0;
   double L = 1, M = 1, group_extent = 0;
@@ -229,28 +258,46 @@ void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src,
   };
   fill(p.tx, nt_pad, b.tx.data(), nt, ox, L_inv), fill(p.ty, nt_pad, b.ty.data(), nt, oy, L_inv);
   fill(p.tz, nt_pad, b.tz.data(), nt, oz, L_inv);
-  // The sources straight from where they are (SourceRange runs of the tree's buffer), the
-  // values fill() would give a gathered copy of them.
+  // The sources straight from where they are (SourceRange runs of the tree's buffer) into the
+  // packed copy, the values fill() would give a gathered copy of them, a block of them at a
+  // time: the kernel carries each target's vector sums from block to block (P2PBatch::carry),
+  // so the blocks give the bits of one pass, and the copy a worker keeps is a block's size (a
+  // group at the Plummer sphere's centre has ~10^4 sources).
+  constexpr std::size_t kSourceBlock = 4096;
+  static_assert(kSourceBlock % simd::padding() == 0);
+  const std::size_t blocks = std::max<std::size_t>(1, (src.n + kSourceBlock - 1) / kSourceBlock);
+  const std::size_t block_pad = padded(std::min(src.n, kSourceBlock));
   const double M_inv = 1 / M;
-  for (auto* v : {&p.sx, &p.sy, &p.sz, &p.sm}) v->resize(ns_pad);
-  if (src.h) p.sh.resize(ns_pad), p.sh_inv.resize(ns_pad);
-  each_source(src, [&](std::size_t k, double x, double y, double z, double m, double h) {
-    p.sx[k] = static_cast<T>((x - ox) * L_inv), p.sy[k] = static_cast<T>((y - oy) * L_inv);
-    p.sz[k] = static_cast<T>((z - oz) * L_inv), p.sm[k] = static_cast<T>((m - 0.0) * M_inv);
-    if (src.h) p.sh[k] = static_cast<T>((h - 0.0) * L_inv), p.sh_inv[k] = static_cast<T>(length_inv(h) * L);
-  });
-  for (auto* v : {&p.sx, &p.sy, &p.sz, &p.sm}) std::fill(v->begin() + std::ptrdiff_t(src.n), v->end(), T(0));
-  if (src.h)
-    for (auto* v : {&p.sh, &p.sh_inv}) std::fill(v->begin() + std::ptrdiff_t(src.n), v->end(), T(0));
+  for (auto* v : {&p.sx, &p.sy, &p.sz, &p.sm}) v->resize(block_pad);
+  if (src.h) p.sh.resize(block_pad), p.sh_inv.resize(block_pad);
   for (auto* v : {&p.ax, &p.ay, &p.az, &p.pot}) v->assign(nt_pad, T(0));
+  if (blocks > 1) p.carry.resize(nt * 4 * simd::padding());
   simd::P2PBatch<T> batch{p.tx.data(), p.ty.data(), p.tz.data(), nt, p.sx.data(), p.sy.data(),
-                          p.sz.data(), p.sm.data(), ns_pad, kind, len.h * L_inv, len.h_inv * L,
+                          p.sz.data(), p.sm.data(), 0, kind, len.h * L_inv, len.h_inv * L,
                           inv_2rs * L, p.ax.data(), p.ay.data(), p.az.data(), p.pot.data()};
   if (src.h) {  // adaptive softening: the signed lengths in the same scale (padding: length 0)
     fill(p.th, nt_pad, b.th.data(), nt, 0.0, L_inv);
     batch.th = p.th.data(), batch.sh = p.sh.data(), batch.sh_inv = p.sh_inv.data();
   }
-  simd::gravity_p2p(batch);
+  for (std::size_t block = 0; block < blocks; ++block) {
+    const std::size_t first = block * kSourceBlock, count = std::min(kSourceBlock, src.n - first);
+    each_source(src, first, first + count, [&](std::size_t k, double x, double y, double z, double m, double h) {
+      const std::size_t j = k - first;
+      p.sx[j] = static_cast<T>((x - ox) * L_inv), p.sy[j] = static_cast<T>((y - oy) * L_inv);
+      p.sz[j] = static_cast<T>((z - oz) * L_inv), p.sm[j] = static_cast<T>((m - 0.0) * M_inv);
+      if (src.h) p.sh[j] = static_cast<T>((h - 0.0) * L_inv), p.sh_inv[j] = static_cast<T>(length_inv(h) * L);
+    });
+    const std::size_t count_pad = padded(count);
+    for (auto* v : {&p.sx, &p.sy, &p.sz, &p.sm})
+      std::fill(v->begin() + std::ptrdiff_t(count), v->begin() + std::ptrdiff_t(count_pad), T(0));
+    if (src.h)
+      for (auto* v : {&p.sh, &p.sh_inv})
+        std::fill(v->begin() + std::ptrdiff_t(count), v->begin() + std::ptrdiff_t(count_pad), T(0));
+    batch.n_sources = count_pad;
+    batch.carry = blocks > 1 ? p.carry.data() : nullptr;
+    batch.first_block = block == 0, batch.last_block = block + 1 == blocks;
+    simd::gravity_p2p(batch);
+  }
   const double a_scale = M * L_inv * L_inv, p_scale = M * L_inv;
   b.ax.resize(nt), b.ay.resize(nt), b.az.resize(nt), b.pot.resize(nt);
   for (std::size_t t = 0; t < nt; ++t) {

@@ -33,6 +33,7 @@ struct Interactions {
   template <class T>
   struct Packed {
     AlignedVector<T> tx, ty, tz, ax, ay, az, pot, sx, sy, sz, sm, th, sh, sh_inv;
+    AlignedVector<T> carry;  ///< the P2P kernel's sums between blocks of sources (simd::P2PBatch)
   };
   Packed<double> packed_double;
   Packed<float> packed_float;

@@ -208,6 +208,52 @@ BOOST_AUTO_TEST_CASE(p2p_matches_scalar_on_every_target) {
   });
 }
 
+/// simd::gravity_p2p<T> over every source in one call, and over blocks of `block` sources
+/// with the sums carried (P2PBatch::carry): the same bits on every target.
+template <class T>
+void check_p2p_blocks(const Cloud& c, gravity::SofteningKind kind, std::size_t n_targets, std::size_t block,
+                      bool adaptive) {
+  const std::size_t ns = c.m.size(), ns_pad = padded(ns);
+  AlignedVector<T> sx(ns_pad, 0), sy(ns_pad, 0), sz(ns_pad, 0), sm(ns_pad, 0), sh(ns_pad, 0), sh_inv(ns_pad, 0);
+  for (std::size_t k = 0; k < ns; ++k) {
+    sx[k] = T(c.x[k]), sy[k] = T(c.y[k]), sz[k] = T(c.z[k]), sm[k] = T(c.m[k]);
+    sh[k] = T(k % 3 == 0 ? -0.02 : 0.01 + 0.02 * double(k % 7) / 7), sh_inv[k] = T(1) / std::fabs(sh[k]);
+  }
+  const auto len = gravity::softening_length(kind, 0.02);
+  auto batch = [&](const T* x, const T* y, const T* z, const T* m, const T* h, const T* h_inv, std::size_t n,
+                   T* out) {
+    simd::P2PBatch<T> b{sx.data(), sy.data(), sz.data(), n_targets, x, y, z, m, n, kind, len.h, len.h_inv, 0.0,
+                        out, out + n_targets, out + 2 * n_targets, out + 3 * n_targets};
+    if (adaptive) b.th = sh.data(), b.sh = h, b.sh_inv = h_inv;
+    return b;
+  };
+  AlignedVector<T> whole(4 * n_targets, 0), blocked(4 * n_targets, 0), carry(4 * simd::padding() * n_targets, 0);
+  simd::gravity_p2p(batch(sx.data(), sy.data(), sz.data(), sm.data(), sh.data(), sh_inv.data(), ns_pad, whole.data()));
+  for (std::size_t first = 0; first < ns_pad; first += block) {
+    const std::size_t n = std::min(block, ns_pad - first);
+    auto b = batch(sx.data() + first, sy.data() + first, sz.data() + first, sm.data() + first, sh.data() + first,
+                   sh_inv.data() + first, n, blocked.data());
+    b.carry = carry.data(), b.first_block = first == 0, b.last_block = first + n == ns_pad;
+    simd::gravity_p2p(b);
+  }
+  for (std::size_t k = 0; k < whole.size(); ++k) BOOST_TEST(blocked[k] == whole[k], "entry " << k);
+}
+
+BOOST_AUTO_TEST_CASE(p2p_in_blocks_of_sources_gives_the_bits_of_one_call_on_every_target) {
+  // The walk packs a group's sources a block at a time; the kernel carries each target's vector
+  // sums between the blocks, so the lanes see the same sources in the same order as one call.
+  for_each_target([](const std::string&) {
+    const Cloud c = make_cloud(1000, 1.0, 11);
+    for (auto kind : {gravity::SofteningKind::plummer, gravity::SofteningKind::wendland_c2})
+      for (bool adaptive : {false, true}) {
+        if (adaptive && kind == gravity::SofteningKind::plummer) continue;  // compact kernels only
+        check_p2p_blocks<float>(c, kind, 37, 256, adaptive);
+        check_p2p_blocks<double>(c, kind, 37, 64, adaptive);
+        check_p2p_blocks<float>(c, kind, 5, simd::padding(), adaptive);  // many blocks of one width
+      }
+  });
+}
+
 BOOST_AUTO_TEST_CASE(p2p_coincident_and_support_edge_are_finite) {
   // Two sources on top of the target and one exactly at the support radius H = 3 epsilon.
   for_each_target([](const std::string&) {
