@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <type_traits>
+#include <utility>
 
 #include "gravity/p2p.h"
 #include "offload/kernels.h"
@@ -19,30 +20,10 @@ namespace {
 /// 1/|h| (0 for 0): the kernel formulas' h_inv of a signed adaptive length.
 inline double length_inv(double h) { return h == 0 ? 0.0 : 1 / std::fabs(h); }
 
-/// f(k, x, y, z, m, h) for the k-th source of `src` in order (h 0 without adaptive softening):
-/// the first n entries, or the entries of its ranges, each at its image (position + shift,
-/// added only where the shift is not zero: the same bits as a copy).
-template <class F>
-void each_source(const Sources& src, F&& f) {
-  if (src.ranges.empty()) {
-    for (std::size_t k = 0; k < src.n; ++k) f(k, src.x[k], src.y[k], src.z[k], src.m[k], src.h ? src.h[k] : 0.0);
-    return;
-  }
-  std::size_t k = 0;
-  for (const SourceRange& r : src.ranges) {
-    const bool shifted = r.shift[0] != 0 || r.shift[1] != 0 || r.shift[2] != 0;
-    for (std::uint32_t q = 0; q < r.count; ++q, ++k) {
-      const std::size_t i = std::size_t(r.first) + q;
-      const double h = src.h ? src.h[i] : 0.0;
-      if (shifted)
-        f(k, src.x[i] + r.shift[0], src.y[i] + r.shift[1], src.z[i] + r.shift[2], src.m[i], h);
-      else
-        f(k, src.x[i], src.y[i], src.z[i], src.m[i], h);
-    }
-  }
-}
-
-/// each_source for the sources first .. last - 1 only (whole runs before them skipped).
+/// f(k, x, y, z, m, h) for the sources k = first .. last - 1 of `src` in order (h 0 without
+/// adaptive softening): entries of its arrays, or of its ranges, each at its image (position +
+/// shift, added only where the shift is not zero: the same bits as a copy); whole runs before
+/// `first` are skipped.
 template <class F>
 void each_source(const Sources& src, std::size_t first, std::size_t last, F&& f) {
   if (src.ranges.empty()) {
@@ -69,6 +50,12 @@ void each_source(const Sources& src, std::size_t first, std::size_t last, F&& f)
     }
     k += r.count;
   }
+}
+
+/// Every source of `src`, in order.
+template <class F>
+void each_source(const Sources& src, F&& f) {
+  each_source(src, 0, src.n, std::forward<F>(f));
 }
 
 /// The sources as the first n entries of arrays: `src` itself, or its ranges gathered into
