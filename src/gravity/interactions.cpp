@@ -174,9 +174,8 @@ void m2p_float(Interactions& b, const Interactions::Packed<float>& p, int order,
   for (auto* v : {&b.m2p_ax, &b.m2p_ay, &b.m2p_az, &b.m2p_pot}) v->assign(nt_pad, 0.0f);
   // The multipoles copied and applied a block at a time: the kernel takes each target's sums
   // from the accumulators and puts them back, multipole after multipole, so the blocks give
-  // the same bits as one pass, and the copy stays a block's size (a group of the Plummer
-  // sphere's centre accepts thousands: a whole copy was one of the largest buffers a worker
-  // kept).
+  // the same bits as one pass, and the copy stays a block's size (a group in a dense centre
+  // accepts thousands: a whole copy was one of the largest buffers a worker kept).
   constexpr std::size_t kBlock = 512;
   b.compact_moments.resize(std::min(nm, kBlock) * stride);
   for (std::size_t first = 0; first < nm; first += kBlock) {
@@ -249,7 +248,7 @@ void apply_simd(Interactions& b, Interactions::Packed<T>& p, const Sources& src,
   // packed copy, the values fill() would give a gathered copy of them, a block of them at a
   // time: the kernel carries each target's vector sums from block to block (P2PBatch::carry),
   // so the blocks give the bits of one pass, and the copy a worker keeps is a block's size (a
-  // group at the Plummer sphere's centre has ~10^4 sources).
+  // group in a dense centre has many thousands of sources).
   constexpr std::size_t kSourceBlock = 4096;
   static_assert(kSourceBlock % simd::padding() == 0);
   const std::size_t blocks = std::max<std::size_t>(1, (src.n + kSourceBlock - 1) / kSourceBlock);
