@@ -18,7 +18,7 @@ file(GLOB_RECURSE BANYAN_CORE_SOURCES CONFIGURE_DEPENDS
 
 add_library(banyan_core STATIC ${BANYAN_CORE_SOURCES})
 # banyan tradeoff draws its figure with the source tree's jobscripts/plot_tradeoff.py.
-set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/app/commands/tradeoff.cpp PROPERTIES
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/app/commands/tradeoff_command.cpp PROPERTIES
   COMPILE_DEFINITIONS BANYAN_JOBSCRIPTS_DIR="${CMAKE_SOURCE_DIR}/jobscripts")
 target_include_directories(banyan_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_SOURCE_DIR}
   ${CMAKE_BINARY_DIR}/generated)
