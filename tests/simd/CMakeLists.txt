@@ -1,2 +1,2 @@
-banyan_add_test(test_simd simd test_simd_kernels.cpp)
+banyan_add_test(test_simd simd test_simd_gravity.cpp test_simd_sph.cpp)
 banyan_add_test(test_simd_end_to_end simd test_simd_end_to_end.cpp)

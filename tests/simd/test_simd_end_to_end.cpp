@@ -2,7 +2,7 @@
 // double) and auto (Highway kernels; gravity P2P in mixed precision by default). "The same"
 // means: the two runs differ by far less than the scheme's own error, so no result of the
 // validation suite depends on the back end. The per-kernel rounding bound is in
-// test_simd_kernels.cpp; here the differences also grow through a few hundred steps.
+// test_simd_gravity.cpp and test_simd_sph.cpp; here the differences also grow through a few hundred steps.
 #define BOOST_TEST_MODULE simd_end_to_end
 #include <algorithm>
 #include <boost/test/unit_test.hpp>
