@@ -125,8 +125,6 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
   }
   configure_offload();
   modules_ = make_modules(scene_, particles_, timeline_);
-  for (const auto& m : modules_)
-    if (auto* sph = dynamic_cast<const hydro::Sph*>(m.get())) sph_ = sph;
 
   space::SpaceSettings settings;
   settings.dimension = scene_.dimension;
@@ -397,8 +395,9 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     std::vector<TaskId> settled(cells.size(), -1);
     pre.leaf_settled = settled;
     for (auto& m : modules_) m->add_pre_force_tasks(pre);
-    // (Several ranks run it when empty too: every rank takes part in the same exchanges.)
-    if (graph_.empty() && (comm_ == MPI_COMM_NULL || !sph_)) break;
+    // (Several ranks run it when empty too: every rank takes part in the same reductions and
+    // exchanges, whether or not it has tasks this step.)
+    if (graph_.empty() && comm_ == MPI_COMM_NULL) break;
     run_graph(attempt == 0 ? "density" : ("density_rerun" + std::to_string(attempt)).c_str(), "pre-force");
     bool again = false;
     for (auto& m : modules_) again = m->pre_force_needs_rerun() || again;

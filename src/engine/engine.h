@@ -394,7 +394,6 @@ class Engine {
   RunOptions options_;
   space::Space space_;
   std::vector<std::unique_ptr<PhysicsModule>> modules_;
-  const hydro::Sph* sph_ = nullptr;  ///< the SPH module, when hydro is on
   TaskRegistry registry_;
   TaskGraph graph_;
   std::unique_ptr<Scheduler> scheduler_;

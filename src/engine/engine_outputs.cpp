@@ -9,7 +9,6 @@
 
 #include "engine/engine.h"
 #include "offload/kernels.h"
-#include "hydro/sph.h"
 #include "io/snapshot.h"
 #include "simd/kernels.h"
 
@@ -180,10 +179,11 @@ io::SnapshotInfo Engine::snapshot_info(double t) const {
   info.simd_target = simd::dispatched_target();
   info.offload = offload::placement_name() +
                  (offload::runtime().placement == offload::Placement::device ? " (" + offload::build_targets() + ")" : "");
-  if (sph_) {
-    info.kernel = std::string(hydro::kernel_name(sph_->settings().kernel));
-    info.kernel_support_factor = sph_->kernel().support_factor;
-  }
+  for (const auto& m : modules_)
+    if (!m->kernel_name().empty()) {
+      info.kernel = std::string(m->kernel_name());
+      info.kernel_support_factor = m->kernel_support_factor();
+    }
   return info;
 }
 

@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "domain/top_exchange.h"
@@ -129,6 +130,9 @@ class PhysicsModule {
   virtual double potential_energy(const particles::Particles& particles) const = 0;
   /// Search radius of a gas particle in units of its smoothing length (0: no neighbour search).
   virtual double kernel_support_factor() const { return 0; }
+  /// The smoothing kernel's name (SPH:kernel), which snapshots record with the support factor
+  /// for their readers; empty for a module without one.
+  virtual std::string_view kernel_name() const { return {}; }
   // Drift on demand: a step drifts its active leaves and the leaves its tasks read besides.
   /// True when this module's tasks read every particle each step (a gravity tree): every leaf
   /// is drifted then.

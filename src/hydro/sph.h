@@ -71,6 +71,7 @@ class Sph final : public engine::PhysicsModule {
   Sph(const scene::Scene& scene, particles::Particles& particles, const timestep::TimeLine& timeline);
   std::string name() const override { return "SPH"; }
   double kernel_support_factor() const override { return info_.support_factor; }
+  std::string_view kernel_name() const override { return hydro::kernel_name(settings_.kernel); }
   double neighbour_search_factor() const override { return info_.support_factor * (1 + kSearchSkin); }
   double smoothing_length_growth_bound() const override;
   void register_task_types(engine::TaskRegistry& registry) override;
