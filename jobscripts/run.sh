@@ -13,7 +13,7 @@ if [ "${1:-}" = "--ranks" ]; then
   shift 2
   case "$ranks" in '' | *[!0-9]* | 0) echo "run.sh: --ranks must be a positive integer, not '$ranks'" >&2; exit 2 ;; esac
 fi
-"$here/jobscripts/setup.sh" banyan   # the program alone: tests and benchmarks are test.sh's
+"$here/jobscripts/setup.sh" banyan banyan_python   # the program and the Python module its plotting scripts import (tests and benchmarks are test.sh's)
 scene="${1:-$here/inputs/evrard.yml}"
 [ $# -gt 0 ] && shift
 name="$(basename "$scene" .yml)"

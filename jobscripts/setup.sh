@@ -2,7 +2,7 @@
 # Installs the Debian packages Banyan needs (when missing), then configures and builds a
 # Release build in build/. Idempotent: a second call only rebuilds what changed.
 # Usage: jobscripts/setup.sh [TARGET...]   (called by run.sh and test.sh)
-#   TARGETs: the CMake targets to build (run.sh: banyan alone); none: everything.
+#   TARGETs: the CMake targets to build (run.sh: banyan and banyan_python); none: everything.
 #   BANYAN_OFFLOAD=nvptx: the OpenMP target loops of offload/ for NVIDIA GPUs too (installs
 #   gcc-12-offload-nvptx and libgomp's nvptx plugin; configures -DBANYAN_OFFLOAD=nvptx).
 #   BANYAN_BUILD_DIR: the build folder (default build/).

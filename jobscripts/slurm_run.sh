@@ -35,7 +35,7 @@ if [ "$ranks" -gt 1 ]; then
 else
   "$banyan" "${args[@]}"
 fi
-# Stopped at the wall-time limit (not finished): submit the next part.
-if tail -n 3 "$out/run.log" 2>/dev/null | grep -q "Restarts:max_run_hours reached"; then
+# Stopped at the wall-time limit with a checkpoint (not finished): submit the next part.
+if tail -n 3 "$out/run.log" 2>/dev/null | grep -q "Restarts:max_run_hours reached: checkpoint written"; then
   sbatch "$0" "$scene" "$out"
 fi

@@ -17,13 +17,22 @@
 
 namespace banyan::offload {
 
-int device_count() { return omp_get_num_devices(); }
-
 std::string build_targets() {
 #ifdef BANYAN_OFFLOAD_TARGET
   return BANYAN_OFFLOAD_TARGET;
 #else
   return "none";
+#endif
+}
+
+int device_count() {
+  // A build without offload targets has no device code: its target regions run on the host
+  // whatever devices libgomp's plugins find, so it counts none (Offload:mode auto keeps the
+  // CPU back ends, on refuses).
+#ifdef BANYAN_OFFLOAD_TARGET
+  return omp_get_num_devices();
+#else
+  return 0;
 #endif
 }
 

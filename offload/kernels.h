@@ -26,7 +26,8 @@
 
 namespace banyan::offload {
 
-/// Devices OpenMP target offload sees (omp_get_num_devices(); 0: the loops run on the host).
+/// Devices OpenMP target offload sees (omp_get_num_devices(); 0 in a build without offload
+/// targets, and where none is seen: the loops run on the host).
 int device_count();
 /// The offload targets this build was compiled for ("none" or e.g. "nvptx-none").
 std::string build_targets();

@@ -730,11 +730,15 @@ StopReason Engine::run() {
     if (stop_requested || out_of_time) {
       write_checkpoint();
       if (stop_requested) std::filesystem::remove(stop_file);
-      std::string resume = "banyan run " + options_.scene_file + " --restart " + options_.output_dir.string();
-      for (const auto& o : options_.overrides) resume += " -P " + o;
-      log(std::string(stop_requested ? "stop file found" : "Restarts:max_run_hours reached") +
-          ": checkpoint written at step " + std::to_string(state_.step) + ", t=" + std::to_string(time()) +
-          "; resume with: " + resume);
+      const std::string why = stop_requested ? "stop file found" : "Restarts:max_run_hours reached";
+      const std::string at = " at step " + std::to_string(state_.step) + ", t=" + std::to_string(time());
+      if (scene_.params.get_bool("Restarts", "enable")) {
+        std::string resume = "banyan run " + options_.scene_file + " --restart " + options_.output_dir.string();
+        for (const auto& o : options_.overrides) resume += " -P " + o;
+        log(why + ": checkpoint written" + at + "; resume with: " + resume);
+      } else {
+        log(why + ": stopped" + at + " without a checkpoint (Restarts:enable: false): the run cannot be resumed");
+      }
       return stop_requested ? StopReason::stop_file : StopReason::max_run_hours;
     }
     if (any_rank(rank_ == 0 && wall_at_start_ + session_seconds() - last_checkpoint_wall_ >= delta_hours * 3600.0))

@@ -58,7 +58,7 @@ constexpr ParamSpec kTable[] = {
 
   // --- Scene ---
   {"Scene", "dimension", T::integer, "3", false, 1, 3, {}, "Number of spatial dimensions"},
-  {"Scene", "boundary", T::choice, "periodic", false, 0, 0, "periodic|open", "Box boundary: periodic, or open (vacuum) where the domain follows the particles; periodic self-gravity is TreePM (a cube, one rank)"},
+  {"Scene", "boundary", T::choice, "periodic", false, 0, 0, "periodic|open", "Box boundary: periodic, or open (vacuum) where the domain follows the particles; periodic self-gravity is TreePM (a cube)"},
   {"Scene", "box_size", T::real, "", false, 1e-300, kHuge, {}, "Box side length; taken from the IC file's BoxSize or the generator when absent"},
   {"Scene", "hydro", T::boolean, "false", false, 0, 0, {}, "Smoothed particle hydrodynamics on (gas particles)"},
   {"Scene", "self_gravity", T::boolean, "false", false, 0, 0, {}, "Self-gravity on (all particles)"},
@@ -136,7 +136,7 @@ constexpr ParamSpec kTable[] = {
   {"Scheduler", "repartition_threshold", T::real, "0.05", false, 0, kHuge, {}, "Several MPI ranks: partition the top cells again, weighted by their measured task time, after a step that updated at least 95 % of the particles and whose task time per rank differs by more than this fraction of the mean ((max - min) / mean, SWIFT's DomainDecomposition:trigger); 0: never"},
   {"Scheduler", "dump_tasks", T::integer, "0", false, 0, 1e9, {}, "Write tasks_STEP.csv every N steps (0: never)"},
   {"Scheduler", "simd", T::string, "auto", false, 0, 0, {}, "SIMD target of the interaction kernels: auto, scalar, or a Highway target name"},
-  {"Scheduler", "precision", T::choice, "mixed", false, 0, 0, "mixed|double", "Arithmetic of the SIMD gravity P2P and M2P loops: mixed (float on values made dimensionless per target group: coordinates relative to it in units of its extent, or of the accepted multipoles' largest size for M2P, masses and moments in their scales; summed per group, added in double) or double; TreePM's short-range M2P and the SPH loops (Scheduler:sph_precision) are double here in both"},
+  {"Scheduler", "precision", T::choice, "mixed", false, 0, 0, "mixed|double", "Arithmetic of the SIMD gravity P2P and M2P loops: mixed (float on values made dimensionless per target group: coordinates relative to it in units of its extent, or of the accepted multipoles' largest size for M2P, masses and moments in their scales; summed per group, added in double) or double; TreePM's short-range M2P is double in both; the SPH loops follow Scheduler:sph_precision"},
   {"Scheduler", "sph_precision", T::choice, "mixed", false, 0, 0, "mixed|double", "Arithmetic of the SIMD SPH density and force loops: mixed (float lanes on values made dimensionless per task: positions relative to the targets in units of their support, velocities relative to a target in units of the largest speed or sound speed, masses, densities and pressures in their scales; sums added in double; SWIFT's float loops, and the tradeoff tool finds the same errors as double, README) or double"},
   {"Scheduler", "check_finite", T::boolean, "false", false, 0, 0, {}, "Stop at the first non-finite value (exit 3) naming particle, field, step and task"},
 

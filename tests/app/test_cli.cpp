@@ -257,6 +257,26 @@ BOOST_AUTO_TEST_CASE(stop_and_restart_give_the_same_snapshots) {
   }
 }
 
+BOOST_AUTO_TEST_CASE(a_stop_without_checkpoints_says_it_cannot_be_resumed) {
+  // Restarts:enable false: max_run_hours still stops the run after its first step, but no
+  // checkpoint is written, so run.log must not offer a resume (jobscripts/slurm_run.sh resubmits
+  // only on "max_run_hours reached: checkpoint written").
+  auto dir = scratch_dir("cli_stop_no_restarts");
+  auto f = write_scene(dir, "halo.yml", kHaloScene);
+  int st;
+  auto out = run_banyan("run " + f.string() + " --quiet --output " + (dir / "run").string() +
+                            " -P Restarts:enable:false -P Restarts:max_run_hours:1e-12",
+                        st);
+  BOOST_TEST(st == 0, out);
+  BOOST_TEST(!fs::exists(dir / "run" / "snapshot_0004.hdf5"));
+  BOOST_TEST(!fs::exists(dir / "run" / "checkpoint"));
+  std::ifstream log(dir / "run" / "run.log");
+  std::string text((std::istreambuf_iterator<char>(log)), std::istreambuf_iterator<char>());
+  BOOST_TEST(text.find("Restarts:max_run_hours reached: stopped at step 1") != std::string::npos, text);
+  BOOST_TEST(text.find("without a checkpoint (Restarts:enable: false)") != std::string::npos, text);
+  BOOST_TEST(text.find("resume with") == std::string::npos, text);
+}
+
 BOOST_AUTO_TEST_CASE(corrupt_checkpoint_is_refused_with_exit_2) {
   auto dir = scratch_dir("cli_corrupt");
   auto f = write_scene(dir, "halo.yml", kHaloScene);

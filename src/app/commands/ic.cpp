@@ -12,7 +12,7 @@ namespace banyan::app {
 namespace {
 std::string ic_help() {
   std::ostringstream os;
-  os << "usage: banyan ic PROBLEM [--n N] [--seed S] [--dimension D] [--lattice cubic|glass]\n"
+  os << "usage: banyan ic PROBLEM [--n N] [--seed S] [--dimension D] [--lattice cubic|glass|random]\n"
         "                         [-P InitialConditions:key:value ...] -o FILE.hdf5\n"
         "  Writes initial conditions of a standard problem in the SWIFT/GADGET HDF5 layout.\n"
         "  Problem options are the keys of the InitialConditions section (banyan params).\n\nproblems:\n";

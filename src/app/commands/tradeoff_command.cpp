@@ -225,7 +225,7 @@ const char* kHelp =
     "  Runs SCENE over the grid of settings (the cartesian product of the --vary values) and once\n"
     "  with the --reference settings, each as 'banyan run' into DIR/<index>/ (DIR/reference/), one\n"
     "  after the other, and writes DIR/tradeoff.csv (one row per run: the settings, cost and errors)\n"
-    "  and DIR/tradeoff.png (every error against wall time, the Pareto front marked; drawn by\n"
+    "  and DIR/tradeoff.png (every error against the --cost column, the Pareto front marked; drawn by\n"
     "  jobscripts/plot_tradeoff.py when /usr/bin/python3 has matplotlib).\n"
     "  --vary S:k=v1,v2    a knob and its values (repeatable; any scene key: Gravity:theta,\n"
     "                      Gravity:multipole_order, Gravity:opening, Gravity:max_relative_error,\n"
