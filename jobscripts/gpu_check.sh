@@ -3,7 +3,10 @@
 # runtime sees, the offload kernels against the scalar reference on it (tests/offload), then
 # Sedov 64^3 (to t = 0.02) and Evrard 10^5 (to t = 0.1) on the node's CPU cores
 # (Offload:mode: off) and with the offload loops on the device (on), printing each run's wall
-# time and the largest differences of the final snapshots. Under 5 minutes on an H100 node.
+# time and the largest differences of the final snapshots; then the CPU back ends' thread
+# scaling on the same node: Sedov 64^3 to t = 0.02 on 1, 2, 4, ... threads up to THREADS
+# (Offload:mode: off, the scene's own precision), the wall time and the steps' own time of each
+# and the efficiency against one thread. Under 5 minutes on an H100 node.
 #   gpu_bundle/gpu_check.sh [THREADS]     (default: every core)
 here="$(cd "$(dirname "$0")" && pwd)"
 threads="${1:-$(nproc)}"
@@ -36,4 +39,23 @@ for name in sedov64 evrard1e5; do
   echo "gpu_check: $name statistics, last row, off then on"
   tail -1 "$out/$name.off/statistics.csv" 2>/dev/null
   tail -1 "$out/$name.on/statistics.csv" 2>/dev/null
+done
+# Thread scaling of the CPU back ends: the steps' own time (run.log's s/step, summed) is what
+# start-up and the outputs do not blur.
+steps_time() { awk '/^step/ { for (i = 2; i <= NF; i++) if ($i == "s/step") s += $(i - 1) } END { printf "%.3f", s }' "$1"; }
+t=1
+t1=""
+while :; do
+  start=$(date +%s%N)
+  "$here/run" banyan run "$here/inputs/sedov_3d.yml" --threads "$t" --output "$out/scaling.$t" \
+    -P Offload:mode:off -P Restarts:enable:false -P InitialConditions:n:64 -P TimeIntegration:time_end:0.02 \
+    > "$out/scaling.$t.out" 2>&1
+  rc=$?
+  end=$(date +%s%N)
+  st=$(steps_time "$out/scaling.$t/run.log")
+  [ -z "$t1" ] && t1="$st"
+  eff=$(awk -v a="$t1" -v b="$st" -v n="$t" 'BEGIN { if (b > 0) printf "%.3f", a / (n * b); else print "nan" }')
+  echo "gpu_check: scaling sedov64, $t threads: exit $rc, $(( (end - start) / 1000000 )) ms wall, steps $st s, efficiency $eff"
+  [ "$t" -ge "$threads" ] && break
+  t=$(( t * 2 > threads ? threads : t * 2 ))
 done
