@@ -82,6 +82,9 @@ BOOST_AUTO_TEST_CASE(devices_are_counted) {
   const int n = offload::device_count();
   BOOST_TEST_MESSAGE("offload: " << n << " device(s), build targets " << offload::build_targets());
   BOOST_TEST(n >= 0);
+  // A build without device code runs its target regions on the host whatever GPUs the node has:
+  // it must count none, so that Offload:mode auto keeps the CPU back ends and on refuses.
+  if (offload::build_targets() == "none") BOOST_TEST(n == 0);
 }
 
 BOOST_AUTO_TEST_CASE(gravity_p2p_batch_matches_the_scalar_reference) {
