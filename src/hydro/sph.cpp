@@ -40,6 +40,7 @@ SphSettings SphSettings::from(const scene::Scene& s) {
   o.beta = p.get_real("SPH", "viscosity_beta");
   o.viscosity_length = p.get_real("SPH", "viscosity_length");
   o.time_dependent_viscosity = s.modules.time_dependent_viscosity;
+  o.viscosity_switch = s.modules.viscosity_shock_rate ? ViscositySwitch::shock_rate : ViscositySwitch::morris_monaghan;
   o.balsara = p.get_bool("SPH", "balsara_switch");
   o.conduction = !s.modules.conduction                 ? Conduction::off
                  : s.modules.time_dependent_conduction ? Conduction::switched

@@ -23,6 +23,10 @@
 
 namespace banyan::hydro {
 
+/// What raises the time-dependent viscosity (SPH:viscosity_switch): the convergence of the
+/// flow (Morris & Monaghan 1997) or the rate at which it grows (Cullen & Dehnen 2010).
+enum class ViscositySwitch { morris_monaghan, shock_rate };
+
 /// The SPH settings a scene chooses (SPH section).
 struct SphSettings {
   Kernel kernel = Kernel::cubic_spline;
@@ -37,6 +41,8 @@ struct SphSettings {
   double cfl = 0.1;
   double alpha = 0.8, alpha_min = 0.1, alpha_max = 2, beta = 3, viscosity_length = 0.1;
   bool time_dependent_viscosity = true, balsara = true;
+  /// SPH:viscosity_switch: what raises the time-dependent viscosity.
+  ViscositySwitch viscosity_switch = ViscositySwitch::morris_monaghan;
   /// Artificial conduction: off, Price (2008) with one coefficient, or SPHENIX's switch.
   Conduction conduction = Conduction::off;
   /// The coefficient (Conduction::constant) or each particle's ceiling alpha_D,max (switched).

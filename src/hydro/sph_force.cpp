@@ -116,12 +116,30 @@ void Sph::init_particle(particles::ParticleStore& store, std::size_t i) const {
     // S = max(-div v, 0) (alpha_max - alpha); integrated implicitly over the step that ends.
     const double dt = double(ti_end[i] - ti_begin[i]) * timeline_.time_base();
     const double tau = h[i] / (settings_.viscosity_length * std::max(c[i], 1e-300));
+    if (settings_.viscosity_switch == ViscositySwitch::shock_rate) {
+      // Cullen & Dehnen (2010) as SPHENIX writes it (Borrow et al. 2022, eqs. 25-27): a flow
+      // converging faster and faster (d(div v)/dt < 0 where div v < 0, the gas ahead of a shock)
+      // sets the target alpha_loc = alpha_max S / (c^2 + S), S = H^2 max(-d(div v)/dt, 0), with
+      // d(div v)/dt from this step's div v against the last step's. alpha jumps up to the
+      // target at once (the shock is met at full viscosity, not a rise time behind it) and
+      // decays to it over tau, implicitly (stable for any step). The first forces (dt = 0)
+      // leave alpha as the scene sets it.
+      double* previous = store.data<double>(Field::previous_velocity_divergence);
+      const double H = info_.support_factor * h[i];
+      const double rate = dt > 0 ? (div_v[i] - previous[i]) / dt : 0.0;
+      const double S = div_v[i] < 0 ? H * H * std::max(-rate, 0.0) : 0.0;
+      const double target = S > 0 ? settings_.alpha_max * S / (c[i] * c[i] + S) : 0.0;
+      const double a_new = target > alpha[i] ? target : (alpha[i] + dt / tau * target) / (1 + dt / tau);
+      alpha[i] = std::clamp(a_new, settings_.alpha_min, settings_.alpha_max);
+      previous[i] = div_v[i];
+    } else {
     const double source = std::max(-div_v[i], 0.0) * settings_.alpha_max;
     const double src_rate = std::max(-div_v[i], 0.0);
     // alpha' = -(alpha - amin)/tau + source - src_rate alpha
     const double a_new =
         (alpha[i] + dt * (settings_.alpha_min / tau + source)) / (1 + dt * (1 / tau + src_rate));
     alpha[i] = std::clamp(a_new, settings_.alpha_min, settings_.alpha_max);
+    }
   }
 
   store.data<double>(Field::internal_energy_rate)[i] = 0;

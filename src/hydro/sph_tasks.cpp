@@ -174,6 +174,9 @@ std::vector<particles::Field> Sph::fields_read_across_cells(engine::CrossRead ph
   if (settings_.adaptive_softening) fields.push_back(F::softening_correction);
   // The conduction switch's alpha_D, advanced by the owner's closing kick.
   if (settings_.conduction == Conduction::switched) fields.push_back(F::conduction_alpha);
+  // The shock_rate viscosity switch: an active proxy's last div v (its d(div v)/dt).
+  if (settings_.time_dependent_viscosity && settings_.viscosity_switch == ViscositySwitch::shock_rate)
+    fields.push_back(F::previous_velocity_divergence);
   return fields;
 }
 

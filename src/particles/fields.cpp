@@ -54,6 +54,7 @@ constexpr std::array<FieldInfo, kFieldCount> kFields{{
   {Field::conduction_alpha, "DiffusionParameters", "DiffusionParameter", DataType::f64, 1, Owner::hydro_conduction_switch, kGas, true, false, kNone, "Artificial conduction coefficient alpha_D of the SPHENIX switch (Borrow et al. 2022)"},
   {Field::internal_energy_laplacian, "LaplacianInternalEnergy", "", DataType::f64, 1, Owner::hydro_conduction_switch, kGas, false, false, kLaplacianEnergy, "sum_j m_j (u_i - u_j) dW_i/dr / (r rho_j) from the force loop: half the Brookshaw (1985) laplace u that drives alpha_D"},
   {Field::neighbour_viscosity_max, "MaxNeighbourViscosity", "", DataType::f64, 1, Owner::hydro_conduction_switch, kGas, false, false, kNone, "Largest alpha times Balsara switch among the neighbours in the force loop (the conduction switch's viscous limit)"},
+  {Field::previous_velocity_divergence, "PreviousVelocityDivergence", "", DataType::f64, 1, Owner::hydro_tdv_shock_rate, kGas, false, false, kRate, "div v at the particle's previous step (the shock_rate viscosity switch's d(div v)/dt)"},
 }};
 // clang-format on
 
@@ -70,6 +71,7 @@ bool owner_on(Owner o, const scene::ModuleSet& m) {
     case Owner::hydro: return m.hydro;
     case Owner::gravity: return m.gravity();
     case Owner::hydro_tdv: return m.hydro && m.time_dependent_viscosity;
+    case Owner::hydro_tdv_shock_rate: return m.hydro && m.time_dependent_viscosity && m.viscosity_shock_rate;
     case Owner::hydro_conduction: return m.hydro && m.conduction;
     case Owner::hydro_conduction_switch: return m.hydro && m.conduction && m.time_dependent_conduction;
     case Owner::adaptive_softening: return m.adaptive_softening;

@@ -27,6 +27,7 @@ enum class Owner : std::uint8_t {
   hydro,
   gravity,
   hydro_tdv,
+  hydro_tdv_shock_rate,  ///< SPH:time_dependent_viscosity with SPH:viscosity_switch shock_rate
   hydro_conduction,
   hydro_conduction_switch,  ///< SPH:conduction with SPH:time_dependent_conduction
   adaptive_softening
@@ -63,6 +64,7 @@ enum class Field : std::uint8_t {
   conduction_alpha,
   internal_energy_laplacian,
   neighbour_viscosity_max,
+  previous_velocity_divergence,
   count
 };
 inline constexpr std::size_t kFieldCount = static_cast<std::size_t>(Field::count);

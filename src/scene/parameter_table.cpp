@@ -84,6 +84,7 @@ constexpr ParamSpec kTable[] = {
   {"SPH", "viscosity_beta", T::real, "3", false, 0, 100, {}, "Quadratic (von Neumann-Richtmyer) viscosity coefficient relative to alpha (Monaghan 1997)"},
   {"SPH", "viscosity_length", T::real, "0.1", false, 1e-6, 10, {}, "Decay length of the time-dependent viscosity in smoothing lengths"},
   {"SPH", "time_dependent_viscosity", T::boolean, "true", false, 0, 0, {}, "Morris & Monaghan (1997) time-dependent viscosity"},
+  {"SPH", "viscosity_switch", T::choice, "morris_monaghan", false, 0, 0, "morris_monaghan|shock_rate", "How the time-dependent viscosity rises: morris_monaghan (a source max(-div v, 0) (alpha_max - alpha), Morris & Monaghan 1997) or shock_rate (Cullen & Dehnen 2010 as SPHENIX writes it, Borrow et al. 2022: alpha set at once to alpha_max S / (c^2 + S), S = H^2 max(-d(div v)/dt, 0) where the flow converges); either decays over h / (SPH:viscosity_length c), to alpha_min or to that target"},
   {"SPH", "balsara_switch", T::boolean, "true", false, 0, 0, {}, "Balsara (1995) switch against shear viscosity"},
   {"SPH", "conduction", T::boolean, "false", false, 0, 0, {}, "Artificial conduction (Price 2008)"},
   {"SPH", "conduction_alpha", T::real, "1", false, 0, 10, {}, "Artificial conduction coefficient: with SPH:time_dependent_conduction the ceiling alpha_D,max of each particle's coefficient, else the one value of every pair"},

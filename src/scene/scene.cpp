@@ -47,6 +47,8 @@ Scene Scene::from(Parameters params) {
       p.get_bool("ExternalPotential", "nfw") || p.get_bool("ExternalPotential", "constant_acceleration");
   s.modules.conduction = s.modules.hydro && p.get_bool("SPH", "conduction");
   s.modules.time_dependent_viscosity = s.modules.hydro && p.get_bool("SPH", "time_dependent_viscosity");
+  s.modules.viscosity_shock_rate =
+      s.modules.time_dependent_viscosity && p.get_string("SPH", "viscosity_switch") == "shock_rate";
   s.modules.time_dependent_conduction = s.modules.conduction && p.get_bool("SPH", "time_dependent_conduction");
   s.modules.adaptive_softening =
       s.modules.hydro && s.modules.self_gravity && p.get_bool("Gravity", "adaptive_softening");
@@ -135,6 +137,10 @@ Scene Scene::from(Parameters params) {
                            "SPH:time_dependent_conduction is false (one coefficient, SPH:conduction_alpha): remove it, "
                            "or set SPH:time_dependent_conduction: true");
   }
+  if (s.modules.hydro && !s.modules.time_dependent_viscosity && differs_from_default(p, "SPH", "viscosity_switch"))
+    errors.push_back("SPH:viscosity_switch chooses how the time-dependent viscosity rises, but "
+                     "SPH:time_dependent_viscosity is false (one coefficient, SPH:viscosity_alpha): remove it, or set "
+                     "SPH:time_dependent_viscosity: true");
   if (!s.modules.hydro && !s.modules.gravity())
     errors.push_back("Scene: no physics is on; switch on Scene:hydro, Scene:self_gravity or an ExternalPotential");
   if (!errors.empty()) {

@@ -22,6 +22,8 @@ struct ModuleSet {
   /// SPH:time_dependent_conduction: each particle's alpha_D evolves (Borrow et al. 2022)
   bool time_dependent_conduction = false;
   bool time_dependent_viscosity = false;
+  /// SPH:viscosity_switch shock_rate: alpha from the rate of change of div v (Cullen & Dehnen 2010)
+  bool viscosity_shock_rate = false;
   /// Gravity:adaptive_softening: gas softened by its SPH kernel support (hydro and self-gravity on)
   bool adaptive_softening = false;
   bool gravity() const { return self_gravity || external_potential; }

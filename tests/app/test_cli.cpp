@@ -129,6 +129,9 @@ BOOST_AUTO_TEST_CASE(options_without_their_feature_are_refused_naming_the_key) {
        "SPH:time_dependent_conduction is false"},
       {"-P Scene:boundary:open -P SPH:conduction:true -P SPH:conduction_alpha_min:0.1", "SPH:conduction_alpha_min",
        "SPH:time_dependent_conduction is false"},
+      // How the time-dependent viscosity rises, without one.
+      {"-P Scene:boundary:open -P SPH:time_dependent_viscosity:false -P SPH:viscosity_switch:shock_rate",
+       "SPH:viscosity_switch", "SPH:time_dependent_viscosity is false"},
   };
   const auto f = write_scene(dir, "sphere.yml", sphere);
   for (const auto& c : cases) {
