@@ -112,34 +112,32 @@ void Sph::init_particle(particles::ParticleStore& store, std::size_t i) const {
                  *div_v = store.data<double>(Field::velocity_divergence);
     const std::int64_t *ti_begin = store.data<std::int64_t>(Field::ti_begin),
                        *ti_end = store.data<std::int64_t>(Field::ti_end);
-    // Morris & Monaghan (1997): d alpha/dt = -(alpha - alpha_min)/tau + S, tau = h / (l c),
-    // S = max(-div v, 0) (alpha_max - alpha); integrated implicitly over the step that ends.
+    // Either switch decays over tau = h / (l c), integrated implicitly over the step that ends.
     const double dt = double(ti_end[i] - ti_begin[i]) * timeline_.time_base();
     const double tau = h[i] / (settings_.viscosity_length * std::max(c[i], 1e-300));
+    double a_new;
     if (settings_.viscosity_switch == ViscositySwitch::shock_rate) {
       // Cullen & Dehnen (2010) as SPHENIX writes it (Borrow et al. 2022, eqs. 25-27): a flow
       // converging faster and faster (d(div v)/dt < 0 where div v < 0, the gas ahead of a shock)
       // sets the target alpha_loc = alpha_max S / (c^2 + S), S = H^2 max(-d(div v)/dt, 0), with
       // d(div v)/dt from this step's div v against the last step's. alpha jumps up to the
       // target at once (the shock is met at full viscosity, not a rise time behind it) and
-      // decays to it over tau, implicitly (stable for any step). The first forces (dt = 0)
-      // leave alpha as the scene sets it.
+      // decays to it. The first forces (dt = 0) leave alpha as the scene sets it.
       double* previous = store.data<double>(Field::previous_velocity_divergence);
       const double H = info_.support_factor * h[i];
       const double rate = dt > 0 ? (div_v[i] - previous[i]) / dt : 0.0;
       const double S = div_v[i] < 0 ? H * H * std::max(-rate, 0.0) : 0.0;
       const double target = S > 0 ? settings_.alpha_max * S / (c[i] * c[i] + S) : 0.0;
-      const double a_new = target > alpha[i] ? target : (alpha[i] + dt / tau * target) / (1 + dt / tau);
-      alpha[i] = std::clamp(a_new, settings_.alpha_min, settings_.alpha_max);
+      a_new = target > alpha[i] ? target : (alpha[i] + dt / tau * target) / (1 + dt / tau);
       previous[i] = div_v[i];
     } else {
-    const double source = std::max(-div_v[i], 0.0) * settings_.alpha_max;
-    const double src_rate = std::max(-div_v[i], 0.0);
-    // alpha' = -(alpha - amin)/tau + source - src_rate alpha
-    const double a_new =
-        (alpha[i] + dt * (settings_.alpha_min / tau + source)) / (1 + dt * (1 / tau + src_rate));
-    alpha[i] = std::clamp(a_new, settings_.alpha_min, settings_.alpha_max);
+      // Morris & Monaghan (1997): d alpha/dt = -(alpha - alpha_min)/tau + S,
+      // S = max(-div v, 0) (alpha_max - alpha).
+      const double source = std::max(-div_v[i], 0.0) * settings_.alpha_max;
+      const double src_rate = std::max(-div_v[i], 0.0);
+      a_new = (alpha[i] + dt * (settings_.alpha_min / tau + source)) / (1 + dt * (1 / tau + src_rate));
     }
+    alpha[i] = std::clamp(a_new, settings_.alpha_min, settings_.alpha_max);
   }
 
   store.data<double>(Field::internal_energy_rate)[i] = 0;
