@@ -246,6 +246,31 @@ Candidate candidate_of(const CellGraph& g, const MetisGraph& m, const PartitionO
   return c;
 }
 
+/// Numbers the parts of `owner` after the ranks holding most of their particles now (greedily,
+/// the largest overlap first; METIS numbers its parts arbitrarily) and returns the particles
+/// whose cell's part is then their holder's.
+std::int64_t number_after_holders(std::vector<std::int32_t>& owner, const PartitionOptions& o) {
+  const auto n = std::size_t(o.nparts);
+  std::vector<std::int64_t> overlap(n * n, 0);  // [holder][part]
+  for (std::size_t c = 0; c < owner.size(); ++c)
+    if (o.held[c] > 0) overlap[std::size_t(o.holder[c]) * n + std::size_t(owner[c])] += o.held[c];
+  std::vector<std::int32_t> rank_of_part(n, -1);
+  std::vector<std::uint8_t> taken(n, 0);
+  std::int64_t kept = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    std::int64_t best = -1;
+    std::size_t best_r = 0, best_p = 0;
+    for (std::size_t r = 0; r < n; ++r)
+      for (std::size_t p = 0; p < n; ++p)
+        if (!taken[r] && rank_of_part[p] < 0 && overlap[r * n + p] > best) best = overlap[r * n + p], best_r = r, best_p = p;
+    rank_of_part[best_p] = std::int32_t(best_r);
+    taken[best_r] = 1;
+    kept += best;
+  }
+  for (auto& p : owner) p = rank_of_part[std::size_t(p)];
+  return kept;
+}
+
 }  // namespace
 
 std::size_t CellGraph::non_empty_cells() const {
@@ -421,15 +446,39 @@ Partition partition(const CellGraph& g, const PartitionOptions& o, const MetisRu
   }
   MetisGraph m = to_metis(g);
   const bool cut = o.objective == PartitionOptions::Objective::cut;
+  const bool holders = !o.holder.empty() || !o.held.empty();
+  if (holders) {
+    if (o.holder.size() != g.cells() || o.held.size() != g.cells())
+      throw std::invalid_argument("partition: holders given for " + std::to_string(o.holder.size()) + " and " +
+                                  std::to_string(o.held.size()) + " of " + std::to_string(g.cells()) + " cells");
+    for (std::size_t c = 0; c < g.cells(); ++c)
+      if (o.holder[c] < 0 || o.holder[c] >= o.nparts || o.held[c] < 0)
+        throw std::invalid_argument("partition: cell " + std::to_string(c) + " held by " + std::to_string(o.holder[c]) +
+                                    " (" + std::to_string(o.held[c]) + " particles), not a rank of " +
+                                    std::to_string(o.nparts));
+  }
+  // The same graph with the edges along the present borders cheaper to cut.
+  MetisGraph along = m;
+  if (holders)
+    for (std::size_t c = 0; c < g.cells(); ++c)
+      for (auto e = g.offsets[c]; e < g.offsets[c + 1]; ++e)
+        if (o.holder[c] != o.holder[std::size_t(g.adjacency[std::size_t(e)])])
+          along.adjwgt[std::size_t(e)] =
+              std::max<idx_t>(1, idx_t(std::llround(double(m.adjwgt[std::size_t(e)]) / kBorderDiscount)));
   if (o.method == PartitionMethod::recursive && !cut)
     throw std::invalid_argument("METIS_PartGraphRecursive minimises the edge cut only, not the volume");
   std::vector<Candidate> tried;
-  // METIS calls as (k-way?, seed), made by `runner` (one after the other here by default).
-  auto run_calls = [&](const std::vector<std::pair<bool, int>>& calls) {
+  // METIS calls, made by `runner` (one after the other here by default).
+  struct Call {
+    bool kway = true;
+    int seed = 1;
+    bool along_borders = false;
+  };
+  auto run_calls = [&](const std::vector<Call>& calls) {
     const auto call = [&](std::size_t i) {
       PartitionOptions oi = o;
-      oi.seed = calls.at(i).second;
-      return run_metis(g, m, oi, calls.at(i).first);
+      oi.seed = calls.at(i).seed;
+      return run_metis(g, calls.at(i).along_borders ? along : m, oi, calls.at(i).kway);
     };
     std::vector<MetisResult> results;
     if (runner) {
@@ -442,17 +491,25 @@ Partition partition(const CellGraph& g, const PartitionOptions& o, const MetisRu
                            std::to_string(calls.size()) + " calls");
     for (std::size_t i = 0; i < calls.size(); ++i) {
       PartitionOptions oi = o;
-      oi.seed = calls[i].second;
-      tried.push_back(candidate_of(g, m, oi, calls[i].first, std::move(results[i])));
+      oi.seed = calls[i].seed;
+      // Judged in the true weights whichever graph METIS saw.
+      tried.push_back(candidate_of(g, m, oi, calls[i].kway, std::move(results[i])));
+      if (holders) {
+        tried.back().report.kept_particles = number_after_holders(tried.back().owner, o);
+        tried.back().report.along_borders = calls[i].along_borders;
+      }
     }
   };
-  std::vector<std::pair<bool, int>> first;
-  if (o.method != PartitionMethod::recursive) first.emplace_back(true, o.seed);
-  // Recursive bisection is tried for few ranks because it often cuts less there (clustered
-  // 24^3 box, 4 ranks: 1.3e6 against k-way's 5.5e6, tests/domain).
-  if (o.method == PartitionMethod::recursive ||
-      (o.method == PartitionMethod::automatic && o.nparts <= 8 && cut))
-    first.emplace_back(false, o.seed);
+  std::vector<Call> first;
+  const bool recursive = o.method == PartitionMethod::recursive ||
+                         (o.method == PartitionMethod::automatic && o.nparts <= 8 && cut);
+  for (bool along_borders : {false, true}) {
+    if (along_borders && !holders) break;
+    if (o.method != PartitionMethod::recursive) first.push_back({true, o.seed, along_borders});
+    // Recursive bisection is tried for few ranks because it often cuts less there (clustered
+    // 24^3 box, 4 ranks: 1.3e6 against k-way's 5.5e6, tests/domain).
+    if (recursive) first.push_back({false, o.seed, along_borders});
+  }
   run_calls(first);
   const auto balanced = [](const Candidate& c) {
     return c.report.metis_imbalance <= c.report.balance_target;
@@ -462,7 +519,7 @@ Partition partition(const CellGraph& g, const PartitionOptions& o, const MetisRu
   // seeds, fixed, so the result stays deterministic.
   if (o.method == PartitionMethod::automatic && std::none_of(tried.begin(), tried.end(), balanced))
     for (int extra = 1; extra <= 3; ++extra) {
-      run_calls({{true, o.seed + extra}});
+      run_calls({{true, o.seed + extra, false}});
       if (balanced(tried.back())) break;
     }
   // The smaller cut among the balanced ones; if none is, the better balanced.
@@ -473,6 +530,18 @@ Partition partition(const CellGraph& g, const PartitionOptions& o, const MetisRu
     if ((c_ok && !b_ok) || (c_ok == b_ok && (c_ok ? c.report.edge_cut < best->report.edge_cut
                                                   : c.report.metis_imbalance < best->report.metis_imbalance)))
       best = &c;
+  }
+  // Where the particles are now: among the balanced results cutting at most kKeepCutTolerance
+  // more than that, the one moving the fewest particles (then the smaller cut).
+  if (holders && balanced(*best)) {
+    const double cut_limit = double(best->report.edge_cut) * (1 + kKeepCutTolerance);
+    const Candidate* keep = best;
+    for (const Candidate& c : tried)
+      if (balanced(c) && double(c.report.edge_cut) <= cut_limit &&
+          (c.report.kept_particles > keep->report.kept_particles ||
+           (c.report.kept_particles == keep->report.kept_particles && c.report.edge_cut < keep->report.edge_cut)))
+        keep = &c;
+    best = keep;
   }
   Partition out{best->owner, best->report};
   out.report.metis_calls = static_cast<int>(tried.size());

@@ -109,7 +109,24 @@ struct PartitionOptions {
   /// bisection) the total communication volume: every cell counted, with its particle count as
   /// vsize, once for each foreign rank owning a stencil neighbour (what exchange_estimate sums).
   enum class Objective { cut, volume } objective = Objective::cut;
+  /// Where the particles are now, per cell of the graph (both empty: a first partition): the
+  /// rank holding most of the cell's particles, and how many it holds. With them, partition()
+  /// also calls METIS on the graph with the edges along the present borders cheaper to cut
+  /// (kBorderDiscount), numbers every result's parts after the ranks holding most of their
+  /// particles, and keeps, among the balanced results whose cut is within kKeepCutTolerance of
+  /// the smallest, the one that leaves the most particles where they are.
+  std::span<const std::int32_t> holder;
+  std::span<const std::int64_t> held;
 };
+
+/// Edges between cells held by different ranks are cut at 1/kBorderDiscount of their weight in
+/// the extra METIS calls of a repartition (PartitionOptions::holder): METIS then prefers the
+/// present borders where they cut about as little as elsewhere (Schloegel, Karypis & Kumar
+/// 2000 weigh migration against the cut the same way), and the true cut judges the result.
+inline constexpr double kBorderDiscount = 4;
+/// A result cutting up to this fraction more than the smallest cut may be kept when it moves
+/// fewer particles: a fresh partition of two ranks cut along another axis moves half of them.
+inline constexpr double kKeepCutTolerance = 0.05;
 
 /// What a partition achieved.
 struct PartitionReport {
@@ -122,7 +139,8 @@ struct PartitionReport {
   std::int64_t metis_objval = 0;
   /// Recomputed from the final owners, in the quantised weights METIS saw: the edge cut, and
   /// the communication volume (sum over cells of vsize = max(1, particles) times the foreign
-  /// ranks among its stencil neighbours). Equal to metis_objval unless moved_cells > 0.
+  /// ranks among its stencil neighbours). Equal to metis_objval unless moved_cells > 0 or
+  /// along_borders (METIS's value is then in the discounted weights it saw).
   std::int64_t edge_cut = 0;
   std::int64_t comm_volume = 0;
   /// Cells moved after METIS to give a rank it left without particles one (0 for any input
@@ -151,6 +169,11 @@ struct PartitionReport {
   std::vector<std::int64_t> part_particles;
   std::vector<std::int64_t> part_cells;
   double particle_imbalance = 1;  ///< max part particles / mean
+  /// With PartitionOptions::holder: the particles whose holder owns their cell (the parts
+  /// numbered after their holders), and whether the result came from the calls favouring the
+  /// present borders. -1 / false without.
+  std::int64_t kept_particles = -1;
+  bool along_borders = false;
 };
 
 struct Partition {
@@ -171,7 +194,9 @@ using MetisRunner =
 /// Partitions the cells over `options.nparts` ranks: METIS_PartGraphKway, or for nparts <= 8
 /// (automatic) both it and METIS_PartGraphRecursive, keeping the smaller edge cut among the
 /// results balanced to PartitionReport::balance_target (the smaller imbalance if neither is);
-/// automatic retries k-way with seeds seed+1..seed+3 while no result is balanced.
+/// automatic retries k-way with seeds seed+1..seed+3 while no result is balanced. With
+/// PartitionOptions::holder, the same calls again on the graph favouring the present borders,
+/// and the choice among them as that option says.
 /// Zero vertex weights (empty cells) are raised to 1, as METIS needs positive weights, with the
 /// other weights scaled up where needed so that the empty cells add at most 1e-3 of the total.
 /// A rank METIS leaves without particles gets the lightest non-empty cell of the heaviest rank

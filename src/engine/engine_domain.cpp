@@ -186,6 +186,22 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
     }
     return results;
   };
+  // Where the particles are now: per cell of the new grid, the rank holding most of them and
+  // how many (MPI_MAXLOC: the lowest such rank), so that METIS's result can be chosen among
+  // those cutting about as little by the particles it leaves in place (domain::partition).
+  std::vector<std::int32_t> holder;
+  std::vector<std::int64_t> held;
+  if (!owner_.empty()) {
+    struct LongInt {
+      long count;
+      int rank;
+    };
+    std::vector<LongInt> most(grid.cells(), LongInt{0, rank_});
+    each_particle_cell([&](int, std::size_t c, int) { ++most[c].count; });
+    MPI_Allreduce(MPI_IN_PLACE, most.data(), int(most.size()), MPI_LONG_INT, MPI_MAXLOC, comm_);
+    holder.resize(grid.cells()), held.resize(grid.cells());
+    for (std::size_t c = 0; c < grid.cells(); ++c) holder[c] = most[c].rank, held[c] = most[c].count;
+  }
   std::vector<std::int32_t> owner(grid.cells(), 0);
   std::string error, report;
   domain::PartitionReport part_report;
@@ -231,6 +247,7 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
       if (!inherited) {
         domain::PartitionOptions options;
         options.nparts = ranks_;
+        if (!holder.empty()) options.holder = holder, options.held = held;
         auto part = domain::partition(graph, options, metis_on_ranks);
         owner = part.owner;
         part_report = part.report;
@@ -273,7 +290,9 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
     os.precision(4);
     os << (measured ? "repartition: " : "partition: ") << grid.dims[0] << "x" << grid.dims[1] << "x" << grid.dims[2]
        << " top cells over " << ranks_ << " ranks ("
-       << (part_report.method == "previous" ? std::string("the previous grid's owners") : "METIS " + part_report.method)
+       << (part_report.method == "previous"
+               ? std::string("the previous grid's owners")
+               : "METIS " + part_report.method + (part_report.along_borders ? " along the present borders" : ""))
        << (measured ? ", measured task time" : work.empty() ? ", particle counts" : ", particles by time bin") << "), edge cut " << part_report.cut_weight << " ("
        << 100 * part_report.cut_fraction << " %), imbalance " << part_report.imbalance << ", particles per rank";
     for (auto n : per_rank) os << " " << n;

@@ -80,8 +80,11 @@ void check_partition(const CellGraph& g, const Partition& p, int nparts, const s
     BOOST_TEST(std::accumulate(cells.begin(), cells.end(), std::int64_t(0)) == std::int64_t(g.cells()));
     // What METIS reported against the owners it returned (partition() checks this too).
     BOOST_TEST(p.report.moved_cells == 0);
-    BOOST_TEST(p.report.metis_objval ==
-               (p.report.objective == "volume" ? p.report.comm_volume : p.report.edge_cut));
+    // (A result of the calls favouring the present borders: METIS's value is in the discounted
+    // weights it saw.)
+    if (!p.report.along_borders)
+      BOOST_TEST(p.report.metis_objval ==
+                 (p.report.objective == "volume" ? p.report.comm_volume : p.report.edge_cut));
     double cut = 0;
     for (std::size_t c = 0; c < g.cells(); ++c)
       for (auto e = g.offsets[c]; e < g.offsets[c + 1]; ++e)
@@ -361,6 +364,47 @@ BOOST_AUTO_TEST_CASE(a_runner_that_makes_the_metis_calls_elsewhere_gives_the_sam
   };
   BOOST_CHECK_THROW(partition(g, {.nparts = 4, .method = PartitionMethod::kway, .ufactor = -5}, pass),
                     PartitionError);
+}
+
+BOOST_AUTO_TEST_CASE(a_repartition_leaves_the_particles_where_they_are_when_that_cuts_as_little) {
+  // A uniform 8^3 box (open: the three plane cuts through its middle cut the same): held in two
+  // halves along one axis, rank 1 the lower half. A fresh METIS partition cuts it along an axis
+  // of its own and would move half the particles for the other two; with the holders given,
+  // every axis's halves must come back as they are held, numbered after their holders.
+  const int n = 8;
+  const auto g = grid_graph({n, n, n}, 3, false, std::vector<std::int64_t>(std::size_t(n * n * n), 100));
+  const auto fresh = partition(g, {.nparts = 2});
+  check_partition(g, fresh, 2, "fresh");
+  const std::int64_t total = 100 * n * n * n;
+  for (int axis = 0; axis < 3; ++axis) {
+    std::vector<std::int32_t> holder(g.cells());
+    for (std::size_t c = 0; c < g.cells(); ++c) {
+      const int idx[3] = {int(c % n), int(c / n % n), int(c / (n * n))};
+      holder[c] = idx[axis] < n / 2 ? 1 : 0;
+    }
+    const std::vector<std::int64_t> held(g.cells(), 100);
+    const auto p = partition(g, {.nparts = 2, .holder = holder, .held = held});
+    check_partition(g, p, 2, "held along axis " + std::to_string(axis));
+    BOOST_TEST(p.owner == holder, "axis " << axis);
+    BOOST_TEST(p.report.kept_particles == total);
+    BOOST_TEST(p.report.metis_calls == 4);  // k-way and recursive, on either graph
+    BOOST_TEST(double(p.report.edge_cut) <= double(fresh.report.edge_cut) * (1 + kKeepCutTolerance));
+  }
+  // Borders that cut far more than a fresh partition (a checkerboard) are not kept: the result
+  // is the fresh one's cut within the tolerance, and balanced.
+  std::vector<std::int32_t> checker(g.cells());
+  for (std::size_t c = 0; c < g.cells(); ++c) checker[c] = std::int32_t((c % n + c / n % n + c / (n * n)) % 2);
+  const std::vector<std::int64_t> held(g.cells(), 100);
+  const auto p = partition(g, {.nparts = 2, .holder = checker, .held = held});
+  check_partition(g, p, 2, "checkerboard holders");
+  BOOST_TEST(double(p.report.edge_cut) <= double(fresh.report.edge_cut) * (1 + kKeepCutTolerance));
+  BOOST_TEST(p.report.kept_particles < total * 3 / 4);
+  // Holders of the wrong size or outside the ranks are refused.
+  BOOST_CHECK_THROW(partition(g, {.nparts = 2, .holder = std::span(checker).first(10), .held = held}),
+                    std::invalid_argument);
+  std::vector<std::int32_t> bad = checker;
+  bad[3] = 2;
+  BOOST_CHECK_THROW(partition(g, {.nparts = 2, .holder = bad, .held = held}), std::invalid_argument);
 }
 
 BOOST_AUTO_TEST_CASE(real_valued_weights_are_scaled_into_metis_range) {
