@@ -258,6 +258,8 @@ ExchangeReport exchange_entries(Particles& local,
   const int rank = comm_rank(comm), size = comm_size(comm);
   check_field_sets(local, comm);
 
+  if (options.pending && options.sort_by_id)
+    throw ExchangeError("particle exchange: rows left apart (ExchangeOptions::pending) cannot be sorted by ID");
   const std::int64_t limit = round_limit(options.max_particles_per_message, size);
   ExchangeReport report;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
@@ -277,9 +279,6 @@ ExchangeReport exchange_entries(Particles& local,
       for (std::size_t k = 0; k < entries; ++k) order[pos[dest[k]]++] = which.empty() ? k : which[k];
     }
     MPI_Alltoall(send_count.data(), 1, MPI_INT64_T, recv_count.data(), 1, MPI_INT64_T, comm);
-    std::vector<std::size_t> recv_start(size + 1, 0);
-    for (int r = 0; r < size; ++r) recv_start[r + 1] = recv_start[r] + std::size_t(recv_count[r]);
-    const std::size_t n_new = recv_start[size];
     for (int r = 0; r < size; ++r) {
       if (r == rank) {
         report.kept += send_count[r];
@@ -294,9 +293,16 @@ ExchangeReport exchange_entries(Particles& local,
     const int rounds = rounds_for(send_mpi, limit, comm);
     report.rounds = std::max(report.rounds, rounds);
 
-    // The received particles, by source rank, then in the sender's order.
+    // The received particles, by source rank, then in the sender's order, after the kept ones
+    // (or, with options.pending, alone: the kept rows stay where they are).
+    const std::span<const std::size_t> kept(order.data() + send_start[rank], std::size_t(send_count[rank]));
+    const std::size_t kept_here = options.pending ? 0 : kept.size();
+    std::vector<std::size_t> at(size, 0);  // where rank r's rows start in `next`: the kept first
+    std::size_t rows = kept_here;
+    for (int r = 0; r < size; ++r)
+      if (r != rank) at[r] = rows, rows += std::size_t(recv_count[r]);
     ParticleStore next(static_cast<particles::Species>(s), store.fields());
-    next.resize_for_overwrite(n_new);  // every row of every field is written below
+    next.resize_for_overwrite(rows);  // every row of every field is written below
     // Fields in registry order: the same sequence of collectives on every rank whatever order
     // each store lists its fields in.
     for (std::size_t fi = 0; fi < particles::kFieldCount; ++fi) {
@@ -309,9 +315,9 @@ ExchangeReport exchange_entries(Particles& local,
       // On the wire a particle's components are adjacent (one unit per particle); in the
       // stores each component is its own array.
       // The particles that stay: gathered into their place, component by component.
-      const std::span<const std::size_t> kept(order.data() + send_start[rank], std::size_t(send_count[rank]));
-      for (std::size_t c = 0; c < comps; ++c)
-        particles::gather(dst + (c * n_new + recv_start[rank]) * elem, src + c * n * elem, kept, elem);
+      if (kept_here)
+        for (std::size_t c = 0; c < comps; ++c)
+          particles::gather(dst + c * rows * elem, src + c * n * elem, kept, elem);
       with_element_size(elem, [&](auto size) {
         constexpr std::size_t E = decltype(size)::value;
         alltoallv_rounds(
@@ -323,10 +329,10 @@ ExchangeReport exchange_entries(Particles& local,
                   std::memcpy(out + (std::size_t(j) * comps + c) * E, src + (c * n + idx[j]) * E, E);
             },
             [&](int r, std::int64_t first, std::int64_t count, const std::byte* in) {
-              const std::size_t base = recv_start[r] + std::size_t(first);
+              const std::size_t base = at[r] + std::size_t(first);
               for (std::int64_t j = 0; j < count; ++j)
                 for (std::size_t c = 0; c < comps; ++c)
-                  std::memcpy(dst + (c * n_new + base + std::size_t(j)) * E, in + (std::size_t(j) * comps + c) * E, E);
+                  std::memcpy(dst + (c * rows + base + std::size_t(j)) * E, in + (std::size_t(j) * comps + c) * E, E);
             });
       });
     }
@@ -336,7 +342,12 @@ ExchangeReport exchange_entries(Particles& local,
     // N ranks hold each cell's particles in the same order, the condition for bitwise identical
     // results; ParticleIDs are unique, so sorting by them gives one.
     if (options.sort_by_id) sort_by_id(next);
-    store = std::move(next);
+    if (options.pending) {
+      options.pending->kept[s].assign(kept.begin(), kept.end());
+      options.pending->arrivals.species[s] = std::move(next);
+    } else {
+      store = std::move(next);
+    }
   }
   return report;
 }

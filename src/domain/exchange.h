@@ -89,6 +89,11 @@ struct ExchangeOptions {
   /// the sort; the order is then the kept particles in their order, then the received ones by
   /// source rank in the sender's order.
   bool sort_by_id = true;
+  /// When set, the rows this rank keeps are not copied: each store is left as it is, the kept
+  /// rows' indices (in the order they would take) go to pending->kept and the received rows
+  /// to pending->arrivals, and the caller puts them together (Space::rebuild, sorting them
+  /// into cells in the same pass). Needs sort_by_id false (else ExchangeError).
+  particles::PendingRows* pending = nullptr;
 };
 
 /// What an exchange did on this rank.
@@ -102,7 +107,7 @@ struct ExchangeReport {
 /// Moves every particle to its destination rank. Per species: the counts first
 /// (MPI_Alltoall), then one MPI_Alltoallv per field (every allocated field, all components, as
 /// bytes; per round when counts exceed ExchangeOptions) of the particles that change rank (those
-/// that stay are copied). The particles are laid out by source rank, then in the sender's order,
+/// that stay are copied). The particles are laid out as those kept first, then the received ones by source rank in the sender's order,
 /// then each species is sorted by ParticleIDs unless the options say not (see exchange.cpp). Every rank must hold the same fields per species (else ExchangeError
 /// naming the ranks and fields); destinations must match the store sizes and lie in [0, ranks).
 /// A rank may hold or receive no particles.

@@ -357,16 +357,20 @@ void Engine::rebuild_space(IntegerTime ti) {
   const auto tg = domain::top_grid_of(space_.settings(), grid);
   proxies_ = domain::proxy_plan(tg, owner_, rank_, proxies_everywhere_);
   std::int64_t moving = 0;
+  // The rows this rank keeps stay where they are until Space::rebuild gathers them, with the
+  // arrivals, straight into their cells' order (one pass over every field, not two).
+  particles::PendingRows pending;
   {
     const auto copies =
         domain::rebuild_copies(particles_, before, tg, owner_, domain::proxy_ranks(tg, owner_, ranks_, proxies_everywhere_),
                                rank_, ranks_, &moving);
     domain::ExchangeOptions unsorted;
     unsorted.sort_by_id = false;
+    unsorted.pending = &pending;
     domain::exchange_copies(particles_, copies, comm_, unsorted);
   }
   migration_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  space_.rebuild(particles_, global, space::Ownership{rank_, owner_, true, proxies_everywhere_}, ti);
+  space_.rebuild(particles_, global, space::Ownership{rank_, owner_, true, proxies_everywhere_}, ti, &pending);
   index_top_cells();
   proxies_.proxy_particles = 0;
   for (auto t : space_.top_cells())

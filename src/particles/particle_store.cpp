@@ -84,6 +84,82 @@ void ParticleStore::permute(std::span<const std::size_t> order, const ParallelFo
   }
 }
 
+namespace {
+/// dst[i] = (order[i] < kept.size() ? a[kept[order[i]]] : b[order[i] - kept.size()]).
+template <std::size_t Elem>
+void gather_joined_fixed(std::byte* dst, const std::byte* a, std::span<const std::size_t> kept, const std::byte* b,
+                         std::span<const std::size_t> order) {
+  const std::size_t k = kept.size();
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    const std::size_t j = order[i];
+    std::memcpy(dst + i * Elem, j < k ? a + kept[j] * Elem : b + (j - k) * Elem, Elem);
+  }
+}
+void gather_joined(std::byte* dst, const std::byte* a, std::span<const std::size_t> kept, const std::byte* b,
+                   std::span<const std::size_t> order, std::size_t elem) {
+  if (elem == 8) return gather_joined_fixed<8>(dst, a, kept, b, order);
+  if (elem == 4) return gather_joined_fixed<4>(dst, a, kept, b, order);
+  if (elem == 1) return gather_joined_fixed<1>(dst, a, kept, b, order);
+  const std::size_t k = kept.size();
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    const std::size_t j = order[i];
+    std::memcpy(dst + i * elem, j < k ? a + kept[j] * elem : b + (j - k) * elem, elem);
+  }
+}
+}  // namespace
+
+void ParticleStore::gather_from(std::span<const std::size_t> kept, const ParticleStore& arrivals,
+                                std::span<const std::size_t> order, const ParallelFor& parallel) {
+  if (arrivals.fields_ != fields_)
+    throw std::invalid_argument("ParticleStore::gather_from: the arrivals' fields differ");
+  const std::size_t n = order.size(), m = arrivals.size_;
+  for (std::size_t i : kept)
+    if (i >= size_) throw std::invalid_argument("ParticleStore::gather_from: a kept row past the store's end");
+  constexpr std::size_t kRows = 16384;
+  for (Field f : fields_) {
+    const auto& fi = info(f);
+    const std::size_t elem = size_of(fi.type);
+    auto& buf = storage_[static_cast<std::size_t>(f)];
+    const auto& from = arrivals.storage_[static_cast<std::size_t>(f)];
+    // The field's new array replaces the old one at once: the two stores and one field at most.
+    UninitialisedVector<std::byte> next(n * elem * std::size_t(fi.components));
+    for (int c = 0; c < fi.components; ++c) {
+      const std::byte* a = buf.data() + std::size_t(c) * size_ * elem;
+      const std::byte* b = from.data() + std::size_t(c) * m * elem;
+      std::byte* out = next.data() + std::size_t(c) * n * elem;
+      parallel.blocks(n, kRows, [&](std::size_t first, std::size_t last, int) {
+        gather_joined(out + first * elem, a, kept, b, order.subspan(first, last - first), elem);
+      });
+    }
+    buf.swap(next);
+  }
+  size_ = n;
+}
+
+ParticleStore ParticleStore::joined(std::span<const Field> fields, std::span<const std::size_t> kept,
+                                    const ParticleStore& arrivals) const {
+  std::vector<Field> wanted;
+  for (Field f : fields)
+    if (has(f)) wanted.push_back(f);
+  ParticleStore out(species_, wanted);
+  const std::size_t k = kept.size(), m = arrivals.size_, n = k + m;
+  out.size_ = n;
+  for (Field f : wanted) {
+    if (!arrivals.has(f)) throw std::invalid_argument("ParticleStore::joined: the arrivals lack a field");
+    const auto& fi = info(f);
+    const std::size_t elem = size_of(fi.type);
+    auto& to = out.storage_[static_cast<std::size_t>(f)];
+    to = UninitialisedVector<std::byte>(n * elem * std::size_t(fi.components));
+    const auto& a = storage_[static_cast<std::size_t>(f)];
+    const auto& b = arrivals.storage_[static_cast<std::size_t>(f)];
+    for (int c = 0; c < fi.components; ++c) {
+      gather(to.data() + std::size_t(c) * n * elem, a.data() + std::size_t(c) * size_ * elem, kept, elem);
+      if (m) std::memcpy(to.data() + (std::size_t(c) * n + k) * elem, b.data() + std::size_t(c) * m * elem, m * elem);
+    }
+  }
+  return out;
+}
+
 ParticleStore ParticleStore::subset(std::span<const std::size_t> order) const {
   ParticleStore out(species_, fields_);
   const std::size_t n = order.size();

@@ -66,6 +66,17 @@ class ParticleStore {
   /// A new store of this one's fields holding the particles `order` lists, in that order
   /// (repeats allowed): its particle i is this store's order[i].
   ParticleStore subset(std::span<const std::size_t> order) const;
+  /// Becomes rows order[i] of the rows `kept` of this store followed by every row of
+  /// `arrivals` (same fields; an index k < kept.size() names row kept[k], the others row
+  /// k - kept.size() of arrivals): one gather per field component into the field's new array,
+  /// in blocks of rows on `parallel`'s workers (what a rebuild after an exchange does in one
+  /// pass, rather than gathering the kept rows and then permuting them; see PendingRows).
+  void gather_from(std::span<const std::size_t> kept, const ParticleStore& arrivals,
+                   std::span<const std::size_t> order, const ParallelFor& parallel = {});
+  /// A store of `fields` (those this one has) holding the rows `kept` of this store followed by
+  /// every row of `arrivals`: the few fields a rebuild sorts by, read before the others move.
+  ParticleStore joined(std::span<const Field> fields, std::span<const std::size_t> kept,
+                       const ParticleStore& arrivals) const;
   /// Appends every particle of `other`, which must have the same fields in the same order
   /// (else std::invalid_argument).
   void append(const ParticleStore& other);
@@ -97,6 +108,16 @@ struct Particles {
 
   /// Empty stores with the fields the modules need.
   static Particles for_modules(const scene::ModuleSet& modules);
+};
+
+/// The particles a store is to hold once they are put together, left apart by an exchange
+/// (domain::ExchangeOptions::pending): per species the rows of the store that stay, in this
+/// order, then every row of `arrivals`. Space::rebuild sorts them into their cells and gathers
+/// each field into that order in one pass (ParticleStore::gather_from).
+struct PendingRows {
+  std::array<std::vector<std::size_t>, kSpeciesCount> kept;
+  Particles arrivals;
+  std::size_t size(int s) const { return kept[std::size_t(s)].size() + arrivals.species[std::size_t(s)].size(); }
 };
 
 /// Rows of each species' store as [first, last) ranges: e.g. the particles a rank owns, among

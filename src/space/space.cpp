@@ -115,7 +115,7 @@ void Space::rebuild(particles::Particles& particles, double interaction_radius, 
 }
 
 void Space::rebuild(particles::Particles& particles, const GridInputs& global, const Ownership& ownership,
-                    std::int64_t ti) {
+                    std::int64_t ti, particles::PendingRows* pending) {
   const int dim = settings_.dimension;
   ++rebuilds_;
   rebuild_radius_ = global.interaction_radius;
@@ -123,9 +123,14 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
   // 1. In a periodic box, positions wrapped into [0, L).
   // Blocks of rows for the passes over particles (large enough that a piece's start-up is noise).
   constexpr std::size_t kRows = 8192;
+  std::vector<particles::ParticleStore*> stores;
+  for (auto& store : particles.species) stores.push_back(&store);
+  if (pending)
+    for (auto& store : pending->arrivals.species) stores.push_back(&store);
   if (settings_.periodic)
-    for (auto& store : particles.species)
+    for (auto* store_ptr : stores)
       for (int d = 0; d < dim; ++d) {
+        auto& store = *store_ptr;
         const double L = settings_.box[d];
         double* x = store.data<double>(Field::coordinates, d);
         parallel_.blocks(store.size(), kRows, [&](std::size_t first, std::size_t last, int) {
@@ -162,12 +167,22 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
         }
   }
 
+  // With rows left apart, what the sort reads of them, joined (the other fields move once, at 5).
+  particles::Particles joined;
+  if (pending)
+    for (int s = 0; s < particles::kSpeciesCount; ++s) {
+      constexpr Field sorted_by[] = {Field::coordinates, Field::particle_ids, Field::smoothing_length};
+      joined.species[s] =
+          particles.species[s].joined(sorted_by, pending->kept[std::size_t(s)], pending->arrivals.species[s]);
+    }
+  const particles::Particles& layout = pending ? joined : particles;
+
   // 3. Counting sort of each species by top-level cell.
   std::size_t misplaced = 0, first_misplaced = ntop;
   std::array<std::vector<std::size_t>, particles::kSpeciesCount> order;
   std::array<std::vector<std::size_t>, particles::kSpeciesCount> starts;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
-    const auto& store = particles.species[s];
+    const auto& store = layout.species[s];
     const std::size_t n = store.size();
     std::vector<std::uint32_t> key(n);
     parallel_.blocks(n, kRows, [&](std::size_t first, std::size_t last, int) {
@@ -286,13 +301,18 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
       // (A top cell that split_cell leaves whole needs no tree of its own.)
       if (cells_[t].size() <= std::size_t(settings_.cell_split_size)) continue;
       trees[t].push_back(cells_[t]);
-      split_cell(trees[t], 0, particles, order);
+      split_cell(trees[t], 0, layout, order);
     }
   });
   adopt_trees(trees);
 
   // 5. Particles sorted by cell: every cell's particles are contiguous.
-  for (int s = 0; s < particles::kSpeciesCount; ++s) particles.species[s].permute(order[s], parallel_);
+  for (int s = 0; s < particles::kSpeciesCount; ++s)
+    if (pending)
+      particles.species[s].gather_from(pending->kept[std::size_t(s)], pending->arrivals.species[s], order[s], parallel_);
+    else
+      particles.species[s].permute(order[s], parallel_);
+  if (pending) *pending = {};
   for (std::size_t c = 0; c < cells_.size(); ++c)
     if (cells_[c].is_leaf()) leaves_.push_back(static_cast<CellIndex>(c));
   apply_ownership();

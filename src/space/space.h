@@ -99,8 +99,13 @@ class Space {
   /// over a cell's particles, is a function of the top cell's particles alone, not of where
   /// they were stored before. That makes a proxy's tree its owner's, and a run's results the
   /// same bits on any number of ranks.
+  ///
+  /// With `pending` (an exchange's rows left apart: domain::ExchangeOptions::pending) the
+  /// particles are the rows it lists (each store's kept rows, then its arrivals): they are
+  /// sorted by the fields the sort reads alone, then every field is gathered once into its
+  /// cells' order; the same layout and bits as joining them first and rebuilding.
   void rebuild(particles::Particles& particles, const GridInputs& global, const Ownership& ownership,
-               std::int64_t ti = 0);
+               std::int64_t ti = 0, particles::PendingRows* pending = nullptr);
 
   /// The top-level grid of a set of particles: a pure function of the settings and `in`, so
   /// that ranks given the same inputs compute the same bits. Cells at least one interaction

@@ -368,6 +368,34 @@ BOOST_AUTO_TEST_CASE(a_rebuilds_one_exchange_brings_the_owned_particles_and_the_
         const Copies copies = rebuild_copies(held, before, grid, owner, proxies, my_rank(), ranks(), &moving);
         for (int s = 0; s < particles::kSpeciesCount; ++s)
           for (auto r : copies.rank[s]) travelled[keep] += r != my_rank();
+        {
+          // The rows kept left in place (ExchangeOptions::pending) and gathered afterwards, in
+          // the exchange's order or any other, are the rows of the exchange that joins them.
+          ExchangeOptions unsorted;
+          unsorted.sort_by_id = false;
+          Particles joined = held, apart = held;
+          exchange_copies(joined, copies, world(), unsorted);
+          particles::PendingRows pending;
+          unsorted.pending = &pending;
+          exchange_copies(apart, copies, world(), unsorted);
+          Particles reversed = apart;
+          bool same = true;
+          for (int s = 0; s < particles::kSpeciesCount; ++s) {
+            same = same && apart.species[s].size() == held.species[s].size();  // left as it was
+            std::vector<std::size_t> order(pending.size(s));
+            std::iota(order.begin(), order.end(), std::size_t(0));
+            apart.species[s].gather_from(pending.kept[s], pending.arrivals.species[s], order);
+            std::reverse(order.begin(), order.end());
+            reversed.species[s].gather_from(pending.kept[s], pending.arrivals.species[s], order);
+            std::vector<std::size_t> back(order);
+            reversed.species[s] = reversed.species[s].subset(back);  // reversed again
+          }
+          const std::string diff = difference(apart, joined), diff_reversed = difference(reversed, joined);
+          BOOST_TEST(same, "round " << round << on_rank() << ": the store moved before it was gathered");
+          BOOST_TEST(diff.empty(), "round " << round << on_rank() << ": " << diff);
+          BOOST_TEST(diff_reversed.empty(), "round " << round << on_rank() << ", reversed: " << diff_reversed);
+          if (!same || !diff.empty() || !diff_reversed.empty()) all_ok = false;
+        }
         exchange_copies(held, copies, world());
         migrated += sum_over_ranks(moving);
         Particles expected;
