@@ -11,8 +11,10 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
+#include "base/aligned.h"
 #include "engine/physics_module.h"
 #include "gravity/softening.h"
 #include "hydro/eos.h"
@@ -64,6 +66,16 @@ struct SphSettings {
   double G = 1;
 
   static SphSettings from(const scene::Scene& scene);
+};
+
+/// A leaf's active particles as the limiter reads them: positions, supports H h and bins
+/// (doubles, padded; padding bin +inf), their bounding box, largest support and smallest bin.
+struct PackedActives {
+  AlignedVector<double> x, y, z, support, bin;
+  std::size_t n = 0;
+  std::array<double, 3> lo{}, hi{};
+  double reach = 0;
+  int min_bin = 127;
 };
 
 class Sph final : public engine::PhysicsModule {
@@ -199,6 +211,16 @@ class Sph final : public engine::PhysicsModule {
   /// The cells whose lists are filled; the leaves that take a limiter task.
   std::vector<space::CellIndex> neighbour_lists_, force_lists_, limiter_leaves_, limiter_tasks_;
   std::vector<double> search_radius_;               ///< per cell index: radius the pairs used
+  /// The limiter's actives of a leaf, packed by the first limiter task of the step that reads
+  /// it (its own or a neighbour's, up to some thirty of them): in the limiter's graph a leaf's
+  /// actives stay as they are (a woken particle stays inactive, its step ending after now).
+  const PackedActives& limiter_actives(space::CellIndex leaf);
+  std::vector<PackedActives> limiter_actives_;  ///< per cell index
+  /// Per cell index: 2 pass + 2 once limiter_actives_ holds this pass's actives, 2 pass + 1
+  /// while a task packs them (the others pack their own copy meanwhile rather than wait).
+  std::unique_ptr<std::atomic<std::int64_t>[]> limiter_packed_;
+  std::size_t limiter_packed_size_ = 0;
+  std::int64_t limiter_pass_ = 0;  ///< counts the steps with limiter tasks
   std::atomic<bool> rerun_{false};
 };
 

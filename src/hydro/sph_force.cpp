@@ -316,69 +316,93 @@ inline timestep::IntegerTime wake_end(int bin, timestep::IntegerTime ti) {
   return (ti / step + 1) * step;
 }
 
-/// The limiter of leaf b's inactive particles against the active ones of cell a, whose
-/// positions plus `shift` are in b's frame (a == b with a zero shift: the leaf's own). Calls
-/// wake(j, bin) for each j of b that an active particle of a within reach wakes, with the
-/// smallest such bin.
-template <class F>
-void limiter_from(const Gas& g, const space::Cell& b, const space::Cell& a, const std::array<double, 3>& shift,
-                  timestep::IntegerTime ti, double H, timestep::IntegerTime b_latest_end, F&& wake) {
-  // a's active particles (their step ends now: the limiter runs after the new time bins are
-  // set and before the opening kick moves ti_end on), their reach and smallest bin.
-  thread_local std::vector<std::size_t> active, wakeable;
+/// Packs the active particles of cell a (their step ends now: the limiter runs after the new
+/// time bins are set and before the opening kick moves ti_end on) into `out`.
+void pack_limiter_actives(const Gas& g, const space::Cell& a, timestep::IntegerTime ti, double H,
+                          PackedActives& out) {
+  // In ascending bin order (simd::LimiterActives::ascending: the search stops at the first hit).
+  thread_local std::vector<std::size_t> active;
   active.clear();
-  TargetReach reach;
-  reach.neighbour_support = true;
-  int min_bin = 127;
   for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i)
-    if (ends_at(g, i, ti)) {
-      active.push_back(i);
-      reach.add(g.x, i, H * g.h[i]);
-      min_bin = std::min<int>(min_bin, g.bin[i]);
-    }
-  // Nothing to do unless some inactive particle of b ends after the earliest end a's actives
-  // would give it (wake_up's own test, over the cells: O(n) before the O(n^2) loop).
-  const timestep::IntegerTime limit = wake_end(min_bin, ti);
-  if (active.empty() || b_latest_end <= limit) return;
-  // Wakeable: inactive, ending after that, and within reach of a's actives (their box and
-  // largest support, or the particle's own support); b's particles in a's frame: x - shift.
-  wakeable.clear();
-  for (std::size_t j = b.first[0]; j < b.first[0] + b.count[0]; ++j) {
-    if (g.ti_end[j] == ti || g.ti_end[j] <= limit) continue;  // b's own: this task writes them
-    const double d2 = reach.distance2(g.x[0][j] - shift[0], g.x[1][j] - shift[1], g.x[2][j] - shift[2]);
-    const double r = std::max(reach.reach, H * g.h[j]);
-    if (d2 < r * r) wakeable.push_back(j);
-  }
-  if (wakeable.empty()) return;
-  // Each wakeable j is woken once, by the smallest bin among the actives within reach
-  // (hydro::limiter_min_bin; waking by each of them in turn ends at the same step end).
-  thread_local AlignedVector<double> px, py, pz, psupport, pbin;
+    if (ends_at(g, i, ti)) active.push_back(i);
+  std::stable_sort(active.begin(), active.end(), [&](std::size_t i, std::size_t j) { return g.bin[i] < g.bin[j]; });
   const std::size_t n = active.size(), np = simd::padded(n);
-  for (auto* v : {&px, &py, &pz, &psupport}) v->assign(np, 0.0);
-  pbin.assign(np, std::numeric_limits<double>::infinity());
+  for (auto* v : {&out.x, &out.y, &out.z, &out.support}) v->assign(np, 0.0);
+  out.bin.assign(np, std::numeric_limits<double>::infinity());
+  TargetReach reach;
   for (std::size_t k = 0; k < n; ++k) {
     const std::size_t i = active[k];
-    px[k] = g.x[0][i], py[k] = g.x[1][i], pz[k] = g.x[2][i];
-    psupport[k] = H * g.h[i];
-    pbin[k] = g.bin[i];
+    out.x[k] = g.x[0][i], out.y[k] = g.x[1][i], out.z[k] = g.x[2][i];
+    out.support[k] = H * g.h[i];
+    out.bin[k] = g.bin[i];
+    reach.add(g.x, i, H * g.h[i]);
   }
-  const simd::LimiterActives packed{px.data(), py.data(), pz.data(), psupport.data(), pbin.data(), n};
+  out.n = n;
+  out.lo = reach.lo, out.hi = reach.hi, out.reach = reach.reach;
+  out.min_bin = n ? int(g.bin[active[0]]) : 127;
+}
+
+/// The inactive particles of a limiter task's leaf b: each one's position, support, and the
+/// smallest bin of the actives within reach found so far (starting at its own bin - 2: only an
+/// active particle more than two bins below it wakes it).
+struct Wakeable {
+  std::size_t j;
+  double x, y, z, support, below, best;
+  timestep::IntegerTime end;
+};
+
+/// Lowers `best` of each of b's inactive particles to the smallest bin of the actives `a` of a
+/// cell whose positions plus `shift` are in b's frame (b's own with a zero shift).
+void limiter_from(const PackedActives& a, const std::array<double, 3>& shift, timestep::IntegerTime ti,
+                  timestep::IntegerTime b_latest_end, std::vector<Wakeable>& inactive) {
+  // Nothing to do unless some inactive particle of b ends after the earliest end a's actives
+  // would give it (wake_up's own test, over the cells: O(n) before the O(n^2) loop).
+  const timestep::IntegerTime limit = wake_end(a.min_bin, ti);
+  if (a.n == 0 || b_latest_end <= limit) return;
+  const simd::LimiterActives packed{a.x.data(), a.y.data(), a.z.data(), a.support.data(), a.bin.data(), a.n, true};
   const bool vector = simd::enabled();
-  for (std::size_t j : wakeable) {
-    // Only an active particle more than two bins below j wakes it.
-    const double below = double(g.bin[j]) - 2;
-    const double xj = g.x[0][j] - shift[0], yj = g.x[1][j] - shift[1], zj = g.x[2][j] - shift[2], sj = H * g.h[j];
-    double best = below;
+  for (auto& w : inactive) {
+    // No active of a lowers a best already at or below a's smallest bin.
+    if (w.end <= limit || w.best <= a.min_bin) continue;
+    // Within reach of a's actives: their box and largest support, or the particle's own
+    // support; b's particles in a's frame: x - shift.
+    const double xj = w.x - shift[0], yj = w.y - shift[1], zj = w.z - shift[2];
+    // (box_distance2's sum with std::max, which compiles to one instruction where std::fmax,
+    // as in ScalarOps, is a call: this test runs per inactive particle and source cell.)
+    const auto excess = [](double p, double lo, double hi) { return std::max(std::max(lo - p, p - hi), 0.0); };
+    const double ex = excess(xj, a.lo[0], a.hi[0]), ey = excess(yj, a.lo[1], a.hi[1]), ez = excess(zj, a.lo[2], a.hi[2]);
+    const double d2 = ex * ex + ey * ey + ez * ez;
+    const double r = std::max(a.reach, w.support);
+    if (d2 >= r * r) continue;
     if (vector) {
-      best = simd::sph_limiter_min_bin(packed, xj, yj, zj, sj, below);
+      w.best = simd::sph_limiter_min_bin(packed, xj, yj, zj, w.support, w.best);
     } else {
-      for (std::size_t k = 0; k < n; ++k)
-        best = limiter_min_bin<Ops>(px[k] - xj, py[k] - yj, pz[k] - zj, psupport[k], sj, pbin[k], best);
+      for (std::size_t k = 0; k < a.n; ++k)
+        w.best = limiter_min_bin<Ops>(a.x[k] - xj, a.y[k] - yj, a.z[k] - zj, a.support[k], w.support, a.bin[k], w.best);
     }
-    if (best < below) wake(j, int(best));
   }
 }
 }  // namespace
+
+const PackedActives& Sph::limiter_actives(space::CellIndex leaf) {
+  // The first task to read the leaf this pass packs it into its slot; one that finds the slot
+  // being packed packs a copy of its own rather than wait for it.
+  std::atomic<std::int64_t>& stamp = limiter_packed_[std::size_t(leaf)];
+  const std::int64_t packing = 2 * limiter_pass_ + 1, packed = packing + 1;
+  std::int64_t seen = stamp.load(std::memory_order_acquire);
+  if (seen == packed) return limiter_actives_[std::size_t(leaf)];
+  Gas g(particles_.gas());
+  const double H = info_.support_factor;
+  if (seen < packing && stamp.compare_exchange_strong(seen, packing, std::memory_order_acq_rel)) {
+    pack_limiter_actives(g, space_->cells()[leaf], ti_, H, limiter_actives_[std::size_t(leaf)]);
+    stamp.store(packed, std::memory_order_release);
+    return limiter_actives_[std::size_t(leaf)];
+  }
+  if (seen == packed) return limiter_actives_[std::size_t(leaf)];
+  thread_local PackedActives own;
+  pack_limiter_actives(g, space_->cells()[leaf], ti_, H, own);
+  return own;
+}
 
 void Sph::limiter_leaf(space::CellIndex leaf) {
   // The leaf's inactive particles woken by the active ones of its own cell and its neighbour
@@ -386,16 +410,24 @@ void Sph::limiter_leaf(space::CellIndex leaf) {
   Gas g(particles_.gas());
   const auto& cells = space_->cells();
   const space::Cell& b = cells[leaf];
-  timestep::IntegerTime latest = 0;  // b's latest inactive step end (it only falls here)
-  for (std::size_t j = b.first[0]; j < b.first[0] + b.count[0]; ++j)
-    if (g.ti_end[j] != ti_) latest = std::max(latest, g.ti_end[j]);
-  if (latest == 0) return;
-  auto wake = [&](std::size_t j, int bin) {
-    if (wake_up(j, bin) && !particles_changed_.empty()) particles_changed_[leaf] = 1;
-  };
   const double H = info_.support_factor;
-  limiter_from(g, b, b, {0, 0, 0}, ti_, H, latest, wake);
-  for (const auto& n : shifted(limiter_neighbours_[leaf])) limiter_from(g, b, cells[n.cell], n.shift, ti_, H, latest, wake);
+  thread_local std::vector<Wakeable> inactive;
+  inactive.clear();
+  timestep::IntegerTime latest = 0;  // b's latest inactive step end (it only falls here)
+  for (std::size_t j = b.first[0]; j < b.first[0] + b.count[0]; ++j) {
+    if (g.ti_end[j] == ti_) continue;  // b's own actives: this task writes the others
+    latest = std::max(latest, g.ti_end[j]);
+    const double below = double(g.bin[j]) - 2;
+    inactive.push_back({j, g.x[0][j], g.x[1][j], g.x[2][j], H * g.h[j], below, below, g.ti_end[j]});
+  }
+  if (inactive.empty()) return;
+  // Each inactive particle is woken once, by the smallest bin among the actives within reach
+  // of every source cell (hydro::limiter_min_bin; Saitoh & Makino 2009).
+  limiter_from(limiter_actives(leaf), {0, 0, 0}, ti_, latest, inactive);
+  for (const auto& n : shifted(limiter_neighbours_[leaf]))
+    limiter_from(limiter_actives(n.cell), n.shift, ti_, latest, inactive);
+  for (const auto& w : inactive)
+    if (w.best < w.below && wake_up(w.j, int(w.best)) && !particles_changed_.empty()) particles_changed_[leaf] = 1;
 }
 
 }  // namespace banyan::hydro

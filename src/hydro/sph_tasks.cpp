@@ -186,6 +186,13 @@ void Sph::add_post_timestep_tasks(engine::StepTasks& step) {
   ti_ = step.ti;
   particles_changed_ = step.particles_changed;
   const auto& cells = step.space.cells();
+  // A new pass of the limiter's packed actives (limiter_actives): every earlier stamp is stale.
+  ++limiter_pass_;
+  if (limiter_actives_.size() < cells.size()) limiter_actives_.resize(cells.size());
+  if (limiter_packed_size_ < cells.size()) {
+    limiter_packed_ = std::make_unique<std::atomic<std::int64_t>[]>(cells.size());
+    limiter_packed_size_ = cells.size();
+  }
   auto& g = step.graph;
   for (auto leaf : limiter_tasks_) {
     const auto& neighbours = limiter_neighbours_[leaf];
