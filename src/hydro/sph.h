@@ -221,6 +221,7 @@ class Sph final : public engine::PhysicsModule {
   std::unique_ptr<std::atomic<std::int64_t>[]> limiter_packed_;
   std::size_t limiter_packed_size_ = 0;
   std::int64_t limiter_pass_ = 0;  ///< counts the steps with limiter tasks
+  long long limiter_rebuild_ = -1;  ///< the space's rebuild_count() limiter_actives_ was packed for
   std::atomic<bool> rerun_{false};
 };
 

@@ -188,6 +188,9 @@ void Sph::add_post_timestep_tasks(engine::StepTasks& step) {
   const auto& cells = step.space.cells();
   // A new pass of the limiter's packed actives (limiter_actives): every earlier stamp is stale.
   ++limiter_pass_;
+  // Cells renumbered: the buffers go, so that what they hold stays bounded by the actives
+  // since the last rebuild rather than by every cell that ever had an index.
+  if (step.space.rebuild_count() != limiter_rebuild_) limiter_actives_.clear(), limiter_rebuild_ = step.space.rebuild_count();
   if (limiter_actives_.size() < cells.size()) limiter_actives_.resize(cells.size());
   if (limiter_packed_size_ < cells.size()) {
     limiter_packed_ = std::make_unique<std::atomic<std::int64_t>[]>(cells.size());
