@@ -70,9 +70,15 @@ struct SphSettings {
 
 /// A leaf's active particles as the limiter reads them: positions, supports H h and bins
 /// (doubles, padded; padding bin +inf), their bounding box, largest support and smallest bin.
+/// One buffer holds the five arrays, each `stride` = padded(n) long.
 struct PackedActives {
-  AlignedVector<double> x, y, z, support, bin;
-  std::size_t n = 0;
+  AlignedVector<double> data;
+  std::size_t n = 0, stride = 0;
+  const double* x() const { return data.data(); }
+  const double* y() const { return data.data() + stride; }
+  const double* z() const { return data.data() + 2 * stride; }
+  const double* support() const { return data.data() + 3 * stride; }
+  const double* bin() const { return data.data() + 4 * stride; }
   std::array<double, 3> lo{}, hi{};
   double reach = 0;
   int min_bin = 127;

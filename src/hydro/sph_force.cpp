@@ -327,17 +327,18 @@ void pack_limiter_actives(const Gas& g, const space::Cell& a, timestep::IntegerT
     if (ends_at(g, i, ti)) active.push_back(i);
   std::stable_sort(active.begin(), active.end(), [&](std::size_t i, std::size_t j) { return g.bin[i] < g.bin[j]; });
   const std::size_t n = active.size(), np = simd::padded(n);
-  for (auto* v : {&out.x, &out.y, &out.z, &out.support}) v->assign(np, 0.0);
-  out.bin.assign(np, std::numeric_limits<double>::infinity());
+  out.data.assign(5 * np, 0.0);
+  double *x = out.data.data(), *y = x + np, *z = y + np, *support = z + np, *bin = support + np;
+  std::fill(bin, bin + np, std::numeric_limits<double>::infinity());
   TargetReach reach;
   for (std::size_t k = 0; k < n; ++k) {
     const std::size_t i = active[k];
-    out.x[k] = g.x[0][i], out.y[k] = g.x[1][i], out.z[k] = g.x[2][i];
-    out.support[k] = H * g.h[i];
-    out.bin[k] = g.bin[i];
+    x[k] = g.x[0][i], y[k] = g.x[1][i], z[k] = g.x[2][i];
+    support[k] = H * g.h[i];
+    bin[k] = g.bin[i];
     reach.add(g.x, i, H * g.h[i]);
   }
-  out.n = n;
+  out.n = n, out.stride = np;
   out.lo = reach.lo, out.hi = reach.hi, out.reach = reach.reach;
   out.min_bin = n ? int(g.bin[active[0]]) : 127;
 }
@@ -359,7 +360,7 @@ void limiter_from(const PackedActives& a, const std::array<double, 3>& shift, ti
   // would give it (wake_up's own test, over the cells: O(n) before the O(n^2) loop).
   const timestep::IntegerTime limit = wake_end(a.min_bin, ti);
   if (a.n == 0 || b_latest_end <= limit) return;
-  const simd::LimiterActives packed{a.x.data(), a.y.data(), a.z.data(), a.support.data(), a.bin.data(), a.n, true};
+  const simd::LimiterActives packed{a.x(), a.y(), a.z(), a.support(), a.bin(), a.n, true};
   const bool vector = simd::enabled();
   for (auto& w : inactive) {
     // No active of a lowers a best already at or below a's smallest bin.
@@ -378,7 +379,7 @@ void limiter_from(const PackedActives& a, const std::array<double, 3>& shift, ti
       w.best = simd::sph_limiter_min_bin(packed, xj, yj, zj, w.support, w.best);
     } else {
       for (std::size_t k = 0; k < a.n; ++k)
-        w.best = limiter_min_bin<Ops>(a.x[k] - xj, a.y[k] - yj, a.z[k] - zj, a.support[k], w.support, a.bin[k], w.best);
+        w.best = limiter_min_bin<Ops>(a.x()[k] - xj, a.y()[k] - yj, a.z()[k] - zj, a.support()[k], w.support, a.bin()[k], w.best);
     }
   }
 }
