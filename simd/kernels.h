@@ -139,12 +139,9 @@ std::size_t sph_candidates(const SphCandidateQuery& q, std::uint64_t* out);
 
 /// The active particles of a cell for the time-step limiter: positions, supports H h_i and time
 /// bins (as doubles), n entries in buffers padded to padded(n) (padding: bin +inf).
-/// `ascending`: the entries are in ascending bin order, so the search stops after the first
-/// group of lanes with an active within reach (no later one has a smaller bin).
 struct LimiterActives {
   const double *x, *y, *z, *support, *bin;
   std::size_t n;
-  bool ascending = false;
 };
 /// min(below, smallest bin of the actives within max(support_i, support_j) of the neighbour at
 /// (x, y, z) (its shift applied)): hydro::limiter_min_bin over the lanes.

@@ -186,14 +186,11 @@ HWY_FLATTEN double limiter_min_bin(const LimiterActives& a, double x, double y, 
   const DD d;
   const std::size_t N = hn::Lanes(d);
   const auto xj = hn::Set(d, x), yj = hn::Set(d, y), zj = hn::Set(d, z), sj = hn::Set(d, support_j);
-  const auto limit = hn::Set(d, below);
-  auto best = limit;
+  auto best = hn::Set(d, below);
   for (std::size_t k = 0; k < a.n; k += N) {  // padding lanes carry bin +inf: never below
     best = hydro::limiter_min_bin<OD>(hn::Sub(hn::Load(d, a.x + k), xj), hn::Sub(hn::Load(d, a.y + k), yj),
                                       hn::Sub(hn::Load(d, a.z + k), zj), hn::Load(d, a.support + k), sj,
                                       hn::Load(d, a.bin + k), best);
-    // Ascending bins: every later lane's bin is at least this group's, none lowers what it found.
-    if (a.ascending && !hn::AllFalse(d, hn::Lt(best, limit))) break;
   }
   return hn::GetLane(hn::MinOfLanes(d, best));
 }

@@ -320,19 +320,19 @@ inline timestep::IntegerTime wake_end(int bin, timestep::IntegerTime ti) {
 /// time bins are set and before the opening kick moves ti_end on) into `out`.
 void pack_limiter_actives(const Gas& g, const space::Cell& a, timestep::IntegerTime ti, double H,
                           PackedActives& out) {
-  // In ascending bin order (simd::LimiterActives::ascending: the search stops at the first hit).
   thread_local std::vector<std::size_t> active;
   active.clear();
   for (std::size_t i = a.first[0]; i < a.first[0] + a.count[0]; ++i)
     if (ends_at(g, i, ti)) active.push_back(i);
-  std::stable_sort(active.begin(), active.end(), [&](std::size_t i, std::size_t j) { return g.bin[i] < g.bin[j]; });
   const std::size_t n = active.size(), np = simd::padded(n);
   out.data.assign(5 * np, 0.0);
   double *x = out.data.data(), *y = x + np, *z = y + np, *support = z + np, *bin = support + np;
   std::fill(bin, bin + np, std::numeric_limits<double>::infinity());
   TargetReach reach;
+  int min_bin = 127;
   for (std::size_t k = 0; k < n; ++k) {
     const std::size_t i = active[k];
+    min_bin = std::min<int>(min_bin, g.bin[i]);
     x[k] = g.x[0][i], y[k] = g.x[1][i], z[k] = g.x[2][i];
     support[k] = H * g.h[i];
     bin[k] = g.bin[i];
@@ -340,7 +340,7 @@ void pack_limiter_actives(const Gas& g, const space::Cell& a, timestep::IntegerT
   }
   out.n = n, out.stride = np;
   out.lo = reach.lo, out.hi = reach.hi, out.reach = reach.reach;
-  out.min_bin = n ? int(g.bin[active[0]]) : 127;
+  out.min_bin = min_bin;
 }
 
 /// The inactive particles of a limiter task's leaf b: each one's position, support, and the
@@ -360,7 +360,7 @@ void limiter_from(const PackedActives& a, const std::array<double, 3>& shift, ti
   // would give it (wake_up's own test, over the cells: O(n) before the O(n^2) loop).
   const timestep::IntegerTime limit = wake_end(a.min_bin, ti);
   if (a.n == 0 || b_latest_end <= limit) return;
-  const simd::LimiterActives packed{a.x(), a.y(), a.z(), a.support(), a.bin(), a.n, true};
+  const simd::LimiterActives packed{a.x(), a.y(), a.z(), a.support(), a.bin(), a.n};
   const bool vector = simd::enabled();
   for (auto& w : inactive) {
     // No active of a lowers a best already at or below a's smallest bin.

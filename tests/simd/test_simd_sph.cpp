@@ -2,10 +2,8 @@
 // search) against the scalar reference on every compiled target this CPU supports; the bound is
 // that of simd_test_support.h.
 #include <boost/test/unit_test.hpp>
-#include <algorithm>
 #include <cmath>
 #include <limits>
-#include <numeric>
 #include <random>
 #include <vector>
 
@@ -436,17 +434,6 @@ BOOST_AUTO_TEST_CASE(limiter_search_matches_scalar_on_every_target) {
         x[1] = x[0], y[1] = y[0], z[1] = z[0];  // coincident actives
       }
       const simd::LimiterActives a{x.data(), y.data(), z.data(), support.data(), b.data(), n};
-      // The same actives in ascending bin order, searched with the early stop: the same minimum.
-      std::vector<std::size_t> order(n);
-      std::iota(order.begin(), order.end(), std::size_t(0));
-      std::stable_sort(order.begin(), order.end(), [&](std::size_t p, std::size_t q) { return b[p] < b[q]; });
-      AlignedVector<double> sx(np, 0), sy(np, 0), sz(np, 0), ssupport(np, 0),
-          sb(np, std::numeric_limits<double>::infinity());
-      for (std::size_t k = 0; k < n; ++k) {
-        const std::size_t o = order[k];
-        sx[k] = x[o], sy[k] = y[o], sz[k] = z[o], ssupport[k] = support[o], sb[k] = b[o];
-      }
-      const simd::LimiterActives ascending{sx.data(), sy.data(), sz.data(), ssupport.data(), sb.data(), n, true};
       for (int trial = 0; trial < 200; ++trial) {
         double xj = pos(rng), yj = pos(rng), zj = pos(rng);
         const double sj = sup(rng), below = double(bin(rng));
@@ -461,7 +448,6 @@ BOOST_AUTO_TEST_CASE(limiter_search_matches_scalar_on_every_target) {
           expect = hydro::limiter_min_bin<ScalarOps<double>>(x[k] - xj, y[k] - yj, z[k] - zj, support[k], sj,
                                                              b[k], expect);
         BOOST_TEST(simd::sph_limiter_min_bin(a, xj, yj, zj, sj, below) == expect);
-        BOOST_TEST(simd::sph_limiter_min_bin(ascending, xj, yj, zj, sj, below) == expect);
       }
       // On top of an active, and exactly at the larger support along an axis (outside: r < R
       // is strict), with every bin below the limit.
@@ -474,17 +460,6 @@ BOOST_AUTO_TEST_CASE(limiter_search_matches_scalar_on_every_target) {
       BOOST_TEST(simd::sph_limiter_min_bin(edge, 0.25 + r0, 0, 0, 0.0, 10.0) == 10.0);
       BOOST_TEST(simd::sph_limiter_min_bin(edge, 0.25 + 0.5 * r0, 0, 0, 0.0, 10.0) == 3.0);
       BOOST_TEST(simd::sph_limiter_min_bin(edge, 0.25 + 0.5 * r0, 0, 0, 0.0, 3.0) == 3.0);  // not below
-      // The early stop is taken: given (against the contract) a smaller bin after the first
-      // group of lanes (entry padding(), in no target's first group), the ascending search
-      // returns the first group's hit, the full search the smaller bin.
-      AlignedVector<double> tx(2 * simd::padding(), 0), ty(2 * simd::padding(), 0), tz(2 * simd::padding(), 0),
-          ts(2 * simd::padding(), 1.0), tb(2 * simd::padding(), std::numeric_limits<double>::infinity());
-      tb[0] = 5, tb[simd::padding()] = 2;
-      const simd::LimiterActives out_of_order{tx.data(), ty.data(), tz.data(), ts.data(), tb.data(), simd::padding() + 1};
-      simd::LimiterActives stopping = out_of_order;
-      stopping.ascending = true;
-      BOOST_TEST(simd::sph_limiter_min_bin(out_of_order, 0, 0, 0, 0.0, 10.0) == 2.0);
-      BOOST_TEST(simd::sph_limiter_min_bin(stopping, 0, 0, 0, 0.0, 10.0) == 5.0);
     }
   });
 }
