@@ -254,19 +254,8 @@ std::int64_t number_after_holders(std::vector<std::int32_t>& owner, const Partit
   std::vector<std::int64_t> overlap(n * n, 0);  // [holder][part]
   for (std::size_t c = 0; c < owner.size(); ++c)
     if (o.held[c] > 0) overlap[std::size_t(o.holder[c]) * n + std::size_t(owner[c])] += o.held[c];
-  std::vector<std::int32_t> rank_of_part(n, -1);
-  std::vector<std::uint8_t> taken(n, 0);
   std::int64_t kept = 0;
-  for (std::size_t k = 0; k < n; ++k) {
-    std::int64_t best = -1;
-    std::size_t best_r = 0, best_p = 0;
-    for (std::size_t r = 0; r < n; ++r)
-      for (std::size_t p = 0; p < n; ++p)
-        if (!taken[r] && rank_of_part[p] < 0 && overlap[r * n + p] > best) best = overlap[r * n + p], best_r = r, best_p = p;
-    rank_of_part[best_p] = std::int32_t(best_r);
-    taken[best_r] = 1;
-    kept += best;
-  }
+  const auto rank_of_part = ranks_of_parts(overlap, n, &kept);
   for (auto& p : owner) p = rank_of_part[std::size_t(p)];
   return kept;
 }
@@ -576,6 +565,25 @@ PartitionReport evaluate(const CellGraph& g, std::span<const std::int32_t> owner
   std::vector<double> np(r.part_particles.begin(), r.part_particles.end());
   r.particle_imbalance = max_over_mean(np);
   return r;
+}
+
+std::vector<std::int32_t> ranks_of_parts(std::span<const std::int64_t> overlap, std::size_t n, std::int64_t* kept) {
+  if (overlap.size() != n * n) throw std::invalid_argument("ranks_of_parts: the overlap is not ranks x parts");
+  std::vector<std::int32_t> rank_of_part(n, -1);
+  std::vector<std::uint8_t> taken(n, 0);
+  std::int64_t staying = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    std::int64_t best = -1;
+    std::size_t best_r = 0, best_p = 0;
+    for (std::size_t r = 0; r < n; ++r)
+      for (std::size_t p = 0; p < n; ++p)
+        if (!taken[r] && rank_of_part[p] < 0 && overlap[r * n + p] > best) best = overlap[r * n + p], best_r = r, best_p = p;
+    rank_of_part[best_p] = std::int32_t(best_r);
+    taken[best_r] = 1;
+    staying += best;
+  }
+  if (kept) *kept = staying;
+  return rank_of_part;
 }
 
 std::vector<std::int32_t> slab_owners(const CellGraph& g, int nparts) {

@@ -217,6 +217,13 @@ Partition partition(const CellGraph& graph, const PartitionOptions& options, con
 /// are left at 0 (they are in METIS's quantised weights); cut_weight is in the graph's.
 PartitionReport evaluate(const CellGraph& graph, std::span<const std::int32_t> owner, int nparts);
 
+/// Parts to ranks by how many particles each rank holds of each part (`overlap`, n × n, row
+/// rank, column part): greedily, the largest overlap first (METIS numbers its parts
+/// arbitrarily). Returns rank_of_part; `kept`, if given: the particles whose part goes to the
+/// rank holding them.
+std::vector<std::int32_t> ranks_of_parts(std::span<const std::int64_t> overlap, std::size_t n,
+                                         std::int64_t* kept = nullptr);
+
 /// Owners by slabs along x: cell columns i assigned in order so that every rank gets about the
 /// same vertex weight (the naive decomposition METIS is measured against).
 std::vector<std::int32_t> slab_owners(const CellGraph& graph, int nparts);

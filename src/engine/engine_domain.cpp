@@ -267,20 +267,8 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
   std::vector<std::int64_t> overlap(ranks * ranks, 0);  // [holder rank][part]
   each_particle_cell([&](int, std::size_t c, int) { ++overlap[std::size_t(rank_) * ranks + std::size_t(owner[c])]; });
   MPI_Allreduce(MPI_IN_PLACE, overlap.data(), int(overlap.size()), MPI_INT64_T, MPI_SUM, comm_);
-  std::vector<std::int32_t> rank_of_part(ranks, -1);
-  std::vector<std::uint8_t> rank_taken(ranks, 0);
   std::int64_t staying = 0;
-  for (std::size_t k = 0; k < ranks; ++k) {
-    std::int64_t best = -1;
-    std::size_t best_r = 0, best_p = 0;
-    for (std::size_t r = 0; r < ranks; ++r)
-      for (std::size_t p = 0; p < ranks; ++p)
-        if (!rank_taken[r] && rank_of_part[p] < 0 && overlap[r * ranks + p] > best)
-          best = overlap[r * ranks + p], best_r = r, best_p = p;
-    rank_of_part[best_p] = std::int32_t(best_r);
-    rank_taken[best_r] = 1;
-    staying += best;
-  }
+  const auto rank_of_part = domain::ranks_of_parts(overlap, ranks, &staying);
   for (auto& o : owner) o = rank_of_part[std::size_t(o)];
   if (rank_ == 0) {
     std::vector<double> per_rank(ranks, 0);

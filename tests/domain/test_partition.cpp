@@ -465,3 +465,17 @@ BOOST_AUTO_TEST_CASE(bytes_exchanged_count_each_foreign_stencil_cell_once) {
   BOOST_TEST(y.foreign_cells[0] == 1);
   BOOST_TEST(y.total_bytes[1] == 26 * 130.0);
 }
+
+BOOST_AUTO_TEST_CASE(parts_go_to_the_ranks_holding_most_of_them) {
+  // Rows ranks, columns parts. The largest overlap first: rank 1 takes part 2 (90), then rank 0
+  // part 1 (50; its 60 with part 2 is gone), rank 2 part 0 (20). A matching by each rank's
+  // own best would give rank 0 part 2 as well: the greedy order is what makes it one-to-one.
+  const std::vector<std::int64_t> overlap = {10, 50, 60,  //
+                                             5,  0,  90,  //
+                                             20, 30, 0};
+  std::int64_t kept = -1;
+  const auto rank_of_part = banyan::domain::ranks_of_parts(overlap, 3, &kept);
+  BOOST_TEST(rank_of_part == (std::vector<std::int32_t>{2, 0, 1}), boost::test_tools::per_element());
+  BOOST_TEST(kept == 90 + 50 + 20);
+  BOOST_CHECK_THROW(banyan::domain::ranks_of_parts(std::span(overlap).first(8), 3), std::invalid_argument);
+}
