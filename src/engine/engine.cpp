@@ -271,10 +271,11 @@ void Engine::find_active(IntegerTime ti) {
     }
   });
   // Active proxies too (a local leaf beside one is read by its owner); tasks only for local ones.
-  active_leaves_.clear();
+  active_leaves_.clear(), active_proxies_.clear(), active_with_proxies_.clear();
   for (const auto& list : found)
     for (auto leaf : list) {
-      if (!cells[leaf].foreign) active_leaves_.push_back(leaf);
+      (cells[leaf].foreign ? active_proxies_ : active_leaves_).push_back(leaf);
+      active_with_proxies_.push_back(leaf);
       for (auto k = leaf; k != space::kNoCell && !cell_active_[k]; k = cells[k].parent) cell_active_[k] = 1;
     }
 }
@@ -320,8 +321,7 @@ void Engine::drift_for_step(IntegerTime ti) {
   };
   // Active proxies too: their owner drifts them, and drifted here alike their bounds are the
   // owner's measured ones, so that the pairs below (and the density loop's) are the one-rank pairs.
-  for (auto leaf : space_.leaves())
-    if (cell_active_[leaf] && cells[leaf].size()) add(leaf);
+  for (auto leaf : active_with_proxies_) add(leaf);
   if (neighbour_search_factor_ > 0) {
     space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
     const double f = neighbour_search_factor_;
@@ -390,7 +390,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
   // Phase 1: what must finish before any force (SPH density and smoothing lengths).
   for (int attempt = 0;; ++attempt) {
     graph_.clear();
-    StepTasks pre{graph_, space_, ti,   active_leaves, cell_active,
+    StepTasks pre{graph_, space_, ti,   active_leaves, cell_active, active_proxies_,
                   none,   none,   none, none,          scene_.time.global_timestep};
     std::vector<TaskId> settled(cells.size(), -1);
     pre.leaf_settled = settled;
@@ -435,16 +435,14 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
   // An active proxy's accumulators are zeroed and its modules' per-particle updates made
   // (init_particle: e.g. the viscosity switch's step) as its owner makes them, from the same
   // values: the force tasks that read it wait for that (forces_end stays -1: no kick here).
-  for (auto leaf : space_.leaves())
-    if (cells[leaf].foreign && cell_active[leaf] && cells[leaf].size())
-      begin[leaf] = graph_.add_task(init_type_, leaf, -1, 0, double(cells[leaf].size()));
+  for (auto leaf : active_proxies_) begin[leaf] = graph_.add_task(init_type_, leaf, -1, 0, double(cells[leaf].size()));
   cell_changed_.assign(cells.size(), 0);
   // The receive task of each linked rank's fields, before the tasks reading its proxies.
   const std::vector<TaskId> proxy_ready = add_proxy_receives();
   for (std::size_t c = 0; c < proxy_ready.size(); ++c)
     if (proxy_ready[c] >= 0 && begin[c] >= 0) graph_.add_dependency(proxy_ready[c], begin[c]);  // an active proxy's init
   {
-    StepTasks step{graph_, space_, ti,   active_leaves, cell_active, begin, end,
+    StepTasks step{graph_, space_, ti,   active_leaves, cell_active, active_proxies_, begin, end,
                    tstep,  none,   scene_.time.global_timestep,       cell_changed_};
     step.proxy_ready = proxy_ready;
     for (auto& m : modules_) m->add_tasks(step);
@@ -467,7 +465,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     graph_.clear();
     std::vector<TaskId> kick1(cells.size(), -1);
     for (auto leaf : active_leaves) kick1[leaf] = graph_.add_task(kick1_type_, leaf, -1, 0, double(cells[leaf].size()));
-    StepTasks step{graph_, space_, ti,    active_leaves, cell_active, none, none,
+    StepTasks step{graph_, space_, ti,    active_leaves, cell_active, active_proxies_, none, none,
                    none,   kick1,  scene_.time.global_timestep,        cell_changed_};
     const std::vector<TaskId> ready = add_proxy_receives();
     step.proxy_ready = ready;

@@ -424,6 +424,10 @@ class Engine {
   int global_bin_ = 0;  ///< global time-stepping: the bin every particle takes
   /// This step's active leaves and, per cell index, 1 for a cell holding active particles.
   std::vector<space::CellIndex> active_leaves_;
+  /// The active proxy leaves (foreign, holding particles whose step ends now), and those with
+  /// this rank's active leaves, each in the order of the space's leaves: what the step's
+  /// passes go over instead of every leaf.
+  std::vector<space::CellIndex> active_proxies_, active_with_proxies_;
   std::vector<std::uint8_t> cell_active_;
   /// Per cell index: set by tasks that changed particles of a leaf that is not active.
   std::vector<std::uint8_t> cell_changed_;

@@ -41,6 +41,9 @@ struct StepTasks {
   /// local cell beside an active proxy is read by the proxy's owner). A task writes only
   /// local cells (space.is_local): a proxy's results are computed by its owner.
   std::span<const std::uint8_t> cell_active;
+  /// The active proxy leaves (foreign leaves holding particles whose step ends now), in the
+  /// order of the space's leaves.
+  std::span<const space::CellIndex> active_proxies;
   /// Per cell index: the engine's task after which the leaf's force accumulators are zeroed
   /// (-1 for cells that are not active leaves). An active proxy has one too (its modules'
   /// init_particle updates are read by the tasks of its local neighbours) but no forces_end:

@@ -83,8 +83,9 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
   rerun_ = false;
   const auto& cells = step.space.cells();
   const double factor = neighbour_search_factor();
-  search_radius_.assign(cells.size(), 0);
-  for (std::size_t c = 0; c < cells.size(); ++c) search_radius_[c] = factor * cells[c].h_max;
+  // Read by the ghosts, of their own (active) leaves only.
+  if (search_radius_.size() < cells.size()) search_radius_.resize(cells.size());
+  for (auto leaf : step.active_leaves) search_radius_[leaf] = factor * cells[leaf].h_max;
   // Densities of this rank's active particles only (a proxy's are its owner's), each leaf
   // gathering from its neighbour cells: one task per leaf, writing that leaf only.
   auto local_active = [&](space::CellIndex c, space::CellIndex) {
@@ -100,9 +101,8 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
     if (cells[leaf].count[0]) init[leaf] = g.add_task(t_init_, leaf, -1, 0, double(cells[leaf].count[0]));
   // An active proxy's predicted velocities are set as its owner sets them (density_init, at a
   // particle's first step) before the density tasks of its local neighbours read them.
-  for (auto leaf : step.space.leaves())
-    if (cells[leaf].foreign && step.cell_active[leaf] && cells[leaf].count[0])
-      init[leaf] = g.add_task(t_init_, leaf, -1, 0, double(cells[leaf].count[0]));
+  for (auto leaf : step.active_proxies)
+    if (cells[leaf].count[0]) init[leaf] = g.add_task(t_init_, leaf, -1, 0, double(cells[leaf].count[0]));
   for (auto leaf : step.active_leaves) {
     if (cells[leaf].count[0] == 0) continue;
     const auto density = g.add_task(t_density_, leaf, -1, 0, gather_weight(cells, leaf, neighbours_[leaf]));

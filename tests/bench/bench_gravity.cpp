@@ -116,7 +116,7 @@ class GravityStep {
     const double c0 = cpu_seconds();
     const auto t0 = std::chrono::steady_clock::now();
     graph_.clear();
-    engine::StepTasks pre{graph_, sphere_.space, 0,    sphere_.leaves, sphere_.cell_active,
+    engine::StepTasks pre{graph_, sphere_.space, 0,    sphere_.leaves, sphere_.cell_active, {},
                           none,   none,          none, none,           false};
     module_->add_pre_force_tasks(pre);
     scheduler_->run(graph_);
@@ -128,7 +128,7 @@ class GravityStep {
       end[l] = graph_.add_task(end_, l);
       graph_.add_dependency(begin[l], end[l]);
     }
-    engine::StepTasks step{graph_, sphere_.space, 0,    sphere_.leaves, sphere_.cell_active,
+    engine::StepTasks step{graph_, sphere_.space, 0,    sphere_.leaves, sphere_.cell_active, {},
                            begin,  end,           none, none,           false};
     module_->add_tasks(step);
     scheduler_->run(graph_);

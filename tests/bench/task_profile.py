@@ -89,6 +89,7 @@ def main(argv):
     if not runs:
         sys.stderr.write(__doc__)
         return 2
+    os.makedirs(out, exist_ok=True)
     analyses = []
     for spec in runs:
         run, _, name = spec.partition(":")
