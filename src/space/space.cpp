@@ -20,7 +20,7 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr int kMaxDepth = 52;
 
 /// Largest search radius of the gas particles in `order[first, first+count)`.
-double max_radius(const particles::ParticleStore& gas, const std::vector<std::size_t>& order,
+double max_radius(const particles::ParticleStore& gas, std::span<const std::size_t> order,
                   std::size_t first, std::size_t count, double factor) {
   if (factor == 0 || !gas.has(Field::smoothing_length)) return 0;
   const double* h = gas.data<double>(Field::smoothing_length);
@@ -179,12 +179,12 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
 
   // 3. Counting sort of each species by top-level cell.
   std::size_t misplaced = 0, first_misplaced = ntop;
-  std::array<std::vector<std::size_t>, particles::kSpeciesCount> order;
+  RowOrder order;
   std::array<std::vector<std::size_t>, particles::kSpeciesCount> starts;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     const auto& store = layout.species[s];
     const std::size_t n = store.size();
-    std::vector<std::uint32_t> key(n);
+    UninitialisedVector<std::uint32_t> key(n);  // every entry written below, on the workers
     parallel_.blocks(n, kRows, [&](std::size_t first, std::size_t last, int) {
       for (std::size_t i = first; i < last; ++i) {
         std::size_t k = 0, stride = 1;
@@ -321,7 +321,7 @@ void Space::rebuild(particles::Particles& particles, const GridInputs& global, c
 }
 
 void Space::split_cell(std::vector<Cell>& cells, CellIndex ci, const particles::Particles& particles,
-                       std::array<std::vector<std::size_t>, particles::kSpeciesCount>& order) const {
+                       RowOrder& order) const {
   const int dim = settings_.dimension;
   const Cell c = cells[ci];
   const double radius =

@@ -10,6 +10,7 @@
 #include <span>
 #include <vector>
 
+#include "base/aligned.h"
 #include "base/parallel.h"
 #include "particles/particle_store.h"
 #include "scene/scene.h"
@@ -216,9 +217,12 @@ class Space {
   double box_distance(const Cell& a, const Cell& b, const std::array<double, 3>& shift) const;
 
  private:
+  /// Per species, the rows of the particles in their cells' order (uninitialised when made:
+  /// every entry is written by a pass on the workers, which also take its first-touch page
+  /// faults, a serial memset's before).
+  using RowOrder = std::array<UninitialisedVector<std::size_t>, particles::kSpeciesCount>;
   /// Splits cells[c] recursively, appending its descendants to `cells` (indices into it).
-  void split_cell(std::vector<Cell>& cells, CellIndex c, const particles::Particles& particles,
-                  std::array<std::vector<std::size_t>, particles::kSpeciesCount>& order) const;
+  void split_cell(std::vector<Cell>& cells, CellIndex c, const particles::Particles& particles, RowOrder& order) const;
   void pair_recurse(CellIndex ci, CellIndex cj, const std::array<double, 3>& shift,
                     const std::function<double(const Cell&)>& radius_of, std::span<const std::uint8_t> active,
                     std::vector<CellPair>& out) const;
