@@ -352,6 +352,12 @@ struct Wakeable {
   timestep::IntegerTime end;
 };
 
+/// ScalarOps with max as a compare, which compiles to one instruction where std::fmax is a
+/// library call: for the limiter's box test, made per inactive particle and source cell.
+struct CompareMaxOps : ScalarOps<double> {
+  static double max(double a, double b) { return a < b ? b : a; }
+};
+
 /// Lowers `best` of each of b's inactive particles to the smallest bin of the actives `a` of a
 /// cell whose positions plus `shift` are in b's frame (b's own with a zero shift).
 void limiter_from(const PackedActives& a, const std::array<double, 3>& shift, timestep::IntegerTime ti,
@@ -368,11 +374,7 @@ void limiter_from(const PackedActives& a, const std::array<double, 3>& shift, ti
     // Within reach of a's actives: their box and largest support, or the particle's own
     // support; b's particles in a's frame: x - shift.
     const double xj = w.x - shift[0], yj = w.y - shift[1], zj = w.z - shift[2];
-    // (box_distance2's sum with std::max, which compiles to one instruction where std::fmax,
-    // as in ScalarOps, is a call: this test runs per inactive particle and source cell.)
-    const auto excess = [](double p, double lo, double hi) { return std::max(std::max(lo - p, p - hi), 0.0); };
-    const double ex = excess(xj, a.lo[0], a.hi[0]), ey = excess(yj, a.lo[1], a.hi[1]), ez = excess(zj, a.lo[2], a.hi[2]);
-    const double d2 = ex * ex + ey * ey + ez * ez;
+    const double d2 = box_distance2<CompareMaxOps>(xj, yj, zj, a.lo.data(), a.hi.data());
     const double r = std::max(a.reach, w.support);
     if (d2 >= r * r) continue;
     if (vector) {
