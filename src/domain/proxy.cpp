@@ -67,49 +67,129 @@ FieldLists fields_sent(const Particles& p, std::span<const Field> wanted) {
   return out;
 }
 
-/// Bytes of the particles (`fields`) and, `with_state`, states of `leaves`, in message order.
+/// Whether field f travels for every row of a leaf: one of `rows`' partial fields, or no `rows`.
+bool every_row(const RowSelection* rows, Field f) {
+  return !rows || std::find(rows->partial.begin(), rows->partial.end(), f) != rows->partial.end();
+}
+
+/// Bytes of the particles (`fields`; `rows`: with its marks) and, `with_state`, states of
+/// `leaves`, in message order.
 std::size_t message_bytes(const space::Space& space, const std::vector<space::CellIndex>& leaves,
-                          const FieldLists& fields, bool with_state) {
-  std::array<std::size_t, particles::kSpeciesCount> per{};
+                          const FieldLists& fields, bool with_state, const RowSelection* rows) {
+  std::array<std::size_t, particles::kSpeciesCount> all{}, marked{};  // bytes per row of each kind
   for (int s = 0; s < particles::kSpeciesCount; ++s)
-    for (Field f : fields[s]) per[s] += particles::size_of(particles::info(f).type) * particles::info(f).components;
+    for (Field f : fields[s]) {
+      const std::size_t b = particles::size_of(particles::info(f).type) * particles::info(f).components;
+      (every_row(rows, f) ? all : marked)[s] += b;
+    }
   std::size_t bytes = 0;
   for (auto l : leaves) {
     const auto& c = space.cells()[l];
-    for (int s = 0; s < particles::kSpeciesCount; ++s) bytes += c.count[s] * per[s];
+    for (int s = 0; s < particles::kSpeciesCount; ++s) {
+      if (c.count[s] == 0) continue;
+      bytes += c.count[s] * all[s];
+      if (!rows) continue;
+      const auto mark = rows->whole[s].subspan(c.first[s], c.count[s]);
+      bytes += c.count[s] + std::size_t(std::count_if(mark.begin(), mark.end(), [](std::uint8_t m) { return m != 0; })) * marked[s];
+    }
     if (with_state) bytes += sizeof(CellState);
   }
   return bytes;
 }
 
-/// Packs (pack = true: into `buf`) or unpacks (from `buf`) the leaves: per leaf, per species,
-/// per field, per component, its range of particles; then its state.
-void transfer(Particles& p, space::Space& space, const std::vector<space::CellIndex>& leaves, std::byte* buf,
-              bool pack, const FieldLists& fields, bool with_state) {
+/// The marked ones of `n` elements of `elem` bytes from `rows` to consecutive ones of `packed`
+/// (pack) or back.
+template <class T>
+void gather_marked_as(std::byte* rows, std::byte* packed, const std::uint8_t* mark, std::size_t n, bool pack) {
+  std::size_t k = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!mark[i]) continue;
+    if (pack) std::memcpy(packed + k * sizeof(T), rows + i * sizeof(T), sizeof(T));
+    else std::memcpy(rows + i * sizeof(T), packed + k * sizeof(T), sizeof(T));
+    ++k;
+  }
+}
+void gather_marked(std::byte* rows, std::byte* packed, const std::uint8_t* mark, std::size_t n, std::size_t elem,
+                   bool pack) {
+  switch (elem) {
+    case 8: return gather_marked_as<std::uint64_t>(rows, packed, mark, n, pack);
+    case 4: return gather_marked_as<std::uint32_t>(rows, packed, mark, n, pack);
+    case 2: return gather_marked_as<std::uint16_t>(rows, packed, mark, n, pack);
+    case 1: return gather_marked_as<std::uint8_t>(rows, packed, mark, n, pack);
+  }
+  std::size_t k = 0;
+  for (std::size_t i = 0; i < n; ++i)
+    if (mark[i]) {
+      if (pack) std::memcpy(packed + k * elem, rows + i * elem, elem);
+      else std::memcpy(rows + i * elem, packed + k * elem, elem);
+      ++k;
+    }
+}
+
+/// Packs (pack = true: into `buf`) or unpacks (from `buf`, of `size` bytes) the leaves: per
+/// leaf, per species, (`rows`: its rows' marks,) per field, per component, its range of
+/// particles (`rows`, a field not partial: its marked rows); then its state (`rows`: first).
+/// Returns the bytes.
+std::size_t transfer(Particles& p, space::Space& space, const std::vector<space::CellIndex>& leaves, std::byte* buf,
+                     std::size_t size, bool pack, const FieldLists& fields, bool with_state, const RowSelection* rows) {
   std::size_t at = 0;
+  auto room = [&](std::size_t n) {
+    if (at + n > size)
+      throw ExchangeError("sync_proxies: a message of " + std::to_string(size) + " bytes is shorter than the leaves it names");
+  };
   auto copy = [&](void* data, std::size_t n) {
+    room(n);
     if (pack) std::memcpy(buf + at, data, n);
     else std::memcpy(data, buf + at, n);
     at += n;
   };
   for (auto l : leaves) {
     space::Cell& leaf = space.cells()[l];
+    // With marks the state comes first: the receiver's drift to its tick precedes the rows.
+    CellState st{};
+    if (rows && with_state) {
+      if (pack) st = state_of(leaf);
+      copy(&st, sizeof st);
+      if (!pack && rows->drift && st.ti_drift != leaf.ti_drift) rows->drift(l, st.ti_drift);
+    }
     for (int s = 0; s < particles::kSpeciesCount; ++s) {
       auto& store = p.species[s];
-      if (leaf.count[s] == 0) continue;
+      const std::size_t n = leaf.count[s];
+      if (n == 0) continue;
+      // The marks travel first: the receiver reads them in place.
+      const std::uint8_t* mark = nullptr;
+      if (rows) {
+        room(n);
+        if (pack) std::memcpy(buf + at, rows->whole[s].data() + leaf.first[s], n);
+        mark = reinterpret_cast<const std::uint8_t*>(buf + at);
+        at += n;
+      }
+      const std::size_t marked = mark ? std::size_t(std::count_if(mark, mark + n, [](std::uint8_t m) { return m != 0; })) : 0;
       for (Field f : fields[s]) {
         const auto& fi = particles::info(f);
         const std::size_t elem = particles::size_of(fi.type);
         std::byte* base = store.bytes(f).data();
-        for (int comp = 0; comp < fi.components; ++comp)
-          copy(base + (std::size_t(comp) * store.size() + leaf.first[s]) * elem, leaf.count[s] * elem);
+        const bool all = every_row(rows, f);
+        for (int comp = 0; comp < fi.components; ++comp) {
+          std::byte* first = base + (std::size_t(comp) * store.size() + leaf.first[s]) * elem;
+          if (all) {
+            copy(first, n * elem);
+            continue;
+          }
+          room(marked * elem);
+          gather_marked(first, buf + at, mark, n, elem, pack);
+          at += marked * elem;
+        }
       }
     }
     if (!with_state) continue;
-    CellState st = state_of(leaf);
-    copy(&st, sizeof st);
+    if (!rows) {
+      st = state_of(leaf);
+      copy(&st, sizeof st);
+    }
     if (!pack) set_state(leaf, st);
   }
+  return at;
 }
 
 }  // namespace
@@ -259,8 +339,8 @@ constexpr int kTagSync = 0x5052, kTagFields = 0x5046;  // "PR", "PF"
 /// The message to `link`'s rank: the number of leaves, their references, then their particles
 /// (`fields`) and, `with_state`, their states.
 MessageBuffer build_message(Particles& particles, space::Space& space, const ProxyPlan& plan,
-                                     const ProxyPlan::Link& link, std::span<const std::uint8_t> changed,
-                                     const FieldLists& fields, bool with_state) {
+                            const ProxyPlan::Link& link, std::span<const std::uint8_t> changed,
+                            const FieldLists& fields, bool with_state, const RowSelection* rows = nullptr) {
   std::vector<LeafRef> refs;
   std::vector<space::CellIndex> leaves;
   for (auto t : link.send) {
@@ -272,11 +352,11 @@ MessageBuffer build_message(Particles& particles, space::Space& space, const Pro
       }
   }
   const std::size_t head = sizeof(std::int32_t) + sizeof(LeafRef) * refs.size();
-  MessageBuffer out(head + message_bytes(space, leaves, fields, with_state));
+  MessageBuffer out(head + message_bytes(space, leaves, fields, with_state, rows));
   const auto n = std::int32_t(refs.size());
   std::memcpy(out.data(), &n, sizeof n);
   if (n) std::memcpy(out.data() + sizeof n, refs.data(), sizeof(LeafRef) * refs.size());
-  transfer(particles, space, leaves, out.data() + head, true, fields, with_state);
+  transfer(particles, space, leaves, out.data() + head, out.size() - head, true, fields, with_state, rows);
   if (out.size() > std::size_t(INT32_MAX))
     throw ExchangeError("sync_proxies: " + std::to_string(out.size()) + " bytes to rank " + std::to_string(link.rank) +
                         " exceed one MPI message");
@@ -285,7 +365,7 @@ MessageBuffer build_message(Particles& particles, space::Space& space, const Pro
 
 /// Unpacks a message of `link`'s rank (build_message's) into the proxies.
 void read_message(Particles& particles, space::Space& space, const ProxyPlan& plan, const ProxyPlan::Link& link,
-                  const MessageBuffer& in, const FieldLists& fields, bool with_state) {
+                  const MessageBuffer& in, const FieldLists& fields, bool with_state, const RowSelection* rows = nullptr) {
   std::int32_t n = 0;
   if (in.size() < sizeof n) throw ExchangeError("sync_proxies: an empty message from rank " + std::to_string(link.rank));
   std::memcpy(&n, in.data(), sizeof n);
@@ -305,10 +385,16 @@ void read_message(Particles& particles, space::Space& space, const ProxyPlan& pl
     leaves.push_back(plan.leaves[std::size_t(r.top)][std::size_t(r.position)]);
   }
   const std::size_t head = sizeof(std::int32_t) + sizeof(LeafRef) * refs.size();
-  if (head + message_bytes(space, leaves, fields, with_state) != in.size())
-    throw ExchangeError("sync_proxies: " + std::to_string(in.size()) + " bytes from rank " + std::to_string(link.rank) +
-                        " do not fit the leaves they name here");
-  transfer(particles, space, leaves, const_cast<std::byte*>(in.data()) + head, false, fields, with_state);
+  // Without marks the size follows from the leaves (checked before anything is written); with
+  // them, the unpacking stops at the message's end, and nothing may be left over.
+  const auto misfit = [&] {
+    return ExchangeError("sync_proxies: " + std::to_string(in.size()) + " bytes from rank " + std::to_string(link.rank) +
+                         " do not fit the leaves they name here");
+  };
+  if (!rows && head + message_bytes(space, leaves, fields, with_state, nullptr) != in.size()) throw misfit();
+  if (head + transfer(particles, space, leaves, const_cast<std::byte*>(in.data()) + head, in.size() - head, false,
+                      fields, with_state, rows) != in.size())
+    throw misfit();
 }
 
 /// Receives the next message of `tag` from `rank` whole (its size from MPI_Probe).
@@ -327,19 +413,24 @@ MessageBuffer receive(int rank, int tag, MPI_Comm comm, double* waited) {
 
 std::size_t sync_proxies(Particles& particles, space::Space& space, const ProxyPlan& plan, MPI_Comm comm,
                          std::span<const std::uint8_t> changed, double* waited, std::span<const Field> wanted,
-                         bool with_particles) {
+                         bool with_particles, const RowSelection* rows) {
   if (plan.links.empty()) return 0;
+  if (rows && !with_particles) rows = nullptr;
+  for (int s = 0; rows && s < particles::kSpeciesCount; ++s)
+    if (rows->whole[s].size() < particles.species[s].size())
+      throw ExchangeError("sync_proxies: " + std::to_string(rows->whole[s].size()) + " row marks for " +
+                          std::to_string(particles.species[s].size()) + " rows of PartType" + std::to_string(s));
   const FieldLists fields = with_particles ? fields_sent(particles, wanted) : FieldLists{};
   std::vector<MessageBuffer> out(plan.links.size());
   std::vector<MPI_Request> requests(plan.links.size());
   std::size_t sent = 0;
   for (std::size_t l = 0; l < plan.links.size(); ++l) {
-    out[l] = build_message(particles, space, plan, plan.links[l], changed, fields, true);
+    out[l] = build_message(particles, space, plan, plan.links[l], changed, fields, true, rows);
     MPI_Isend(out[l].data(), int(out[l].size()), MPI_BYTE, plan.links[l].rank, kTagSync, comm, &requests[l]);
     sent += out[l].size();
   }
   for (const auto& link : plan.links)
-    read_message(particles, space, plan, link, receive(link.rank, kTagSync, comm, waited), fields, true);
+    read_message(particles, space, plan, link, receive(link.rank, kTagSync, comm, waited), fields, true, rows);
   MPI_Waitall(int(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
   return sent;
 }

@@ -15,6 +15,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <span>
 #include <vector>
@@ -106,9 +107,24 @@ Copies rebuild_copies(const particles::Particles& local, const HeldBefore& befor
 /// rank sent; adds to `waited` (when given) the seconds spent waiting for the linked ranks'
 /// messages to arrive (MPI_Probe).
 /// `with_particles` false: the leaves' states alone.
+/// `rows` (when given): of the sent leaves, every field (of `fields`) only of the rows it marks,
+/// and of the other rows its `partial` fields alone; each message carries its leaves' marks.
+/// With `drift`, the receiver first drifts each proxy leaf its owner drifted further (the state
+/// says to which tick) itself: the unmarked rows, which changed by that drift alone, then hold
+/// what the owner's drift made of them (the same arithmetic on the same copy), and the marked
+/// ones are overwritten.
+struct RowSelection {
+  /// Per species, one byte per store row: 1 where the row goes whole (read for the sent leaves only).
+  std::array<std::span<const std::uint8_t>, particles::kSpeciesCount> whole;
+  /// The fields the unmarked rows send (a subset of `fields`).
+  std::span<const particles::Field> partial;
+  /// Drifts a proxy leaf from its drift tick to `ti_drift` (receiver only; may be empty).
+  std::function<void(std::int32_t leaf, std::int64_t ti_drift)> drift;  // leaf: a space::CellIndex
+};
 std::size_t sync_proxies(particles::Particles& particles, space::Space& space, const ProxyPlan& plan,
                          MPI_Comm comm, std::span<const std::uint8_t> changed = {}, double* waited = nullptr,
-                         std::span<const particles::Field> fields = {}, bool with_particles = true);
+                         std::span<const particles::Field> fields = {}, bool with_particles = true,
+                         const RowSelection* rows = nullptr);
 
 /// The particle fields of the changed leaves sent to the linked ranks without waiting (their
 /// states went before, by sync_proxies without particles): each rank's tasks go on, and a

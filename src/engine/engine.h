@@ -186,6 +186,9 @@ class Engine {
   /// Posts `fields` of the changed and active leaves to the linked ranks without waiting; the
   /// next graph receives them (add_proxy_receives).
   void post_proxy_fields(const std::vector<particles::Field>& fields);
+  /// rows_changed_ for the particles of this rank's leaves that changed beyond a drift
+  /// (changed_cell_'s kChanged): 1 for each particle whose every field the step end sends.
+  void mark_rows_changed();
   /// Per cell index, 1 where changed_cell_ has kChanged (the leaf changed beyond a drift).
   std::vector<std::uint8_t> changed_beyond_drift() const;
   /// The modules' per-top-cell data to the ranks that read it (PhysicsModule::top_cell_data).
@@ -363,6 +366,8 @@ class Engine {
   /// Per cell: 1 for a leaf whose particles or state changed since the last sync_proxies (a
   /// drift, the tasks of an active leaf, a wake-up): only those are sent. Per cell: its top cell.
   std::vector<std::uint8_t> changed_cell_;
+  /// Per species, per row: mark_rows_changed's marks (read for the rows of the sent leaves only).
+  std::array<std::vector<std::uint8_t>, particles::kSpeciesCount> rows_changed_;
   /// The fields the modules read across cells in the force graph and after it.
   std::vector<particles::Field> force_fields_, wake_up_fields_;
   /// Scheduler:repartition_threshold, a repartition decided for the next rebuild (which comes

@@ -540,15 +540,17 @@ void Engine::sync_proxies(Sync what) {
                                                   : what == Sync::for_wake_up ? std::span(wake_up_fields_)
                                                                               : std::span<const particles::Field>{};
   if (what == Sync::changed) {
-    // The step's end: every field of the leaves that changed otherwise, and of those that were
-    // only drifted what the drift changed (the rest of them is as the last step end sent it).
-    std::vector<std::uint8_t> whole(changed_cell_.size()), drifted(changed_cell_.size());
-    for (std::size_t c = 0; c < changed_cell_.size(); ++c)
-      whole[c] = (changed_cell_[c] & kChanged) != 0, drifted[c] = changed_cell_[c] == kDrifted;
-    exchange_bytes_ += double(domain::sync_proxies(particles_, space_, proxies_, comm_, whole,
-                                                   &exchange_wait_seconds_, {}, true));
-    exchange_bytes_ += double(domain::sync_proxies(particles_, space_, proxies_, comm_, drifted,
-                                                   &exchange_wait_seconds_, drift_fields_, true));
+    // The step's end, in one message a link: the states of the leaves that changed, and every
+    // field of their particles that changed beyond a drift; the others the receiver drifts
+    // itself where their owner did (the rest is as the last step end sent it).
+    std::vector<std::uint8_t> sent(changed_cell_.size());
+    for (std::size_t c = 0; c < changed_cell_.size(); ++c) sent[c] = changed_cell_[c] != 0;
+    mark_rows_changed();
+    domain::RowSelection rows;
+    for (int s = 0; s < particles::kSpeciesCount; ++s) rows.whole[s] = rows_changed_[s];
+    rows.partial = drift_fields_;
+    exchange_bytes_ += double(domain::sync_proxies(particles_, space_, proxies_, comm_, sent,
+                                                   &exchange_wait_seconds_, {}, true, &rows));
   } else {
     // Mid-step, of the fields the next phase reads, the leaves that changed beyond a drift:
     // every proxy leaf a rank reads in that phase it drifted itself, as its owner did (the
@@ -565,6 +567,32 @@ void Engine::sync_proxies(Sync what) {
   }
   if (what == Sync::changed || what == Sync::everything) std::fill(changed_cell_.begin(), changed_cell_.end(), 0);
   exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void Engine::mark_rows_changed() {
+  // A particle changed beyond a drift this step when its step ended now (closing kick, new
+  // bin), began now (opening kick) or was cut short by a wake-up (Sph::wake_up moves ti_end
+  // before ti_begin + the bin's ticks, which also marks it at every later step end until it
+  // is active: more than needed, never less). Nothing else writes an inactive particle: the
+  // loops gather into their active particles, the kicks and time-steps pass over the others.
+  const IntegerTime ti = ti_force_;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    auto& store = particles_.species[s];
+    rows_changed_[s].resize(store.size());
+    const bool timed = store.has(particles::Field::ti_begin) && store.has(particles::Field::ti_end) &&
+                       store.has(particles::Field::time_bin);
+    const auto* begin = timed ? store.data<std::int64_t>(particles::Field::ti_begin) : nullptr;
+    const auto* end = timed ? store.data<std::int64_t>(particles::Field::ti_end) : nullptr;
+    const auto* bin = timed ? store.data<std::int8_t>(particles::Field::time_bin) : nullptr;
+    for (std::size_t c = 0; c < changed_cell_.size(); ++c) {
+      if (!changed_cell_[c] || !space_.is_local(space::CellIndex(c))) continue;
+      const bool changed = (changed_cell_[c] & kChanged) != 0;  // else only drifted: no row whole
+      const auto& cell = space_.cells()[c];
+      for (std::size_t i = cell.first[s]; i < cell.first[s] + cell.count[s]; ++i)
+        rows_changed_[s][i] = changed && (!timed || end[i] == ti || begin[i] == ti ||
+                                          end[i] - begin[i] != timestep::ticks_of_bin(bin[i]));
+    }
+  }
 }
 
 void Engine::exchange_top_cells() {
