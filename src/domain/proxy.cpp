@@ -85,6 +85,11 @@ std::size_t message_bytes(const space::Space& space, const std::vector<space::Ce
   std::size_t bytes = 0;
   for (auto l : leaves) {
     const auto& c = space.cells()[l];
+    if (with_state) bytes += sizeof(CellState);
+    if (rows) {
+      bytes += 1;  // the flag: rows follow, or the receiver drifts
+      if (!rows->drift_here.empty() && rows->drift_here[std::size_t(l)]) continue;
+    }
     for (int s = 0; s < particles::kSpeciesCount; ++s) {
       if (c.count[s] == 0) continue;
       bytes += c.count[s] * all[s];
@@ -92,7 +97,6 @@ std::size_t message_bytes(const space::Space& space, const std::vector<space::Ce
       const auto mark = rows->whole[s].subspan(c.first[s], c.count[s]);
       bytes += c.count[s] + std::size_t(std::count_if(mark.begin(), mark.end(), [](std::uint8_t m) { return m != 0; })) * marked[s];
     }
-    if (with_state) bytes += sizeof(CellState);
   }
   return bytes;
 }
@@ -145,14 +149,19 @@ std::size_t transfer(Particles& p, space::Space& space, const std::vector<space:
   };
   for (auto l : leaves) {
     space::Cell& leaf = space.cells()[l];
-    // With marks the state comes first: the receiver's drift to its tick precedes the rows.
+    // With marks the state comes first, then whether rows follow: the receiver's drift to the
+    // state's tick precedes the rows.
     CellState st{};
-    if (rows && with_state) {
+    bool rows_follow = true;
+    if (rows) {
       if (pack) st = state_of(leaf);
-      copy(&st, sizeof st);
-      if (!pack && rows->drift && st.ti_drift != leaf.ti_drift) rows->drift(l, st.ti_drift);
+      if (with_state) copy(&st, sizeof st);
+      std::uint8_t flag = rows->drift_here.empty() || !rows->drift_here[std::size_t(l)];
+      copy(&flag, 1);
+      rows_follow = flag != 0;
+      if (!pack && rows->drift) rows->drift(l, st.ti_drift, rows_follow);
     }
-    for (int s = 0; s < particles::kSpeciesCount; ++s) {
+    for (int s = 0; s < particles::kSpeciesCount && rows_follow; ++s) {
       auto& store = p.species[s];
       const std::size_t n = leaf.count[s];
       if (n == 0) continue;

@@ -109,17 +109,19 @@ Copies rebuild_copies(const particles::Particles& local, const HeldBefore& befor
 /// `with_particles` false: the leaves' states alone.
 /// `rows` (when given): of the sent leaves, every field (of `fields`) only of the rows it marks,
 /// and of the other rows its `partial` fields alone; each message carries its leaves' marks.
-/// With `drift`, the receiver first drifts each proxy leaf its owner drifted further (the state
-/// says to which tick) itself: the unmarked rows, which changed by that drift alone, then hold
-/// what the owner's drift made of them (the same arithmetic on the same copy), and the marked
-/// ones are overwritten.
+/// A leaf its sender flags `drift_here` sends no rows at all: it changed by a drift alone, which
+/// the receiver makes itself where it has not (`drift`: the same arithmetic on the same copy
+/// gives the owner's bits).
 struct RowSelection {
   /// Per species, one byte per store row: 1 where the row goes whole (read for the sent leaves only).
   std::array<std::span<const std::uint8_t>, particles::kSpeciesCount> whole;
   /// The fields the unmarked rows send (a subset of `fields`).
   std::span<const particles::Field> partial;
-  /// Drifts a proxy leaf from its drift tick to `ti_drift` (receiver only; may be empty).
-  std::function<void(std::int32_t leaf, std::int64_t ti_drift)> drift;  // leaf: a space::CellIndex
+  /// Per cell index (sender): 1 for a leaf that changed by a drift alone (empty: none).
+  std::span<const std::uint8_t> drift_here;
+  /// Receiver: called for each leaf received, before its rows are written, with the drift tick
+  /// of its owner's state and whether its rows follow (false: a drift_here leaf). May be empty.
+  std::function<void(std::int32_t leaf, std::int64_t ti_drift, bool rows_follow)> drift;
 };
 std::size_t sync_proxies(particles::Particles& particles, space::Space& space, const ProxyPlan& plan,
                          MPI_Comm comm, std::span<const std::uint8_t> changed = {}, double* waited = nullptr,

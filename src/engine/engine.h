@@ -366,6 +366,12 @@ class Engine {
   /// Per cell: 1 for a leaf whose particles or state changed since the last sync_proxies (a
   /// drift, the tasks of an active leaf, a wake-up): only those are sent. Per cell: its top cell.
   std::vector<std::uint8_t> changed_cell_;
+  /// Several ranks, per cell: the tick this rank's copy of the leaf's particles is drifted to
+  /// (a proxy's may lag its cell's ti_drift, its owner's, which a mid-step sync of states sets
+  /// before the particles follow). Kept by drift_cell and the step end's sync.
+  std::vector<timestep::IntegerTime> rows_drift_;
+  /// rows_drift_ from every leaf's drift tick (where every copy is its owner's particles).
+  void reset_rows_drift();
   /// Per species, per row: mark_rows_changed's marks (read for the rows of the sent leaves only).
   std::array<std::vector<std::uint8_t>, particles::kSpeciesCount> rows_changed_;
   /// The fields the modules read across cells in the force graph and after it.

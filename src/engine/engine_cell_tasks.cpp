@@ -26,6 +26,7 @@ void Engine::drift_cell(space::CellIndex leaf) {
   }
   for (auto& m : modules_) m->drift_cell(cell, dt, target);
   cell.ti_drift = target;
+  if (!rows_drift_.empty()) rows_drift_[std::size_t(leaf)] = target;
   mark_changed(leaf, kDrifted);
   space_.measure_positions(particles_, leaf);
 }

@@ -360,6 +360,7 @@ void Engine::rebuild_space(IntegerTime ti) {
   migration_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   space_.rebuild(particles_, global, space::Ownership{rank_, owner_, true, proxies_everywhere_}, ti, &pending);
   index_top_cells();
+  reset_rows_drift();
   proxies_.proxy_particles = 0;
   for (auto t : space_.top_cells())
     if (!space_.is_local(t)) proxies_.proxy_particles += std::int64_t(space_.cells()[t].size());
@@ -528,6 +529,15 @@ void Engine::restore_space() {
     throw InputError(std::string("checkpoint: ") + e.what());
   }
   index_top_cells();
+  reset_rows_drift();
+}
+
+void Engine::reset_rows_drift() {
+  // Every copy holds its owner's particles here (a rebuild, a restored checkpoint, the first
+  // sync): each leaf's particles are at its drift tick.
+  const auto& cells = space_.cells();
+  rows_drift_.resize(cells.size());
+  for (std::size_t c = 0; c < cells.size(); ++c) rows_drift_[c] = cells[c].ti_drift;
 }
 
 void Engine::sync_proxies(Sync what) {
@@ -549,6 +559,21 @@ void Engine::sync_proxies(Sync what) {
     domain::RowSelection rows;
     for (int s = 0; s < particles::kSpeciesCount; ++s) rows.whole[s] = rows_changed_[s];
     rows.partial = drift_fields_;
+    // A leaf that was only drifted sends its state alone: each rank drifts its copy as the
+    // owner did, from where its copy is (rows_drift_: a mid-step sync of states may have put
+    // the cell's drift tick ahead of its particles), unless it drifted it itself this step.
+    std::vector<std::uint8_t> drift_here(changed_cell_.size());
+    for (std::size_t c = 0; c < changed_cell_.size(); ++c) drift_here[c] = changed_cell_[c] == kDrifted;
+    rows.drift_here = drift_here;
+    rows.drift = [this](space::CellIndex leaf, IntegerTime ti_drift, bool rows_follow) {
+      auto& tick = rows_drift_[std::size_t(leaf)];
+      if (!rows_follow && tick != ti_drift) {
+        space_.cells()[leaf].ti_drift = tick;  // drift_cell drifts from the cell's tick
+        drift_target_ = ti_drift;
+        drift_cell(leaf);
+      }
+      tick = ti_drift;
+    };
     exchange_bytes_ += double(domain::sync_proxies(particles_, space_, proxies_, comm_, sent,
                                                    &exchange_wait_seconds_, {}, true, &rows));
   } else {
@@ -566,6 +591,7 @@ void Engine::sync_proxies(Sync what) {
         &exchange_wait_seconds_, fields, what != Sync::states));
   }
   if (what == Sync::changed || what == Sync::everything) std::fill(changed_cell_.begin(), changed_cell_.end(), 0);
+  if (what == Sync::everything) reset_rows_drift();
   exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
