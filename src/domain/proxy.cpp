@@ -446,11 +446,20 @@ std::size_t sync_proxies(Particles& particles, space::Space& space, const ProxyP
 
 std::size_t ProxyFieldsInFlight::post(Particles& particles, space::Space& space, const ProxyPlan& plan,
                                       MPI_Comm comm, std::span<const std::uint8_t> changed,
-                                      std::span<const Field> wanted) {
+                                      std::span<const Field> wanted, const RowSelection* rows) {
   complete();
   plan_ = &plan;
   comm_ = comm;
   wanted_.assign(wanted.begin(), wanted.end());
+  by_rows_ = rows != nullptr;
+  partial_.clear();
+  if (rows) {
+    partial_.assign(rows->partial.begin(), rows->partial.end());
+    for (int s = 0; s < particles::kSpeciesCount; ++s)
+      if (rows->whole[s].size() < particles.species[s].size())
+        throw ExchangeError("proxy fields: " + std::to_string(rows->whole[s].size()) + " row marks for " +
+                            std::to_string(particles.species[s].size()) + " rows of PartType" + std::to_string(s));
+  }
   buffers_.clear();
   buffers_.resize(plan.links.size());
   requests_.assign(plan.links.size(), MPI_REQUEST_NULL);
@@ -458,7 +467,7 @@ std::size_t ProxyFieldsInFlight::post(Particles& particles, space::Space& space,
   const FieldLists fields = fields_sent(particles, wanted);
   std::size_t sent = 0;
   for (std::size_t l = 0; l < plan.links.size(); ++l) {
-    buffers_[l] = build_message(particles, space, plan, plan.links[l], changed, fields, false);
+    buffers_[l] = build_message(particles, space, plan, plan.links[l], changed, fields, false, rows);
     MPI_Isend(buffers_[l].data(), int(buffers_[l].size()), MPI_BYTE, plan.links[l].rank, kTagFields, comm,
               &requests_[l]);
     sent += buffers_[l].size();
@@ -473,7 +482,10 @@ bool ProxyFieldsInFlight::try_receive(Particles& particles, space::Space& space,
   MPI_Iprobe(plan_->links[link].rank, kTagFields, comm_, &flag, &status);
   if (!flag) return false;
   const auto in = receive(plan_->links[link].rank, kTagFields, comm_, nullptr);
-  read_message(particles, space, *plan_, plan_->links[link], in, fields_sent(particles, wanted_), false);
+  RowSelection rows;
+  rows.partial = partial_;
+  read_message(particles, space, *plan_, plan_->links[link], in, fields_sent(particles, wanted_), false,
+               by_rows_ ? &rows : nullptr);
   received_[link] = 1;
   return true;
 }

@@ -151,8 +151,11 @@ class ProxyFieldsInFlight {
  public:
   ~ProxyFieldsInFlight() { complete(); }
   /// Packs and posts (MPI_Isend) the messages; returns the bytes. Completes earlier ones first.
+  /// `rows` (when given; its `drift` is not used): only its marked rows, and of the others its
+  /// partial fields.
   std::size_t post(particles::Particles& particles, space::Space& space, const ProxyPlan& plan, MPI_Comm comm,
-                   std::span<const std::uint8_t> changed, std::span<const particles::Field> fields);
+                   std::span<const std::uint8_t> changed, std::span<const particles::Field> fields,
+                   const RowSelection* rows = nullptr);
   /// Link `link`'s message received and unpacked (MPI_Iprobe: false while it has not come).
   bool try_receive(particles::Particles& particles, space::Space& space, std::size_t link);
   /// Waits for this rank's sends to complete (their buffers are then free).
@@ -162,6 +165,8 @@ class ProxyFieldsInFlight {
   const ProxyPlan* plan_ = nullptr;
   MPI_Comm comm_ = MPI_COMM_NULL;
   std::vector<particles::Field> wanted_;
+  bool by_rows_ = false;                   ///< posted with a RowSelection
+  std::vector<particles::Field> partial_;  ///< its partial fields
   std::vector<MessageBuffer> buffers_;
   std::vector<MPI_Request> requests_;
   std::vector<std::uint8_t> received_;

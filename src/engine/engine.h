@@ -186,9 +186,10 @@ class Engine {
   /// Posts `fields` of the changed and active leaves to the linked ranks without waiting; the
   /// next graph receives them (add_proxy_receives).
   void post_proxy_fields(const std::vector<particles::Field>& fields);
-  /// rows_changed_ for the particles of this rank's leaves that changed beyond a drift
-  /// (changed_cell_'s kChanged): 1 for each particle whose every field the step end sends.
-  void mark_rows_changed();
+  /// rows_changed_ for the particles of this rank's changed leaves: 1 for each particle that
+  /// changed beyond a drift (in a leaf with changed_cell_'s kChanged): at the step's end (its
+  /// every field is sent), or mid-step (the active ones: their fields the next phase reads).
+  void mark_rows_changed(bool step_end);
   /// Per cell index, 1 where changed_cell_ has kChanged (the leaf changed beyond a drift).
   std::vector<std::uint8_t> changed_beyond_drift() const;
   /// The modules' per-top-cell data to the ranks that read it (PhysicsModule::top_cell_data).

@@ -555,7 +555,7 @@ void Engine::sync_proxies(Sync what) {
     // itself where their owner did (the rest is as the last step end sent it).
     std::vector<std::uint8_t> sent(changed_cell_.size());
     for (std::size_t c = 0; c < changed_cell_.size(); ++c) sent[c] = changed_cell_[c] != 0;
-    mark_rows_changed();
+    mark_rows_changed(true);
     domain::RowSelection rows;
     for (int s = 0; s < particles::kSpeciesCount; ++s) rows.whole[s] = rows_changed_[s];
     rows.partial = drift_fields_;
@@ -581,26 +581,34 @@ void Engine::sync_proxies(Sync what) {
     // every proxy leaf a rank reads in that phase it drifted itself, as its owner did (the
     // same drift of the same copy, so the same bits), and the step's end brings the drifts it
     // did not make (the states go for every changed leaf: the bounds and drift ticks).
+    // Of those leaves only their active particles changed beyond the drift.
     std::vector<std::uint8_t> changed;
-    if (what == Sync::for_forces || what == Sync::for_wake_up) changed = changed_beyond_drift();
+    domain::RowSelection rows;
+    const bool by_rows = what == Sync::for_forces || what == Sync::for_wake_up;
+    if (by_rows) {
+      changed = changed_beyond_drift();
+      mark_rows_changed(false);
+      for (int s = 0; s < particles::kSpeciesCount; ++s) rows.whole[s] = rows_changed_[s];
+    }
     exchange_bytes_ += double(domain::sync_proxies(
         particles_, space_, proxies_, comm_,
         what == Sync::everything ? std::span<const std::uint8_t>{}
         : changed.empty()        ? std::span<const std::uint8_t>(changed_cell_)
                                  : std::span<const std::uint8_t>(changed),
-        &exchange_wait_seconds_, fields, what != Sync::states));
+        &exchange_wait_seconds_, fields, what != Sync::states, by_rows ? &rows : nullptr));
   }
   if (what == Sync::changed || what == Sync::everything) std::fill(changed_cell_.begin(), changed_cell_.end(), 0);
   if (what == Sync::everything) reset_rows_drift();
   exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 
-void Engine::mark_rows_changed() {
+void Engine::mark_rows_changed(bool step_end) {
   // A particle changed beyond a drift this step when its step ended now (closing kick, new
   // bin), began now (opening kick) or was cut short by a wake-up (Sph::wake_up moves ti_end
   // before ti_begin + the bin's ticks, which also marks it at every later step end until it
   // is active: more than needed, never less). Nothing else writes an inactive particle: the
   // loops gather into their active particles, the kicks and time-steps pass over the others.
+  // Mid-step (before any opening kick or wake-up) that leaves the active particles.
   const IntegerTime ti = ti_force_;
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
     auto& store = particles_.species[s];
@@ -615,8 +623,8 @@ void Engine::mark_rows_changed() {
       const bool changed = (changed_cell_[c] & kChanged) != 0;  // else only drifted: no row whole
       const auto& cell = space_.cells()[c];
       for (std::size_t i = cell.first[s]; i < cell.first[s] + cell.count[s]; ++i)
-        rows_changed_[s][i] = changed && (!timed || end[i] == ti || begin[i] == ti ||
-                                          end[i] - begin[i] != timestep::ticks_of_bin(bin[i]));
+        rows_changed_[s][i] = changed && (!timed || end[i] == ti ||
+                                          (step_end && (begin[i] == ti || end[i] - begin[i] != timestep::ticks_of_bin(bin[i]))));
     }
   }
 }
@@ -645,8 +653,12 @@ std::vector<std::uint8_t> Engine::changed_beyond_drift() const {
 void Engine::post_proxy_fields(const std::vector<particles::Field>& fields) {
   const auto t0 = std::chrono::steady_clock::now();
   for (auto leaf : active_leaves_) mark_changed(leaf);
+  // Of the leaves that changed beyond a drift only their active particles did (mid-step).
   const auto changed = changed_beyond_drift();
-  exchange_bytes_ += double(fields_in_flight_.post(particles_, space_, proxies_, comm_, changed, fields));
+  mark_rows_changed(false);
+  domain::RowSelection rows;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) rows.whole[s] = rows_changed_[s];
+  exchange_bytes_ += double(fields_in_flight_.post(particles_, space_, proxies_, comm_, changed, fields, &rows));
   exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
 

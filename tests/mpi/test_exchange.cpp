@@ -16,6 +16,8 @@
 #include <iomanip>
 #include <iostream>
 #include <limits>
+#include <map>
+#include <tuple>
 #include <numeric>
 #include <sstream>
 #include <string>
@@ -456,6 +458,122 @@ BOOST_AUTO_TEST_CASE(a_rebuilds_one_exchange_brings_the_owned_particles_and_the_
   BOOST_TEST(everywhere(what.find("rank 0 of " + std::to_string(ranks()) + ": particle copies: PartType0 entry 0 sends particle") !=
                         std::string::npos),
              what);
+}
+
+// The proxies' sync by rows (domain::RowSelection), as the engine's step end uses it: of each
+// sent leaf every field of the rows it marks arrives and only the partial fields of the others;
+// a leaf flagged drift_here sends its state alone, and the receiver's drift hook is called for
+// every leaf before its rows are written, with the owner's drift tick and whether rows follow.
+// Everything else of each proxy stays as it was. Exact: the rows are copied bytes.
+BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_whole_and_the_others_in_part) {
+  const Particles reference = lattice_scene();
+  const TopGrid grid = grid_of(reference, true);
+  const auto owner = slab_owner(grid, ranks());
+  const ProxyRanks proxies = proxy_ranks(grid, owner, ranks());
+  // Every rank's own particles and its proxies, in a space built with them (as grid_of's).
+  Particles held = distribute_initial_conditions(slab_of(reference, my_rank(), ranks()), grid, owner, world());
+  {
+    HeldBefore before;
+    for (int s = 0; s < particles::kSpeciesCount; ++s)
+      for (std::size_t i = 0; i < held.species[s].size(); ++i) {
+        const auto t = std::int32_t(grid.cell_of(position(held.species[s], i)));
+        auto& rows = before.own[s];
+        if (!rows.empty() && rows.back().last == i && rows.back().top == t) ++rows.back().last;
+        else rows.push_back({i, i + 1, t});
+      }
+    exchange_copies(held, rebuild_copies(held, before, grid, owner, proxies, my_rank(), ranks()), world());
+  }
+  space::SpaceSettings settings;
+  settings.dimension = 3;
+  settings.periodic = true;
+  settings.cell_split_size = 20;
+  settings.max_top_cells = 8;
+  space::Space sp(settings);
+  Particles whole_set = reference;
+  space::GridInputs inputs = space::Space(settings).grid_inputs(whole_set, 0.0);
+  sp.rebuild(held, inputs, space::Ownership{my_rank(), owner, true, false}, 0);
+  ProxyPlan plan = proxy_plan(grid, owner, my_rank());
+  index_proxy_cells(plan, sp);
+
+  // The rule both sides know: rows of IDs divisible by 3 are marked, the leaves at every
+  // fourth place of their top cell's list are drift_here.
+  auto drift_here_at = [](std::size_t position) { return position % 4 == 1; };
+  auto marked_id = [](std::uint64_t id) { return id % 3 == 0; };
+  const Particles before_sync = held;
+  std::array<std::vector<std::uint8_t>, particles::kSpeciesCount> marks;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) marks[s].assign(held.species[s].size(), 0);
+  std::vector<std::uint8_t> changed(sp.cells().size(), 0), drift_here(sp.cells().size(), 0);
+  std::size_t sent_leaves = 0;
+  for (const auto& link : plan.links)
+    for (auto t : link.send) {
+      const auto& list = plan.leaves[std::size_t(t)];
+      for (std::size_t k = 0; k < list.size(); ++k) {
+        space::Cell& c = sp.cells()[list[k]];
+        changed[std::size_t(list[k])] = 1, drift_here[std::size_t(list[k])] = drift_here_at(k);
+        c.ti_drift = 7;
+        ++sent_leaves;
+        for (int s = 0; s < particles::kSpeciesCount; ++s) {
+          auto& st = held.species[s];
+          for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) {
+            marks[s][i] = marked_id(ids(st)[i]);
+            for (int d = 0; d < 3; ++d) st.data<double>(Field::coordinates, d)[i] += 1e-3;  // a partial field
+            st.data<double>(Field::masses)[i] *= 2;                                         // a whole-row one
+          }
+        }
+      }
+    }
+  const std::vector<Field> partial = {Field::coordinates};
+  RowSelection rows;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) rows.whole[s] = marks[s];
+  rows.partial = partial;
+  rows.drift_here = drift_here;
+  std::vector<std::tuple<std::int32_t, std::int64_t, bool>> hooked;
+  rows.drift = [&](std::int32_t leaf, std::int64_t tick, bool follow) { hooked.emplace_back(leaf, tick, follow); };
+  sync_proxies(held, sp, plan, world(), changed, nullptr, {}, true, &rows);
+
+  // Each proxy row against what its owner did to it.
+  std::size_t wrong = 0, received_leaves = 0, hooks_right = 0;
+  std::map<std::int32_t, std::pair<std::int64_t, bool>> hook_of;
+  for (const auto& [leaf, tick, follow] : hooked) hook_of[leaf] = {tick, follow};
+  for (const auto& link : plan.links)
+    for (auto t : link.recv) {
+      const auto& list = plan.leaves[std::size_t(t)];
+      for (std::size_t k = 0; k < list.size(); ++k) {
+        const space::Cell& c = sp.cells()[list[k]];
+        const bool here = drift_here_at(k);
+        ++received_leaves;
+        const auto h = hook_of.find(list[k]);
+        if (h != hook_of.end() && h->second == std::pair<std::int64_t, bool>{7, !here} && c.ti_drift == 7) ++hooks_right;
+        for (int s = 0; s < particles::kSpeciesCount; ++s) {
+          const auto& st = held.species[s];
+          const auto& old = before_sync.species[s];
+          for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) {
+            const bool whole = !here && marked_id(ids(st)[i]);
+            for (int d = 0; d < 3; ++d)
+              if (st.data<double>(Field::coordinates, d)[i] != old.data<double>(Field::coordinates, d)[i] + (here ? 0 : 1e-3))
+                ++wrong;
+            if (st.data<double>(Field::masses)[i] != old.data<double>(Field::masses)[i] * (whole ? 2 : 1)) ++wrong;
+            if (st.data<double>(Field::velocities, 0)[i] != old.data<double>(Field::velocities, 0)[i]) ++wrong;
+          }
+        }
+      }
+    }
+  BOOST_TEST(wrong == 0u, wrong << " proxy values not what their owner sent" << on_rank());
+  BOOST_TEST(hooks_right == received_leaves, hooks_right << " of " << received_leaves << " leaves hooked right" << on_rank());
+  BOOST_TEST(hooked.size() == received_leaves, on_rank());
+  if (ranks() > 1) BOOST_TEST(sum_over_ranks(std::int64_t(received_leaves)) == sum_over_ranks(std::int64_t(sent_leaves)));
+  // Fewer marks than rows: refused before anything is sent, naming the species.
+  if (ranks() > 1) {
+    RowSelection short_marks = rows;
+    short_marks.whole[0] = std::span<const std::uint8_t>(marks[0]).first(held.gas().size() / 2);
+    std::string what;
+    try {
+      sync_proxies(held, sp, plan, world(), changed, nullptr, {}, true, &short_marks);
+    } catch (const ExchangeError& e) {
+      what = e.what();
+    }
+    BOOST_TEST(everywhere(what.find("row marks for") != std::string::npos && what.find("PartType0") != std::string::npos), what);
+  }
 }
 
 // (b) Migration: a sphere collapsing onto its centre empties whole top cells and, with slab
