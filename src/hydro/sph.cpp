@@ -102,18 +102,27 @@ void Sph::drift_cell(const space::Cell& c, double dt, timestep::IntegerTime ti) 
   auto& gas = particles_.gas();
   const int dim = settings_.dimension;
   const double tb = timeline_.time_base();
-  for (std::size_t i = c.first[0]; i < c.first[0] + c.count[0]; ++i) {
-    const double w = std::clamp(g.div_v[i] * dt / dim, -kMaxDriftLogH, kMaxDriftLogH);
-    g.h[i] = std::clamp(g.h[i] * std::exp(w), settings_.h_min, settings_.h_max);
-    if (g.rho[i] > 0) g.rho[i] *= std::exp(-dim * w);
-    const double since_mid = (double(ti - g.ti_begin[i]) - 0.5 * double(g.ti_end[i] - g.ti_begin[i])) * tb;
-    for (int d = 0; d < 3; ++d) g.v[d][i] = gas.data<double>(Field::velocities, d)[i] + g.a[d][i] * since_mid;
-    g.u_pred[i] = std::max(g.u[i] + g.u_dt[i] * since_mid, settings_.u_min);
-    if (g.rho[i] > 0) {
-      g.p[i] = settings_.eos.pressure(g.rho[i], g.u_pred[i]);
-      g.c[i] = settings_.eos.sound_speed(g.rho[i], g.u_pred[i]);
+  const double* vel[3] = {gas.data<double>(Field::velocities, 0), gas.data<double>(Field::velocities, 1),
+                          gas.data<double>(Field::velocities, 2)};
+  // The EOS resolved once per leaf (its formulas inline in the loop); one exponential a
+  // particle: rho scales as h^-dim.
+  dispatch_eos(settings_.eos.type, [&](auto eos_functions) {
+    using EF = decltype(eos_functions);
+    for (std::size_t i = c.first[0]; i < c.first[0] + c.count[0]; ++i) {
+      const double w = std::clamp(g.div_v[i] * dt / dim, -kMaxDriftLogH, kMaxDriftLogH);
+      const double e = std::exp(w);
+      g.h[i] = std::clamp(g.h[i] * e, settings_.h_min, settings_.h_max);
+      const double since_mid = (double(ti - g.ti_begin[i]) - 0.5 * double(g.ti_end[i] - g.ti_begin[i])) * tb;
+      for (int d = 0; d < 3; ++d) g.v[d][i] = vel[d][i] + g.a[d][i] * since_mid;
+      g.u_pred[i] = std::max(g.u[i] + g.u_dt[i] * since_mid, settings_.u_min);
+      if (g.rho[i] > 0) {
+        const double e_dim = dim == 1 ? e : dim == 2 ? e * e : e * e * e;
+        g.rho[i] /= e_dim;
+        g.p[i] = EF::template pressure<ScalarOps<double>>(settings_.eos, g.rho[i], g.u_pred[i]);
+        g.c[i] = EF::template sound_speed<ScalarOps<double>>(settings_.eos, g.rho[i], g.u_pred[i]);
+      }
     }
-  }
+  });
 }
 
 double Sph::smoothing_length_growth_bound() const { return std::exp(kMaxDriftLogH) * (1 + 1e-12); }
