@@ -19,14 +19,22 @@ namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr int kMaxDepth = 52;
 
-/// Largest search radius of the gas particles in `order[first, first+count)`.
-double max_radius(const particles::ParticleStore& gas, std::span<const std::size_t> order,
-                  std::size_t first, std::size_t count, double factor) {
-  if (factor == 0 || !gas.has(Field::smoothing_length)) return 0;
+/// The median support radius (factor * h) of the gas particles order[first, first + count):
+/// what decides whether a cell splits (split_cell). The median, not the largest: one particle
+/// with a smoothing length of the order of the system (the sparse halo of a Plummer sphere or
+/// a cold collapse) would otherwise keep every cell whole, the whole gas one leaf and a dozen
+/// tasks a step. The pairs are found by the cells' bounding boxes and largest smoothing lengths
+/// at any depth (leaf_pairs), so particles larger than their leaf only lengthen its neighbour
+/// list. Measured in tests/bench/README.md ("Leaf size").
+double median_radius(const particles::ParticleStore& gas, std::span<const std::size_t> order,
+                     std::size_t first, std::size_t count, double factor, std::vector<double>& scratch) {
+  if (factor == 0 || count == 0 || !gas.has(Field::smoothing_length)) return 0;
   const double* h = gas.data<double>(Field::smoothing_length);
-  double r = 0;
-  for (std::size_t k = first; k < first + count; ++k) r = std::max(r, h[order[k]]);
-  return r * factor;
+  scratch.resize(count);
+  for (std::size_t k = 0; k < count; ++k) scratch[k] = h[order[first + k]];
+  const auto middle = scratch.begin() + std::ptrdiff_t((count - 1) / 2);
+  std::nth_element(scratch.begin(), middle, scratch.end());
+  return *middle * factor;
 }
 
 }  // namespace
@@ -324,12 +332,14 @@ void Space::split_cell(std::vector<Cell>& cells, CellIndex ci, const particles::
                        RowOrder& order) const {
   const int dim = settings_.dimension;
   const Cell c = cells[ci];
+  if (c.size() <= std::size_t(settings_.cell_split_size)) return;
+  // Children at least twice as wide as the typical particle's reach (median_radius).
+  thread_local std::vector<double> scratch;
   const double radius =
-      max_radius(particles.gas(), order[0], c.first[0], c.count[0], settings_.kernel_support_factor);
+      median_radius(particles.gas(), order[0], c.first[0], c.count[0], settings_.kernel_support_factor, scratch);
   double half = kInf;
   for (int d = 0; d < dim; ++d) half = std::min(half, c.width[d] / 2);
-  const bool too_small = half < 2 * radius || c.depth >= kMaxDepth || half <= 0;
-  if (c.size() <= std::size_t(settings_.cell_split_size) || too_small) return;
+  if (half < 2 * radius || c.depth >= kMaxDepth || half <= 0) return;
 
   const int nchild = 1 << dim;
   std::array<CellIndex, kMaxChildren> kids{};

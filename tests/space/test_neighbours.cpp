@@ -19,6 +19,8 @@ struct Setup {
   bool periodic;
   Layout layout;
   std::size_t n;
+  /// > 0: particle 0's smoothing length (one particle reaching most of the box).
+  double giant_h = 0;
 };
 
 particles::Particles make_particles(const Setup& s, std::mt19937_64& rng) {
@@ -68,6 +70,7 @@ particles::Particles make_particles(const Setup& s, std::mt19937_64& rng) {
       h[i] *= 0.3 + 3 * std::sqrt(r2);
     }
   }
+  if (s.giant_h > 0 && n) h[0] = s.giant_h;
   return p;
 }
 
@@ -81,7 +84,8 @@ double periodic_distance(const double* a, const double* b, int dim, bool periodi
   return std::sqrt(r2);
 }
 
-void check_completeness(const Setup& s, unsigned seed) {
+/// Checks every neighbour pair is found once; returns the number of leaves.
+std::size_t check_completeness(const Setup& s, unsigned seed) {
   std::mt19937_64 rng(seed);
   auto p = make_particles(s, rng);
   const double factor = 2.0;  // search radius = 2 h
@@ -145,6 +149,7 @@ void check_completeness(const Setup& s, unsigned seed) {
   BOOST_TEST(found.size() == expected.size());
   BOOST_TEST((found == expected));
   BOOST_TEST(sp.leaves().size() > 1u);
+  return sp.leaves().size();
 }
 
 }  // namespace
@@ -157,6 +162,24 @@ BOOST_AUTO_TEST_CASE(cell_pairs_find_exactly_the_brute_force_neighbours) {
         const std::size_t n = dim == 1 ? 400 : (dim == 2 ? 1500 : 3000);
         check_completeness({dim, periodic, layout, n}, seed++);
       }
+}
+
+// One particle whose support reaches across most of the box (a sparse halo's) makes the top
+// grid a single cell; the cells below still split by the typical particle (the median support
+// radius, Space::split_cell), and the pairs found by the cells' bounding boxes and largest
+// smoothing lengths are still exactly the brute-force neighbours, the giant's included. Were
+// the largest radius to decide the split, the box would be one leaf of every particle.
+BOOST_AUTO_TEST_CASE(one_very_large_smoothing_length_leaves_the_cells_split_and_the_pairs_exact) {
+  unsigned seed = 101;
+  for (int dim : {2, 3})
+    for (Layout layout : {Layout::random, Layout::clustered, Layout::lattice}) {
+      const std::size_t n = dim == 2 ? 1500 : 3000;
+      const std::size_t leaves = check_completeness({dim, false, layout, n, 0.3}, seed++);
+      // Children at least two median supports wide (1.6 spacings on the lattice: 3.2): at
+      // most (1 / 0.23)^3, 64, leaves in 3D and more than n / 128 (a largest-radius rule
+      // leaves the one top cell whole: a single leaf).
+      BOOST_TEST(leaves > n / 128, "dim " << dim << " layout " << int(layout) << ": " << leaves << " leaves");
+    }
 }
 
 BOOST_AUTO_TEST_CASE(particles_of_a_cell_are_contiguous_and_inside_it) {
