@@ -47,14 +47,15 @@ find_library(METIS_LIBRARY metis REQUIRED)
 find_path(FFTW3_INCLUDE_DIR fftw3.h REQUIRED)
 find_library(FFTW3_LIBRARY fftw3 REQUIRED)
 
-# Provenance written into --version and every snapshot.
-execute_process(COMMAND git rev-parse --short=12 HEAD
-  WORKING_DIRECTORY ${CMAKE_SOURCE_DIR} OUTPUT_VARIABLE BANYAN_GIT_HASH
-  OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-if(NOT BANYAN_GIT_HASH)
-  set(BANYAN_GIT_HASH "unknown")
-endif()
+# Provenance written into --version and every snapshot: the compiler and flags at configure
+# time, the commit at every build (banyan_git_hash; the targets that include build_info.h
+# depend on it).
 configure_file(src/app/build_info.h.in ${CMAKE_BINARY_DIR}/generated/build_info.h @ONLY)
+add_custom_target(banyan_git_hash
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${CMAKE_SOURCE_DIR} -DOUTPUT=${CMAKE_BINARY_DIR}/generated/git_hash.h
+          -P ${CMAKE_SOURCE_DIR}/src/app/git_hash.cmake
+  BYPRODUCTS ${CMAKE_BINARY_DIR}/generated/git_hash.h
+  COMMENT "Commit of this build")
 
 add_subdirectory(src)
 add_subdirectory(simd)

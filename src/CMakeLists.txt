@@ -17,6 +17,7 @@ file(GLOB_RECURSE BANYAN_CORE_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/app/commands/*.cpp)
 
 add_library(banyan_core STATIC ${BANYAN_CORE_SOURCES})
+add_dependencies(banyan_core banyan_git_hash)  # build_info.h's commit
 # banyan tradeoff draws its figure with the source tree's jobscripts/plot_tradeoff.py.
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/app/commands/tradeoff_command.cpp PROPERTIES
   COMPILE_DEFINITIONS BANYAN_JOBSCRIPTS_DIR="${CMAKE_SOURCE_DIR}/jobscripts")
