@@ -18,6 +18,12 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr int kMaxDepth = 52;
+/// Top cells at least this many interaction radii wide (SWIFT's space_stretch is 1.1). A
+/// rebuild comes when the largest radius plus twice the particles' drift no longer fits a top
+/// cell (needs_rebuild): at exactly one radius a Sedov blast rebuilt every 6 steps, 39 % of
+/// its run on two threads at 128³; at 1.3 the rebuilds are a fifth as many and the runs
+/// faster at every size measured (tests/bench/README.md, "Top cells' headroom").
+constexpr double kTopCellHeadroom = 1.3;
 
 /// The median support radius (factor * h) of the gas particles order[first, first + count):
 /// what decides whether a cell splits (split_cell). The median, not the largest: one particle
@@ -98,13 +104,13 @@ TopGeometry Space::top_grid(const SpaceSettings& settings, const GridInputs& in)
     for (int d = 0; d < dim; ++d) extent[d] = w;
   }
 
-  // The grid: cells at least one interaction radius wide, about as many as the
+  // The grid: cells at least kTopCellHeadroom interaction radii wide, about as many as the
   // particle count needs.
   const double target = std::pow(double(in.particles) / std::max(1, settings.cell_split_size), 1.0 / dim);
   for (int d = 0; d < dim; ++d) {
     int n = std::clamp(static_cast<int>(std::ceil(target)), 1, settings.max_top_cells);
     if (interaction_radius > 0)
-      n = std::min(n, std::max(1, static_cast<int>(std::floor(extent[d] / interaction_radius))));
+      n = std::min(n, std::max(1, static_cast<int>(std::floor(extent[d] / (kTopCellHeadroom * interaction_radius)))));
     if (settings.periodic) {
       if (interaction_radius > extent[d] / 3)
         throw NumericalError("interaction radius " + std::to_string(interaction_radius) +

@@ -109,8 +109,9 @@ class Space {
                std::int64_t ti = 0, particles::PendingRows* pending = nullptr);
 
   /// The top-level grid of a set of particles: a pure function of the settings and `in`, so
-  /// that ranks given the same inputs compute the same bits. Cells at least one interaction
-  /// radius wide (at least 3 per dimension when periodic: throws NumericalError when the
+  /// that ranks given the same inputs compute the same bits. Cells at least 1.3 interaction
+  /// radii wide where the box allows (space.cpp's kTopCellHeadroom: room to drift before the
+  /// next rebuild; at least 3 per dimension when periodic: throws NumericalError when the
   /// radius exceeds a third of the box), about particles / cell_split_size of them, at most
   /// max_top_cells per dimension; an open box's grid is a cube over [lo, hi], slightly padded.
   static TopGeometry top_grid(const SpaceSettings& settings, const GridInputs& in);

@@ -436,7 +436,9 @@ BOOST_AUTO_TEST_CASE(repartitions_by_measured_task_time_change_who_computes_not_
   // cells need anyway, so the snapshots stay the one-rank ones bit for bit.
   auto dir = scratch_dir("mpi_repartition");
   const std::string scene = source_path("inputs/sedov_3d.yml").string();
-  const std::string args = "-P InitialConditions:n:16 -P TimeIntegration:time_end:0.02 -P Snapshots:delta_time:0.01"
+  // (To t = 0.1: the top cells' headroom leaves four rebuilds in the run, the second and later
+  // ones carrying the repartitions.)
+  const std::string args = "-P InitialConditions:n:16 -P TimeIntegration:time_end:0.1 -P Snapshots:delta_time:0.05"
                            " -P Scheduler:deterministic:true -P Restarts:enable:false"
                            " -P Scheduler:repartition_threshold:1e-6";
   std::string log;
@@ -449,8 +451,8 @@ BOOST_AUTO_TEST_CASE(repartitions_by_measured_task_time_change_who_computes_not_
 }
 
 BOOST_AUTO_TEST_CASE(partitions_weigh_each_particle_once_by_its_owner_and_by_its_time_bin) {
-  // Sedov 16^3 (4096 particles) on 2 ranks changes its top grid twice (6^3 -> 5^3 -> 4^3 as the
-  // smoothing lengths grow) and repartitions on measured task time: each partition's particles
+  // Sedov 16^3 (4096 particles) on 2 ranks to t = 0.1 changes its top grid twice (5^3 -> 4^3 ->
+  // 3^3 as the smoothing lengths grow): each partition's particles
   // per rank are the owners' own particles, summing to 4096 (the proxies a rank holds at a
   // rebuild are its neighbours' particles: counted too, they made the sums 6656 and the
   // boundary cells weigh twice), and from the second partition on the weights also count
@@ -458,8 +460,8 @@ BOOST_AUTO_TEST_CASE(partitions_weigh_each_particle_once_by_its_owner_and_by_its
   auto dir = scratch_dir("mpi_partition_weights");
   const std::string scene = source_path("inputs/sedov_3d.yml").string();
   const std::string text = run_on_ranks(2, scene,
-                                        "-P InitialConditions:n:16 -P TimeIntegration:time_end:0.02 "
-                                        "-P Snapshots:delta_time:0.01 -P Restarts:enable:false",
+                                        "-P InitialConditions:n:16 -P TimeIntegration:time_end:0.1 "
+                                        "-P Snapshots:delta_time:0.05 -P Restarts:enable:false",
                                         dir / "two");
   const std::regex line(R"((re)?partition: .*particles per rank ([0-9.e+]+) ([0-9.e+]+);)");
   int partitions = 0, grids = 0;
@@ -469,7 +471,7 @@ BOOST_AUTO_TEST_CASE(partitions_weigh_each_particle_once_by_its_owner_and_by_its
     BOOST_TEST(sum == 4096.0, it->str());
     grids += it->str().find("particles by time bin") != std::string::npos;
   }
-  BOOST_TEST(partitions >= 3, text);  // the first grid, a grid change, a repartition
+  BOOST_TEST(partitions >= 3, text);  // the first grid and two grid changes
   BOOST_TEST(grids >= 2, text);       // the first grid and the grid changes
 }
 
