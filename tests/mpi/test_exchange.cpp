@@ -78,14 +78,20 @@ Particles evrard_scene() {
 
 std::uint64_t id_count(const Particles& p) { return p.total(); }
 
-/// The top grid a space builds on the full set, and whether TopGrid::cell_of puts every particle
-/// where the space did.
-TopGrid grid_of(Particles copy, bool periodic) {
+/// The space settings of these tests (3D, leaves of at most 20, at most 8 top cells a side).
+space::SpaceSettings test_settings(bool periodic) {
   space::SpaceSettings st;
   st.dimension = 3;
   st.periodic = periodic;
   st.cell_split_size = 20;
   st.max_top_cells = 8;
+  return st;
+}
+
+/// The top grid a space builds on the full set, and whether TopGrid::cell_of puts every particle
+/// where the space did.
+TopGrid grid_of(Particles copy, bool periodic) {
+  const space::SpaceSettings st = test_settings(periodic);
   space::Space space(st);
   space.rebuild(copy, 0.0);
   const TopGrid grid = top_grid_of(space);
@@ -483,11 +489,7 @@ BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_whole_and_the_others_i
       }
     exchange_copies(held, rebuild_copies(held, before, grid, owner, proxies, my_rank(), ranks()), world());
   }
-  space::SpaceSettings settings;
-  settings.dimension = 3;
-  settings.periodic = true;
-  settings.cell_split_size = 20;
-  settings.max_top_cells = 8;
+  const space::SpaceSettings settings = test_settings(true);
   space::Space sp(settings);
   Particles whole_set = reference;
   space::GridInputs inputs = space::Space(settings).grid_inputs(whole_set, 0.0);
