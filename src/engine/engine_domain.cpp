@@ -555,9 +555,7 @@ void Engine::sync_proxies(Sync what) {
     // itself where their owner did (the rest is as the last step end sent it).
     std::vector<std::uint8_t> sent(changed_cell_.size());
     for (std::size_t c = 0; c < changed_cell_.size(); ++c) sent[c] = changed_cell_[c] != 0;
-    mark_rows_changed(true);
-    domain::RowSelection rows;
-    for (int s = 0; s < particles::kSpeciesCount; ++s) rows.whole[s] = rows_changed_[s];
+    domain::RowSelection rows = changed_rows(true);
     rows.partial = drift_fields_;
     // A leaf that was only drifted sends its state alone: each rank drifts its copy as the
     // owner did, from where its copy is (rows_drift_: a mid-step sync of states may have put
@@ -585,11 +583,7 @@ void Engine::sync_proxies(Sync what) {
     std::vector<std::uint8_t> changed;
     domain::RowSelection rows;
     const bool by_rows = what == Sync::for_forces || what == Sync::for_wake_up;
-    if (by_rows) {
-      changed = changed_beyond_drift();
-      mark_rows_changed(false);
-      for (int s = 0; s < particles::kSpeciesCount; ++s) rows.whole[s] = rows_changed_[s];
-    }
+    if (by_rows) changed = changed_beyond_drift(), rows = changed_rows(false);
     exchange_bytes_ += double(domain::sync_proxies(
         particles_, space_, proxies_, comm_,
         what == Sync::everything ? std::span<const std::uint8_t>{}
@@ -600,6 +594,13 @@ void Engine::sync_proxies(Sync what) {
   if (what == Sync::changed || what == Sync::everything) std::fill(changed_cell_.begin(), changed_cell_.end(), 0);
   if (what == Sync::everything) reset_rows_drift();
   exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+domain::RowSelection Engine::changed_rows(bool step_end) {
+  mark_rows_changed(step_end);
+  domain::RowSelection rows;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) rows.whole[s] = rows_changed_[s];
+  return rows;
 }
 
 void Engine::mark_rows_changed(bool step_end) {
@@ -655,9 +656,7 @@ void Engine::post_proxy_fields(const std::vector<particles::Field>& fields) {
   for (auto leaf : active_leaves_) mark_changed(leaf);
   // Of the leaves that changed beyond a drift only their active particles did (mid-step).
   const auto changed = changed_beyond_drift();
-  mark_rows_changed(false);
-  domain::RowSelection rows;
-  for (int s = 0; s < particles::kSpeciesCount; ++s) rows.whole[s] = rows_changed_[s];
+  const domain::RowSelection rows = changed_rows(false);
   exchange_bytes_ += double(fields_in_flight_.post(particles_, space_, proxies_, comm_, changed, fields, &rows));
   exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
