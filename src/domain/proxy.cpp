@@ -67,6 +67,14 @@ FieldLists fields_sent(const Particles& p, std::span<const Field> wanted) {
   return out;
 }
 
+/// Refuses marks that do not cover every row of the stores (`what`: who was given them).
+void check_marks(const Particles& particles, const RowSelection& rows, const char* what) {
+  for (int s = 0; s < particles::kSpeciesCount; ++s)
+    if (rows.whole[s].size() < particles.species[s].size())
+      throw ExchangeError(std::string(what) + ": " + std::to_string(rows.whole[s].size()) + " row marks for " +
+                          std::to_string(particles.species[s].size()) + " rows of PartType" + std::to_string(s));
+}
+
 /// Whether field f travels for every row of a leaf: one of `rows`' partial fields, or no `rows`.
 bool every_row(const RowSelection* rows, Field f) {
   return !rows || std::find(rows->partial.begin(), rows->partial.end(), f) != rows->partial.end();
@@ -425,10 +433,7 @@ std::size_t sync_proxies(Particles& particles, space::Space& space, const ProxyP
                          bool with_particles, const RowSelection* rows) {
   if (plan.links.empty()) return 0;
   if (rows && !with_particles) rows = nullptr;
-  for (int s = 0; rows && s < particles::kSpeciesCount; ++s)
-    if (rows->whole[s].size() < particles.species[s].size())
-      throw ExchangeError("sync_proxies: " + std::to_string(rows->whole[s].size()) + " row marks for " +
-                          std::to_string(particles.species[s].size()) + " rows of PartType" + std::to_string(s));
+  if (rows) check_marks(particles, *rows, "sync_proxies");
   const FieldLists fields = with_particles ? fields_sent(particles, wanted) : FieldLists{};
   std::vector<MessageBuffer> out(plan.links.size());
   std::vector<MPI_Request> requests(plan.links.size());
@@ -455,10 +460,7 @@ std::size_t ProxyFieldsInFlight::post(Particles& particles, space::Space& space,
   partial_.clear();
   if (rows) {
     partial_.assign(rows->partial.begin(), rows->partial.end());
-    for (int s = 0; s < particles::kSpeciesCount; ++s)
-      if (rows->whole[s].size() < particles.species[s].size())
-        throw ExchangeError("proxy fields: " + std::to_string(rows->whole[s].size()) + " row marks for " +
-                            std::to_string(particles.species[s].size()) + " rows of PartType" + std::to_string(s));
+    check_marks(particles, *rows, "proxy fields");
   }
   buffers_.clear();
   buffers_.resize(plan.links.size());

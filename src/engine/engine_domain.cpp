@@ -619,13 +619,19 @@ void Engine::mark_rows_changed(bool step_end) {
     const auto* begin = timed ? store.data<std::int64_t>(particles::Field::ti_begin) : nullptr;
     const auto* end = timed ? store.data<std::int64_t>(particles::Field::ti_end) : nullptr;
     const auto* bin = timed ? store.data<std::int8_t>(particles::Field::time_bin) : nullptr;
-    for (std::size_t c = 0; c < changed_cell_.size(); ++c) {
-      if (!changed_cell_[c] || !space_.is_local(space::CellIndex(c))) continue;
-      const bool changed = (changed_cell_[c] & kChanged) != 0;  // else only drifted: no row whole
-      const auto& cell = space_.cells()[c];
-      for (std::size_t i = cell.first[s]; i < cell.first[s] + cell.count[s]; ++i)
-        rows_changed_[s][i] = changed && (!timed || end[i] == ti ||
-                                          (step_end && (begin[i] == ti || end[i] - begin[i] != timestep::ticks_of_bin(bin[i]))));
+    // Only the leaves a message can carry: those of this rank's top cells that some rank holds
+    // as proxies (index_proxy_cells lists each once).
+    for (std::size_t t = 0; t < proxies_.leaves.size(); ++t) {
+      if (proxies_.leaves[t].empty() || !space_.is_local(space_.top_cells()[t])) continue;
+      for (const auto leaf : proxies_.leaves[t]) {
+        const std::uint8_t how = changed_cell_[std::size_t(leaf)];
+        if (!how) continue;
+        const bool changed = (how & kChanged) != 0;  // else only drifted: no row whole
+        const auto& cell = space_.cells()[leaf];
+        for (std::size_t i = cell.first[s]; i < cell.first[s] + cell.count[s]; ++i)
+          rows_changed_[s][i] = changed && (!timed || end[i] == ti ||
+                                            (step_end && (begin[i] == ti || end[i] - begin[i] != timestep::ticks_of_bin(bin[i]))));
+      }
     }
   }
 }
