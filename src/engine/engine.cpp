@@ -285,12 +285,23 @@ void Engine::drift_leaves(IntegerTime ti, const std::vector<space::CellIndex>& l
   graph_.clear();
   for (auto leaf : leaves) {
     auto& c = space_.cells()[leaf];
+    // Drifted from where this rank's copy of the particles is (rows_drift_): a proxy's cell
+    // tick is its owner's, which a mid-step sync of states sets whether or not this rank has
+    // drifted its copy yet.
+    if (!rows_drift_.empty() && rows_drift_[std::size_t(leaf)] != c.ti_drift) {
+      c.ti_drift = rows_drift_[std::size_t(leaf)];
+      if (c.ti_drift == ti) {  // the copy is drifted already: only its bounds to measure
+        space_.measure_positions(particles_, leaf);
+        mark_changed(leaf, kDrifted);
+      }
+    }
     if (c.ti_drift == ti) continue;
     if (c.size()) {
       graph_.add_task(drift_type_, leaf, -1, 0, double(c.size()));
       particles_drifted_ += static_cast<long long>(c.size());
     } else {
       c.ti_drift = ti;
+      if (!rows_drift_.empty()) rows_drift_[std::size_t(leaf)] = ti;
       mark_changed(leaf, kDrifted);
     }
   }

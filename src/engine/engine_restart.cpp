@@ -224,6 +224,7 @@ void Engine::begin_segment() {
   // (The limiter's record of the neighbours' bins counts in the old ticks: none yet.)
   end_every_step_at(0);
   space_.set_drifted(0);
+  if (!rows_drift_.empty()) reset_rows_drift();
   // New time bins (as the first force graph's time-step tasks), then the opening kick.
   ti_force_ = 0;
   graph_.clear();
