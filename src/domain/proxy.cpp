@@ -75,21 +75,13 @@ void check_marks(const Particles& particles, const RowSelection& rows, const cha
                           std::to_string(particles.species[s].size()) + " rows of PartType" + std::to_string(s));
 }
 
-/// Whether field f travels for every row of a leaf: one of `rows`' partial fields, or no `rows`.
-bool every_row(const RowSelection* rows, Field f) {
-  return !rows || std::find(rows->partial.begin(), rows->partial.end(), f) != rows->partial.end();
-}
-
 /// Bytes of the particles (`fields`; `rows`: with its marks) and, `with_state`, states of
 /// `leaves`, in message order.
 std::size_t message_bytes(const space::Space& space, const std::vector<space::CellIndex>& leaves,
                           const FieldLists& fields, bool with_state, const RowSelection* rows) {
-  std::array<std::size_t, particles::kSpeciesCount> all{}, marked{};  // bytes per row of each kind
+  std::array<std::size_t, particles::kSpeciesCount> row{};  // bytes of a row (every row, or the marked ones)
   for (int s = 0; s < particles::kSpeciesCount; ++s)
-    for (Field f : fields[s]) {
-      const std::size_t b = particles::size_of(particles::info(f).type) * particles::info(f).components;
-      (every_row(rows, f) ? all : marked)[s] += b;
-    }
+    for (Field f : fields[s]) row[s] += particles::size_of(particles::info(f).type) * particles::info(f).components;
   std::size_t bytes = 0;
   for (auto l : leaves) {
     const auto& c = space.cells()[l];
@@ -100,10 +92,12 @@ std::size_t message_bytes(const space::Space& space, const std::vector<space::Ce
     }
     for (int s = 0; s < particles::kSpeciesCount; ++s) {
       if (c.count[s] == 0) continue;
-      bytes += c.count[s] * all[s];
-      if (!rows) continue;
+      if (!rows) {
+        bytes += c.count[s] * row[s];
+        continue;
+      }
       const auto mark = rows->whole[s].subspan(c.first[s], c.count[s]);
-      bytes += c.count[s] + std::size_t(std::count_if(mark.begin(), mark.end(), [](std::uint8_t m) { return m != 0; })) * marked[s];
+      bytes += c.count[s] + std::size_t(std::count_if(mark.begin(), mark.end(), [](std::uint8_t m) { return m != 0; })) * row[s];
     }
   }
   return bytes;
@@ -140,7 +134,7 @@ void gather_marked(std::byte* rows, std::byte* packed, const std::uint8_t* mark,
 
 /// Packs (pack = true: into `buf`) or unpacks (from `buf`, of `size` bytes) the leaves: per
 /// leaf, per species, (`rows`: its rows' marks,) per field, per component, its range of
-/// particles (`rows`, a field not partial: its marked rows); then its state (`rows`: first).
+/// particles (`rows`: its marked rows); then its state (`rows`: first).
 /// Returns the bytes.
 std::size_t transfer(Particles& p, space::Space& space, const std::vector<space::CellIndex>& leaves, std::byte* buf,
                      std::size_t size, bool pack, const FieldLists& fields, bool with_state, const RowSelection* rows) {
@@ -186,10 +180,9 @@ std::size_t transfer(Particles& p, space::Space& space, const std::vector<space:
         const auto& fi = particles::info(f);
         const std::size_t elem = particles::size_of(fi.type);
         std::byte* base = store.bytes(f).data();
-        const bool all = every_row(rows, f);
         for (int comp = 0; comp < fi.components; ++comp) {
           std::byte* first = base + (std::size_t(comp) * store.size() + leaf.first[s]) * elem;
-          if (all) {
+          if (!mark) {
             copy(first, n * elem);
             continue;
           }
@@ -457,11 +450,7 @@ std::size_t ProxyFieldsInFlight::post(Particles& particles, space::Space& space,
   comm_ = comm;
   wanted_.assign(wanted.begin(), wanted.end());
   by_rows_ = rows != nullptr;
-  partial_.clear();
-  if (rows) {
-    partial_.assign(rows->partial.begin(), rows->partial.end());
-    check_marks(particles, *rows, "proxy fields");
-  }
+  if (rows) check_marks(particles, *rows, "proxy fields");
   buffers_.clear();
   buffers_.resize(plan.links.size());
   requests_.assign(plan.links.size(), MPI_REQUEST_NULL);
@@ -485,7 +474,6 @@ bool ProxyFieldsInFlight::try_receive(Particles& particles, space::Space& space,
   if (!flag) return false;
   const auto in = receive(plan_->links[link].rank, kTagFields, comm_, nullptr);
   RowSelection rows;
-  rows.partial = partial_;
   read_message(particles, space, *plan_, plan_->links[link], in, fields_sent(particles, wanted_), false,
                by_rows_ ? &rows : nullptr);
   received_[link] = 1;

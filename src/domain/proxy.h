@@ -107,16 +107,14 @@ Copies rebuild_copies(const particles::Particles& local, const HeldBefore& befor
 /// rank sent; adds to `waited` (when given) the seconds spent waiting for the linked ranks'
 /// messages to arrive (MPI_Probe).
 /// `with_particles` false: the leaves' states alone.
-/// `rows` (when given): of the sent leaves, every field (of `fields`) only of the rows it marks,
-/// and of the other rows its `partial` fields alone; each message carries its leaves' marks.
+/// `rows` (when given): of the sent leaves, every field (of `fields`) of the rows it marks and
+/// nothing of the others; each message carries its leaves' marks.
 /// A leaf its sender flags `drift_here` sends no rows at all: it changed by a drift alone, which
 /// the receiver makes itself where it has not (`drift`: the same arithmetic on the same copy
 /// gives the owner's bits).
 struct RowSelection {
   /// Per species, one byte per store row: 1 where the row goes whole (read for the sent leaves only).
   std::array<std::span<const std::uint8_t>, particles::kSpeciesCount> whole;
-  /// The fields the unmarked rows send (a subset of `fields`).
-  std::span<const particles::Field> partial;
   /// Per cell index (sender): 1 for a leaf that changed by a drift alone (empty: none).
   std::span<const std::uint8_t> drift_here;
   /// Receiver: called for each leaf received, before its rows are written, with the drift tick
@@ -151,8 +149,7 @@ class ProxyFieldsInFlight {
  public:
   ~ProxyFieldsInFlight() { complete(); }
   /// Packs and posts (MPI_Isend) the messages; returns the bytes. Completes earlier ones first.
-  /// `rows` (when given; its `drift` is not used): only its marked rows, and of the others its
-  /// partial fields.
+  /// `rows` (when given; its `drift` is not used): only its marked rows.
   std::size_t post(particles::Particles& particles, space::Space& space, const ProxyPlan& plan, MPI_Comm comm,
                    std::span<const std::uint8_t> changed, std::span<const particles::Field> fields,
                    const RowSelection* rows = nullptr);
@@ -166,7 +163,6 @@ class ProxyFieldsInFlight {
   MPI_Comm comm_ = MPI_COMM_NULL;
   std::vector<particles::Field> wanted_;
   bool by_rows_ = false;                   ///< posted with a RowSelection
-  std::vector<particles::Field> partial_;  ///< its partial fields
   std::vector<MessageBuffer> buffers_;
   std::vector<MPI_Request> requests_;
   std::vector<std::uint8_t> received_;

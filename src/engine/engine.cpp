@@ -138,12 +138,9 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
     for (auto [phase, list] : {std::pair{CrossRead::forces, &force_fields_}, std::pair{CrossRead::wake_up, &wake_up_fields_}})
       for (auto f : m->fields_read_across_cells(phase))
         if (std::find(list->begin(), list->end(), f) == list->end()) list->push_back(f);
-    for (auto f : m->fields_drifted())
-      if (std::find(drift_fields_.begin(), drift_fields_.end(), f) == drift_fields_.end()) drift_fields_.push_back(f);
     neighbour_search_factor_ = std::max(neighbour_search_factor_, m->neighbour_search_factor());
     h_growth_bound_ = std::max(h_growth_bound_, m->smoothing_length_growth_bound());
   }
-  drift_fields_.insert(drift_fields_.begin(), particles::Field::coordinates);
   space_ = space::Space(settings);
   async_fields_ = comm_ != MPI_COMM_NULL && !proxies_everywhere_;
   register_task_types();

@@ -403,8 +403,6 @@ class Engine {
     if (comm_ != MPI_COMM_NULL)
       std::atomic_ref<std::uint8_t>(changed_cell_[std::size_t(c)]).fetch_or(how, std::memory_order_relaxed);
   }
-  /// The fields a drift changes: the coordinates and the modules' fields_drifted().
-  std::vector<particles::Field> drift_fields_;
   RunOptions options_;
   space::Space space_;
   std::vector<std::unique_ptr<PhysicsModule>> modules_;

@@ -551,21 +551,22 @@ void Engine::sync_proxies(Sync what) {
                                                                               : std::span<const particles::Field>{};
   if (what == Sync::changed) {
     // The step's end, in one message a link: the states of the leaves that changed, and every
-    // field of their particles that changed beyond a drift; the others the receiver drifts
-    // itself where their owner did (the rest is as the last step end sent it).
+    // field of their particles that changed beyond a drift. The others changed by the drift
+    // alone, which each rank makes on its copy as the owner did on its own, from the same
+    // tick (rows_drift_): the same arithmetic on the same values, so the same bits.
     std::vector<std::uint8_t> sent(changed_cell_.size());
     for (std::size_t c = 0; c < changed_cell_.size(); ++c) sent[c] = changed_cell_[c] != 0;
     domain::RowSelection rows = changed_rows(true);
-    rows.partial = drift_fields_;
-    // A leaf that was only drifted sends its state alone: each rank drifts its copy as the
-    // owner did, from where its copy is (rows_drift_: a mid-step sync of states may have put
-    // the cell's drift tick ahead of its particles), unless it drifted it itself this step.
+    // A leaf that was only drifted sends its state alone. Each received leaf is drifted to its
+    // state's tick before its marked rows are written, from where this rank's copy is (a
+    // mid-step sync of states may have put the cell's tick ahead of its particles), unless
+    // this rank drifted it itself this step.
     std::vector<std::uint8_t> drift_here(changed_cell_.size());
     for (std::size_t c = 0; c < changed_cell_.size(); ++c) drift_here[c] = changed_cell_[c] == kDrifted;
     rows.drift_here = drift_here;
-    rows.drift = [this](space::CellIndex leaf, IntegerTime ti_drift, bool rows_follow) {
+    rows.drift = [this](space::CellIndex leaf, IntegerTime ti_drift, bool) {
       auto& tick = rows_drift_[std::size_t(leaf)];
-      if (!rows_follow && tick != ti_drift) {
+      if (tick != ti_drift) {
         space_.cells()[leaf].ti_drift = tick;  // drift_cell drifts from the cell's tick
         drift_target_ = ti_drift;
         drift_cell(leaf);

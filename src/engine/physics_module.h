@@ -111,9 +111,6 @@ class PhysicsModule {
   virtual bool pre_force_needs_rerun() { return false; }
   /// Drift of a cell's particles by dt to tick ti, beyond positions (e.g. predicted density,
   /// smoothing length, pressure and velocity of gas). Called by the engine's drift task.
-  /// The fields drift_cell() writes (besides the coordinates the engine drifts): a leaf that
-  /// was only drifted since the last step end sends only these to its proxies.
-  virtual std::vector<particles::Field> fields_drifted() const { return {}; }
   virtual void drift_cell(const space::Cell& cell, double dt, timestep::IntegerTime ti) {
     (void)cell, (void)dt, (void)ti;
   }

@@ -104,12 +104,6 @@ class Sph final : public engine::PhysicsModule {
   void add_tasks(engine::StepTasks& step) override;
   void add_post_timestep_tasks(engine::StepTasks& step) override;
   std::vector<particles::Field> fields_read_across_cells(engine::CrossRead phase) const override;
-  /// What drift_cell predicts: h, rho, v, u, P, c.
-  std::vector<particles::Field> fields_drifted() const override {
-    using particles::Field;
-    return {Field::smoothing_length, Field::density,  Field::predicted_velocity,
-            Field::predicted_internal_energy, Field::pressure, Field::sound_speed};
-  }
   std::vector<std::string> task_type_names() const override;
   void init_particle(particles::ParticleStore& store, std::size_t i) const override;
   double max_timestep(const particles::ParticleStore& store, std::size_t i) const override;

@@ -467,11 +467,12 @@ BOOST_AUTO_TEST_CASE(a_rebuilds_one_exchange_brings_the_owned_particles_and_the_
 }
 
 // The proxies' sync by rows (domain::RowSelection), as the engine's step end uses it: of each
-// sent leaf every field of the rows it marks arrives and only the partial fields of the others;
-// a leaf flagged drift_here sends its state alone, and the receiver's drift hook is called for
+// sent leaf every field of the rows it marks arrives and nothing of the others (the receiver's
+// drift hook brings those where their owner's drift took them); a leaf flagged drift_here sends
+// its state alone, and the receiver's drift hook is called for
 // every leaf before its rows are written, with the owner's drift tick and whether rows follow.
 // Everything else of each proxy stays as it was. Exact: the rows are copied bytes.
-BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_whole_and_the_others_in_part) {
+BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_alone) {
   const Particles reference = lattice_scene();
   const TopGrid grid = grid_of(reference, true);
   const auto owner = slab_owner(grid, ranks());
@@ -518,16 +519,14 @@ BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_whole_and_the_others_i
           auto& st = held.species[s];
           for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) {
             marks[s][i] = marked_id(ids(st)[i]);
-            for (int d = 0; d < 3; ++d) st.data<double>(Field::coordinates, d)[i] += 1e-3;  // a partial field
-            st.data<double>(Field::masses)[i] *= 2;                                         // a whole-row one
+            for (int d = 0; d < 3; ++d) st.data<double>(Field::coordinates, d)[i] += 1e-3;
+            st.data<double>(Field::masses)[i] *= 2;
           }
         }
       }
     }
-  const std::vector<Field> partial = {Field::coordinates};
   RowSelection rows;
   for (int s = 0; s < particles::kSpeciesCount; ++s) rows.whole[s] = marks[s];
-  rows.partial = partial;
   rows.drift_here = drift_here;
   std::vector<std::tuple<std::int32_t, std::int64_t, bool>> hooked;
   rows.drift = [&](std::int32_t leaf, std::int64_t tick, bool follow) { hooked.emplace_back(leaf, tick, follow); };
@@ -552,7 +551,7 @@ BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_whole_and_the_others_i
           for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) {
             const bool whole = !here && marked_id(ids(st)[i]);
             for (int d = 0; d < 3; ++d)
-              if (st.data<double>(Field::coordinates, d)[i] != old.data<double>(Field::coordinates, d)[i] + (here ? 0 : 1e-3))
+              if (st.data<double>(Field::coordinates, d)[i] != old.data<double>(Field::coordinates, d)[i] + (whole ? 1e-3 : 0))
                 ++wrong;
             if (st.data<double>(Field::masses)[i] != old.data<double>(Field::masses)[i] * (whole ? 2 : 1)) ++wrong;
             if (st.data<double>(Field::velocities, 0)[i] != old.data<double>(Field::velocities, 0)[i]) ++wrong;
