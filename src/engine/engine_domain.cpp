@@ -27,9 +27,11 @@
 #include <mpi.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <numeric>
 #include <sstream>
 
 #include "base/byte_io.h"
@@ -120,8 +122,8 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
   // ParMETIS in Debian: the whole top-level graph is partitioned with METIS, as SWIFT does
   // without ParMETIS, its METIS calls spread over the ranks (below).
   const auto tg = domain::top_grid_of(space_.settings(), grid);
-  // fn(species, top cell, time bin) for every particle this rank owns (the proxies are
-  // counted by their owners).
+  // fn(species, top cell, time bin, position) for every particle this rank owns (the proxies
+  // are counted by their owners).
   auto each_particle_cell = [&](auto&& fn) {
     for (int s = 0; s < particles::kSpeciesCount; ++s) {
       const auto& store = particles_.species[s];
@@ -131,7 +133,10 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
                             store.data<double>(particles::Field::coordinates, 2)};
       const auto* bin = store.data<std::int8_t>(particles::Field::time_bin);
       auto rows = [&](std::size_t first, std::size_t last) {
-        for (std::size_t i = first; i < last; ++i) fn(s, tg.cell_of({x[0][i], x[1][i], x[2][i]}), int(bin[i]));
+        for (std::size_t i = first; i < last; ++i) {
+          const std::array<double, 3> at{x[0][i], x[1][i], x[2][i]};
+          fn(s, tg.cell_of(at), int(bin[i]), at);
+        }
       };
       if (own)
         for (const auto& [first, last] : (*own)[std::size_t(s)]) rows(first, last);
@@ -140,16 +145,43 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
     }
   };
   std::vector<double> work;
+  bool carried = false;  // the work weights carry the last grid's measured task time
   if (all.empty()) {
     int b_max = 0;
-    each_particle_cell([&](int, std::size_t, int b) { b_max = std::max(b_max, b); });
+    each_particle_cell([&](int, std::size_t, int b, const auto&) { b_max = std::max(b_max, b); });
     MPI_Allreduce(MPI_IN_PLACE, &b_max, 1, MPI_INT, MPI_MAX, comm_);
+    auto bin_work = [&](int b) { return std::ldexp(1.0, b_max - std::min(b, b_max)); };
+    // A new grid after steps were measured on the last one: each particle's expected work is
+    // scaled by its last top cell's measured task time per unit of expected work, so that the
+    // new grid's weights carry what was measured (a gravity walk's cost is not the same for
+    // every particle, nor a blast's force loop; with the time bins alone, the ranks of an
+    // Evrard collapse differed by 16 % in walk time after every grid change, which are the
+    // rebuilds where a pending repartition would have taken effect).
+    std::vector<double> last_cost, last_work;
+    const auto last = domain::top_grid_of(space_.settings(), owner_grid_);
+    if (!measured && !owner_.empty() && top_cost_.size() == last.cells()) {
+      last_cost = top_cost_;
+      MPI_Allreduce(MPI_IN_PLACE, last_cost.data(), int(last_cost.size()), MPI_DOUBLE, MPI_SUM, comm_);
+      MPI_Bcast(last_cost.data(), int(last_cost.size()), MPI_DOUBLE, 0, comm_);
+      if (std::accumulate(last_cost.begin(), last_cost.end(), 0.0) > 0) {
+        last_work.assign(last.cells(), 0.0);
+        each_particle_cell([&](int, std::size_t, int b, const auto& at) { last_work[last.cell_of(at)] += bin_work(b); });
+        MPI_Allreduce(MPI_IN_PLACE, last_work.data(), int(last_work.size()), MPI_DOUBLE, MPI_SUM, comm_);
+        MPI_Bcast(last_work.data(), int(last_work.size()), MPI_DOUBLE, 0, comm_);
+        carried = true;
+      }
+    }
     std::vector<std::int64_t> mine(2 * grid.cells(), 0);
     work.assign(grid.cells(), 0.0);
     all.assign(2 * grid.cells(), 0);
-    each_particle_cell([&](int s, std::size_t c, int b) {
+    each_particle_cell([&](int s, std::size_t c, int b, const auto& at) {
       ++mine[std::size_t(s) * grid.cells() + c];
-      work[c] += std::ldexp(1.0, b_max - std::min(b, b_max));
+      double w = bin_work(b);
+      if (carried) {
+        const std::size_t o = last.cell_of(at);
+        w *= last_cost[o] / last_work[o];  // last_work[o] > 0: this particle is in it
+      }
+      work[c] += w;
     });
     MPI_Allreduce(mine.data(), all.data(), int(all.size()), MPI_INT64_T, MPI_SUM, comm_);
     MPI_Allreduce(MPI_IN_PLACE, work.data(), int(work.size()), MPI_DOUBLE, MPI_SUM, comm_);
@@ -197,7 +229,7 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
       int rank;
     };
     std::vector<LongInt> most(grid.cells(), LongInt{0, rank_});
-    each_particle_cell([&](int, std::size_t c, int) { ++most[c].count; });
+    each_particle_cell([&](int, std::size_t c, int, const auto&) { ++most[c].count; });
     MPI_Allreduce(MPI_IN_PLACE, most.data(), int(most.size()), MPI_LONG_INT, MPI_MAXLOC, comm_);
     holder.resize(grid.cells()), held.resize(grid.cells());
     for (std::size_t c = 0; c < grid.cells(); ++c) holder[c] = most[c].rank, held[c] = most[c].count;
@@ -265,7 +297,7 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
   // the particles whose part changed, not every particle whose part was renumbered.
   const auto ranks = std::size_t(ranks_);
   std::vector<std::int64_t> overlap(ranks * ranks, 0);  // [holder rank][part]
-  each_particle_cell([&](int, std::size_t c, int) { ++overlap[std::size_t(rank_) * ranks + std::size_t(owner[c])]; });
+  each_particle_cell([&](int, std::size_t c, int, const auto&) { ++overlap[std::size_t(rank_) * ranks + std::size_t(owner[c])]; });
   MPI_Allreduce(MPI_IN_PLACE, overlap.data(), int(overlap.size()), MPI_INT64_T, MPI_SUM, comm_);
   std::int64_t staying = 0;
   const auto rank_of_part = domain::ranks_of_parts(overlap, ranks, &staying);
@@ -281,7 +313,11 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
        << (part_report.method == "previous"
                ? std::string("the previous grid's owners")
                : "METIS " + part_report.method + (part_report.along_borders ? " along the present borders" : ""))
-       << (measured ? ", measured task time" : work.empty() ? ", particle counts" : ", particles by time bin") << "), edge cut " << part_report.cut_weight << " ("
+       << (measured  ? ", measured task time"
+           : carried ? ", particles by time bin and the last grid's task time"
+           : work.empty() ? ", particle counts"
+                          : ", particles by time bin")
+       << "), edge cut " << part_report.cut_weight << " ("
        << 100 * part_report.cut_fraction << " %), imbalance " << part_report.imbalance << ", particles per rank";
     for (auto n : per_rank) os << " " << n;
     os << "; " << staying << " stay on their rank";

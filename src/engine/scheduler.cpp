@@ -294,7 +294,10 @@ struct Scheduler::Impl {
       if (!type.run) throw std::logic_error("task type '" + type.name + "' has no function");
       type.run(task, self);
       if (type.poll) {
-        if (record) records[t] = TaskRecord{task.type, task.ci, task.cj, self, start, 0};
+        if (record) {
+          records[t] = TaskRecord{task.type, task.ci, task.cj, self, start, 0};
+          state[self].busy_ns += now_ns() - start;
+        }
         std::lock_guard<std::mutex> g(inflight_mutex);
         inflight.push_back(t);
         inflight_count.fetch_add(1, std::memory_order_relaxed);
@@ -309,14 +312,16 @@ struct Scheduler::Impl {
     finish(t, self, start, self);
   }
   // Completes task t on thread `self`: releases its resources, queues the tasks it unlocks.
-  // `ran_on`: the thread that ran it (differs from self for an asynchronous task).
-  void finish(TaskId t, int self, std::int64_t start, int ran_on) {
+  // `ran_on`: the thread that ran it (differs from self for an asynchronous task). `busy_from`:
+  // when the work counted as busy began (an asynchronous task: the poll that found it done;
+  // its time in flight is waiting, which would hide a rank's imbalance as work).
+  void finish(TaskId t, int self, std::int64_t start, int ran_on, std::int64_t busy_from = -1) {
     ThreadState& me = state[self];
     if (record) {
       const Task& task = tasks[t];
       const std::int64_t end = now_ns();
       records[t] = TaskRecord{task.type, task.ci, task.cj, ran_on, start, end};
-      me.busy_ns += end - start;
+      me.busy_ns += end - (busy_from >= 0 ? busy_from : start);
     }
     const bool released = release_resources(t);
     me.unlocked.clear();
@@ -348,6 +353,7 @@ struct Scheduler::Impl {
       const TaskId t = inflight[i];
       const Task& task = tasks[t];
       bool done = false;
+      const std::int64_t polled = record ? now_ns() : 0;
       try {
         done = types->type(task.type).poll(task, self);
         if (done && after_task) (*after_task)(t, task);
@@ -365,7 +371,7 @@ struct Scheduler::Impl {
       if (abort.load(std::memory_order_relaxed))
         release_resources(t);
       else
-        finish(t, self, record ? records[t].start_ns : 0, record ? records[t].thread : self);
+        finish(t, self, record ? records[t].start_ns : 0, record ? records[t].thread : self, polled);
     }
   }
   // Subtracts this thread's finished tasks from the global count; true when all are done.

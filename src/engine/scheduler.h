@@ -71,7 +71,8 @@ struct ScheduleStats {
   std::size_t tasks = 0;
   /// Time from the start of run() to the end of the last task.
   std::int64_t wall_ns = 0;
-  /// Sum of task durations (only when recording, else 0).
+  /// Sum of task durations (only when recording, else 0); of an asynchronous task, the time of
+  /// its function and of the poll that found it done (not the time it waited in flight).
   std::int64_t busy_ns = 0;
   /// Tasks a thread took from another thread's queue.
   std::uint64_t steals = 0;

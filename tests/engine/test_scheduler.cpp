@@ -521,6 +521,40 @@ BOOST_AUTO_TEST_CASE(asynchronous_task_completes_when_its_poll_says_so) {
   }
 }
 
+// An asynchronous task's time in flight is waiting, not work: the busy time counts its
+// function and the poll that found it done only. (Under MPI the busy time per rank decides a
+// repartition: a rank whose receive task waited for a slower rank's message looked as busy as
+// that rank, and the imbalance went unseen.) The batch here is in flight while another task
+// sleeps 30 ms, so counted whole it would add at least 30 ms to the busy time; its own calls
+// take microseconds, so half of its span is a bound that only a counted wait exceeds.
+BOOST_AUTO_TEST_CASE(an_asynchronous_tasks_time_in_flight_is_not_busy_time) {
+  for (int threads : kThreadCounts) {
+    TaskRegistry types;
+    std::atomic<bool> launched{false}, released{false};
+    const auto batch_type = types.register_type(
+        "in_flight", [&](const Task&, int) { launched = true; }, [&](const Task&, int) { return released.load(); });
+    const auto work_type = types.register_type("work", [&](const Task&, int) {
+      while (!launched) std::this_thread::yield();  // another thread launches it (one thread: first, by weight)
+      std::this_thread::sleep_for(std::chrono::milliseconds(30));
+      released = true;
+    });
+    TaskGraph graph(types);
+    const auto batch = graph.add_task(batch_type, 0, -1, 0, 1e6);
+    const auto work = graph.add_task(work_type, 1, -1, 0, 1);
+    Scheduler scheduler(threads);
+    with_watchdog([&] {
+      scheduler.run(graph, {.record = true});
+      return 0;
+    });
+    const auto& r = scheduler.records();
+    const std::int64_t span = r[batch].end_ns - r[batch].start_ns, worked = r[work].end_ns - r[work].start_ns;
+    BOOST_TEST(span >= 30'000'000, threads << " threads");
+    BOOST_TEST(scheduler.stats().busy_ns - worked < span / 2, threads << " threads: busy " << scheduler.stats().busy_ns
+                                                                  << " ns, the work " << worked << " ns, in flight "
+                                                                  << span << " ns");
+  }
+}
+
 BOOST_AUTO_TEST_CASE(after_task_check_runs_once_per_task_while_it_holds_its_resources) {
   // The check of a task runs once, after the task's function (for an asynchronous task, after
   // its poll said done), before any task it unlocks and while no other writer of its resources
