@@ -332,6 +332,7 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
 void Engine::rebuild_space(IntegerTime ti) {
   if (comm_ == MPI_COMM_NULL) {
     space_.rebuild(particles_, interaction_radius(), ti);
+    if (!rows_drift_.empty()) reset_rows_drift();  // kept after a restored checkpoint: the cells are new
     return;
   }
   // 1. This rank's own particles: the rows of its top cells (all it holds before the first
