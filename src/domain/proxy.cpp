@@ -75,13 +75,20 @@ void check_marks(const Particles& particles, const RowSelection& rows, const cha
                           std::to_string(particles.species[s].size()) + " rows of PartType" + std::to_string(s));
 }
 
+/// Whether field f is one of `rows`' settled fields (not sent for rows marked kSettledRow).
+bool is_settled(const RowSelection* rows, Field f) {
+  return rows && std::find(rows->settled.begin(), rows->settled.end(), f) != rows->settled.end();
+}
+
 /// Bytes of the particles (`fields`; `rows`: with its marks) and, `with_state`, states of
 /// `leaves`, in message order.
 std::size_t message_bytes(const space::Space& space, const std::vector<space::CellIndex>& leaves,
                           const FieldLists& fields, bool with_state, const RowSelection* rows) {
-  std::array<std::size_t, particles::kSpeciesCount> row{};  // bytes of a row (every row, or the marked ones)
+  // Bytes of a row: of the fields every marked row sends, and of the settled ones.
+  std::array<std::size_t, particles::kSpeciesCount> row{}, settled{};
   for (int s = 0; s < particles::kSpeciesCount; ++s)
-    for (Field f : fields[s]) row[s] += particles::size_of(particles::info(f).type) * particles::info(f).components;
+    for (Field f : fields[s])
+      (is_settled(rows, f) ? settled : row)[s] += particles::size_of(particles::info(f).type) * particles::info(f).components;
   std::size_t bytes = 0;
   for (auto l : leaves) {
     const auto& c = space.cells()[l];
@@ -97,35 +104,37 @@ std::size_t message_bytes(const space::Space& space, const std::vector<space::Ce
         continue;
       }
       const auto mark = rows->whole[s].subspan(c.first[s], c.count[s]);
-      bytes += c.count[s] + std::size_t(std::count_if(mark.begin(), mark.end(), [](std::uint8_t m) { return m != 0; })) * row[s];
+      bytes += c.count[s] + std::size_t(std::count_if(mark.begin(), mark.end(), [](std::uint8_t m) { return m != 0; })) * row[s] +
+               std::size_t(std::count(mark.begin(), mark.end(), kWholeRow)) * settled[s];
     }
   }
   return bytes;
 }
 
-/// The marked ones of `n` elements of `elem` bytes from `rows` to consecutive ones of `packed`
-/// (pack) or back.
+/// The marked ones (`only` > 0: those marked `only`) of `n` elements of `elem` bytes from
+/// `rows` to consecutive ones of `packed` (pack) or back.
 template <class T>
-void gather_marked_as(std::byte* rows, std::byte* packed, const std::uint8_t* mark, std::size_t n, bool pack) {
+void gather_marked_as(std::byte* rows, std::byte* packed, const std::uint8_t* mark, std::size_t n, bool pack,
+                      std::uint8_t only) {
   std::size_t k = 0;
   for (std::size_t i = 0; i < n; ++i) {
-    if (!mark[i]) continue;
+    if (only ? mark[i] != only : !mark[i]) continue;
     if (pack) std::memcpy(packed + k * sizeof(T), rows + i * sizeof(T), sizeof(T));
     else std::memcpy(rows + i * sizeof(T), packed + k * sizeof(T), sizeof(T));
     ++k;
   }
 }
 void gather_marked(std::byte* rows, std::byte* packed, const std::uint8_t* mark, std::size_t n, std::size_t elem,
-                   bool pack) {
+                   bool pack, std::uint8_t only) {
   switch (elem) {
-    case 8: return gather_marked_as<std::uint64_t>(rows, packed, mark, n, pack);
-    case 4: return gather_marked_as<std::uint32_t>(rows, packed, mark, n, pack);
-    case 2: return gather_marked_as<std::uint16_t>(rows, packed, mark, n, pack);
-    case 1: return gather_marked_as<std::uint8_t>(rows, packed, mark, n, pack);
+    case 8: return gather_marked_as<std::uint64_t>(rows, packed, mark, n, pack, only);
+    case 4: return gather_marked_as<std::uint32_t>(rows, packed, mark, n, pack, only);
+    case 2: return gather_marked_as<std::uint16_t>(rows, packed, mark, n, pack, only);
+    case 1: return gather_marked_as<std::uint8_t>(rows, packed, mark, n, pack, only);
   }
   std::size_t k = 0;
   for (std::size_t i = 0; i < n; ++i)
-    if (mark[i]) {
+    if (only ? mark[i] == only : mark[i] != 0) {
       if (pack) std::memcpy(packed + k * elem, rows + i * elem, elem);
       else std::memcpy(rows + i * elem, packed + k * elem, elem);
       ++k;
@@ -176,19 +185,22 @@ std::size_t transfer(Particles& p, space::Space& space, const std::vector<space:
         at += n;
       }
       const std::size_t marked = mark ? std::size_t(std::count_if(mark, mark + n, [](std::uint8_t m) { return m != 0; })) : 0;
+      const std::size_t whole = mark ? std::size_t(std::count(mark, mark + n, kWholeRow)) : 0;
       for (Field f : fields[s]) {
         const auto& fi = particles::info(f);
         const std::size_t elem = particles::size_of(fi.type);
         std::byte* base = store.bytes(f).data();
+        const bool settled = is_settled(rows, f);  // of the rows marked kWholeRow only
+        const std::size_t count = settled ? whole : marked;
         for (int comp = 0; comp < fi.components; ++comp) {
           std::byte* first = base + (std::size_t(comp) * store.size() + leaf.first[s]) * elem;
           if (!mark) {
             copy(first, n * elem);
             continue;
           }
-          room(marked * elem);
-          gather_marked(first, buf + at, mark, n, elem, pack);
-          at += marked * elem;
+          room(count * elem);
+          gather_marked(first, buf + at, mark, n, elem, pack, settled ? kWholeRow : 0);
+          at += count * elem;
         }
       }
     }

@@ -107,14 +107,22 @@ Copies rebuild_copies(const particles::Particles& local, const HeldBefore& befor
 /// rank sent; adds to `waited` (when given) the seconds spent waiting for the linked ranks'
 /// messages to arrive (MPI_Probe).
 /// `with_particles` false: the leaves' states alone.
-/// `rows` (when given): of the sent leaves, every field (of `fields`) of the rows it marks and
-/// nothing of the others; each message carries its leaves' marks.
+/// `rows` (when given): of the sent leaves, every field (of `fields`) of the rows it marks whole,
+/// every field but its settled ones of the rows it marks kSettledRow, and nothing of the others;
+/// each message carries its leaves' marks.
 /// A leaf its sender flags `drift_here` sends no rows at all: it changed by a drift alone, which
 /// the receiver makes itself where it has not (`drift`: the same arithmetic on the same copy
 /// gives the owner's bits).
+/// RowSelection's marks: a row sent whole, a row sent without the settled fields, a row not sent.
+inline constexpr std::uint8_t kWholeRow = 1, kSettledRow = 2;
 struct RowSelection {
-  /// Per species, one byte per store row: 1 where the row goes whole (read for the sent leaves only).
+  /// Per species, one byte per store row (read for the sent leaves only): kWholeRow where every
+  /// field goes, kSettledRow where every field but `settled` goes, 0 where nothing does.
   std::array<std::span<const std::uint8_t>, particles::kSpeciesCount> whole;
+  /// The fields a row marked kSettledRow does not send: the receiver holds them already (the
+  /// step end's active particles, whose fields of the force phase went mid-step and which
+  /// nothing wrote since).
+  std::span<const particles::Field> settled;
   /// Per cell index (sender): 1 for a leaf that changed by a drift alone (empty: none).
   std::span<const std::uint8_t> drift_here;
   /// Receiver: called for each leaf received, before its rows are written, with the drift tick

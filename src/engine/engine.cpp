@@ -141,6 +141,17 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
     neighbour_search_factor_ = std::max(neighbour_search_factor_, m->neighbour_search_factor());
     h_growth_bound_ = std::max(h_growth_bound_, m->smoothing_length_growth_bound());
   }
+  {
+    // What the force graph and what follows it write of an active particle: the engine's kicks
+    // and time-steps, and each module's fields_written_from_forces.
+    std::vector<particles::Field> written = {particles::Field::acceleration, particles::Field::potential,
+                                             particles::Field::velocities,   particles::Field::ti_begin,
+                                             particles::Field::ti_end,       particles::Field::time_bin};
+    for (const auto& m : modules_)
+      for (auto f : m->fields_written_from_forces()) written.push_back(f);
+    for (auto f : force_fields_)
+      if (std::find(written.begin(), written.end(), f) == written.end()) settled_fields_.push_back(f);
+  }
   space_ = space::Space(settings);
   async_fields_ = comm_ != MPI_COMM_NULL && !proxies_everywhere_;
   register_task_types();

@@ -379,6 +379,10 @@ class Engine {
   std::array<std::vector<std::uint8_t>, particles::kSpeciesCount> rows_changed_;
   /// The fields the modules read across cells in the force graph and after it.
   std::vector<particles::Field> force_fields_, wake_up_fields_;
+  /// Of force_fields_, those nothing writes of an active particle from the force graph on (the
+  /// engine: accelerations, potentials, velocities, step ends and bins; the modules:
+  /// fields_written_from_forces): the step end's sync leaves them out for the active particles.
+  std::vector<particles::Field> settled_fields_;
   /// Scheduler:repartition_threshold, a repartition decided for the next rebuild (which comes
   /// when the cells need it, as without repartitions: results do not change), and this
   /// rank's task time per top cell since the last partition (its weights).

@@ -594,6 +594,7 @@ void Engine::sync_proxies(Sync what) {
     std::vector<std::uint8_t> sent(changed_cell_.size());
     for (std::size_t c = 0; c < changed_cell_.size(); ++c) sent[c] = changed_cell_[c] != 0;
     domain::RowSelection rows = changed_rows(true);
+    rows.settled = settled_fields_;
     // A leaf that was only drifted sends its state alone. Each received leaf is drifted to its
     // state's tick before its marked rows are written, from where this rank's copy is (a
     // mid-step sync of states may have put the cell's tick ahead of its particles), unless
@@ -666,9 +667,18 @@ void Engine::mark_rows_changed(bool step_end) {
         if (!how) continue;
         const bool changed = (how & kChanged) != 0;  // else only drifted: no row whole
         const auto& cell = space_.cells()[leaf];
-        for (std::size_t i = cell.first[s]; i < cell.first[s] + cell.count[s]; ++i)
-          rows_changed_[s][i] = changed && (!timed || end[i] == ti ||
-                                            (step_end && (begin[i] == ti || end[i] - begin[i] != timestep::ticks_of_bin(bin[i]))));
+        // At the step's end the active ones (their step ended or began now) are marked
+        // kSettledRow: their fields of the force phase went mid-step, as every active
+        // particle's of this leaf did (post_proxy_fields or Sync::for_forces: the leaf was
+        // active then too). Woken ones go whole.
+        for (std::size_t i = cell.first[s]; i < cell.first[s] + cell.count[s]; ++i) {
+          const bool active = !timed || end[i] == ti || (step_end && begin[i] == ti);
+          const bool woken = timed && step_end && end[i] - begin[i] != timestep::ticks_of_bin(bin[i]);
+          rows_changed_[s][i] = !changed              ? 0
+                                : active && step_end ? domain::kSettledRow
+                                : active || woken    ? domain::kWholeRow
+                                                     : 0;
+        }
       }
     }
   }

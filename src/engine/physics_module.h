@@ -153,6 +153,12 @@ class PhysicsModule {
   /// by an earlier phase of the step and read by this one must be listed (the MPI tests compare
   /// runs on 1 and N ranks bit for bit, which finds an omission); at the end of a step every
   /// field of what changed is sent.
+  /// The fields this module writes of the step's active particles from the force graph on
+  /// (its per-particle updates, force tasks, kicks, time-steps, limiter). At the step's end the
+  /// proxies' active particles are sent without the fields of forces' phase that nothing wrote
+  /// since (the receiver has those from the mid-step sync): a field written but not listed
+  /// leaves a proxy stale, which the 1-and-N-rank bitwise tests find.
+  virtual std::vector<particles::Field> fields_written_from_forces() const { return {}; }
   virtual std::vector<particles::Field> fields_read_across_cells(CrossRead phase) const {
     (void)phase;
     return {};

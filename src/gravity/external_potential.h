@@ -23,6 +23,9 @@ class ExternalPotential final : public engine::PhysicsModule {
   void register_task_types(engine::TaskRegistry& registry) override;
   void add_tasks(engine::StepTasks& step) override;
   std::vector<std::string> task_type_names() const override { return {"external_gravity"}; }
+  std::vector<particles::Field> fields_written_from_forces() const override {
+    return {particles::Field::acceleration, particles::Field::potential};
+  }
   double max_timestep(const particles::ParticleStore& store, std::size_t i) const override;
   double potential_energy(const particles::Particles& particles) const override;
 

@@ -58,6 +58,10 @@ class SelfGravity final : public engine::PhysicsModule {
   /// top_cell_data() instead.
   bool replicates_particles() const override { return tree_.settings().solver == Solver::direct; }
   domain::TopCellData* top_cell_data() override { return replicates_particles() ? nullptr : &exchange_; }
+  /// The walks' accelerations and potentials.
+  std::vector<particles::Field> fields_written_from_forces() const override {
+    return {particles::Field::acceleration, particles::Field::potential};
+  }
   /// The direct sum reads the positions and masses of every particle, drifted on its owner.
   std::vector<particles::Field> fields_read_across_cells(engine::CrossRead phase) const override {
     if (phase == engine::CrossRead::forces && replicates_particles())

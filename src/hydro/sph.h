@@ -104,6 +104,15 @@ class Sph final : public engine::PhysicsModule {
   void add_tasks(engine::StepTasks& step) override;
   void add_post_timestep_tasks(engine::StepTasks& step) override;
   std::vector<particles::Field> fields_read_across_cells(engine::CrossRead phase) const override;
+  /// init_particle (the viscosity switch, the accumulators), the force loop's sums, the kicks'
+  /// internal energy and conduction switch.
+  std::vector<particles::Field> fields_written_from_forces() const override {
+    using particles::Field;
+    return {Field::viscosity_alpha,         Field::previous_velocity_divergence, Field::internal_energy_rate,
+            Field::internal_energy_laplacian, Field::neighbour_viscosity_max,    Field::signal_velocity,
+            Field::min_neighbour_bin,         Field::acceleration,               Field::internal_energy,
+            Field::conduction_alpha};
+  }
   std::vector<std::string> task_type_names() const override;
   void init_particle(particles::ParticleStore& store, std::size_t i) const override;
   double max_timestep(const particles::ParticleStore& store, std::size_t i) const override;

@@ -467,9 +467,10 @@ BOOST_AUTO_TEST_CASE(a_rebuilds_one_exchange_brings_the_owned_particles_and_the_
 }
 
 // The proxies' sync by rows (domain::RowSelection), as the engine's step end uses it: of each
-// sent leaf every field of the rows it marks arrives and nothing of the others (the receiver's
-// drift hook brings those where their owner's drift took them); a leaf flagged drift_here sends
-// its state alone, and the receiver's drift hook is called for
+// sent leaf every field of the rows it marks whole arrives, every field but the settled ones of
+// the rows it marks kSettledRow (the step's active particles, whose settled fields went
+// mid-step), and nothing of the others (the receiver's drift hook brings those where their
+// owner's drift took them); a leaf flagged drift_here sends its state alone, and the receiver's drift hook is called for
 // every leaf before its rows are written, with the owner's drift tick and whether rows follow.
 // Everything else of each proxy stays as it was. Exact: the rows are copied bytes.
 BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_alone) {
@@ -501,7 +502,8 @@ BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_alone) {
   // The rule both sides know: rows of IDs divisible by 3 are marked, the leaves at every
   // fourth place of their top cell's list are drift_here.
   auto drift_here_at = [](std::size_t position) { return position % 4 == 1; };
-  auto marked_id = [](std::uint64_t id) { return id % 3 == 0; };
+  // IDs 0 mod 3 whole, 1 mod 3 without the settled field (the coordinates), 2 mod 3 not sent.
+  auto mark_of = [](std::uint64_t id) { return id % 3 == 0 ? kWholeRow : id % 3 == 1 ? kSettledRow : std::uint8_t(0); };
   const Particles before_sync = held;
   std::array<std::vector<std::uint8_t>, particles::kSpeciesCount> marks;
   for (int s = 0; s < particles::kSpeciesCount; ++s) marks[s].assign(held.species[s].size(), 0);
@@ -518,7 +520,7 @@ BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_alone) {
         for (int s = 0; s < particles::kSpeciesCount; ++s) {
           auto& st = held.species[s];
           for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) {
-            marks[s][i] = marked_id(ids(st)[i]);
+            marks[s][i] = mark_of(ids(st)[i]);
             for (int d = 0; d < 3; ++d) st.data<double>(Field::coordinates, d)[i] += 1e-3;
             st.data<double>(Field::masses)[i] *= 2;
           }
@@ -527,6 +529,8 @@ BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_alone) {
     }
   RowSelection rows;
   for (int s = 0; s < particles::kSpeciesCount; ++s) rows.whole[s] = marks[s];
+  const std::vector<Field> settled = {Field::coordinates};
+  rows.settled = settled;
   rows.drift_here = drift_here;
   std::vector<std::tuple<std::int32_t, std::int64_t, bool>> hooked;
   rows.drift = [&](std::int32_t leaf, std::int64_t tick, bool follow) { hooked.emplace_back(leaf, tick, follow); };
@@ -549,11 +553,12 @@ BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_alone) {
           const auto& st = held.species[s];
           const auto& old = before_sync.species[s];
           for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i) {
-            const bool whole = !here && marked_id(ids(st)[i]);
+            const std::uint8_t mark = here ? 0 : mark_of(ids(st)[i]);
+            const bool whole = mark == kWholeRow, sent = mark != 0;
             for (int d = 0; d < 3; ++d)
               if (st.data<double>(Field::coordinates, d)[i] != old.data<double>(Field::coordinates, d)[i] + (whole ? 1e-3 : 0))
                 ++wrong;
-            if (st.data<double>(Field::masses)[i] != old.data<double>(Field::masses)[i] * (whole ? 2 : 1)) ++wrong;
+            if (st.data<double>(Field::masses)[i] != old.data<double>(Field::masses)[i] * (sent ? 2 : 1)) ++wrong;
             if (st.data<double>(Field::velocities, 0)[i] != old.data<double>(Field::velocities, 0)[i]) ++wrong;
           }
         }
