@@ -463,6 +463,9 @@ std::size_t ProxyFieldsInFlight::post(Particles& particles, space::Space& space,
   wanted_.assign(wanted.begin(), wanted.end());
   by_rows_ = rows != nullptr;
   if (rows) check_marks(particles, *rows, "proxy fields");
+  // The receiving side reads the marks from the message but has no settled list.
+  if (rows && !rows->settled.empty())
+    throw ExchangeError("proxy fields: settled fields are for sync_proxies, whose both sides pass them");
   buffers_.clear();
   buffers_.resize(plan.links.size());
   requests_.assign(plan.links.size(), MPI_REQUEST_NULL);

@@ -157,7 +157,7 @@ class ProxyFieldsInFlight {
  public:
   ~ProxyFieldsInFlight() { complete(); }
   /// Packs and posts (MPI_Isend) the messages; returns the bytes. Completes earlier ones first.
-  /// `rows` (when given; its `drift` is not used): only its marked rows.
+  /// `rows` (when given; its `drift` is not used): only its marked rows (no settled fields).
   std::size_t post(particles::Particles& particles, space::Space& space, const ProxyPlan& plan, MPI_Comm comm,
                    std::span<const std::uint8_t> changed, std::span<const particles::Field> fields,
                    const RowSelection* rows = nullptr);
