@@ -151,6 +151,9 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
       for (auto f : m->fields_written_from_forces()) written.push_back(f);
     for (auto f : force_fields_)
       if (std::find(written.begin(), written.end(), f) == written.end()) settled_fields_.push_back(f);
+    owners_only_fields_ = {particles::Field::particle_ids};
+    for (const auto& m : modules_)
+      for (auto f : m->fields_of_owners_only()) owners_only_fields_.push_back(f);
   }
   space_ = space::Space(settings);
   async_fields_ = comm_ != MPI_COMM_NULL && !proxies_everywhere_;

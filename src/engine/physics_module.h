@@ -159,6 +159,11 @@ class PhysicsModule {
   /// since (the receiver has those from the mid-step sync): a field written but not listed
   /// leaves a proxy stale, which the 1-and-N-rank bitwise tests find.
   virtual std::vector<particles::Field> fields_written_from_forces() const { return {}; }
+  /// The fields of this module that no task reads of another rank's particle, nor of a proxy
+  /// (sums and outputs of a particle's own loop, kept by its owner): the step end's sync leaves
+  /// them out. One read across ranks but listed here leaves a proxy stale, which the 1-and-N-rank
+  /// bitwise tests find.
+  virtual std::vector<particles::Field> fields_of_owners_only() const { return {}; }
   virtual std::vector<particles::Field> fields_read_across_cells(CrossRead phase) const {
     (void)phase;
     return {};

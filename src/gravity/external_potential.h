@@ -26,6 +26,7 @@ class ExternalPotential final : public engine::PhysicsModule {
   std::vector<particles::Field> fields_written_from_forces() const override {
     return {particles::Field::acceleration, particles::Field::potential};
   }
+  std::vector<particles::Field> fields_of_owners_only() const override { return {particles::Field::potential}; }
   double max_timestep(const particles::ParticleStore& store, std::size_t i) const override;
   double potential_energy(const particles::Particles& particles) const override;
 

@@ -62,6 +62,8 @@ class SelfGravity final : public engine::PhysicsModule {
   std::vector<particles::Field> fields_written_from_forces() const override {
     return {particles::Field::acceleration, particles::Field::potential};
   }
+  /// The potential is an output of the owner's walks.
+  std::vector<particles::Field> fields_of_owners_only() const override { return {particles::Field::potential}; }
   /// The direct sum reads the positions and masses of every particle, drifted on its owner.
   std::vector<particles::Field> fields_read_across_cells(engine::CrossRead phase) const override {
     if (phase == engine::CrossRead::forces && replicates_particles())
