@@ -148,14 +148,9 @@ class PhysicsModule {
   virtual double neighbour_search_factor() const { return 0; }
   /// Largest factor one drift can grow a smoothing length by (bounds h in cells not drifted).
   virtual double smoothing_length_growth_bound() const { return 1; }
-  /// The fields of other cells' particles this module's tasks of `phase` read (besides their
-  /// cells' bounds): what several ranks send of the proxies before that phase. A field written
-  /// by an earlier phase of the step and read by this one must be listed (the MPI tests compare
-  /// runs on 1 and N ranks bit for bit, which finds an omission); at the end of a step every
-  /// field of what changed is sent.
   /// The fields this module writes of the step's active particles from the force graph on
   /// (its per-particle updates, force tasks, kicks, time-steps, limiter). At the step's end the
-  /// proxies' active particles are sent without the fields of forces' phase that nothing wrote
+  /// proxies' active particles are sent without the force phase's fields that nothing wrote
   /// since (the receiver has those from the mid-step sync): a field written but not listed
   /// leaves a proxy stale, which the 1-and-N-rank bitwise tests find.
   virtual std::vector<particles::Field> fields_written_from_forces() const { return {}; }
@@ -164,6 +159,12 @@ class PhysicsModule {
   /// them out. One read across ranks but listed here leaves a proxy stale, which the 1-and-N-rank
   /// bitwise tests find.
   virtual std::vector<particles::Field> fields_of_owners_only() const { return {}; }
+  /// The fields of other cells' particles this module's tasks of `phase` read (besides their
+  /// cells' bounds): what several ranks send of the proxies before that phase. A field written
+  /// by an earlier phase of the step and read by this one must be listed (the MPI tests compare
+  /// runs on 1 and N ranks bit for bit, which finds an omission); at the end of a step every
+  /// field of what changed is sent, less fields_written_from_forces' complement among the
+  /// force phase's and fields_of_owners_only (above).
   virtual std::vector<particles::Field> fields_read_across_cells(CrossRead phase) const {
     (void)phase;
     return {};

@@ -104,8 +104,6 @@ class Sph final : public engine::PhysicsModule {
   void add_tasks(engine::StepTasks& step) override;
   void add_post_timestep_tasks(engine::StepTasks& step) override;
   std::vector<particles::Field> fields_read_across_cells(engine::CrossRead phase) const override;
-  /// init_particle (the viscosity switch, the accumulators), the force loop's sums, the kicks'
-  /// internal energy and conduction switch.
   /// The density loop's dρ/dh and curl sums (the owner's ghost makes f and the Balsara switch of
   /// them), the force loop's signal velocity, neighbours' smallest bin, u Laplacian and largest
   /// viscosity (the owner's time-step and conduction switch).
@@ -114,6 +112,8 @@ class Sph final : public engine::PhysicsModule {
     return {Field::density_dh, Field::velocity_curl, Field::signal_velocity, Field::min_neighbour_bin,
             Field::internal_energy_laplacian, Field::neighbour_viscosity_max};
   }
+  /// init_particle (the viscosity switch, the accumulators), the force loop's sums, the kicks'
+  /// internal energy and conduction switch.
   std::vector<particles::Field> fields_written_from_forces() const override {
     using particles::Field;
     return {Field::viscosity_alpha,         Field::previous_velocity_divergence, Field::internal_energy_rate,
