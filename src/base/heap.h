@@ -3,7 +3,7 @@
 
 namespace banyan::heap {
 
-/// Keeps freed blocks of up to 32 MiB in the heap for the next allocation instead of returning
+/// Keeps freed blocks of up to 1 GiB in the heap for the next allocation instead of returning
 /// them to the system: each step allocates and frees the same large scratch buffers (task
 /// graphs, packed candidates, proxy messages), and with glibc's defaults (blocks above a
 /// threshold that adapts from 128 KiB mmapped, the heap's free top trimmed) every such buffer

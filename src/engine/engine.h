@@ -190,7 +190,7 @@ class Engine {
   /// changed beyond a drift (in a leaf with changed_cell_'s kChanged): at the step's end (its
   /// every field is sent), or mid-step (the active ones: their fields the next phase reads).
   void mark_rows_changed(bool step_end);
-  /// A RowSelection whose whole rows are mark_rows_changed's (partial fields and drifts unset).
+  /// A RowSelection whose marks are mark_rows_changed's (settled fields and drifts unset).
   domain::RowSelection changed_rows(bool step_end);
   /// Per cell index, 1 where changed_cell_ has kChanged (the leaf changed beyond a drift).
   std::vector<std::uint8_t> changed_beyond_drift() const;
