@@ -111,34 +111,30 @@ std::size_t message_bytes(const space::Space& space, const std::vector<space::Ce
   return bytes;
 }
 
-/// The marked ones (`only` > 0: those marked `only`) of `n` elements of `elem` bytes from
-/// `rows` to consecutive ones of `packed` (pack) or back.
+/// Elements `at[0..k)` of `rows` (`elem` bytes each) to consecutive ones of `packed` (pack) or
+/// back. The rows are listed once per leaf and species, not tested per field: a test per row
+/// and field mispredicts where marked and unmarked rows alternate.
 template <class T>
-void gather_marked_as(std::byte* rows, std::byte* packed, const std::uint8_t* mark, std::size_t n, bool pack,
-                      std::uint8_t only) {
-  std::size_t k = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    if (only ? mark[i] != only : !mark[i]) continue;
-    if (pack) std::memcpy(packed + k * sizeof(T), rows + i * sizeof(T), sizeof(T));
-    else std::memcpy(rows + i * sizeof(T), packed + k * sizeof(T), sizeof(T));
-    ++k;
-  }
+void gather_rows_as(std::byte* rows, std::byte* packed, const std::uint32_t* at, std::size_t k, bool pack) {
+  auto* r = reinterpret_cast<T*>(rows);
+  auto* p = reinterpret_cast<T*>(packed);
+  if (pack)
+    for (std::size_t j = 0; j < k; ++j) std::memcpy(p + j, r + at[j], sizeof(T));
+  else
+    for (std::size_t j = 0; j < k; ++j) std::memcpy(r + at[j], p + j, sizeof(T));
 }
-void gather_marked(std::byte* rows, std::byte* packed, const std::uint8_t* mark, std::size_t n, std::size_t elem,
-                   bool pack, std::uint8_t only) {
+void gather_rows(std::byte* rows, std::byte* packed, const std::uint32_t* at, std::size_t k, std::size_t elem,
+                 bool pack) {
   switch (elem) {
-    case 8: return gather_marked_as<std::uint64_t>(rows, packed, mark, n, pack, only);
-    case 4: return gather_marked_as<std::uint32_t>(rows, packed, mark, n, pack, only);
-    case 2: return gather_marked_as<std::uint16_t>(rows, packed, mark, n, pack, only);
-    case 1: return gather_marked_as<std::uint8_t>(rows, packed, mark, n, pack, only);
+    case 8: return gather_rows_as<std::uint64_t>(rows, packed, at, k, pack);
+    case 4: return gather_rows_as<std::uint32_t>(rows, packed, at, k, pack);
+    case 2: return gather_rows_as<std::uint16_t>(rows, packed, at, k, pack);
+    case 1: return gather_rows_as<std::uint8_t>(rows, packed, at, k, pack);
   }
-  std::size_t k = 0;
-  for (std::size_t i = 0; i < n; ++i)
-    if (only ? mark[i] == only : mark[i] != 0) {
-      if (pack) std::memcpy(packed + k * elem, rows + i * elem, elem);
-      else std::memcpy(rows + i * elem, packed + k * elem, elem);
-      ++k;
-    }
+  for (std::size_t j = 0; j < k; ++j) {
+    if (pack) std::memcpy(packed + j * elem, rows + at[j] * elem, elem);
+    else std::memcpy(rows + at[j] * elem, packed + j * elem, elem);
+  }
 }
 
 /// Packs (pack = true: into `buf`) or unpacks (from `buf`, of `size` bytes) the leaves: per
@@ -152,6 +148,7 @@ std::size_t transfer(Particles& p, space::Space& space, const std::vector<space:
     if (at + n > size)
       throw ExchangeError("sync_proxies: a message of " + std::to_string(size) + " bytes is shorter than the leaves it names");
   };
+  std::vector<std::uint32_t> marked_at, whole_at;
   auto copy = [&](void* data, std::size_t n) {
     room(n);
     if (pack) std::memcpy(buf + at, data, n);
@@ -184,23 +181,28 @@ std::size_t transfer(Particles& p, space::Space& space, const std::vector<space:
         mark = reinterpret_cast<const std::uint8_t*>(buf + at);
         at += n;
       }
-      const std::size_t marked = mark ? std::size_t(std::count_if(mark, mark + n, [](std::uint8_t m) { return m != 0; })) : 0;
-      const std::size_t whole = mark ? std::size_t(std::count(mark, mark + n, kWholeRow)) : 0;
+      // The marked rows (leaf-relative), and of them those marked kWholeRow, listed once.
+      marked_at.clear();
+      whole_at.clear();
+      for (std::size_t i = 0; mark && i < n; ++i) {
+        if (mark[i]) marked_at.push_back(std::uint32_t(i));
+        if (mark[i] == kWholeRow) whole_at.push_back(std::uint32_t(i));
+      }
       for (Field f : fields[s]) {
         const auto& fi = particles::info(f);
         const std::size_t elem = particles::size_of(fi.type);
         std::byte* base = store.bytes(f).data();
         const bool settled = is_settled(rows, f);  // of the rows marked kWholeRow only
-        const std::size_t count = settled ? whole : marked;
+        const auto& at_rows = settled ? whole_at : marked_at;
         for (int comp = 0; comp < fi.components; ++comp) {
           std::byte* first = base + (std::size_t(comp) * store.size() + leaf.first[s]) * elem;
-          if (!mark) {
+          if (!mark || at_rows.size() == n) {
             copy(first, n * elem);
             continue;
           }
-          room(count * elem);
-          gather_marked(first, buf + at, mark, n, elem, pack, settled ? kWholeRow : 0);
-          at += count * elem;
+          room(at_rows.size() * elem);
+          gather_rows(first, buf + at, at_rows.data(), at_rows.size(), elem, pack);
+          at += at_rows.size() * elem;
         }
       }
     }
