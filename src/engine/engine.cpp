@@ -151,6 +151,13 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
       for (auto f : m->fields_written_from_forces()) written.push_back(f);
     for (auto f : force_fields_)
       if (std::find(written.begin(), written.end(), f) == written.end()) settled_fields_.push_back(f);
+    for (auto f : wake_up_fields_)
+      if (std::find(written.begin(), written.end(), f) != written.end()) wake_up_sync_fields_.push_back(f);
+    std::vector<particles::Field> before;
+    for (const auto& m : modules_)
+      for (auto f : m->fields_written_before_forces()) before.push_back(f);
+    for (auto f : force_fields_)
+      if (std::find(before.begin(), before.end(), f) != before.end()) force_sync_fields_.push_back(f);
     owners_only_fields_ = {particles::Field::particle_ids};
     for (const auto& m : modules_)
       for (auto f : m->fields_of_owners_only()) owners_only_fields_.push_back(f);
@@ -370,7 +377,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
   auto measure_active = [&](bool last) {
     space_.measure_positions(particles_, active_leaves);
     sync_proxies(async_fields_ ? Sync::states : Sync::for_forces);
-    if (last && async_fields_) post_proxy_fields(force_fields_);
+    if (last && async_fields_) post_proxy_fields(force_sync_fields_);
     space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
   };
   const bool dump = dumps_step(state_.step);
@@ -478,7 +485,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
   if (!opening)
     sync_proxies(Sync::changed);
   else if (async_fields_)
-    post_proxy_fields(wake_up_fields_);
+    post_proxy_fields(wake_up_sync_fields_);
   else
     sync_proxies(Sync::for_wake_up);
 

@@ -379,6 +379,11 @@ class Engine {
   std::array<std::vector<std::uint8_t>, particles::kSpeciesCount> rows_changed_;
   /// The fields the modules read across cells in the force graph and after it.
   std::vector<particles::Field> force_fields_, wake_up_fields_;
+  /// What the mid-step syncs send of those: of force_fields_, the modules'
+  /// fields_written_before_forces; of wake_up_fields_, what the force graph writes (below).
+  /// Every other field of an active particle a proxy has from the step's start, drifted by the
+  /// rank that holds it as by its owner.
+  std::vector<particles::Field> force_sync_fields_, wake_up_sync_fields_;
   /// Of force_fields_, those nothing writes of an active particle from the force graph on (the
   /// engine: accelerations, potentials, velocities, step ends and bins; the modules:
   /// fields_written_from_forces): the step end's sync leaves them out for the active particles.

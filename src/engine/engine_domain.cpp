@@ -583,8 +583,8 @@ void Engine::sync_proxies(Sync what) {
   for (auto leaf : active_leaves_) mark_changed(leaf);
   // Mid-step: the fields the next phase reads, of what changed since the step began; at its
   // end every field of it, which leaves every proxy equal to its owner's particles.
-  const std::span<const particles::Field> fields = what == Sync::for_forces    ? std::span(force_fields_)
-                                                  : what == Sync::for_wake_up ? std::span(wake_up_fields_)
+  const std::span<const particles::Field> fields = what == Sync::for_forces    ? std::span(force_sync_fields_)
+                                                  : what == Sync::for_wake_up ? std::span(wake_up_sync_fields_)
                                                                               : std::span<const particles::Field>{};
   if (what == Sync::changed) {
     // The step's end, in one message a link: the states of the leaves that changed, and every

@@ -154,6 +154,13 @@ class PhysicsModule {
   /// since (the receiver has those from the mid-step sync): a field written but not listed
   /// leaves a proxy stale, which the 1-and-N-rank bitwise tests find.
   virtual std::vector<particles::Field> fields_written_from_forces() const { return {}; }
+  /// The fields this module's pre-force tasks write of the step's active particles on their
+  /// owner alone (the density loop's results: h, ρ, P, ...). The drift, and the init tasks a
+  /// rank runs for its active proxies too, give a proxy the same values as its owner's, so the
+  /// mid-step sync before the forces sends of the force phase's fields only these (and the
+  /// wake-up's sync only what the force graph wrote): a field written but not listed leaves a
+  /// proxy stale, which the 1-and-N-rank bitwise tests find.
+  virtual std::vector<particles::Field> fields_written_before_forces() const { return {}; }
   /// The fields of this module that no task reads of another rank's particle, nor of a proxy
   /// (sums and outputs of a particle's own loop, kept by its owner): the step end's sync leaves
   /// them out. One read across ranks but listed here leaves a proxy stale, which the 1-and-N-rank

@@ -121,6 +121,13 @@ class Sph final : public engine::PhysicsModule {
             Field::min_neighbour_bin,         Field::acceleration,               Field::internal_energy,
             Field::conduction_alpha};
   }
+  /// The ghost's (finish_density, the adaptive softening's ζ): it runs on the owner alone.
+  std::vector<particles::Field> fields_written_before_forces() const override {
+    using particles::Field;
+    return {Field::smoothing_length, Field::density,       Field::grad_h_term,  Field::velocity_divergence,
+            Field::velocity_curl,    Field::density_dh,    Field::pressure,     Field::sound_speed,
+            Field::balsara_switch,   Field::predicted_internal_energy,          Field::softening_correction};
+  }
   std::vector<std::string> task_type_names() const override;
   void init_particle(particles::ParticleStore& store, std::size_t i) const override;
   double max_timestep(const particles::ParticleStore& store, std::size_t i) const override;
