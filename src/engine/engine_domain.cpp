@@ -122,9 +122,9 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
   // ParMETIS in Debian: the whole top-level graph is partitioned with METIS, as SWIFT does
   // without ParMETIS, its METIS calls spread over the ranks (below).
   const auto tg = domain::top_grid_of(space_.settings(), grid);
-  // fn(species, top cell, time bin, position) for every particle this rank owns (the proxies
-  // are counted by their owners).
-  auto each_particle_cell = [&](auto&& fn) {
+  // fn(species, row, time bin, position) for every particle this rank owns (the proxies are
+  // counted by their owners).
+  auto each_particle = [&](auto&& fn) {
     for (int s = 0; s < particles::kSpeciesCount; ++s) {
       const auto& store = particles_.species[s];
       if (store.empty()) continue;
@@ -133,10 +133,7 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
                             store.data<double>(particles::Field::coordinates, 2)};
       const auto* bin = store.data<std::int8_t>(particles::Field::time_bin);
       auto rows = [&](std::size_t first, std::size_t last) {
-        for (std::size_t i = first; i < last; ++i) {
-          const std::array<double, 3> at{x[0][i], x[1][i], x[2][i]};
-          fn(s, tg.cell_of(at), int(bin[i]), at);
-        }
+        for (std::size_t i = first; i < last; ++i) fn(s, i, int(bin[i]), std::array<double, 3>{x[0][i], x[1][i], x[2][i]});
       };
       if (own)
         for (const auto& [first, last] : (*own)[std::size_t(s)]) rows(first, last);
@@ -144,11 +141,19 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
         rows(0, store.size());
     }
   };
+  // Each owned particle's cell of the new grid, found once (by row).
+  std::array<std::vector<std::uint32_t>, particles::kSpeciesCount> new_cell;
+  for (int s = 0; s < particles::kSpeciesCount; ++s) new_cell[std::size_t(s)].resize(particles_.species[s].size());
+  each_particle([&](int s, std::size_t i, int, const auto& at) { new_cell[std::size_t(s)][i] = std::uint32_t(tg.cell_of(at)); });
+  // fn(species, top cell of the new grid) for every particle this rank owns.
+  auto each_particle_cell = [&](auto&& fn) {
+    each_particle([&](int s, std::size_t i, int, const auto&) { fn(s, std::size_t(new_cell[std::size_t(s)][i])); });
+  };
   std::vector<double> work;
   bool carried = false;  // the work weights carry the last grid's measured task time
   if (all.empty()) {
     int b_max = 0;
-    each_particle_cell([&](int, std::size_t, int b, const auto&) { b_max = std::max(b_max, b); });
+    each_particle([&](int, std::size_t, int b, const auto&) { b_max = std::max(b_max, b); });
     MPI_Allreduce(MPI_IN_PLACE, &b_max, 1, MPI_INT, MPI_MAX, comm_);
     auto bin_work = [&](int b) { return std::ldexp(1.0, b_max - std::min(b, b_max)); };
     // A new grid after steps were measured on the last one: each particle's expected work is
@@ -159,13 +164,19 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
     // rebuilds where a pending repartition would have taken effect).
     std::vector<double> last_cost, last_work;
     const auto last = domain::top_grid_of(space_.settings(), owner_grid_);
+    std::array<std::vector<std::uint32_t>, particles::kSpeciesCount> last_cell;  // by row, when carried
     if (!measured && !owner_.empty() && top_cost_.size() == last.cells()) {
       last_cost = top_cost_;
       MPI_Allreduce(MPI_IN_PLACE, last_cost.data(), int(last_cost.size()), MPI_DOUBLE, MPI_SUM, comm_);
       MPI_Bcast(last_cost.data(), int(last_cost.size()), MPI_DOUBLE, 0, comm_);
       if (std::accumulate(last_cost.begin(), last_cost.end(), 0.0) > 0) {
         last_work.assign(last.cells(), 0.0);
-        each_particle_cell([&](int, std::size_t, int b, const auto& at) { last_work[last.cell_of(at)] += bin_work(b); });
+        for (int s = 0; s < particles::kSpeciesCount; ++s) last_cell[std::size_t(s)].resize(particles_.species[s].size());
+        each_particle([&](int s, std::size_t i, int b, const auto& at) {
+          const auto o = std::uint32_t(last.cell_of(at));
+          last_cell[std::size_t(s)][i] = o;
+          last_work[o] += bin_work(b);
+        });
         MPI_Allreduce(MPI_IN_PLACE, last_work.data(), int(last_work.size()), MPI_DOUBLE, MPI_SUM, comm_);
         MPI_Bcast(last_work.data(), int(last_work.size()), MPI_DOUBLE, 0, comm_);
         carried = true;
@@ -174,11 +185,12 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
     std::vector<std::int64_t> mine(2 * grid.cells(), 0);
     work.assign(grid.cells(), 0.0);
     all.assign(2 * grid.cells(), 0);
-    each_particle_cell([&](int s, std::size_t c, int b, const auto& at) {
+    each_particle([&](int s, std::size_t i, int b, const auto&) {
+      const std::size_t c = new_cell[std::size_t(s)][i];
       ++mine[std::size_t(s) * grid.cells() + c];
       double w = bin_work(b);
       if (carried) {
-        const std::size_t o = last.cell_of(at);
+        const std::size_t o = last_cell[std::size_t(s)][i];
         w *= last_cost[o] / last_work[o];  // last_work[o] > 0: this particle is in it
       }
       work[c] += w;
@@ -229,7 +241,7 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
       int rank;
     };
     std::vector<LongInt> most(grid.cells(), LongInt{0, rank_});
-    each_particle_cell([&](int, std::size_t c, int, const auto&) { ++most[c].count; });
+    each_particle_cell([&](int, std::size_t c) { ++most[c].count; });
     MPI_Allreduce(MPI_IN_PLACE, most.data(), int(most.size()), MPI_LONG_INT, MPI_MAXLOC, comm_);
     holder.resize(grid.cells()), held.resize(grid.cells());
     for (std::size_t c = 0; c < grid.cells(); ++c) holder[c] = most[c].rank, held[c] = most[c].count;
@@ -297,7 +309,7 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
   // the particles whose part changed, not every particle whose part was renumbered.
   const auto ranks = std::size_t(ranks_);
   std::vector<std::int64_t> overlap(ranks * ranks, 0);  // [holder rank][part]
-  each_particle_cell([&](int, std::size_t c, int, const auto&) { ++overlap[std::size_t(rank_) * ranks + std::size_t(owner[c])]; });
+  each_particle_cell([&](int, std::size_t c) { ++overlap[std::size_t(rank_) * ranks + std::size_t(owner[c])]; });
   MPI_Allreduce(MPI_IN_PLACE, overlap.data(), int(overlap.size()), MPI_INT64_T, MPI_SUM, comm_);
   std::int64_t staying = 0;
   const auto rank_of_part = domain::ranks_of_parts(overlap, ranks, &staying);
