@@ -34,27 +34,34 @@ std::vector<std::byte> particle_bytes(const particles::Particles& p,
   return out;
 }
 
-void append_particles(particles::Particles& p, std::span<const std::byte> bytes,
-                      const std::array<std::uint64_t, particles::kSpeciesCount>& count) {
-  std::size_t at = 0;
+void place_particles(particles::Particles& p, const std::vector<CellPacket>& packets) {
+  std::array<std::size_t, particles::kSpeciesCount> row{};
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
-    auto& store = p.species[s];
-    if (count[s] == 0) continue;
-    if (bytes.size() - at < count[s] * store.bytes_per_particle())
-      throw std::runtime_error("a cell's particles do not fit their message");
-    const std::size_t n0 = store.size();
-    store.resize(n0 + count[s]);
-    for (Field f : store.fields()) {
-      const auto& fi = particles::info(f);
-      const std::size_t elem = particles::size_of(fi.type);
-      std::byte* base = store.bytes(f).data();
-      for (int c = 0; c < fi.components; ++c) {
-        std::memcpy(base + (std::size_t(c) * store.size() + n0) * elem, bytes.data() + at, count[s] * elem);
-        at += count[s] * elem;
-      }
-    }
+    if (!p.species[s].empty()) throw std::logic_error("place_particles: the stores must be empty");
+    std::size_t n = 0;
+    for (const auto& k : packets) n += k.count[s];
+    p.species[s].resize_for_overwrite(n);
   }
-  if (at != bytes.size()) throw std::runtime_error("a cell's message has bytes beyond its particles");
+  for (const auto& k : packets) {
+    std::size_t at = 0;
+    for (int s = 0; s < particles::kSpeciesCount; ++s) {
+      auto& store = p.species[s];
+      if (k.count[s] == 0) continue;
+      if (k.particles.size() - at < k.count[s] * store.bytes_per_particle())
+        throw std::runtime_error("a cell's particles do not fit their message");
+      for (Field f : store.fields()) {
+        const auto& fi = particles::info(f);
+        const std::size_t elem = particles::size_of(fi.type);
+        std::byte* base = store.bytes(f).data();
+        for (int c = 0; c < fi.components; ++c) {
+          std::memcpy(base + (std::size_t(c) * store.size() + row[s]) * elem, k.particles.data() + at, k.count[s] * elem);
+          at += k.count[s] * elem;
+        }
+      }
+      row[s] += k.count[s];
+    }
+    if (at != k.particles.size()) throw std::runtime_error("a cell's message has bytes beyond its particles");
+  }
 }
 
 

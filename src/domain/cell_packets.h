@@ -28,10 +28,11 @@ std::vector<std::byte> particle_bytes(const particles::Particles& p,
                                       const std::array<std::size_t, particles::kSpeciesCount>& first,
                                       const std::array<std::uint64_t, particles::kSpeciesCount>& count);
 
-/// Appends the particles of `bytes` (particle_bytes of `count` particles with p's fields) to p.
-/// Throws std::runtime_error when the sizes do not fit.
-void append_particles(particles::Particles& p, std::span<const std::byte> bytes,
-                      const std::array<std::uint64_t, particles::kSpeciesCount>& count);
+/// The particles of the packets, in their order, into p's empty stores: each store sized for
+/// all of them first (one resize, not one a packet: a store's components are each one run, so
+/// growing it moves every earlier row). Throws std::runtime_error when a packet's sizes do not
+/// fit.
+void place_particles(particles::Particles& p, const std::vector<CellPacket>& packets);
 
 /// Sends each packet to the ranks `recipients[packet.top]` (collective: MPI_Alltoallv of
 /// bytes) and returns the packets this rank received, by increasing top cell.

@@ -567,9 +567,9 @@ void Engine::restore_space() {
   for (auto& p : held) {
     if (p.top < 0 || std::size_t(p.top) >= ntop || !trees[std::size_t(p.top)].empty())
       throw InputError("checkpoint cell trees: top cell " + std::to_string(p.top) + " twice or outside the grid");
-    domain::append_particles(restored, p.particles, p.count);
     trees[std::size_t(p.top)] = std::move(p.tree);
   }
+  domain::place_particles(restored, held);
   particles_ = std::move(restored);
   try {
     space_.restore(particles_, head.grid, space::Ownership{rank_, owner_, comm_ != MPI_COMM_NULL, proxies_everywhere_},
