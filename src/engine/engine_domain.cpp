@@ -8,9 +8,11 @@
 //   - at a rebuild (sent whole by the rank that held them, in the exchange that migrates the
 //     particles to their new owners);
 //   - after each density pass: the leaves' states (the measured h_max decides the next pass's
-//     pairs and drifts), and the fields the force loop reads (the modules' fields_read_across_
-//     cells) — after the last pass those travel while the force graph runs (recv_proxies);
-//   - after the force graph: the fields the limiter reads (the new time bins);
+//     pairs and drifts), and of the fields the force loop reads (the modules' fields_read_across_
+//     cells) those the density loop wrote (fields_written_before_forces; this rank's own drift
+//     and init tasks make the others) — after the last pass they travel while the force graph
+//     runs (recv_proxies);
+//   - after the force graph: of the fields the limiter reads, the new time bins and step ends;
 //   - after the opening kicks: every field (velocities, step ends, wake-ups: the next step's
 //     state), which makes each proxy its owner's particles again.
 // An active proxy's init tasks (init_forces, sph_density_init) run here too, on the same values
@@ -687,9 +689,9 @@ void Engine::mark_rows_changed(bool step_end) {
         const bool changed = (how & kChanged) != 0;  // else only drifted: no row whole
         const auto& cell = space_.cells()[leaf];
         // At the step's end the active ones (their step ended or began now) are marked
-        // kSettledRow: their fields of the force phase went mid-step, as every active
-        // particle's of this leaf did (post_proxy_fields or Sync::for_forces: the leaf was
-        // active then too). Woken ones go whole.
+        // kSettledRow: their fields of the force phase went mid-step (post_proxy_fields or
+        // Sync::for_forces: the leaf was active then too) or were made by the holder's own
+        // drift and init tasks. Woken ones go whole.
         for (std::size_t i = cell.first[s]; i < cell.first[s] + cell.count[s]; ++i) {
           const bool active = !timed || end[i] == ti || (step_end && begin[i] == ti);
           const bool woken = timed && step_end && end[i] - begin[i] != timestep::ticks_of_bin(bin[i]);

@@ -151,8 +151,8 @@ class PhysicsModule {
   /// The fields this module writes of the step's active particles from the force graph on
   /// (its per-particle updates, force tasks, kicks, time-steps, limiter). At the step's end the
   /// proxies' active particles are sent without the force phase's fields that nothing wrote
-  /// since (the receiver has those from the mid-step sync): a field written but not listed
-  /// leaves a proxy stale, which the 1-and-N-rank bitwise tests find.
+  /// since (the receiver has those from the mid-step sync or its own drift): a field written
+  /// but not listed leaves a proxy stale, which the 1-and-N-rank bitwise tests find.
   virtual std::vector<particles::Field> fields_written_from_forces() const { return {}; }
   /// The fields this module's pre-force tasks write of the step's active particles on their
   /// owner alone (the density loop's results: h, ρ, P, ...). The drift, and the init tasks a
