@@ -142,25 +142,30 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
     h_growth_bound_ = std::max(h_growth_bound_, m->smoothing_length_growth_bound());
   }
   {
+    using particles::Field;
+    auto has = [](const std::vector<Field>& list, Field f) { return std::find(list.begin(), list.end(), f) != list.end(); };
     // What the force graph and what follows it write of an active particle: the engine's kicks
-    // and time-steps, and each module's fields_written_from_forces.
-    std::vector<particles::Field> written = {particles::Field::acceleration, particles::Field::potential,
-                                             particles::Field::velocities,   particles::Field::ti_begin,
-                                             particles::Field::ti_end,       particles::Field::time_bin};
-    for (const auto& m : modules_)
+    // and time-steps, and each module's fields_written_from_forces; what the pre-force tasks
+    // write on the owner alone; what no task reads of a proxy (and the IDs, which a proxy has
+    // from the rebuild that made it).
+    std::vector<Field> written = {Field::acceleration, Field::potential, Field::velocities,
+                                  Field::ti_begin,     Field::ti_end,    Field::time_bin};
+    std::vector<Field> before, owners_only = {Field::particle_ids};
+    for (const auto& m : modules_) {
       for (auto f : m->fields_written_from_forces()) written.push_back(f);
-    for (auto f : force_fields_)
-      if (std::find(written.begin(), written.end(), f) == written.end()) settled_fields_.push_back(f);
-    for (auto f : wake_up_fields_)
-      if (std::find(written.begin(), written.end(), f) != written.end()) wake_up_sync_fields_.push_back(f);
-    std::vector<particles::Field> before;
-    for (const auto& m : modules_)
       for (auto f : m->fields_written_before_forces()) before.push_back(f);
-    for (auto f : force_fields_)
-      if (std::find(before.begin(), before.end(), f) != before.end()) force_sync_fields_.push_back(f);
-    owners_only_fields_ = {particles::Field::particle_ids};
-    for (const auto& m : modules_)
-      for (auto f : m->fields_of_owners_only()) owners_only_fields_.push_back(f);
+      for (auto f : m->fields_of_owners_only()) owners_only.push_back(f);
+    }
+    for (auto f : force_fields_) {
+      if (!has(written, f)) settled_fields_.push_back(f);
+      if (has(before, f)) force_sync_fields_.push_back(f);
+    }
+    for (auto f : wake_up_fields_)
+      if (has(written, f)) wake_up_sync_fields_.push_back(f);
+    // The stores' fields are those of the run (the modules made theirs above).
+    for (const auto& store : particles_.species)
+      for (auto f : store.fields())
+        if (!has(owners_only, f) && !has(step_end_fields_, f)) step_end_fields_.push_back(f);
   }
   space_ = space::Space(settings);
   async_fields_ = comm_ != MPI_COMM_NULL && !proxies_everywhere_;

@@ -388,9 +388,9 @@ class Engine {
   /// engine: accelerations, potentials, velocities, step ends and bins; the modules:
   /// fields_written_from_forces): the step end's sync leaves them out for the active particles.
   std::vector<particles::Field> settled_fields_;
-  /// The fields the step end's sync does not send: the IDs (which never change once a proxy
-  /// holds its particle) and the modules' fields_of_owners_only.
-  std::vector<particles::Field> owners_only_fields_;
+  /// The fields the step end's sync sends: every field the stores hold but the IDs (which never
+  /// change once a proxy holds its particle) and the modules' fields_of_owners_only.
+  std::vector<particles::Field> step_end_fields_;
   /// Scheduler:repartition_threshold, a repartition decided for the next rebuild (which comes
   /// when the cells need it, as without repartitions: results do not change), and this
   /// rank's task time per top cell since the last partition (its weights).

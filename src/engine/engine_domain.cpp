@@ -625,15 +625,8 @@ void Engine::sync_proxies(Sync what) {
       }
       tick = ti_drift;
     };
-    // Every field the stores hold but the owners' own.
-    std::vector<particles::Field> step_end_fields;
-    for (const auto& store : particles_.species)
-      for (auto f : store.fields())
-        if (std::find(owners_only_fields_.begin(), owners_only_fields_.end(), f) == owners_only_fields_.end() &&
-            std::find(step_end_fields.begin(), step_end_fields.end(), f) == step_end_fields.end())
-          step_end_fields.push_back(f);
     exchange_bytes_ += double(domain::sync_proxies(particles_, space_, proxies_, comm_, sent,
-                                                   &exchange_wait_seconds_, step_end_fields, true, &rows));
+                                                   &exchange_wait_seconds_, step_end_fields_, true, &rows));
   } else {
     // Mid-step, of the fields the next phase reads, the leaves that changed beyond a drift:
     // every proxy leaf a rank reads in that phase it drifted itself, as its owner did (the
