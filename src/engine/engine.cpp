@@ -340,12 +340,13 @@ void Engine::drift_leaves(IntegerTime ti, const std::vector<space::CellIndex>& l
 void Engine::drift_all(IntegerTime ti) { drift_leaves(ti, space_.leaves()); }
 
 void Engine::drift_for_step(IntegerTime ti) {
-  if (drift_every_leaf_) return drift_all(ti);
+  if (drift_every_leaf_) return step_pairs_.clear(), drift_all(ti);
   // The active leaves and every leaf within the search radius of one (on the bounds of the
   // leaves not drifted: they cover where those particles can be now, and the radius of a
   // smoothing length grown by one drift). The density loop's pairs are built on the same
   // bounds once these are drifted, so they are a subset; the force loop's too, as the
-  // density loop grows no h beyond the search radius without building its pairs again.
+  // density loop grows no h beyond the search radius without building its pairs again. The
+  // graphs' tasks select theirs from these (StepTasks::candidate_pairs, Space::pairs_among).
   const auto& cells = space_.cells();
   std::vector<std::uint8_t> mark(cells.size(), 0);
   std::vector<space::CellIndex> need;
@@ -356,11 +357,12 @@ void Engine::drift_for_step(IntegerTime ti) {
   // Active proxies too: their owner drifts them, and drifted here alike their bounds are the
   // owner's measured ones, so that the pairs below (and the density loop's) are the one-rank pairs.
   for (auto leaf : active_with_proxies_) add(leaf);
+  step_pairs_.clear();
   if (neighbour_search_factor_ > 0) {
     space_.bounds_at(ti, timeline_.time_base(), h_growth_bound_);
     const double f = neighbour_search_factor_;
-    for (const auto& p :
-         space_.leaf_pairs([f](const space::Cell& c) { return f * c.h_max; }, true, cell_active_)) {
+    step_pairs_ = space_.leaf_pairs([f](const space::Cell& c) { return f * c.h_max; }, true, cell_active_);
+    for (const auto& p : step_pairs_) {
       add(p.ci);
       add(p.cj);
     }
@@ -428,6 +430,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
                   none,   none,   none, none,          scene_.time.global_timestep};
     std::vector<TaskId> settled(cells.size(), -1);
     pre.leaf_settled = settled;
+    pre.candidate_pairs = step_pairs_;
     for (auto& m : modules_) m->add_pre_force_tasks(pre);
     // (Several ranks run it when empty too: every rank takes part in the same reductions and
     // exchanges, whether or not it has tasks this step.)
@@ -479,6 +482,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     StepTasks step{graph_, space_, ti,   active_leaves, cell_active, active_proxies_, begin, end,
                    tstep,  none,   scene_.time.global_timestep,       cell_changed_};
     step.proxy_ready = proxy_ready;
+    step.candidate_pairs = step_pairs_;
     for (auto& m : modules_) m->add_tasks(step);
     run_graph("force", "force");
   }

@@ -453,6 +453,9 @@ class Engine {
   /// passes go over instead of every leaf.
   std::vector<space::CellIndex> active_proxies_, active_with_proxies_;
   std::vector<std::uint8_t> cell_active_;
+  /// The leaf pairs of the last drift_for_step (StepTasks::candidate_pairs); cleared when the
+  /// cells are renumbered.
+  std::vector<space::CellPair> step_pairs_;
   /// Per cell index: set by tasks that changed particles of a leaf that is not active.
   std::vector<std::uint8_t> cell_changed_;
   /// Drift on demand, from the modules: every leaf each step, or a search factor (0: none).

@@ -344,6 +344,7 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
 }
 
 void Engine::rebuild_space(IntegerTime ti) {
+  step_pairs_.clear();  // of the cells before
   if (comm_ == MPI_COMM_NULL) {
     space_.rebuild(particles_, interaction_radius(), ti);
     if (!rows_drift_.empty()) reset_rows_drift();  // kept after a restored checkpoint: the cells are new
@@ -437,6 +438,7 @@ void Engine::agree_global_bin() {
 void Engine::index_top_cells() {
   // The proxies are fresh copies: nothing changed since.
   const auto& cells = space_.cells();
+  step_pairs_.clear();  // of the cells before
   top_of_cell_.resize(cells.size());
   for (std::size_t c = 0; c < cells.size(); ++c)
     top_of_cell_[c] = cells[c].parent == space::kNoCell ? space::CellIndex(c) : top_of_cell_[std::size_t(cells[c].parent)];

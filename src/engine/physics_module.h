@@ -69,6 +69,11 @@ struct StepTasks {
   /// reads them in the same graph (self-gravity with adaptive softening) to depend on; -1 where
   /// none. Modules add their tasks in the engine's order, hydro first.
   std::span<TaskId> leaf_settled = {};
+  /// The pairs of the step's last drift (Engine::drift_for_step: leaf_pairs of the largest
+  /// neighbour_search_factor, active cells): every leaf pair the step's graphs read is among
+  /// them (Space::pairs_among selects a module's); empty where none was made (fall back to
+  /// Space::leaf_pairs).
+  std::span<const space::CellPair> candidate_pairs = {};
 };
 
 /// The phases of a step after which the proxies (copies of other ranks' cells) are brought up

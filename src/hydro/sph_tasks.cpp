@@ -2,6 +2,7 @@
 // gather from, on several ranks which leaves this rank computes, and their dependencies. The
 // loops themselves are sph_density.cpp's and sph_force.cpp's.
 #include <algorithm>
+#include <functional>
 #include <stdexcept>
 #include <string>
 
@@ -67,6 +68,14 @@ void fill_neighbours(Lists& lists, std::vector<space::CellIndex>& filled, const 
   }
 }
 
+/// The leaf pairs of active cells within radius_of of each other: of the step's candidate
+/// pairs where the engine made them (the same list, without walking the tree again).
+std::vector<space::CellPair> leaf_pairs(const engine::StepTasks& step,
+                                        const std::function<double(const space::Cell&)>& radius_of) {
+  if (step.candidate_pairs.empty()) return step.space.leaf_pairs(radius_of, true, step.cell_active);
+  return step.space.pairs_among(step.candidate_pairs, radius_of);
+}
+
 /// A leaf's loop cost before it was measured: its gas particles times those it gathers from.
 template <class Neighbours>
 double gather_weight(const std::vector<space::Cell>& cells, space::CellIndex leaf, const Neighbours& neighbours) {
@@ -92,9 +101,7 @@ void Sph::add_pre_force_tasks(engine::StepTasks& step) {
     return step.cell_active[c] && step.space.is_local(c);
   };
   fill_neighbours(neighbours_, neighbour_lists_, cells, step.space.settings().box,
-                  step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true,
-                                        step.cell_active),
-                  local_active);
+                  leaf_pairs(step, [&](const space::Cell& c) { return factor * c.h_max; }), local_active);
   auto& g = step.graph;
   std::vector<engine::TaskId> init(cells.size(), -1);
   for (auto leaf : step.active_leaves)
@@ -124,8 +131,7 @@ void Sph::add_tasks(engine::StepTasks& step) {
   particles_changed_ = step.particles_changed;
   const auto& cells = step.space.cells();
   const double factor = info_.support_factor;
-  auto all =
-      step.space.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true, step.cell_active);
+  auto all = leaf_pairs(step, [&](const space::Cell& c) { return factor * c.h_max; });
   // Forces on this rank's active particles, each leaf gathering from its neighbour cells; the
   // limiter (add_post_timestep_tasks) also wakes this rank's inactive particles beside an
   // active proxy.

@@ -749,4 +749,27 @@ std::vector<CellPair> Space::leaf_pairs(const std::function<double(const Cell&)>
   return out;
 }
 
+std::vector<CellPair> Space::pairs_among(std::span<const CellPair> candidates,
+                                         const std::function<double(const Cell&)>& radius_of) const {
+  // Blocks of candidates on the workers, each its own list; joined in order.
+  const auto split = parallel_.split(candidates.size(), 1024);
+  std::vector<std::vector<CellPair>> kept(split.count);
+  parallel_(split.count, [&](std::size_t b, int) {
+    for (std::size_t k = split.first(b); k < split.last(b, candidates.size()); ++k) {
+      const CellPair& p = candidates[k];
+      const Cell& a = cells_[p.ci];
+      const Cell& c = cells_[p.cj];
+      if (a.size() == 0 || c.size() == 0) continue;
+      if (box_distance(a, c, p.shift) > std::max(radius_of(a), radius_of(c))) continue;
+      kept[b].push_back(p);
+    }
+  });
+  std::vector<CellPair> out;
+  std::size_t total = 0;
+  for (const auto& list : kept) total += list.size();
+  out.reserve(total);
+  for (const auto& list : kept) out.insert(out.end(), list.begin(), list.end());
+  return out;
+}
+
 }  // namespace banyan::space

@@ -165,6 +165,14 @@ class Space {
   /// recursion skips the rest, so a step with few active cells pays for those only.
   std::vector<CellPair> leaf_pairs(const std::function<double(const Cell&)>& radius_of, bool symmetric = true,
                                    std::span<const std::uint8_t> active = {}) const;
+  /// The pairs of `candidates` whose bounding boxes are within radius_of of each other, in
+  /// their order. For candidates = leaf_pairs(r, true, active) made when every box and radius
+  /// was at least as large as now, with r >= radius_of: leaf_pairs(radius_of, true, active)'s
+  /// list (the recursion tests each leaf pair as it tests their parents, whose boxes and radii
+  /// bound their children's, and its order depends on `active`, not on the radius), without
+  /// walking the tree again.
+  std::vector<CellPair> pairs_among(std::span<const CellPair> candidates,
+                                    const std::function<double(const Cell&)>& radius_of) const;
 
   /// The grid of the last rebuild.
   TopGeometry top_geometry() const { return {cdim_, origin_, top_width_}; }

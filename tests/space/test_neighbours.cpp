@@ -84,6 +84,10 @@ double periodic_distance(const double* a, const double* b, int dim, bool periodi
   return std::sqrt(r2);
 }
 
+/// How many check_completeness calls selected fewer pairs of the smaller radius (else the
+/// selection would be tested on nothing).
+int selections_that_removed = 0;
+
 /// Checks every neighbour pair is found once; returns the number of leaves.
 std::size_t check_completeness(const Setup& s, unsigned seed) {
   std::mt19937_64 rng(seed);
@@ -149,6 +153,30 @@ std::size_t check_completeness(const Setup& s, unsigned seed) {
   BOOST_TEST(found.size() == expected.size());
   BOOST_TEST((found == expected));
   BOOST_TEST(sp.leaves().size() > 1u);
+
+  // The pairs of a smaller radius, selected from these (Space::pairs_among: the engine's drift
+  // pairs, selected for each graph of the step), are leaf_pairs' list for it in the same order,
+  // with every cell and, from the pairs of the same active leaves, with a random set of them
+  // (their parents marked as Engine::find_active marks them).
+  const auto narrow = [&](const space::Cell& c) { return 0.5 * factor * c.h_max; };
+  auto same = [](const std::vector<space::CellPair>& a, const std::vector<space::CellPair>& b) {
+    if (a.size() != b.size()) return false;
+    for (std::size_t k = 0; k < a.size(); ++k)
+      if (a[k].ci != b[k].ci || a[k].cj != b[k].cj || a[k].shift != b[k].shift) return false;
+    return true;
+  };
+  const auto narrow_pairs = sp.leaf_pairs(narrow);
+  selections_that_removed += narrow_pairs.size() < pairs.size();  // (few leaves: often none)
+  BOOST_TEST(same(sp.pairs_among(pairs, narrow), narrow_pairs));
+  std::vector<std::uint8_t> active(sp.cells().size(), 0);
+  std::bernoulli_distribution pick(0.3);
+  for (auto l : sp.leaves())
+    if (pick(rng))
+      for (auto k = l; k != space::kNoCell && !active[std::size_t(k)]; k = sp.cells()[k].parent) active[std::size_t(k)] = 1;
+  const auto active_narrow = sp.leaf_pairs(narrow, true, active);
+  BOOST_TEST(active_narrow.size() < narrow_pairs.size());
+  BOOST_TEST(same(sp.pairs_among(sp.leaf_pairs([&](const space::Cell& c) { return factor * c.h_max; }, true, active), narrow),
+                  active_narrow));
   return sp.leaves().size();
 }
 
@@ -162,6 +190,7 @@ BOOST_AUTO_TEST_CASE(cell_pairs_find_exactly_the_brute_force_neighbours) {
         const std::size_t n = dim == 1 ? 400 : (dim == 2 ? 1500 : 3000);
         check_completeness({dim, periodic, layout, n}, seed++);
       }
+  BOOST_TEST(selections_that_removed >= 6);
 }
 
 // One particle whose support reaches across most of the box (a sparse halo's) makes the top
