@@ -121,7 +121,7 @@ struct RowSelection {
   std::array<std::span<const std::uint8_t>, particles::kSpeciesCount> whole;
   /// The fields a row marked kSettledRow does not send: the receiver holds them already (the
   /// step end's active particles, whose fields of the force phase went mid-step and which
-  /// nothing wrote since).
+  /// nothing wrote since) or makes them itself (the engine's replay of their kicks).
   std::span<const particles::Field> settled;
   /// Per cell index (sender): 1 for a leaf that changed by a drift alone (empty: none).
   std::span<const std::uint8_t> drift_here;

@@ -162,6 +162,11 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
     }
     for (auto f : wake_up_fields_)
       if (has(written, f)) wake_up_sync_fields_.push_back(f);
+    kicked_settled_fields_ = settled_fields_;
+    for (auto f : {Field::velocities, Field::ti_begin, Field::ti_end})
+      if (!has(kicked_settled_fields_, f)) kicked_settled_fields_.push_back(f);
+    if (has(wake_up_sync_fields_, Field::time_bin) && !has(kicked_settled_fields_, Field::time_bin))
+      kicked_settled_fields_.push_back(Field::time_bin);
     // The stores' fields are those of the run (the modules made theirs above).
     for (const auto& store : particles_.species)
       for (auto f : store.fields())
@@ -491,11 +496,14 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
   // The new time bins, for the limiter of the neighbours on other ranks (received inside the
   // next graph where the fields travel asynchronously); everything when no opening kick
   // follows (the step's last sync).
+  // (Nothing where no module reads anything of the proxies after their forces: an empty list
+  // would send every field.)
+  const bool wake_up_sync = opening && !wake_up_sync_fields_.empty();
   if (!opening)
     sync_proxies(Sync::changed);
-  else if (async_fields_)
+  else if (wake_up_sync && async_fields_)
     post_proxy_fields(wake_up_sync_fields_);
-  else
+  else if (wake_up_sync)
     sync_proxies(Sync::for_wake_up);
 
   // Phase 3: what reads the neighbours' new time bins (the limiter's wake-up), opening kick.
@@ -505,7 +513,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
     for (auto leaf : active_leaves) kick1[leaf] = graph_.add_task(kick1_type_, leaf, -1, 0, double(cells[leaf].size()));
     StepTasks step{graph_, space_, ti,    active_leaves, cell_active, active_proxies_, none, none,
                    none,   kick1,  scene_.time.global_timestep,        cell_changed_};
-    const std::vector<TaskId> ready = add_proxy_receives();
+    const std::vector<TaskId> ready = wake_up_sync ? add_proxy_receives() : std::vector<TaskId>{};
     step.proxy_ready = ready;
     for (auto& m : modules_) m->add_post_timestep_tasks(step);
     run_graph("kick", "opening kick");
@@ -518,7 +526,7 @@ void Engine::run_force_graph(IntegerTime ti, bool first) {
         cell_changed_[c] = 0;
         mark_changed(space::CellIndex(c));
       }
-    sync_proxies(Sync::changed);
+    sync_proxies(Sync::kicked);
   }
   timers_.busy_fraction = wall_ns_ > 0 ? double(busy_ns_) / double(wall_ns_) : 0;
 }

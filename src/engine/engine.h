@@ -179,7 +179,12 @@ class Engine {
   void rebuild_space(timestep::IntegerTime ti);
   /// What a sync of the proxies sends: the fields the next phase reads (the leaves stay marked
   /// changed), or every field of the changed leaves, or every field of every leaf.
-  enum class Sync { for_forces, states, for_wake_up, changed, everything };
+  /// `kicked`: as `changed`, at the end of a step whose opening kicks were given after the
+  /// wake-up's sync (which brought the active particles' new bins): of an active particle the
+  /// velocities and step begin and end do not travel, the holder replays the engine's two kicks
+  /// (the same arithmetic on the same values: its copy's velocities and old step, the received
+  /// accelerations, the new bin).
+  enum class Sync { for_forces, states, for_wake_up, changed, kicked, everything };
   /// Brings the proxies up to their owners' particles and cell state (domain::sync_proxies):
   /// the leaves marked changed and the active ones.
   void sync_proxies(Sync what);
@@ -284,7 +289,10 @@ class Engine {
   void drift_leaves(timestep::IntegerTime ti, const std::vector<space::CellIndex>& leaves);
   void drift_cell(space::CellIndex leaf);
   void init_cell(const space::Cell& cell);
-  void kick_cell(const space::Cell& cell, bool opening);
+  /// The closing or opening kick of the cell's particles whose step ends now; `modules`
+  /// false: the engine's part alone (velocities, step begin and end), as a holder replays an
+  /// active proxy's kicks (sync_proxies).
+  void kick_cell(const space::Cell& cell, bool opening, bool modules = true);
   void timestep_cell(const space::Cell& cell);
   timestep::IntegerTime next_step_end() const;
   /// Writes the records of the graph just run (graph_) as tasks_STEP_PHASE.csv and its edges
@@ -388,6 +396,9 @@ class Engine {
   /// engine: accelerations, potentials, velocities, step ends and bins; the modules:
   /// fields_written_from_forces): the step end's sync leaves them out for the active particles.
   std::vector<particles::Field> settled_fields_;
+  /// Those and what a holder makes itself after Sync::kicked's: the velocities and step begin
+  /// and end (its replay of the kicks), the bins where the wake-up's sync sent them.
+  std::vector<particles::Field> kicked_settled_fields_;
   /// The fields the step end's sync sends: every field the stores hold but the IDs (which never
   /// change once a proxy holds its particle) and the modules' fields_of_owners_only.
   std::vector<particles::Field> step_end_fields_;

@@ -43,7 +43,7 @@ void Engine::init_cell(const space::Cell& cell) {
   }
 }
 
-void Engine::kick_cell(const space::Cell& cell, bool opening) {
+void Engine::kick_cell(const space::Cell& cell, bool opening, bool modules) {
   // Closing kick: the second half of the step [ti_begin, ti_end] that ends now. Opening kick:
   // the first half of the next step, on the particle's new time bin.
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
@@ -63,7 +63,8 @@ void Engine::kick_cell(const space::Cell& cell, bool opening) {
       }
       for (int d = 0; d < 3; ++d)
         store.data<double>(Field::velocities, d)[i] += store.data<double>(Field::acceleration, d)[i] * half;
-      for (const auto& m : modules_) m->kick_particle(store, i, half, !opening);
+      if (modules)
+        for (const auto& m : modules_) m->kick_particle(store, i, half, !opening);
     }
   }
 }

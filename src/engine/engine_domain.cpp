@@ -602,7 +602,7 @@ void Engine::sync_proxies(Sync what) {
   const std::span<const particles::Field> fields = what == Sync::for_forces    ? std::span(force_sync_fields_)
                                                   : what == Sync::for_wake_up ? std::span(wake_up_sync_fields_)
                                                                               : std::span<const particles::Field>{};
-  if (what == Sync::changed) {
+  if (what == Sync::changed || what == Sync::kicked) {
     // The step's end, in one message a link: the states of the leaves that changed, and every
     // field of their particles that changed beyond a drift. The others changed by the drift
     // alone, which each rank makes on its copy as the owner did on its own, from the same
@@ -610,7 +610,7 @@ void Engine::sync_proxies(Sync what) {
     std::vector<std::uint8_t> sent(changed_cell_.size());
     for (std::size_t c = 0; c < changed_cell_.size(); ++c) sent[c] = changed_cell_[c] != 0;
     domain::RowSelection rows = changed_rows(true);
-    rows.settled = settled_fields_;
+    rows.settled = what == Sync::kicked ? kicked_settled_fields_ : settled_fields_;
     // A leaf that was only drifted sends its state alone. Each received leaf is drifted to its
     // state's tick before its marked rows are written, from where this rank's copy is (a
     // mid-step sync of states may have put the cell's tick ahead of its particles), unless
@@ -629,6 +629,13 @@ void Engine::sync_proxies(Sync what) {
     };
     exchange_bytes_ += double(domain::sync_proxies(particles_, space_, proxies_, comm_, sent,
                                                    &exchange_wait_seconds_, step_end_fields_, true, &rows));
+    // The active proxies' kicks, as their owners gave them: the closing kick over the step that
+    // ends (its begin and end are still the old ones here), then the opening kick on the new bin.
+    if (what == Sync::kicked)
+      for (auto leaf : active_proxies_) {
+        kick_cell(space_.cells()[leaf], false, false);
+        kick_cell(space_.cells()[leaf], true, false);
+      }
   } else {
     // Mid-step, of the fields the next phase reads, the leaves that changed beyond a drift:
     // every proxy leaf a rank reads in that phase it drifted itself, as its owner did (the
@@ -646,7 +653,8 @@ void Engine::sync_proxies(Sync what) {
                                  : std::span<const std::uint8_t>(changed),
         &exchange_wait_seconds_, fields, what != Sync::states, by_rows ? &rows : nullptr));
   }
-  if (what == Sync::changed || what == Sync::everything) std::fill(changed_cell_.begin(), changed_cell_.end(), 0);
+  if (what == Sync::changed || what == Sync::kicked || what == Sync::everything)
+    std::fill(changed_cell_.begin(), changed_cell_.end(), 0);
   if (what == Sync::everything) reset_rows_drift();
   exchange_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
