@@ -150,8 +150,9 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
     // from the rebuild that made it).
     std::vector<Field> written = {Field::acceleration, Field::potential, Field::velocities,
                                   Field::ti_begin,     Field::ti_end,    Field::time_bin};
-    std::vector<Field> before, owners_only = {Field::particle_ids};
+    std::vector<Field> before, owners_only = {Field::particle_ids}, of_init;
     for (const auto& m : modules_) {
+      for (auto f : m->fields_of_init()) of_init.push_back(f);
       for (auto f : m->fields_written_from_forces()) written.push_back(f);
       for (auto f : m->fields_written_before_forces()) before.push_back(f);
       for (auto f : m->fields_of_owners_only()) owners_only.push_back(f);
@@ -160,6 +161,9 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
       if (!has(written, f)) settled_fields_.push_back(f);
       if (has(before, f)) force_sync_fields_.push_back(f);
     }
+    // What the holders' init tasks make of their active proxies (read by the force loop, or not).
+    for (auto f : of_init)
+      if (!has(settled_fields_, f)) settled_fields_.push_back(f);
     for (auto f : wake_up_fields_)
       if (has(written, f)) wake_up_sync_fields_.push_back(f);
     kicked_settled_fields_ = settled_fields_;

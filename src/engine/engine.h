@@ -394,7 +394,8 @@ class Engine {
   std::vector<particles::Field> force_sync_fields_, wake_up_sync_fields_;
   /// Of force_fields_, those nothing writes of an active particle from the force graph on (the
   /// engine: accelerations, potentials, velocities, step ends and bins; the modules:
-  /// fields_written_from_forces): the step end's sync leaves them out for the active particles.
+  /// fields_written_from_forces), and the modules' fields_of_init (which the holders' init tasks
+  /// make): the step end's sync leaves them out for the active particles.
   std::vector<particles::Field> settled_fields_;
   /// Those and what a holder makes itself after Sync::kicked's: the velocities and step begin
   /// and end (its replay of the kicks), the bins where the wake-up's sync sent them.

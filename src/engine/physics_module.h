@@ -171,6 +171,12 @@ class PhysicsModule {
   /// them out. One read across ranks but listed here leaves a proxy stale, which the 1-and-N-rank
   /// bitwise tests find.
   virtual std::vector<particles::Field> fields_of_owners_only() const { return {}; }
+  /// Of fields_written_from_forces, those only init_particle writes (per-step updates, e.g. a
+  /// viscosity switch): the init tasks a rank runs for its active proxies make them as their
+  /// owner does, so the step end's sync leaves them out of the active particles. One written
+  /// later in the step but listed here leaves a proxy stale, which the 1-and-N-rank bitwise
+  /// tests find.
+  virtual std::vector<particles::Field> fields_of_init() const { return {}; }
   /// The fields of other cells' particles this module's tasks of `phase` read (besides their
   /// cells' bounds): what several ranks send of the proxies before that phase. A field written
   /// by an earlier phase of the step and read by this one must be listed (the MPI tests compare

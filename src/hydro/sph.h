@@ -121,6 +121,10 @@ class Sph final : public engine::PhysicsModule {
             Field::min_neighbour_bin,         Field::acceleration,               Field::internal_energy,
             Field::conduction_alpha};
   }
+  /// init_particle's viscosity switch (and the last div v of the shock_rate switch's rate).
+  std::vector<particles::Field> fields_of_init() const override {
+    return {particles::Field::viscosity_alpha, particles::Field::previous_velocity_divergence};
+  }
   /// The ghost's (finish_density, the adaptive softening's ζ): it runs on the owner alone.
   std::vector<particles::Field> fields_written_before_forces() const override {
     using particles::Field;
