@@ -169,6 +169,12 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
     kicked_settled_fields_ = settled_fields_;
     for (auto f : {Field::velocities, Field::ti_begin, Field::ti_end})
       if (!has(kicked_settled_fields_, f)) kicked_settled_fields_.push_back(f);
+    for (const auto& m : modules_) {
+      const auto kicked = m->fields_of_kick();
+      replays_kick_.push_back(!kicked.empty());
+      for (auto f : kicked)
+        if (!has(kicked_settled_fields_, f)) kicked_settled_fields_.push_back(f);
+    }
     if (has(wake_up_sync_fields_, Field::time_bin) && !has(kicked_settled_fields_, Field::time_bin))
       kicked_settled_fields_.push_back(Field::time_bin);
     // The stores' fields are those of the run (the modules made theirs above).

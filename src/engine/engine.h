@@ -181,9 +181,9 @@ class Engine {
   /// changed), or every field of the changed leaves, or every field of every leaf.
   /// `kicked`: as `changed`, at the end of a step whose opening kicks were given after the
   /// wake-up's sync (which brought the active particles' new bins): of an active particle the
-  /// velocities and step begin and end do not travel, the holder replays the engine's two kicks
-  /// (the same arithmetic on the same values: its copy's velocities and old step, the received
-  /// accelerations, the new bin).
+  /// velocities, step begin and end and the modules' fields_of_kick do not travel, the holder
+  /// replays the two kicks (the same arithmetic on the same values: its copy's velocities, u
+  /// and old step, the received accelerations and rates, the new bin).
   enum class Sync { for_forces, states, for_wake_up, changed, kicked, everything };
   /// Brings the proxies up to their owners' particles and cell state (domain::sync_proxies):
   /// the leaves marked changed and the active ones.
@@ -289,10 +289,10 @@ class Engine {
   void drift_leaves(timestep::IntegerTime ti, const std::vector<space::CellIndex>& leaves);
   void drift_cell(space::CellIndex leaf);
   void init_cell(const space::Cell& cell);
-  /// The closing or opening kick of the cell's particles whose step ends now; `modules`
-  /// false: the engine's part alone (velocities, step begin and end), as a holder replays an
-  /// active proxy's kicks (sync_proxies).
-  void kick_cell(const space::Cell& cell, bool opening, bool modules = true);
+  /// The closing or opening kick of the cell's particles whose step ends now; `replay`: as a
+  /// holder replays an active proxy's kicks (sync_proxies), the engine's part (velocities, step
+  /// begin and end) and the modules' whose kicked fields do not travel (replays_kick_).
+  void kick_cell(const space::Cell& cell, bool opening, bool replay = false);
   void timestep_cell(const space::Cell& cell);
   timestep::IntegerTime next_step_end() const;
   /// Writes the records of the graph just run (graph_) as tasks_STEP_PHASE.csv and its edges
@@ -400,6 +400,8 @@ class Engine {
   /// Those and what a holder makes itself after Sync::kicked's: the velocities and step begin
   /// and end (its replay of the kicks), the bins where the wake-up's sync sent them.
   std::vector<particles::Field> kicked_settled_fields_;
+  /// Per module: its kick is replayed on the active proxies (PhysicsModule::fields_of_kick).
+  std::vector<std::uint8_t> replays_kick_;
   /// The fields the step end's sync sends: every field the stores hold but the IDs (which never
   /// change once a proxy holds its particle) and the modules' fields_of_owners_only.
   std::vector<particles::Field> step_end_fields_;

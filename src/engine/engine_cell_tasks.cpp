@@ -43,7 +43,7 @@ void Engine::init_cell(const space::Cell& cell) {
   }
 }
 
-void Engine::kick_cell(const space::Cell& cell, bool opening, bool modules) {
+void Engine::kick_cell(const space::Cell& cell, bool opening, bool replay) {
   // Closing kick: the second half of the step [ti_begin, ti_end] that ends now. Opening kick:
   // the first half of the next step, on the particle's new time bin.
   for (int s = 0; s < particles::kSpeciesCount; ++s) {
@@ -63,8 +63,8 @@ void Engine::kick_cell(const space::Cell& cell, bool opening, bool modules) {
       }
       for (int d = 0; d < 3; ++d)
         store.data<double>(Field::velocities, d)[i] += store.data<double>(Field::acceleration, d)[i] * half;
-      if (modules)
-        for (const auto& m : modules_) m->kick_particle(store, i, half, !opening);
+      for (std::size_t k = 0; k < modules_.size(); ++k)
+        if (!replay || replays_kick_[k]) modules_[k]->kick_particle(store, i, half, !opening);
     }
   }
 }

@@ -633,8 +633,8 @@ void Engine::sync_proxies(Sync what) {
     // ends (its begin and end are still the old ones here), then the opening kick on the new bin.
     if (what == Sync::kicked)
       for (auto leaf : active_proxies_) {
-        kick_cell(space_.cells()[leaf], false, false);
-        kick_cell(space_.cells()[leaf], true, false);
+        kick_cell(space_.cells()[leaf], false, true);
+        kick_cell(space_.cells()[leaf], true, true);
       }
   } else {
     // Mid-step, of the fields the next phase reads, the leaves that changed beyond a drift:

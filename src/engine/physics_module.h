@@ -177,6 +177,11 @@ class PhysicsModule {
   /// later in the step but listed here leaves a proxy stale, which the 1-and-N-rank bitwise
   /// tests find.
   virtual std::vector<particles::Field> fields_of_init() const { return {}; }
+  /// The fields kick_particle writes when it reads nothing a proxy lacks (e.g. u from its rate):
+  /// a rank then replays the kicks of its active proxies as their owners give them, and the
+  /// step end's sync leaves these out of the active particles. Empty (the kicked fields travel)
+  /// where the kick reads a field of the owner's alone.
+  virtual std::vector<particles::Field> fields_of_kick() const { return {}; }
   /// The fields of other cells' particles this module's tasks of `phase` read (besides their
   /// cells' bounds): what several ranks send of the proxies before that phase. A field written
   /// by an earlier phase of the step and read by this one must be listed (the MPI tests compare

@@ -121,6 +121,12 @@ class Sph final : public engine::PhysicsModule {
             Field::min_neighbour_bin,         Field::acceleration,               Field::internal_energy,
             Field::conduction_alpha};
   }
+  /// The kick's u, from its rate; not with the conduction switch, which the closing kick
+  /// advances from the owner's own sums (the u Laplacian, the neighbours' largest viscosity).
+  std::vector<particles::Field> fields_of_kick() const override {
+    if (settings_.conduction == Conduction::switched) return {};
+    return {particles::Field::internal_energy};
+  }
   /// init_particle's viscosity switch (and the last div v of the shock_rate switch's rate).
   std::vector<particles::Field> fields_of_init() const override {
     return {particles::Field::viscosity_alpha, particles::Field::previous_velocity_divergence};
