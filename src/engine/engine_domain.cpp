@@ -13,8 +13,10 @@
 //     and init tasks make the others) — after the last pass they travel while the force graph
 //     runs (recv_proxies);
 //   - after the force graph: of the fields the limiter reads, the new time bins and step ends;
-//   - after the opening kicks: every field (velocities, step ends, wake-ups: the next step's
-//     state), which makes each proxy its owner's particles again.
+//   - after the opening kicks: every field of what changed (wake-ups, the forces' sums: the next
+//     step's state) but what this rank makes itself of its active proxies (their init's
+//     per-step updates, and their two kicks, which it replays: velocities, step ends, u), which
+//     makes each proxy its owner's particles again.
 // An active proxy's init tasks (init_forces, sph_density_init) run here too, on the same values
 // as at its owner: their per-particle updates (the viscosity switch, first predicted
 // velocities) are read by local neighbours. Between the syncs every rank drifts a proxy exactly
