@@ -1,12 +1,21 @@
 // The engine resumed: a run restarted from a checkpoint (which keys a restart may change, and
-// how), and a time-line extended by a later TimeIntegration:time_end (engine.h; the step loop is
+// how), the checkpoint's cell trees written and restored on any number of ranks, and a
+// time-line extended by a later TimeIntegration:time_end (engine.h; the step loop is
 // engine.cpp).
+#include <mpi.h>
+
+#include <algorithm>
 #include <cstdlib>
+#include <cstring>
 #include <map>
 #include <sstream>
 
+#include "base/byte_io.h"
 #include "base/error.h"
+#include "domain/cell_packets.h"
+#include "domain/exchange.h"
 #include "engine/engine.h"
+#include "io/checkpoint.h"
 
 namespace banyan::engine {
 
@@ -248,6 +257,145 @@ void Engine::begin_segment() {
                                              scene_.params.get_real("Snapshots", "delta_time"), 0);
   state_.ti_next_statistics = next_output_tick(timeline_, scene_.time.time_begin,
                                                scene_.params.get_real("Statistics", "delta_time"), 0);
+}
+
+namespace {
+constexpr const char* kTrees = "the checkpoint cell trees";
+/// The header of a checkpoint's cell trees: the grid and the rebuild it was built by (written
+/// field by field: the same bytes on every rank, no padding).
+struct TreesHeader {
+  space::TopGeometry grid;
+  long long rebuilds = 0;
+  double rebuild_radius = 0;
+  static constexpr std::uint64_t kBytes = 3 * 4 + 6 * 8 + 8 + 8;
+  void write(std::vector<std::byte>& out) const {
+    put_bytes(out, grid.dims), put_bytes(out, grid.origin), put_bytes(out, grid.width);
+    put_bytes(out, rebuilds), put_bytes(out, rebuild_radius);
+  }
+  void read(std::span<const std::byte>& in) {
+    grid.dims = take_bytes<std::array<int, 3>>(in, kTrees);
+    grid.origin = take_bytes<std::array<double, 3>>(in, kTrees);
+    grid.width = take_bytes<std::array<double, 3>>(in, kTrees);
+    rebuilds = take_bytes<long long>(in, kTrees);
+    rebuild_radius = take_bytes<double>(in, kTrees);
+  }
+};
+}  // namespace
+
+void Engine::write_checkpoint_parts(const std::filesystem::path& dir) {
+  std::vector<std::byte> trees(sizeof io::kCellTreesMagic);
+  std::memcpy(trees.data(), io::kCellTreesMagic, sizeof io::kCellTreesMagic);
+  const TreesHeader head{space_.top_geometry(), space_.rebuild_count(), space_.rebuild_radius()};
+  put_bytes(trees, TreesHeader::kBytes);
+  head.write(trees);
+  // One record per top cell of this rank, in cell order, as local_particles() orders them.
+  for (auto t : space_.top_cells()) {
+    if (!space_.is_local(t)) continue;
+    const auto& c = space_.cells()[t];
+    const auto tree = space_.tree_of(t);
+    put_bytes(trees, std::int32_t(t));
+    for (int s = 0; s < particles::kSpeciesCount; ++s) put_bytes(trees, std::uint64_t(c.count[s]));
+    put_bytes(trees, std::uint64_t(tree.size()));
+    trees.insert(trees.end(), tree.begin(), tree.end());
+  }
+  io::write_checkpoint(dir, scene_.params.to_yaml(), state_, local_particles(particles_), trees,
+                       io::checkpoint_part_name(rank_, ranks_));
+  MPI_Barrier(comm_);  // every part is in place before the older checkpoint goes
+  if (rank_ != 0) return;
+  for (const auto& e : std::filesystem::directory_iterator(dir)) {
+    const std::string name = e.path().filename().string();
+    bool mine = false;
+    for (int r = 0; r < ranks_ && !mine; ++r) mine = name == io::checkpoint_part_name(r, ranks_);
+    if (!mine && (name == "checkpoint.bin" || (name.rfind("checkpoint_", 0) == 0 && name.size() > 4 &&
+                                               name.compare(name.size() - 4, 4, ".bin") == 0)))
+      std::filesystem::remove(e.path());
+  }
+}
+
+void Engine::restore_space() {
+  std::vector<domain::CellPacket> packets;
+  TreesHeader head;
+  std::span<const std::byte> in(restored_space_);
+  if (in.size() >= sizeof io::kCellTreesMagic && std::memcmp(in.data(), io::kCellTreesMagic, sizeof io::kCellTreesMagic) == 0) {
+    in = in.subspan(sizeof io::kCellTreesMagic);
+    if (take_bytes<std::uint64_t>(in, kTrees) != TreesHeader::kBytes) throw InputError("checkpoint cell trees: unknown header");
+    head.read(in);
+    std::array<std::size_t, particles::kSpeciesCount> at{};
+    while (!in.empty()) {
+      domain::CellPacket p;
+      p.top = take_bytes<std::int32_t>(in, kTrees);
+      for (auto& c : p.count) c = take_bytes<std::uint64_t>(in, kTrees);
+      const auto n = take_bytes<std::uint64_t>(in, kTrees);
+      if (in.size() < n) throw InputError("checkpoint cell trees are truncated");
+      p.tree.assign(in.begin(), in.begin() + std::ptrdiff_t(n));
+      in = in.subspan(n);
+      for (int s = 0; s < particles::kSpeciesCount; ++s)
+        if (at[s] + p.count[s] > particles_.species[s].size())
+          throw InputError("checkpoint cell trees hold more particles than the checkpoint");
+      p.particles = domain::particle_bytes(particles_, at, p.count);
+      for (int s = 0; s < particles::kSpeciesCount; ++s) at[s] += p.count[s];
+      packets.push_back(std::move(p));
+    }
+  } else {
+    // A one-rank checkpoint on several ranks: every rank read it whole and takes every
+    // ranks-th top cell of its tree.
+    space::Space whole(space_.settings());
+    whole.deserialize(restored_space_);
+    head = {whole.top_geometry(), whole.rebuild_count(), whole.rebuild_radius()};
+    for (auto t : whole.top_cells()) {
+      if (int(t) % ranks_ != rank_) continue;
+      const auto& c = whole.cells()[t];
+      domain::CellPacket p;
+      p.top = t;
+      for (int s = 0; s < particles::kSpeciesCount; ++s) p.count[s] = c.count[s];
+      p.tree = whole.tree_of(t);
+      p.particles = domain::particle_bytes(particles_, c.first, p.count);
+      packets.push_back(std::move(p));
+    }
+  }
+  restored_space_.clear();
+  const std::size_t ntop = head.grid.cells();
+  std::vector<domain::CellPacket> held;
+  if (comm_ == MPI_COMM_NULL) {
+    held = std::move(packets);
+    std::sort(held.begin(), held.end(), [](const auto& a, const auto& b) { return a.top < b.top; });
+    owner_.clear();
+  } else {
+    // Owners for this rank count, from the cells' particle counts; then each cell to its owner
+    // and to every rank holding it as a proxy.
+    std::vector<std::int64_t> counts(2 * ntop, 0);
+    for (const auto& p : packets)
+      for (int s = 0; s < particles::kSpeciesCount; ++s) counts[std::size_t(s) * ntop + std::size_t(p.top)] += std::int64_t(p.count[s]);
+    MPI_Allreduce(MPI_IN_PLACE, counts.data(), int(counts.size()), MPI_INT64_T, MPI_SUM, comm_);
+    partition_top_cells(head.grid, false, counts);
+    const auto tg = domain::top_grid_of(space_.settings(), head.grid);
+    std::vector<std::vector<std::int32_t>> recipients(ntop);
+    for (std::size_t t = 0; t < ntop; ++t) recipients[t].push_back(owner_[t]);
+    for (int r = 0; r < ranks_; ++r)
+      for (const auto& link : domain::proxy_plan(tg, owner_, r, proxies_everywhere_).links)
+        for (auto t : link.recv) recipients[std::size_t(t)].push_back(r);
+    held = domain::route_packets(packets, recipients, comm_);
+    proxies_ = domain::proxy_plan(tg, owner_, rank_, proxies_everywhere_);
+  }
+  particles::Particles restored;
+  std::vector<std::vector<std::byte>> trees(ntop);
+  for (int s = 0; s < particles::kSpeciesCount; ++s)
+    restored.species[s] = particles::ParticleStore(particles_.species[s].species(), particles_.species[s].fields());
+  for (auto& p : held) {
+    if (p.top < 0 || std::size_t(p.top) >= ntop || !trees[std::size_t(p.top)].empty())
+      throw InputError("checkpoint cell trees: top cell " + std::to_string(p.top) + " twice or outside the grid");
+    trees[std::size_t(p.top)] = std::move(p.tree);
+  }
+  domain::place_particles(restored, held);
+  particles_ = std::move(restored);
+  try {
+    space_.restore(particles_, head.grid, space::Ownership{rank_, owner_, comm_ != MPI_COMM_NULL, proxies_everywhere_},
+                   trees, head.rebuilds, head.rebuild_radius);
+  } catch (const std::runtime_error& e) {
+    throw InputError(std::string("checkpoint: ") + e.what());
+  }
+  index_top_cells();
+  reset_rows_drift();
 }
 
 }  // namespace banyan::engine
