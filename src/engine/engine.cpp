@@ -144,6 +144,9 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
   {
     using particles::Field;
     auto has = [](const std::vector<Field>& list, Field f) { return std::find(list.begin(), list.end(), f) != list.end(); };
+    auto add = [&](std::vector<Field>& list, Field f) {
+      if (!has(list, f)) list.push_back(f);
+    };
     // What the force graph and what follows it write of an active particle: the engine's kicks
     // and time-steps, and each module's fields_written_from_forces; what the pre-force tasks
     // write on the owner alone; what no task reads of a proxy (and the IDs, which a proxy has
@@ -162,25 +165,21 @@ Engine::Engine(scene::Scene scene, particles::Particles particles, RunOptions op
       if (has(before, f)) force_sync_fields_.push_back(f);
     }
     // What the holders' init tasks make of their active proxies (read by the force loop, or not).
-    for (auto f : of_init)
-      if (!has(settled_fields_, f)) settled_fields_.push_back(f);
+    for (auto f : of_init) add(settled_fields_, f);
     for (auto f : wake_up_fields_)
       if (has(written, f)) wake_up_sync_fields_.push_back(f);
     kicked_settled_fields_ = settled_fields_;
-    for (auto f : {Field::velocities, Field::ti_begin, Field::ti_end})
-      if (!has(kicked_settled_fields_, f)) kicked_settled_fields_.push_back(f);
+    for (auto f : {Field::velocities, Field::ti_begin, Field::ti_end}) add(kicked_settled_fields_, f);
     for (const auto& m : modules_) {
       const auto kicked = m->fields_of_kick();
       replays_kick_.push_back(!kicked.empty());
-      for (auto f : kicked)
-        if (!has(kicked_settled_fields_, f)) kicked_settled_fields_.push_back(f);
+      for (auto f : kicked) add(kicked_settled_fields_, f);
     }
-    if (has(wake_up_sync_fields_, Field::time_bin) && !has(kicked_settled_fields_, Field::time_bin))
-      kicked_settled_fields_.push_back(Field::time_bin);
+    if (has(wake_up_sync_fields_, Field::time_bin)) add(kicked_settled_fields_, Field::time_bin);
     // The stores' fields are those of the run (the modules made theirs above).
     for (const auto& store : particles_.species)
       for (auto f : store.fields())
-        if (!has(owners_only, f) && !has(step_end_fields_, f)) step_end_fields_.push_back(f);
+        if (!has(owners_only, f)) add(step_end_fields_, f);
   }
   space_ = space::Space(settings);
   async_fields_ = comm_ != MPI_COMM_NULL && !proxies_everywhere_;

@@ -553,7 +553,8 @@ void Engine::mark_rows_changed(bool step_end) {
         // At the step's end the active ones (their step ended or began now) are marked
         // kSettledRow: their fields of the force phase went mid-step (post_proxy_fields or
         // Sync::for_forces: the leaf was active then too) or were made by the holder's own
-        // drift and init tasks. Woken ones go whole.
+        // drift and init tasks (and, after the opening kicks, its replay of the kicks). Woken
+        // ones go whole.
         for (std::size_t i = cell.first[s]; i < cell.first[s] + cell.count[s]; ++i) {
           const bool active = !timed || end[i] == ti || (step_end && begin[i] == ti);
           const bool woken = timed && step_end && end[i] - begin[i] != timestep::ticks_of_bin(bin[i]);
