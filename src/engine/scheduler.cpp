@@ -4,6 +4,7 @@
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
+#include <limits>
 #include <cstring>
 #include <mutex>
 #include <sstream>
@@ -73,6 +74,7 @@ struct alignas(64) ReadyQueue {
 // Counters a thread keeps to itself (summed into ScheduleStats at the end of a run).
 struct alignas(64) ThreadState {
   std::vector<TaskId> unlocked;  // scratch: tasks a finished task made ready
+  std::vector<TaskId> routed;    // scratch: those of them going to one queue
   TaskId next = -1;              // continuation: unlocked here, resources locked, runs next
   std::int64_t done = 0;         // finished tasks not yet subtracted from `remaining`
   std::int64_t busy_ns = 0;
@@ -116,6 +118,21 @@ struct Scheduler::Impl {
   std::unique_ptr<std::atomic<std::uint8_t>[]> locks;
   std::size_t lock_capacity = 0;
   std::vector<TaskRecord> records;
+  struct CellTask {
+    std::int32_t cell;
+    TaskId task;
+  };
+  std::vector<CellTask> first_ready;  // scratch of prepare()
+  std::vector<TaskId> cell_free;      // scratch of prepare()
+  // The cells of each thread in this run: thread q owns the cells c with
+  // block_start[q] <= c < block_start[q + 1] (see prepare()).
+  std::vector<std::int32_t> block_start;
+  int owner(TaskId t, int otherwise) const {
+    const std::int32_t c = tasks[t].ci >= 0 ? tasks[t].ci : tasks[t].cj;
+    if (c < 0 || nthreads == 1) return otherwise;
+    return static_cast<int>(std::upper_bound(block_start.begin() + 1, block_start.end() - 1, c) -
+                            (block_start.begin() + 1));
+  }
   std::size_t records_valid = 0;
   Clock::time_point t0;
   std::atomic<std::int64_t> remaining{0};
@@ -327,22 +344,36 @@ struct Scheduler::Impl {
     me.unlocked.clear();
     for (auto s : graph->successors(t))
       if (wait[s].fetch_sub(1, std::memory_order_acq_rel) == 1) me.unlocked.push_back(s);
-    // The best unlocked task runs next on this thread without going through a queue (its
-    // data is in this core's cache, and chains do not bounce between threads); the others
-    // are queued, where idle threads can steal them.
-    if (me.next < 0 && !me.unlocked.empty()) {
-      std::size_t best = 0;
-      for (std::size_t k = 1; k < me.unlocked.size(); ++k)
-        if (graph->priority(me.unlocked[k]) > graph->priority(me.unlocked[best])) best = k;
-      if (try_lock_resources(me.unlocked[best])) {
+    // The best unlocked task of this thread's block of cells runs next here without going
+    // through a queue (chains do not bounce between threads); the others are queued on the
+    // thread whose block holds their cell, where idle threads can steal them.
+    bool queued = false;
+    if (!me.unlocked.empty()) {
+      std::size_t best = me.unlocked.size();
+      for (std::size_t k = 0; k < me.unlocked.size(); ++k)
+        if (owner(me.unlocked[k], self) == self &&
+            (best == me.unlocked.size() || graph->priority(me.unlocked[k]) > graph->priority(me.unlocked[best])))
+          best = k;
+      if (me.next < 0 && best < me.unlocked.size() && try_lock_resources(me.unlocked[best])) {
         me.next = me.unlocked[best];
         me.unlocked[best] = me.unlocked.back();
         me.unlocked.pop_back();
       }
+      while (!me.unlocked.empty()) {
+        const int q = owner(me.unlocked.back(), self);
+        me.routed.clear();
+        for (std::size_t k = me.unlocked.size(); k-- > 0;)
+          if (owner(me.unlocked[k], self) == q) {
+            me.routed.push_back(me.unlocked[k]);
+            me.unlocked[k] = me.unlocked.back();
+            me.unlocked.pop_back();
+          }
+        push(q, me.routed);
+        queued = true;
+      }
     }
-    if (!me.unlocked.empty()) push(self, me.unlocked);
     ++me.done;
-    if (nthreads > 1 && (released || !me.unlocked.empty())) notify_sleepers();
+    if (nthreads > 1 && (released || queued)) notify_sleepers();
   }
   // Polls the asynchronous tasks in flight (one thread at a time); completes those done.
   void poll_inflight(int self) {
@@ -527,15 +558,45 @@ struct Scheduler::Impl {
       state[k].steals = 0;
       state[k].lock_failures = 0;
     }
-    // The first ready tasks, to queues by blocks of cells (neighbouring cells together).
-    const std::size_t cells = std::max<std::size_t>(g.cell_count(), 1);
+    // Each thread's block of cells: the first ready tasks in cell order, cut into runs of
+    // equal weight (their priority: the work that waits on them). Neighbouring cells'
+    // particles are neighbours in memory and in space, so a block's tasks touch the rows its
+    // own tasks wrote before: a row written on one core and then read or written on another
+    // comes from the other core's cache, several times slower than from its own. Without
+    // blocks, a leaf's drift, density, force and kicks went to whichever thread unlocked them.
+    first_ready.clear();
+    cell_free.clear();
+    double total_weight = 0;
     for (std::size_t t = 0; t < n; ++t) {
       if (g.wait_count(static_cast<TaskId>(t)) != 0) continue;
       const std::int32_t c = tasks[t].ci >= 0 ? tasks[t].ci : tasks[t].cj;
-      const std::size_t q =
-          c >= 0 ? static_cast<std::size_t>(c) * static_cast<std::size_t>(nthreads) / cells : t % nthreads;
-      queues[q].heap.push_back(ready_key(g.priority(static_cast<TaskId>(t)), static_cast<TaskId>(t)));
+      if (c < 0) {  // no cell (e.g. a pass's pieces, ranges of rows): in blocks of task order
+        cell_free.push_back(TaskId(t));
+        continue;
+      }
+      first_ready.push_back({c, static_cast<TaskId>(t)});
+      total_weight += std::max(g.priority(static_cast<TaskId>(t)), 0.0);
     }
+    const auto by_cell = [](const CellTask& a, const CellTask& b) { return a.cell < b.cell; };
+    if (!std::is_sorted(first_ready.begin(), first_ready.end(), by_cell))
+      std::stable_sort(first_ready.begin(), first_ready.end(), by_cell);
+    block_start.assign(static_cast<std::size_t>(nthreads) + 1, std::numeric_limits<std::int32_t>::max());
+    block_start[0] = std::numeric_limits<std::int32_t>::min();
+    double done_weight = 0;
+    int q = 0;
+    for (const auto& [cell, t] : first_ready) {
+      // A thread's block ends once it holds its share (a cell's tasks stay in one block).
+      if (q + 1 < nthreads && done_weight >= total_weight * double(q + 1) / double(nthreads) &&
+          cell > block_start[std::size_t(q)]) {
+        ++q;
+        block_start[std::size_t(q)] = cell;
+      }
+      done_weight += std::max(g.priority(t), 0.0);
+    }
+    for (const auto& [cell, t] : first_ready) queues[owner(t, 0)].heap.push_back(ready_key(g.priority(t), t));
+    for (std::size_t k = 0; k < cell_free.size(); ++k)
+      queues[k * std::size_t(nthreads) / cell_free.size()].heap.push_back(
+          ready_key(g.priority(cell_free[k]), cell_free[k]));
     for (int k = 0; k < nthreads; ++k) {
       auto& h = queues[k].heap;
       std::make_heap(h.begin(), h.end());

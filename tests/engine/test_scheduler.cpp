@@ -649,6 +649,39 @@ BOOST_AUTO_TEST_CASE(records_stats_and_measured_weights) {
   BOOST_CHECK_THROW(use_measured_weights(graph, rec.first(3)), std::invalid_argument);
 }
 
+BOOST_AUTO_TEST_CASE(each_thread_starts_in_its_block_of_cells) {
+  // Cells 0..89 of weight 1 and 90..119 of weight 3, inserted in a shuffled order: three
+  // threads' blocks of equal weight (60) are cells [0, 60), [60, 100) and [100, 120). A thread
+  // takes from its own queue first, so its first task lies in its block, unless the others
+  // had already taken every task of that block (they steal only from a queue not their own).
+  TaskRegistry types;
+  const auto k =
+      types.register_type("work", [](const Task& t, int) { spin_ns(static_cast<std::int64_t>(t.payload)); });
+  std::vector<int> cells(120);
+  for (int c = 0; c < 120; ++c) cells[std::size_t(c)] = c;
+  std::mt19937 rng(5);
+  std::shuffle(cells.begin(), cells.end(), rng);
+  TaskGraph graph(types);
+  for (int c : cells) graph.add_task(k, c, -1, 50000, c < 90 ? 1.0 : 3.0);
+  auto block_of = [](int c) { return c < 60 ? 0 : c < 100 ? 1 : 2; };
+  Scheduler scheduler(3);
+  for (int round = 0; round < 3; ++round) {
+    scheduler.run(graph, {.record = true});
+    const auto rec = scheduler.records();
+    BOOST_REQUIRE(rec.size() == 120u);
+    for (int q = 0; q < 3; ++q) {
+      const TaskRecord* first = nullptr;
+      for (const auto& r : rec)
+        if (r.thread == q && (!first || r.start_ns < first->start_ns)) first = &r;
+      if (!first || block_of(first->ci) == q) continue;
+      for (const auto& r : rec)
+        if (block_of(r.ci) == q)
+          BOOST_TEST(r.start_ns < first->start_ns, "thread " << q << " began with cell " << first->ci
+                                                             << " while cell " << r.ci << " of its block waited");
+    }
+  }
+}
+
 BOOST_AUTO_TEST_CASE(for_each_runs_every_piece_once_and_keeps_the_last_runs_records) {
   // The passes outside the graph (the rebuild, the leaves' measures) run as for_each pieces:
   // each exactly once, on a thread index in range, without touching what the engine reads of
