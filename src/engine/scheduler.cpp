@@ -118,12 +118,9 @@ struct Scheduler::Impl {
   std::unique_ptr<std::atomic<std::uint8_t>[]> locks;
   std::size_t lock_capacity = 0;
   std::vector<TaskRecord> records;
-  struct CellTask {
-    std::int32_t cell;
-    TaskId task;
-  };
-  std::vector<CellTask> first_ready;  // scratch of prepare()
-  std::vector<TaskId> cell_free;      // scratch of prepare()
+  std::vector<double> cell_weight;     // scratch of prepare(), zero between runs
+  std::vector<std::int32_t> touched;   // scratch of prepare(): the cells with tasks
+  std::vector<TaskId> cell_free;       // scratch of prepare()
   // The cells of each thread in this run: thread q owns the cells c with
   // block_start[q] <= c < block_start[q + 1] (see prepare()).
   std::vector<std::int32_t> block_start;
@@ -558,42 +555,48 @@ struct Scheduler::Impl {
       state[k].steals = 0;
       state[k].lock_failures = 0;
     }
-    // Each thread's block of cells: the first ready tasks in cell order, cut into runs of
-    // equal weight (their priority: the work that waits on them). Neighbouring cells'
-    // particles are neighbours in memory and in space, so a block's tasks touch the rows its
-    // own tasks wrote before: a row written on one core and then read or written on another
-    // comes from the other core's cache, several times slower than from its own. Without
-    // blocks, a leaf's drift, density, force and kicks went to whichever thread unlocked them.
-    first_ready.clear();
-    cell_free.clear();
+    // Each thread's block of cells: the cells of the graph's tasks in cell order, cut into
+    // runs of equal weight (the sum of their tasks' weights). Neighbouring cells' particles
+    // are neighbours in memory and in space, so a block's tasks touch the rows its own tasks
+    // wrote before: a row written on one core and then read or written on another comes from
+    // the other core's cache, several times slower than from its own. Without blocks, a
+    // leaf's drift, density, force and kicks went to whichever thread unlocked them.
+    if (cell_weight.size() < g.cell_count()) cell_weight.resize(g.cell_count(), 0.0);
+    touched.clear();
     double total_weight = 0;
     for (std::size_t t = 0; t < n; ++t) {
-      if (g.wait_count(static_cast<TaskId>(t)) != 0) continue;
       const std::int32_t c = tasks[t].ci >= 0 ? tasks[t].ci : tasks[t].cj;
-      if (c < 0) {  // no cell (e.g. a pass's pieces, ranges of rows): in blocks of task order
-        cell_free.push_back(TaskId(t));
-        continue;
-      }
-      first_ready.push_back({c, static_cast<TaskId>(t)});
-      total_weight += std::max(g.priority(static_cast<TaskId>(t)), 0.0);
+      if (c < 0) continue;
+      double& w = cell_weight[std::size_t(c)];
+      if (w == 0) touched.push_back(c);
+      // (A cell's tasks of weight 0 count a little, so that it is listed once.)
+      const double add = std::max(tasks[t].weight, 1e-300);
+      w += add;
+      total_weight += add;
     }
-    const auto by_cell = [](const CellTask& a, const CellTask& b) { return a.cell < b.cell; };
-    if (!std::is_sorted(first_ready.begin(), first_ready.end(), by_cell))
-      std::stable_sort(first_ready.begin(), first_ready.end(), by_cell);
+    if (!std::is_sorted(touched.begin(), touched.end())) std::sort(touched.begin(), touched.end());
     block_start.assign(static_cast<std::size_t>(nthreads) + 1, std::numeric_limits<std::int32_t>::max());
     block_start[0] = std::numeric_limits<std::int32_t>::min();
     double done_weight = 0;
     int q = 0;
-    for (const auto& [cell, t] : first_ready) {
-      // A thread's block ends once it holds its share (a cell's tasks stay in one block).
-      if (q + 1 < nthreads && done_weight >= total_weight * double(q + 1) / double(nthreads) &&
-          cell > block_start[std::size_t(q)]) {
+    for (const std::int32_t c : touched) {
+      // A thread's block ends once it holds its share.
+      if (q + 1 < nthreads && done_weight >= total_weight * double(q + 1) / double(nthreads)) {
         ++q;
-        block_start[std::size_t(q)] = cell;
+        block_start[std::size_t(q)] = c;
       }
-      done_weight += std::max(g.priority(t), 0.0);
+      done_weight += cell_weight[std::size_t(c)];
+      cell_weight[std::size_t(c)] = 0;
     }
-    for (const auto& [cell, t] : first_ready) queues[owner(t, 0)].heap.push_back(ready_key(g.priority(t), t));
+    cell_free.clear();
+    for (std::size_t t = 0; t < n; ++t) {
+      if (g.wait_count(static_cast<TaskId>(t)) != 0) continue;
+      if (tasks[t].ci < 0 && tasks[t].cj < 0)  // no cell (e.g. a pass's pieces, ranges of rows)
+        cell_free.push_back(TaskId(t));
+      else
+        queues[owner(TaskId(t), 0)].heap.push_back(ready_key(g.priority(TaskId(t)), TaskId(t)));
+    }
+    // Tasks without a cell, in blocks of task order.
     for (std::size_t k = 0; k < cell_free.size(); ++k)
       queues[k * std::size_t(nthreads) / cell_free.size()].heap.push_back(
           ready_key(g.priority(cell_free[k]), cell_free[k]));
