@@ -561,32 +561,34 @@ struct Scheduler::Impl {
     // wrote before: a row written on one core and then read or written on another comes from
     // the other core's cache, several times slower than from its own. Without blocks, a
     // leaf's drift, density, force and kicks went to whichever thread unlocked them.
-    if (cell_weight.size() < g.cell_count()) cell_weight.resize(g.cell_count(), 0.0);
-    touched.clear();
-    double total_weight = 0;
-    for (std::size_t t = 0; t < n; ++t) {
-      const std::int32_t c = tasks[t].ci >= 0 ? tasks[t].ci : tasks[t].cj;
-      if (c < 0) continue;
-      double& w = cell_weight[std::size_t(c)];
-      if (w == 0) touched.push_back(c);
-      // (A cell's tasks of weight 0 count a little, so that it is listed once.)
-      const double add = std::max(tasks[t].weight, 1e-300);
-      w += add;
-      total_weight += add;
-    }
-    if (!std::is_sorted(touched.begin(), touched.end())) std::sort(touched.begin(), touched.end());
     block_start.assign(static_cast<std::size_t>(nthreads) + 1, std::numeric_limits<std::int32_t>::max());
     block_start[0] = std::numeric_limits<std::int32_t>::min();
-    double done_weight = 0;
-    int q = 0;
-    for (const std::int32_t c : touched) {
-      // A thread's block ends once it holds its share.
-      if (q + 1 < nthreads && done_weight >= total_weight * double(q + 1) / double(nthreads)) {
-        ++q;
-        block_start[std::size_t(q)] = c;
+    if (nthreads > 1) {
+      if (cell_weight.size() < g.cell_count()) cell_weight.resize(g.cell_count(), 0.0);
+      touched.clear();
+      double total_weight = 0;
+      for (std::size_t t = 0; t < n; ++t) {
+        const std::int32_t c = tasks[t].ci >= 0 ? tasks[t].ci : tasks[t].cj;
+        if (c < 0) continue;
+        double& w = cell_weight[std::size_t(c)];
+        if (w == 0) touched.push_back(c);
+        // (A cell's tasks of weight 0 count a little, so that it is listed once.)
+        const double add = std::max(tasks[t].weight, 1e-300);
+        w += add;
+        total_weight += add;
       }
-      done_weight += cell_weight[std::size_t(c)];
-      cell_weight[std::size_t(c)] = 0;
+      if (!std::is_sorted(touched.begin(), touched.end())) std::sort(touched.begin(), touched.end());
+      double done_weight = 0;
+      int q = 0;
+      for (const std::int32_t c : touched) {
+        // A thread's block ends once it holds its share.
+        if (q + 1 < nthreads && done_weight >= total_weight * double(q + 1) / double(nthreads)) {
+          ++q;
+          block_start[std::size_t(q)] = c;
+        }
+        done_weight += cell_weight[std::size_t(c)];
+        cell_weight[std::size_t(c)] = 0;
+      }
     }
     cell_free.clear();
     for (std::size_t t = 0; t < n; ++t) {
