@@ -2,8 +2,8 @@
 // (longest remaining critical path first); a thread takes the best task of its own queue whose
 // resources it can lock, else steals from the others'. A task whose resources are taken is
 // skipped, not waited for, so conflicts never deadlock (every lock is a try-lock, released in
-// full on failure). Each run gives every thread a block of cells (the first ready tasks in
-// cell order, cut into runs of equal weight): a task goes to the queue of the thread whose
+// full on failure). Each run gives every thread a block of cells (the cells of its tasks in
+// cell order, cut into runs of equal task weight): a task goes to the queue of the thread whose
 // block holds its cell, so that a cell's tasks run on the core whose cache holds its rows. Of
 // the tasks a finished task unlocks, the best one of its own block runs next on the same
 // thread (a continuation, not stealable: chains stay on one core). Idle threads back off

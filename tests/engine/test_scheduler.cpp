@@ -653,7 +653,8 @@ BOOST_AUTO_TEST_CASE(each_thread_starts_in_its_block_of_cells) {
   // Cells 0..89 of weight 1 and 90..119 of weight 3, inserted in a shuffled order: three
   // threads' blocks of equal weight (60) are cells [0, 60), [60, 100) and [100, 120). A thread
   // takes from its own queue first, so its first task lies in its block, unless the others
-  // had already taken every task of that block (they steal only from a queue not their own).
+  // had already taken every task of that block (they steal only from a queue not their own):
+  // then each of the two others may hold one it took but had not started yet, no more.
   TaskRegistry types;
   const auto k =
       types.register_type("work", [](const Task& t, int) { spin_ns(static_cast<std::int64_t>(t.payload)); });
@@ -674,10 +675,10 @@ BOOST_AUTO_TEST_CASE(each_thread_starts_in_its_block_of_cells) {
       for (const auto& r : rec)
         if (r.thread == q && (!first || r.start_ns < first->start_ns)) first = &r;
       if (!first || block_of(first->ci) == q) continue;
-      for (const auto& r : rec)
-        if (block_of(r.ci) == q)
-          BOOST_TEST(r.start_ns < first->start_ns, "thread " << q << " began with cell " << first->ci
-                                                             << " while cell " << r.ci << " of its block waited");
+      int waited = 0;
+      for (const auto& r : rec) waited += block_of(r.ci) == q && r.start_ns >= first->start_ns;
+      BOOST_TEST(waited <= 2, "thread " << q << " began with cell " << first->ci << " while " << waited
+                                        << " cells of its block waited");
     }
   }
 }
