@@ -347,11 +347,11 @@ struct Scheduler::Impl {
     bool queued = false;
     if (!me.unlocked.empty()) {
       std::size_t best = me.unlocked.size();
-      for (std::size_t k = 0; k < me.unlocked.size(); ++k)
+      for (std::size_t k = 0; me.next < 0 && k < me.unlocked.size(); ++k)
         if (owner(me.unlocked[k], self) == self &&
             (best == me.unlocked.size() || graph->priority(me.unlocked[k]) > graph->priority(me.unlocked[best])))
           best = k;
-      if (me.next < 0 && best < me.unlocked.size() && try_lock_resources(me.unlocked[best])) {
+      if (best < me.unlocked.size() && try_lock_resources(me.unlocked[best])) {
         me.next = me.unlocked[best];
         me.unlocked[best] = me.unlocked.back();
         me.unlocked.pop_back();
