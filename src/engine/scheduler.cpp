@@ -124,8 +124,10 @@ struct Scheduler::Impl {
   // The cells of each thread in this run: thread q owns the cells c with
   // block_start[q] <= c < block_start[q + 1] (see prepare()).
   std::vector<std::int32_t> block_start;
+  // The cell a task is placed by: its first, else its second (-1: none).
+  static std::int32_t cell_of(const Task& task) { return task.ci >= 0 ? task.ci : task.cj; }
   int owner(TaskId t, int otherwise) const {
-    const std::int32_t c = tasks[t].ci >= 0 ? tasks[t].ci : tasks[t].cj;
+    const std::int32_t c = cell_of(tasks[t]);
     if (c < 0 || nthreads == 1) return otherwise;
     return static_cast<int>(std::upper_bound(block_start.begin() + 1, block_start.end() - 1, c) -
                             (block_start.begin() + 1));
@@ -568,7 +570,7 @@ struct Scheduler::Impl {
       touched.clear();
       double total_weight = 0;
       for (std::size_t t = 0; t < n; ++t) {
-        const std::int32_t c = tasks[t].ci >= 0 ? tasks[t].ci : tasks[t].cj;
+        const std::int32_t c = cell_of(tasks[t]);
         if (c < 0) continue;
         double& w = cell_weight[std::size_t(c)];
         if (w == 0) touched.push_back(c);
@@ -593,7 +595,7 @@ struct Scheduler::Impl {
     cell_free.clear();
     for (std::size_t t = 0; t < n; ++t) {
       if (g.wait_count(static_cast<TaskId>(t)) != 0) continue;
-      if (tasks[t].ci < 0 && tasks[t].cj < 0)  // no cell (e.g. a pass's pieces, ranges of rows)
+      if (cell_of(tasks[t]) < 0)  // no cell (e.g. a pass's pieces, ranges of rows)
         cell_free.push_back(TaskId(t));
       else
         queues[owner(TaskId(t), 0)].heap.push_back(ready_key(g.priority(TaskId(t)), TaskId(t)));
