@@ -757,7 +757,7 @@ bool Engine::advance() {
 }
 
 void Engine::finish() {
-  write_checkpoint();
+  write_checkpoint();  // after the last snapshot is in place (wait_for_outputs)
   log_rank_times();
   if (offload::runtime().placement != offload::Placement::cpu) {
     offload::Counters c = offload::counters();  // summed over the ranks

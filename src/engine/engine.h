@@ -22,6 +22,7 @@
 #include "engine/physics_module.h"
 #include "engine/scheduler.h"
 #include "engine/statistics.h"
+#include "io/atomic_file.h"
 #include "io/checkpoint.h"
 #include "io/snapshot.h"
 #include "scene/scene.h"
@@ -148,6 +149,11 @@ class Engine {
   void change_parameters(const std::vector<std::string>& overrides);
   /// What run() does after its last step: the last checkpoint and run.log's closing lines.
   void finish();
+  /// Returns once the run's snapshots are in place: their flush to disk and rename run beside
+  /// the steps (io::BackgroundCommit). run() and checkpoints wait for them themselves; a caller
+  /// of advance() that opens a snapshot calls this first. Collective on several ranks; a failed
+  /// commit throws on every rank.
+  void wait_for_outputs();
   /// The output folder.
   const std::filesystem::path& output_dir() const { return options_.output_dir; }
 
@@ -308,7 +314,9 @@ class Engine {
   void write_snapshot(timestep::IntegerTime ti);
   /// The snapshot of the particles predicted to ti (as they are: `as_is`, before the first
   /// opening kick), into `file`.
-  void write_snapshot_to(timestep::IntegerTime ti, const std::filesystem::path& file, bool as_is);
+  /// `in_background`: the flush to disk and rename go to commits_.
+  void write_snapshot_to(timestep::IntegerTime ti, const std::filesystem::path& file, bool as_is,
+                         bool in_background = false);
   void write_statistics(timestep::IntegerTime ti);
   void write_checkpoint();
   void write_checkpoint_to(const std::filesystem::path& dir);
@@ -435,6 +443,8 @@ class Engine {
   TaskRegistry registry_;
   TaskGraph graph_;
   std::unique_ptr<Scheduler> scheduler_;
+  /// The flush and rename of the run's snapshots (rank 0's, on several ranks).
+  io::BackgroundCommit commits_;
   TaskTypeId drift_type_ = 0, init_type_ = 0, kick2_type_ = 0, timestep_type_ = 0, kick1_type_ = 0,
              global_dt_type_ = 0;
   timestep::TimeLine timeline_;

@@ -7,6 +7,7 @@
 
 #include <mpi.h>
 
+#include "base/mpi.h"
 #include "engine/engine.h"
 #include "offload/kernels.h"
 #include "io/snapshot.h"
@@ -199,21 +200,22 @@ void Engine::write_snapshot(IntegerTime ti) {
   char name[64];
   std::snprintf(name, sizeof name, "%s_%04d.hdf5", scene_.params.get_string("Snapshots", "basename").c_str(),
                 state_.next_snapshot_index);
-  write_snapshot_to(ti, options_.output_dir / name, ti == 0 && state_.step == 0);
+  write_snapshot_to(ti, options_.output_dir / name, ti == 0 && state_.step == 0, true);
   log("snapshot " + std::string(name) + " at t=" + std::to_string(timeline_.time_of(ti)), false);
   ++state_.next_snapshot_index;
   state_.ti_next_snapshot = next_output_tick(timeline_, scene_.params.get_real("Snapshots", "time_first"),
                                              scene_.params.get_real("Snapshots", "delta_time"), ti);
 }
 
-void Engine::write_snapshot_to(IntegerTime ti, const std::filesystem::path& file, bool as_is) {
+void Engine::write_snapshot_to(IntegerTime ti, const std::filesystem::path& file, bool as_is, bool in_background) {
   const io::SnapshotInfo info = snapshot_info(timeline_.time_of(ti));
   const bool xdmf = scene_.params.get_bool("Snapshots", "xdmf");
+  io::BackgroundCommit* commit = in_background ? &commits_ : nullptr;
   // Several ranks: this rank's particles (no proxies), written together in top-cell order, the
   // one-rank file (parallel_layout.h).
   auto write = [&](const particles::Particles& p, const io::FieldSource& source) {
-    if (comm_ == MPI_COMM_NULL) return io::write_snapshot(file, scene_, p, info, xdmf, source);
-    io::write_snapshot(file, scene_, local_particles(p), info, xdmf, snapshot_layout(), source);
+    if (comm_ == MPI_COMM_NULL) return io::write_snapshot(file, scene_, p, info, xdmf, source, commit);
+    io::write_snapshot(file, scene_, local_particles(p), info, xdmf, snapshot_layout(), source, commit);
   };
   // snapshot_0000 holds the initial velocities exactly (taken before the first half kick).
   if (as_is) return write(particles_, {});
@@ -289,12 +291,20 @@ void Engine::write_outputs_at(IntegerTime ti, bool is_end, bool synchronised) {
   }
 }
 
+void Engine::wait_for_outputs() {
+  mpi::agreed(comm_, [&] { commits_.wait(); });
+}
+
 void Engine::write_checkpoint() {
+  // A checkpoint counts the snapshots written: they are in place first (also when none is
+  // written, so that a run stopped here leaves them complete).
+  wait_for_outputs();
   if (!scene_.params.get_bool("Restarts", "enable")) return;
   write_checkpoint_to(options_.output_dir / scene_.params.get_string("Restarts", "subdir"));
 }
 
 void Engine::write_checkpoint_to(const std::filesystem::path& dir) {
+  wait_for_outputs();
   double wall = wall_at_start_ + session_seconds();
   state_.wall_seconds = wall;
   if (comm_ != MPI_COMM_NULL) {

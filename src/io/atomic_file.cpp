@@ -30,14 +30,36 @@ void commit_file(const std::filesystem::path& tmp, const std::filesystem::path& 
   }
 }
 
-void write_text_atomic(const std::filesystem::path& final_path, const std::string& text) {
-  auto tmp = temporary_name(final_path);
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw std::system_error(errno, std::generic_category(), "cannot write " + tmp.string());
-    out << text;
-    if (!out) throw std::system_error(errno, std::generic_category(), "cannot write " + tmp.string());
+BackgroundCommit::~BackgroundCommit() {
+  try {
+    wait();
+  } catch (...) {
+    // Destroyed while unwinding or after the owner's last wait(): nothing left to tell.
   }
+}
+
+void BackgroundCommit::submit(std::vector<PendingFile> files) {
+  wait();
+  running_ = std::async(std::launch::async, [files = std::move(files)] {
+    for (const auto& f : files) commit_file(f.tmp, f.final_path);
+  });
+}
+
+void BackgroundCommit::wait() {
+  if (running_.valid()) running_.get();  // get() leaves it invalid, also when it throws
+}
+
+void write_text(const std::filesystem::path& file, const std::string& text) {
+  std::ofstream out(file, std::ios::binary | std::ios::trunc);
+  if (!out) throw std::system_error(errno, std::generic_category(), "cannot write " + file.string());
+  out << text;
+  out.close();
+  if (!out) throw std::system_error(errno, std::generic_category(), "cannot write " + file.string());
+}
+
+void write_text_atomic(const std::filesystem::path& final_path, const std::string& text) {
+  const auto tmp = temporary_name(final_path);
+  write_text(tmp, text);
   commit_file(tmp, final_path);
 }
 

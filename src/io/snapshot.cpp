@@ -93,9 +93,11 @@ void require_same_on_every_rank(const std::string& text, const std::string& what
 /// Writes a file under a temporary name and renames it into place once complete; on failure
 /// the temporary file is removed and the previous file stays. With a communicator the file is
 /// created with the MPI-IO driver by every rank (`body` is then collective) under rank 0's
-/// temporary name, and rank 0 renames it.
+/// temporary name, and rank 0 renames it. `in_place` false: the file stays under its
+/// temporary name, which is returned (rank 0's), for the caller to commit.
 template <class Body>
-void write_atomically(const std::filesystem::path& file, MPI_Comm comm, Body&& body) {
+std::filesystem::path write_atomically(const std::filesystem::path& file, MPI_Comm comm, Body&& body,
+                                       bool in_place = true) {
   const bool lead = rank_in(comm) == 0;
   std::string tmp = lead ? temporary_name(file).string() : std::string();
   if (comm != MPI_COMM_NULL) mpi::broadcast_string(tmp, 0, comm);
@@ -108,9 +110,10 @@ void write_atomically(const std::filesystem::path& file, MPI_Comm comm, Body&& b
     if (lead) std::filesystem::remove(tmp, ec);
     throw;
   }
-  agreed(comm, [&] {
-    if (lead) commit_file(tmp, file);
-  });
+  if (in_place) agreed(comm, [&] {
+      if (lead) commit_file(tmp, file);
+    });
+  return tmp;
 }
 
 template <class Body>
@@ -530,13 +533,13 @@ std::vector<Field> ic_fields(const ParticleStore& store) {
 }  // namespace
 
 void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene, const Particles& particles,
-                    const SnapshotInfo& info, bool xdmf, const FieldSource& source) {
-  write_snapshot(file, scene, particles, info, xdmf, whole_layout(particles), source);
+                    const SnapshotInfo& info, bool xdmf, const FieldSource& source, BackgroundCommit* commit) {
+  write_snapshot(file, scene, particles, info, xdmf, whole_layout(particles), source, commit);
 }
 
 void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene, const Particles& particles,
                     const SnapshotInfo& info_given, bool xdmf, const SnapshotLayout& layout,
-                    const FieldSource& source) {
+                    const FieldSource& source, BackgroundCommit* commit) {
   // One rank writes as one process does, with HDF5's default driver: the same bytes.
   const MPI_Comm comm = ranks_in(layout.comm) > 1 ? layout.comm : MPI_COMM_NULL;
   const WritePlan plan = plan_of(layout, particles, comm);
@@ -576,7 +579,7 @@ void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene
                                   scene.box_size[2] * length};
   Counts counts{};
   for (int s = 0; s < particles::kSpeciesCount; ++s) counts[s] = plan[s].total;
-  write_atomically(file, comm, [&](H5File& f) {
+  const auto written_to = write_atomically(file, comm, [&](H5File& f) {
     H5Group header = write_header(f, box, scene.dimension, info.time * time, counts);
     header.write_attribute("Step", std::int64_t(info.step));
     header.write_attribute("OutputIndex", std::int32_t(info.output_index));
@@ -591,14 +594,34 @@ void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene
       grid_plans.push_back(&plan[s]);
     }
     if (xdmf) write_topology(f, grids, grid_plans);
-  });
-  if (!xdmf) return;
-  // The sidecar and the series describe the file as written; rank 0 writes them.
+  }, commit == nullptr);
+  // The sidecar and the series describe the file as written (read back from where it is); rank
+  // 0 writes them. With `commit`, the file and then its sidecar go into place there (a sidecar
+  // flushed here would wait for the snapshot's own flush, which the device does first).
   agreed(comm, [&] {
     if (rank_in(comm) != 0) return;
-    const XdmfSnapshot written = read_xdmf_snapshot(file);
-    write_text_atomic(xdmf_path(file), xdmf_text(written));
-    update_xdmf_series(file, written);
+    std::vector<PendingFile> pending;
+    if (commit) pending.push_back({written_to, file});
+    try {
+      // The snapshots before this one in place first: the series lists the files it finds.
+      if (commit) commit->wait();
+      if (xdmf) {
+        XdmfSnapshot written = read_xdmf_snapshot(pending.empty() ? file : written_to);
+        written.hdf5_name = file.filename().string();
+        if (commit) {
+          pending.push_back({temporary_name(xdmf_path(file)), xdmf_path(file)});
+          write_text(pending.back().tmp, xdmf_text(written));
+        } else {
+          write_text_atomic(xdmf_path(file), xdmf_text(written));
+        }
+        update_xdmf_series(file, written);
+      }
+      if (commit) commit->submit(pending);
+    } catch (...) {
+      std::error_code ec;
+      for (const auto& p : pending) std::filesystem::remove(p.tmp, ec);
+      throw;
+    }
   });
 }
 

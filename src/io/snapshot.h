@@ -20,6 +20,8 @@
 
 namespace banyan::io {
 
+class BackgroundCommit;  // io/atomic_file.h
+
 /// What a snapshot records beside the particles.
 struct SnapshotInfo {
   double time = 0;
@@ -45,10 +47,13 @@ using FieldSource =
 
 /// Writes a snapshot atomically; with `xdmf`, also its vertex lists (/XdmfTopology), its .xmf
 /// sidecar and, for a file named BASE_NNNN.hdf5, the run's time series BASEs.xmf. `source`, if
-/// set, gives the values of the double fields it accepts.
+/// set, gives the values of the double fields it accepts. With `commit`, the flush to disk and
+/// the rename into place run there (BackgroundCommit): the file is complete, closed and
+/// described by its sidecar and the series when this returns, and in place once `commit` has
+/// finished; without, in place when this returns.
 void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene,
                     const particles::Particles& particles, const SnapshotInfo& info, bool xdmf,
-                    const FieldSource& source = {});
+                    const FieldSource& source = {}, BackgroundCommit* commit = nullptr);
 
 /// The same file written by the ranks of `layout.comm` together, each passing its own particles
 /// and where they go (layout_by_top_cell): the datasets are created with the layout's totals
@@ -61,7 +66,8 @@ void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene
 /// do not match) throws std::invalid_argument on every rank before the file is created.
 void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene,
                     const particles::Particles& particles, const SnapshotInfo& info, bool xdmf,
-                    const SnapshotLayout& layout, const FieldSource& source = {});
+                    const SnapshotLayout& layout, const FieldSource& source = {},
+                    BackgroundCommit* commit = nullptr);
 
 /// What an IC file's SmoothingLength holds, and how the reader told.
 enum class SmoothingLengthConvention {

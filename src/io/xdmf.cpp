@@ -218,16 +218,14 @@ struct CachedEntry {
 std::mutex cache_mutex;
 std::map<std::filesystem::path, CachedEntry> cache;
 
-/// The series entry of `file`: `known` when given (the file just written), else from the cache
-/// or the file.
-std::string cached_entry(const std::filesystem::path& file, const XdmfSnapshot* known = nullptr) {
+/// The series entry of `file`, from the cache or the file.
+std::string cached_entry(const std::filesystem::path& file) {
   const auto size = std::filesystem::file_size(file);
   const auto modified = std::filesystem::last_write_time(file);
   std::lock_guard lock(cache_mutex);
   auto it = cache.find(file);
-  if (!known && it != cache.end() && it->second.size == size && it->second.modified == modified)
-    return it->second.text;
-  std::string text = series_entry(known ? *known : read_xdmf_snapshot(file));
+  if (it != cache.end() && it->second.size == size && it->second.modified == modified) return it->second.text;
+  std::string text = series_entry(read_xdmf_snapshot(file));
   cache[file] = {size, modified, text};
   return text;
 }
@@ -325,10 +323,13 @@ void update_xdmf_series(const std::filesystem::path& snapshot, const XdmfSnapsho
       continue;
     files[other->index] = entry.path();
   }
+  // `snapshot` itself as written, whether or not it is in place yet (io::BackgroundCommit) or an
+  // older file of its name still is: not read, not cached (the next update reads it once).
+  files[name->index] = snapshot;
   std::vector<std::string> entries;
   for (const auto& [index, file] : files) {
     try {
-      entries.push_back(cached_entry(file, index == name->index ? &written : nullptr));
+      entries.push_back(index == name->index ? series_entry(written) : cached_entry(file));
     } catch (const std::exception&) {
       // Not a snapshot (or damaged): not part of the series.
     }

@@ -66,8 +66,9 @@ std::optional<std::filesystem::path> xdmf_series_path(const std::filesystem::pat
 /// every BASE_MMMM.hdf5 with MMMM <= NNNN, in index order. Rebuilding from the files keeps it
 /// right across restarts (a rerun's snapshots replace the old ones and later old ones drop
 /// out until rewritten). Unreadable files are left out. Does nothing for other names.
-/// `written` is what `snapshot` holds (read_xdmf_snapshot); other files are read once each
-/// and again only when their size or modification time changes.
+/// `written` is what `snapshot` holds (read_xdmf_snapshot), listed whether or not the file is
+/// in place yet (its rename may still be running: io::BackgroundCommit); other files are read
+/// once each and again only when their size or modification time changes.
 void update_xdmf_series(const std::filesystem::path& snapshot, const XdmfSnapshot& written);
 
 }  // namespace banyan::io

@@ -230,6 +230,7 @@ class Simulation {
     {
       py::gil_scoped_release release;
       more = engine_->advance();
+      engine_->wait_for_outputs();  // a snapshot of this step is in place when step() returns
     }
     check_signals();
     if (!more) finish_once();
@@ -252,6 +253,10 @@ class Simulation {
         engine_->advance();
       }
       check_signals();
+    }
+    {
+      py::gil_scoped_release release;
+      engine_->wait_for_outputs();  // the snapshots are in place when run() returns
     }
     if (engine_->finished()) finish_once();
   }

@@ -15,9 +15,11 @@
 #include <limits>
 #include <numeric>
 #include <random>
+#include <regex>
 #include <sstream>
 #include <thread>
 
+#include "io/atomic_file.h"
 #include "io/hdf5_file.h"
 #include "io/snapshot.h"
 #include "io/xdmf.h"
@@ -434,6 +436,40 @@ BOOST_AUTO_TEST_CASE(xdmf_time_series_holds_the_runs_snapshots) {
       io::H5File::open(dir / "snapshot_0004.hdf5").open_group("Header").read_attribute<double>("Time")[0];
   BOOST_TEST(t4 == scene.units.time_in_cgs() / (3.0856775814913673e21 / 1e5),
              boost::test_tools::tolerance(1e-6));
+}
+
+BOOST_AUTO_TEST_CASE(snapshot_committed_in_background_is_the_same_file) {
+  // The run's snapshots go into place on io::BackgroundCommit's thread: when write_snapshot
+  // returns, the file is complete under its temporary name and the sidecar and series already
+  // name it; after wait() it is in place, byte for byte the file written without it.
+  const auto dir = testing::scratch_dir("io_background_commit");
+  const auto scene = make_scene();
+  const Particles p = random_particles(40, 10);
+  io::write_snapshot(dir / "direct_0000.hdf5", scene, p, sample_info(), true);
+  io::BackgroundCommit commit;
+  const auto file = dir / "snapshot_0000.hdf5";
+  io::write_snapshot(file, scene, p, sample_info(), true, {}, &commit);
+  BOOST_TEST(commit.pending());
+  BOOST_TEST(read_text(dir / "snapshots.xmf").find("snapshot_0000.hdf5:") != std::string::npos);
+  commit.wait();
+  BOOST_TEST(!commit.pending());
+  BOOST_TEST(read_text(file) == read_text(dir / "direct_0000.hdf5"));
+  BOOST_TEST(read_text(io::xdmf_path(file)) ==
+             std::regex_replace(read_text(dir / "direct_0000.xmf"), std::regex("direct_0000"), "snapshot_0000"));
+  for (const auto& entry : std::filesystem::directory_iterator(dir))
+    BOOST_TEST(entry.path().filename().string().find(".tmp") == std::string::npos, entry.path());
+
+  // A commit that fails (its folder removed under it) throws from wait(), naming the file,
+  // and the next submit starts nothing until it was reported.
+  const auto gone = testing::scratch_dir("io_background_commit_gone");
+  const auto tmp = gone / "snapshot_0001.hdf5.tmp.1";
+  io::write_text(tmp, "bytes");
+  std::filesystem::remove_all(gone);
+  commit.submit({{tmp, gone / "snapshot_0001.hdf5"}});
+  BOOST_CHECK_EXCEPTION(commit.wait(), std::filesystem::filesystem_error, [&](const auto& e) {
+    return std::string(e.what()).find("snapshot_0001.hdf5") != std::string::npos;
+  });
+  BOOST_TEST(!commit.pending());
 }
 
 BOOST_AUTO_TEST_CASE(kill_during_write_leaves_old_file_intact) {
