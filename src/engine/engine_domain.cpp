@@ -209,18 +209,26 @@ void Engine::partition_top_cells(const space::TopGeometry& grid, bool measured, 
   // elsewhere.
   if (!work.empty()) MPI_Bcast(work.data(), int(work.size()), MPI_DOUBLE, 0, comm_);
   if (!cost.empty()) MPI_Bcast(cost.data(), int(cost.size()), MPI_DOUBLE, 0, comm_);
-  // The METIS calls of domain::partition (k-way and recursive bisection for few ranks), call i
-  // on rank i mod ranks, each result then broadcast from its rank: the same owners and the same
-  // choice as one rank making every call, in the time of one call. A call that fails fails on
-  // every rank, with its message (mpi::agreed).
+  // The METIS calls of domain::partition (k-way and recursive bisection for few ranks, each
+  // plain and along the present borders), dealt out to the ranks back and forth (0, 1, …,
+  // R - 1, R - 1, …, 0, …), each result then broadcast from its rank: the same owners and the
+  // same choice as one rank making every call, in the time of one call where there are as
+  // many ranks as calls. Dealt in turn, two ranks made both k-way calls on one rank, which
+  // with two constraints take 2–3x a bisection's time (tests/bench/README.md). A call that
+  // fails fails on every rank, with its message (mpi::agreed).
+  const auto rank_of_call = [r = std::size_t(ranks_)](std::size_t i) {
+    const std::size_t round = i / r, place = i % r;
+    return int(round % 2 == 0 ? place : r - 1 - place);
+  };
   const domain::MetisRunner metis_on_ranks = [&](std::size_t calls,
                                                  const std::function<domain::MetisResult(std::size_t)>& call) {
     std::vector<domain::MetisResult> results(calls);
     mpi::agreed(comm_, [&] {
-      for (std::size_t i = std::size_t(rank_); i < calls; i += std::size_t(ranks_)) results[i] = call(i);
+      for (std::size_t i = 0; i < calls; ++i)
+        if (rank_of_call(i) == rank_) results[i] = call(i);
     });
     for (std::size_t i = 0; i < calls; ++i) {
-      const int from = int(i % std::size_t(ranks_));
+      const int from = rank_of_call(i);
       auto& r = results[i];
       r.owner.resize(grid.cells());
       std::int64_t tail[2] = {r.objval, r.moved_cells};
