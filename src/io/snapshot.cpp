@@ -618,8 +618,17 @@ void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene
       }
       if (commit) commit->submit(pending);
     } catch (...) {
+      // The snapshot is complete: in place, as without `commit` (where it is before its sidecar
+      // is written), whatever failed after it (an earlier commit, the sidecar); the sidecar not.
       std::error_code ec;
-      for (const auto& p : pending) std::filesystem::remove(p.tmp, ec);
+      if (commit) {
+        try {
+          commit_file(written_to, file);
+        } catch (...) {
+          std::filesystem::remove(written_to, ec);
+        }
+      }
+      if (pending.size() > 1) std::filesystem::remove(pending[1].tmp, ec);
       throw;
     }
   });

@@ -470,6 +470,17 @@ BOOST_AUTO_TEST_CASE(snapshot_committed_in_background_is_the_same_file) {
     return std::string(e.what()).find("snapshot_0001.hdf5") != std::string::npos;
   });
   BOOST_TEST(!commit.pending());
+  // Reported by the next snapshot instead, which is complete and stays in place.
+  io::write_text(tmp.parent_path().parent_path() / "orphan.tmp", "bytes");
+  commit.submit({{tmp.parent_path().parent_path() / "orphan.tmp", gone / "snapshot_0001.hdf5"}});
+  const auto next = dir / "snapshot_0002.hdf5";
+  BOOST_CHECK_EXCEPTION(io::write_snapshot(next, scene, p, sample_info(), true, {}, &commit),
+                        std::filesystem::filesystem_error, [&](const auto& e) {
+                          return std::string(e.what()).find("snapshot_0001.hdf5") != std::string::npos;
+                        });
+  BOOST_TEST(read_text(next) == read_text(dir / "direct_0000.hdf5"));
+  BOOST_TEST(!commit.pending());
+  std::filesystem::remove(tmp.parent_path().parent_path() / "orphan.tmp");
 }
 
 BOOST_AUTO_TEST_CASE(kill_during_write_leaves_old_file_intact) {
