@@ -614,7 +614,7 @@ void write_snapshot(const std::filesystem::path& file, const scene::Scene& scene
         } else {
           write_text_atomic(xdmf_path(file), xdmf_text(written));
         }
-        update_xdmf_series(file, written);
+        update_xdmf_series(file, written, commit ? written_to : std::filesystem::path());
       }
       if (commit) commit->submit(pending);
     } catch (...) {

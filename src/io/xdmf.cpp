@@ -218,14 +218,18 @@ struct CachedEntry {
 std::mutex cache_mutex;
 std::map<std::filesystem::path, CachedEntry> cache;
 
-/// The series entry of `file`, from the cache or the file.
-std::string cached_entry(const std::filesystem::path& file) {
-  const auto size = std::filesystem::file_size(file);
-  const auto modified = std::filesystem::last_write_time(file);
+/// The series entry of `file`: `known` when given (the file just written, now at `at`, which a
+/// rename into place leaves with its size and modification time), else from the cache or the file.
+std::string cached_entry(const std::filesystem::path& file, const XdmfSnapshot* known = nullptr,
+                         const std::filesystem::path& at = {}) {
+  const auto& where = at.empty() ? file : at;
+  const auto size = std::filesystem::file_size(where);
+  const auto modified = std::filesystem::last_write_time(where);
   std::lock_guard lock(cache_mutex);
   auto it = cache.find(file);
-  if (it != cache.end() && it->second.size == size && it->second.modified == modified) return it->second.text;
-  std::string text = series_entry(read_xdmf_snapshot(file));
+  if (!known && it != cache.end() && it->second.size == size && it->second.modified == modified)
+    return it->second.text;
+  std::string text = series_entry(known ? *known : read_xdmf_snapshot(file));
   cache[file] = {size, modified, text};
   return text;
 }
@@ -311,7 +315,8 @@ std::optional<std::filesystem::path> xdmf_series_path(const std::filesystem::pat
   return snapshot.parent_path() / (name->base + "s.xmf");
 }
 
-void update_xdmf_series(const std::filesystem::path& snapshot, const XdmfSnapshot& written) {
+void update_xdmf_series(const std::filesystem::path& snapshot, const XdmfSnapshot& written,
+                        const std::filesystem::path& written_at) {
   const auto name = series_name(snapshot.filename());
   const auto series = xdmf_series_path(snapshot);
   if (!name || !series) return;
@@ -324,12 +329,12 @@ void update_xdmf_series(const std::filesystem::path& snapshot, const XdmfSnapsho
     files[other->index] = entry.path();
   }
   // `snapshot` itself as written, whether or not it is in place yet (io::BackgroundCommit) or an
-  // older file of its name still is: not read, not cached (the next update reads it once).
+  // older file of its name still is.
   files[name->index] = snapshot;
   std::vector<std::string> entries;
   for (const auto& [index, file] : files) {
     try {
-      entries.push_back(index == name->index ? series_entry(written) : cached_entry(file));
+      entries.push_back(index == name->index ? cached_entry(file, &written, written_at) : cached_entry(file));
     } catch (const std::exception&) {
       // Not a snapshot (or damaged): not part of the series.
     }

@@ -67,8 +67,10 @@ std::optional<std::filesystem::path> xdmf_series_path(const std::filesystem::pat
 /// right across restarts (a rerun's snapshots replace the old ones and later old ones drop
 /// out until rewritten). Unreadable files are left out. Does nothing for other names.
 /// `written` is what `snapshot` holds (read_xdmf_snapshot), listed whether or not the file is
-/// in place yet (its rename may still be running: io::BackgroundCommit); other files are read
-/// once each and again only when their size or modification time changes.
-void update_xdmf_series(const std::filesystem::path& snapshot, const XdmfSnapshot& written);
+/// in place yet: `written_at` names where it is until its rename (io::BackgroundCommit; empty:
+/// `snapshot`). Other files are read once each and again only when their size or modification
+/// time changes.
+void update_xdmf_series(const std::filesystem::path& snapshot, const XdmfSnapshot& written,
+                        const std::filesystem::path& written_at = {});
 
 }  // namespace banyan::io
