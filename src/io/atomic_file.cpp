@@ -41,7 +41,15 @@ BackgroundCommit::~BackgroundCommit() {
 void BackgroundCommit::submit(std::vector<PendingFile> files) {
   wait();
   running_ = std::async(std::launch::async, [files = std::move(files)] {
-    for (const auto& f : files) commit_file(f.tmp, f.final_path);
+    for (std::size_t i = 0; i < files.size(); ++i) {
+      try {
+        commit_file(files[i].tmp, files[i].final_path);
+      } catch (...) {
+        std::error_code ec;
+        for (std::size_t j = i + 1; j < files.size(); ++j) std::filesystem::remove(files[j].tmp, ec);
+        throw;
+      }
+    }
   });
 }
 

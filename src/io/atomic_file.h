@@ -36,7 +36,9 @@ class BackgroundCommit {
   /// Waits for a commit still running (its failure is not reported: call wait() first).
   ~BackgroundCommit();
   /// Starts commit_file of each of `files`, in their order, after the last commit completed;
-  /// throws the last commit's failure, if it failed, and then starts nothing.
+  /// throws the last commit's failure, if it failed, and then starts nothing. A file that fails
+  /// stays under its temporary name, and the files after it, which describe it (a snapshot's
+  /// sidecar), are removed.
   void submit(std::vector<PendingFile> files);
   /// Returns when every submitted commit is done; throws the failure of the last one (the
   /// exception commit_file threw, naming the file).

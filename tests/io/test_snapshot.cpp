@@ -481,6 +481,19 @@ BOOST_AUTO_TEST_CASE(snapshot_committed_in_background_is_the_same_file) {
   BOOST_TEST(read_text(next) == read_text(dir / "direct_0000.hdf5"));
   BOOST_TEST(!commit.pending());
   std::filesystem::remove(tmp.parent_path().parent_path() / "orphan.tmp");
+
+  // A rename that fails (a folder of that name is in the way): the file stays complete under
+  // its temporary name; its sidecar, which describes it, is not left behind.
+  std::filesystem::create_directories(dir / "blocked_0003.hdf5" / "in_the_way");
+  const io::PendingFile data{dir / "blocked_0003.hdf5.tmp.1", dir / "blocked_0003.hdf5"},
+      sidecar{dir / "blocked_0003.xmf.tmp.1", dir / "blocked_0003.xmf"};
+  io::write_text(data.tmp, "bytes");
+  io::write_text(sidecar.tmp, "xml");
+  commit.submit({data, sidecar});
+  BOOST_CHECK_THROW(commit.wait(), std::filesystem::filesystem_error);
+  BOOST_TEST(read_text(data.tmp) == "bytes");
+  BOOST_TEST(!std::filesystem::exists(sidecar.tmp));
+  BOOST_TEST(!std::filesystem::exists(sidecar.final_path));
 }
 
 BOOST_AUTO_TEST_CASE(kill_during_write_leaves_old_file_intact) {
