@@ -15,16 +15,13 @@
 #include "io/xdmf.h"
 
 #include <algorithm>
-#include <cerrno>
 #include <charconv>
 #include <cstdint>
-#include <fstream>
 #include <limits>
 #include <map>
 #include <mutex>
 #include <sstream>
 #include <string_view>
-#include <system_error>
 
 #include "io/atomic_file.h"
 
@@ -240,11 +237,7 @@ std::string cached_entry(const std::filesystem::path& file, const XdmfSnapshot* 
 /// made 500 small Sod snapshots take 14 s instead of 6 s (1.5 s without XDMF).
 void write_text_renamed(const std::filesystem::path& file, const std::string& text) {
   const auto tmp = temporary_name(file);
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    out << text;
-    if (!out) throw std::system_error(errno, std::generic_category(), "cannot write " + tmp.string());
-  }
+  write_text(tmp, text);
   std::filesystem::rename(tmp, file);
 }
 
