@@ -3,7 +3,6 @@
 #include "base/byte_io.h"
 
 #include <algorithm>
-#include <climits>
 #include <cstring>
 #include <stdexcept>
 #include <string>
@@ -66,7 +65,8 @@ void place_particles(particles::Particles& p, const std::vector<CellPacket>& pac
 
 
 std::vector<CellPacket> route_packets(const std::vector<CellPacket>& mine,
-                                      const std::vector<std::vector<std::int32_t>>& recipients, MPI_Comm comm) {
+                                      const std::vector<std::vector<std::int32_t>>& recipients, MPI_Comm comm,
+                                      std::int64_t max_bytes_per_message) {
   int size = 1;
   MPI_Comm_size(comm, &size);
   std::vector<std::vector<std::byte>> to(static_cast<std::size_t>(size));
@@ -74,6 +74,9 @@ std::vector<CellPacket> route_packets(const std::vector<CellPacket>& mine,
     if (p.top < 0 || std::size_t(p.top) >= recipients.size())
       throw ExchangeError("route_packets: top cell " + std::to_string(p.top) + " outside the grid");
     for (auto r : recipients[std::size_t(p.top)]) {
+      if (r < 0 || r >= size)
+        throw ExchangeError("route_packets: top cell " + std::to_string(p.top) + " is for rank " + std::to_string(r) +
+                            ", not a rank of " + std::to_string(size));
       auto& out = to[std::size_t(r)];
       put_bytes(out, p.top);
       for (auto c : p.count) put_bytes(out, c);
@@ -83,44 +86,27 @@ std::vector<CellPacket> route_packets(const std::vector<CellPacket>& mine,
       out.insert(out.end(), p.particles.begin(), p.particles.end());
     }
   }
-  const auto n_ranks = static_cast<std::size_t>(size);
-  std::vector<long long> send_counts(n_ranks), recv_counts(n_ranks);
-  for (int r = 0; r < size; ++r) send_counts[std::size_t(r)] = static_cast<long long>(to[std::size_t(r)].size());
-  MPI_Alltoall(send_counts.data(), 1, MPI_LONG_LONG, recv_counts.data(), 1, MPI_LONG_LONG, comm);
-  std::vector<int> sc(n_ranks), sd(n_ranks), rc(n_ranks), rd(n_ranks);
-  long long s_total = 0, r_total = 0;
-  for (int r = 0; r < size; ++r) {
-    sc[std::size_t(r)] = int(send_counts[std::size_t(r)]);
-    sd[std::size_t(r)] = int(s_total);
-    rc[std::size_t(r)] = int(recv_counts[std::size_t(r)]);
-    rd[std::size_t(r)] = int(r_total);
-    s_total += send_counts[std::size_t(r)];
-    r_total += recv_counts[std::size_t(r)];
-  }
-  // The same on every rank: one MPI call's counts and displacements are int.
-  long long largest = std::max(s_total, r_total);
-  MPI_Allreduce(MPI_IN_PLACE, &largest, 1, MPI_LONG_LONG, MPI_MAX, comm);
-  if (largest > INT_MAX)
-    throw ExchangeError("route_packets: " + std::to_string(largest) + " bytes for one rank exceed one MPI_Alltoallv");
-  std::vector<std::byte> send, recv(static_cast<std::size_t>(r_total));
-  send.reserve(std::size_t(s_total));
-  for (const auto& v : to) send.insert(send.end(), v.begin(), v.end());
-  MPI_Alltoallv(send.data(), sc.data(), sd.data(), MPI_BYTE, recv.data(), rc.data(), rd.data(), MPI_BYTE, comm);
+  // In rounds (exchange_bytes): a checkpoint of a large run sends each rank more than the 2^31
+  // bytes one MPI call's int counts hold.
+  std::vector<std::vector<std::byte>> received = exchange_bytes(to, comm, max_bytes_per_message);
+  to.clear();
   std::vector<CellPacket> out;
-  std::span<const std::byte> in(recv);
   constexpr const char* kWhat = "a cell message";
-  while (!in.empty()) {
-    CellPacket p;
-    p.top = take_bytes<std::int32_t>(in, kWhat);
-    for (auto& c : p.count) c = take_bytes<std::uint64_t>(in, kWhat);
-    const auto tree_bytes = take_bytes<std::uint64_t>(in, kWhat);
-    const auto particle_bytes_n = take_bytes<std::uint64_t>(in, kWhat);
-    if (in.size() < tree_bytes + particle_bytes_n) throw std::runtime_error("a cell message is truncated");
-    p.tree.assign(in.begin(), in.begin() + std::ptrdiff_t(tree_bytes));
-    in = in.subspan(tree_bytes);
-    p.particles.assign(in.begin(), in.begin() + std::ptrdiff_t(particle_bytes_n));
-    in = in.subspan(particle_bytes_n);
-    out.push_back(std::move(p));
+  for (auto& stream : received) {
+    for (std::span<const std::byte> in(stream); !in.empty();) {
+      CellPacket p;
+      p.top = take_bytes<std::int32_t>(in, kWhat);
+      for (auto& c : p.count) c = take_bytes<std::uint64_t>(in, kWhat);
+      const auto tree_bytes = take_bytes<std::uint64_t>(in, kWhat);
+      const auto particle_bytes_n = take_bytes<std::uint64_t>(in, kWhat);
+      if (in.size() < tree_bytes + particle_bytes_n) throw std::runtime_error("a cell message is truncated");
+      p.tree.assign(in.begin(), in.begin() + std::ptrdiff_t(tree_bytes));
+      in = in.subspan(tree_bytes);
+      p.particles.assign(in.begin(), in.begin() + std::ptrdiff_t(particle_bytes_n));
+      in = in.subspan(particle_bytes_n);
+      out.push_back(std::move(p));
+    }
+    std::vector<std::byte>().swap(stream);  // each source's bytes go once unpacked
   }
   std::sort(out.begin(), out.end(), [](const CellPacket& a, const CellPacket& b) { return a.top < b.top; });
   return out;

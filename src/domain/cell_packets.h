@@ -34,9 +34,11 @@ std::vector<std::byte> particle_bytes(const particles::Particles& p,
 /// fit.
 void place_particles(particles::Particles& p, const std::vector<CellPacket>& packets);
 
-/// Sends each packet to the ranks `recipients[packet.top]` (collective: MPI_Alltoallv of
-/// bytes) and returns the packets this rank received, by increasing top cell.
+/// Sends each packet to the ranks `recipients[packet.top]` (collective: exchange_bytes, in
+/// MPI_Alltoallv rounds of at most `max_bytes_per_message` per pair of ranks; 0: what MPI's int
+/// counts allow) and returns the packets this rank received, by increasing top cell.
 std::vector<CellPacket> route_packets(const std::vector<CellPacket>& mine,
-                                      const std::vector<std::vector<std::int32_t>>& recipients, MPI_Comm comm);
+                                      const std::vector<std::vector<std::int32_t>>& recipients, MPI_Comm comm,
+                                      std::int64_t max_bytes_per_message = 0);
 
 }  // namespace banyan::domain

@@ -637,6 +637,31 @@ double sum_in_global_order(std::span<const double> per_top_cell, std::span<const
   return sum_in_global_order(per_top_cell, 1, owner, comm)[0];
 }
 
+std::vector<std::vector<std::byte>> exchange_bytes(const std::vector<std::vector<std::byte>>& to, MPI_Comm comm,
+                                                   std::int64_t max_bytes_per_message, int* rounds) {
+  const int size = comm_size(comm);
+  if (to.size() != std::size_t(size))
+    throw ExchangeError("exchange_bytes: " + std::to_string(to.size()) + " streams for " + std::to_string(size) +
+                        " ranks");
+  std::vector<std::int64_t> send_count(static_cast<std::size_t>(size)), recv_count(static_cast<std::size_t>(size));
+  for (int r = 0; r < size; ++r) send_count[std::size_t(r)] = std::int64_t(to[std::size_t(r)].size());
+  MPI_Alltoall(send_count.data(), 1, MPI_INT64_T, recv_count.data(), 1, MPI_INT64_T, comm);
+  std::vector<std::vector<std::byte>> from(static_cast<std::size_t>(size));
+  for (int r = 0; r < size; ++r) from[std::size_t(r)].resize(std::size_t(recv_count[std::size_t(r)]));
+  const std::int64_t limit = round_limit(max_bytes_per_message, size);
+  const int n = rounds_for(send_count, limit, comm);
+  alltoallv_rounds(
+      send_count, recv_count, 1, limit, n, comm,
+      [&](int d, std::int64_t first, std::int64_t count, std::byte* out) {
+        std::memcpy(out, to[std::size_t(d)].data() + first, std::size_t(count));
+      },
+      [&](int s, std::int64_t first, std::int64_t count, const std::byte* in) {
+        std::memcpy(from[std::size_t(s)].data() + first, in, std::size_t(count));
+      });
+  if (rounds) *rounds = n;
+  return from;
+}
+
 std::int64_t min_over_ranks(std::int64_t value, MPI_Comm comm) {
   std::int64_t out = value;
   MPI_Allreduce(&value, &out, 1, MPI_INT64_T, MPI_MIN, comm);

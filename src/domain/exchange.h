@@ -197,6 +197,14 @@ std::vector<double> sum_in_global_order(std::span<const double> per_top_cell, st
 double sum_in_global_order(std::span<const double> per_top_cell, std::span<const std::int32_t> owner,
                            MPI_Comm comm);
 
+/// Every rank sends `to[r]` to rank r (to.size() == ranks; to[own rank] stays here) and returns
+/// what each rank sent it, by source rank. The counts go first (MPI_Alltoall), then the bytes
+/// in MPI_Alltoallv rounds of at most `max_bytes_per_message` per pair of ranks (0: as many as
+/// keep every count and displacement of a round within int), so that no rank's total is
+/// limited by MPI's int counts. `rounds`, when given, receives the number of rounds.
+std::vector<std::vector<std::byte>> exchange_bytes(const std::vector<std::vector<std::byte>>& to, MPI_Comm comm,
+                                                   std::int64_t max_bytes_per_message = 0, int* rounds = nullptr);
+
 /// The smallest value over all ranks (e.g. the next step end on the integer time-line).
 std::int64_t min_over_ranks(std::int64_t value, MPI_Comm comm);
 

@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "domain/cell_packets.h"
 #include "domain/exchange.h"
 #include "domain/proxy.h"
 #include "ics/generators.h"
@@ -657,6 +658,72 @@ BOOST_AUTO_TEST_CASE(ranks_without_particles) {
   BOOST_TEST(global_count(none, world()).total == 0);
   BOOST_TEST(check_ids(none, world(), IdRange{1, 0}).ok());
   check_unique_ids(none, world());
+}
+
+// (c2) Bytes and cell packets (a checkpoint's top cells on their way to their new owners) in
+// rounds: a large run's checkpoint sends one rank more than the 2^31 bytes one MPI call's int
+// counts hold, so the streams go in rounds of a bounded size. Small bounds here make many rounds
+// of the same streams; every byte must arrive once, in order, whatever the bound.
+BOOST_AUTO_TEST_CASE(bytes_and_cell_packets_arrive_whole_in_rounds_of_any_size) {
+  const int n = ranks(), me = my_rank();
+  // Byte b of the stream from rank s to rank d, and its length: different for every pair.
+  auto byte_of = [](int s, int d, std::size_t b) { return std::byte((s * 37 + d * 11 + b * 7) & 0xff); };
+  auto length = [](int s, int d) { return std::size_t(100 * s + 41 * d + 3); };
+  std::vector<std::vector<std::byte>> to(static_cast<std::size_t>(n));
+  for (int d = 0; d < n; ++d)
+    for (std::size_t b = 0; b < length(me, d); ++b) to[std::size_t(d)].push_back(byte_of(me, d, b));
+  for (const std::int64_t bound : {0, 1, 5, 64}) {
+    int rounds = -1;
+    const auto from = exchange_bytes(to, world(), bound, &rounds);
+    bool whole = from.size() == std::size_t(n);
+    for (int s = 0; s < n && whole; ++s) {
+      whole = from[std::size_t(s)].size() == length(s, me);
+      for (std::size_t b = 0; b < from[std::size_t(s)].size() && whole; ++b)
+        whole = from[std::size_t(s)][b] == byte_of(s, me, b);
+    }
+    BOOST_TEST(whole, "bound " << bound << on_rank());
+    // The longest stream (from the last rank to the last rank) sets the rounds.
+    const std::int64_t longest = std::int64_t(length(n - 1, n - 1));
+    BOOST_TEST(rounds == (bound > 0 ? (longest + bound - 1) / bound : 1), "bound " << bound << on_rank());
+  }
+  BOOST_CHECK_THROW(exchange_bytes(std::vector<std::vector<std::byte>>(std::size_t(n + 1)), world()), ExchangeError);
+
+  // Cell packets: rank r holds top cells t = r, r + n, ... of 12, each with a tree and particle
+  // bytes of its own, sent to (t mod n) and ((t + 1) mod n).
+  constexpr int kCells = 12;
+  auto packet_of = [](int t) {
+    CellPacket p;
+    p.top = t;
+    p.count = {std::uint64_t(t), std::uint64_t(2 * t + 1)};
+    for (int b = 0; b < (t * 7) % 23; ++b) p.tree.push_back(std::byte(t + b));
+    for (int b = 0; b < 50 + 31 * t; ++b) p.particles.push_back(std::byte(3 * t + b));
+    return p;
+  };
+  std::vector<CellPacket> mine;
+  std::vector<std::vector<std::int32_t>> recipients(kCells);
+  std::vector<int> expected;
+  for (int t = 0; t < kCells; ++t) {
+    if (t % n == me) mine.push_back(packet_of(t));
+    recipients[std::size_t(t)].push_back(t % n);
+    if ((t + 1) % n != t % n) recipients[std::size_t(t)].push_back((t + 1) % n);
+    for (auto r : recipients[std::size_t(t)])
+      if (r == me) expected.push_back(t);
+  }
+  for (const std::int64_t bound : {0, 7, 1000}) {
+    const auto held = route_packets(mine, recipients, world(), bound);
+    BOOST_TEST_REQUIRE(held.size() == expected.size(), "bound " << bound << on_rank());
+    for (std::size_t k = 0; k < held.size(); ++k) {
+      const CellPacket want = packet_of(expected[k]);
+      BOOST_TEST(held[k].top == want.top, "bound " << bound << on_rank());
+      BOOST_TEST((held[k].count == want.count && held[k].tree == want.tree && held[k].particles == want.particles),
+                 "top cell " << want.top << ", bound " << bound << on_rank());
+    }
+  }
+  // A recipient that is not a rank: the same error on every rank (each checks its own packets,
+  // so the packets of every rank name it).
+  auto wrong = recipients;
+  for (auto& r : wrong) r.push_back(n);
+  BOOST_CHECK_THROW(route_packets(mine, wrong, world()), ExchangeError);
 }
 
 // (d) Conserved sums over top cells: the same bits on any number of ranks.
