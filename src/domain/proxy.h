@@ -138,6 +138,12 @@ std::size_t sync_proxies(particles::Particles& particles, space::Space& space, c
 /// states went before, by sync_proxies without particles): each rank's tasks go on, and a
 /// receive task of the graph (try_receive, from the scheduler's poll) takes each link's
 /// message when it is there, before the tasks that read those proxies.
+/// The size of the pieces a proxy message goes in (1 GiB: within MPI's int counts); a message
+/// shorter than a piece is one MPI message. Tests make it small to send many pieces. The
+/// setting is the process's, for messages posted after it; every rank must use the same.
+std::size_t message_piece_bytes();
+void set_message_piece_bytes(std::size_t bytes);
+
 /// A message's bytes, not zeroed when allocated: the sender writes every byte before it is sent,
 /// MPI every byte received (zeroing megabytes of each step's messages first was a cost of its
 /// own, and of page faults).

@@ -474,7 +474,7 @@ BOOST_AUTO_TEST_CASE(a_rebuilds_one_exchange_brings_the_owned_particles_and_the_
 // owner's drift took them); a leaf flagged drift_here sends its state alone, and the receiver's drift hook is called for
 // every leaf before its rows are written, with the owner's drift tick and whether rows follow.
 // Everything else of each proxy stays as it was. Exact: the rows are copied bytes.
-BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_alone) {
+void check_sync_by_rows() {
   const Particles reference = lattice_scene();
   const TopGrid grid = grid_of(reference, true);
   const auto owner = slab_owner(grid, ranks());
@@ -581,6 +581,21 @@ BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_alone) {
     }
     BOOST_TEST(everywhere(what.find("row marks for") != std::string::npos && what.find("PartType0") != std::string::npos), what);
   }
+}
+
+BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_alone) { check_sync_by_rows(); }
+
+// The same sync with its messages in pieces of 97 bytes (a message of 2^31 bytes or more goes in
+// pieces of 1 GiB; MPI's int counts hold no more): every message of more than one piece,
+// every byte where one piece would have put it.
+BOOST_AUTO_TEST_CASE(a_sync_in_pieces_of_97_bytes_is_the_same) {
+  struct Restore {
+    std::size_t bytes = message_piece_bytes();
+    ~Restore() { set_message_piece_bytes(bytes); }
+  } restore;
+  set_message_piece_bytes(97);
+  check_sync_by_rows();
+  BOOST_CHECK_THROW(set_message_piece_bytes(0), std::invalid_argument);
 }
 
 // (b) Migration: a sphere collapsing onto its centre empties whole top cells and, with slab
