@@ -1,8 +1,6 @@
 #include "domain/proxy.h"
 
 #include <algorithm>
-#include <atomic>
-#include <climits>
 #include <cstdint>
 #include <cstring>
 #include <stdexcept>
@@ -360,18 +358,6 @@ void index_proxy_cells(ProxyPlan& plan, const space::Space& space) {
 }
 
 namespace {
-std::atomic<std::size_t> piece_bytes{std::size_t(1) << 30};
-}  // namespace
-
-std::size_t message_piece_bytes() { return piece_bytes.load(std::memory_order_relaxed); }
-
-void set_message_piece_bytes(std::size_t bytes) {
-  if (bytes < 1 || bytes > std::size_t(INT_MAX))
-    throw std::invalid_argument("message pieces of " + std::to_string(bytes) + " bytes: 1 to 2^31 - 1");
-  piece_bytes.store(bytes, std::memory_order_relaxed);
-}
-
-namespace {
 constexpr int kTagSync = 0x5052, kTagFields = 0x5046;  // "PR", "PF"
 
 /// The message to `link`'s rank: the number of leaves, their references, then their particles
@@ -432,54 +418,6 @@ void read_message(Particles& particles, space::Space& space, const ProxyPlan& pl
     throw misfit();
 }
 
-/// A message goes as pieces of message_piece_bytes() on one tag, the last one shorter (empty
-/// when the size is a multiple): MPI's int counts hold 2^31 bytes, which the step-end sync of a
-/// rank holding 10^7 particles or more can pass. A message shorter than a piece is one MPI
-/// message, as it would be without pieces. MPI keeps the order of the messages of one tag
-/// between two ranks, so the pieces arrive in order.
-void send_pieces(const MessageBuffer& out, int rank, int tag, MPI_Comm comm, std::vector<MPI_Request>& requests) {
-  const std::size_t piece = message_piece_bytes();
-  for (std::size_t first = 0;; first += piece) {
-    const std::size_t n = std::min(piece, out.size() - first);
-    requests.emplace_back();
-    MPI_Isend(out.data() + first, int(n), MPI_BYTE, rank, tag, comm, &requests.back());
-    if (n < piece) break;
-  }
-}
-
-/// Receives the next message of `tag` from `rank` whole (send_pieces's; each piece's size from
-/// MPI_Probe).
-MessageBuffer receive(int rank, int tag, MPI_Comm comm, double* waited) {
-  const std::size_t piece = message_piece_bytes();
-  auto next = [&] {
-    MPI_Status status;
-    const double t0 = MPI_Wtime();
-    MPI_Probe(rank, tag, comm, &status);
-    if (waited) *waited += MPI_Wtime() - t0;
-    int bytes = 0;
-    MPI_Get_count(&status, MPI_BYTE, &bytes);
-    MessageBuffer in(static_cast<std::size_t>(bytes));
-    MPI_Recv(in.data(), bytes, MPI_BYTE, rank, tag, comm, MPI_STATUS_IGNORE);
-    return in;
-  };
-  MessageBuffer first = next();
-  if (first.size() < piece) return first;
-  std::vector<MessageBuffer> pieces;
-  std::size_t total = first.size();
-  pieces.push_back(std::move(first));
-  do {
-    pieces.push_back(next());
-    total += pieces.back().size();
-  } while (pieces.back().size() == piece);
-  MessageBuffer whole(total);
-  std::size_t at = 0;
-  for (auto& p : pieces) {
-    std::memcpy(whole.data() + at, p.data(), p.size());
-    at += p.size();
-    p = MessageBuffer();
-  }
-  return whole;
-}
 }  // namespace
 
 std::size_t sync_proxies(Particles& particles, space::Space& space, const ProxyPlan& plan, MPI_Comm comm,
@@ -494,11 +432,11 @@ std::size_t sync_proxies(Particles& particles, space::Space& space, const ProxyP
   std::size_t sent = 0;
   for (std::size_t l = 0; l < plan.links.size(); ++l) {
     out[l] = build_message(particles, space, plan, plan.links[l], changed, fields, true, rows);
-    send_pieces(out[l], plan.links[l].rank, kTagSync, comm, requests);
+    send_in_pieces(out[l].data(), out[l].size(), plan.links[l].rank, kTagSync, comm, requests);
     sent += out[l].size();
   }
   for (const auto& link : plan.links)
-    read_message(particles, space, plan, link, receive(link.rank, kTagSync, comm, waited), fields, true, rows);
+    read_message(particles, space, plan, link, receive_in_pieces(link.rank, kTagSync, comm, waited), fields, true, rows);
   MPI_Waitall(int(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
   return sent;
 }
@@ -523,7 +461,7 @@ std::size_t ProxyFieldsInFlight::post(Particles& particles, space::Space& space,
   std::size_t sent = 0;
   for (std::size_t l = 0; l < plan.links.size(); ++l) {
     buffers_[l] = build_message(particles, space, plan, plan.links[l], changed, fields, false, rows);
-    send_pieces(buffers_[l], plan.links[l].rank, kTagFields, comm, requests_);
+    send_in_pieces(buffers_[l].data(), buffers_[l].size(), plan.links[l].rank, kTagFields, comm, requests_);
     sent += buffers_[l].size();
   }
   return sent;
@@ -535,7 +473,7 @@ bool ProxyFieldsInFlight::try_receive(Particles& particles, space::Space& space,
   MPI_Status status;
   MPI_Iprobe(plan_->links[link].rank, kTagFields, comm_, &flag, &status);
   if (!flag) return false;
-  const auto in = receive(plan_->links[link].rank, kTagFields, comm_, nullptr);
+  const auto in = receive_in_pieces(plan_->links[link].rank, kTagFields, comm_);
   RowSelection rows;
   read_message(particles, space, *plan_, plan_->links[link], in, fields_sent(particles, wanted_), false,
                by_rows_ ? &rows : nullptr);

@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "domain/exchange.h"
+#include "domain/messages.h"
 #include "particles/particle_store.h"
 
 namespace banyan::space {
@@ -138,27 +139,6 @@ std::size_t sync_proxies(particles::Particles& particles, space::Space& space, c
 /// states went before, by sync_proxies without particles): each rank's tasks go on, and a
 /// receive task of the graph (try_receive, from the scheduler's poll) takes each link's
 /// message when it is there, before the tasks that read those proxies.
-/// The size of the pieces a proxy message goes in (1 GiB: within MPI's int counts); a message
-/// shorter than a piece is one MPI message. Tests make it small to send many pieces. The
-/// setting is the process's, for messages posted after it; every rank must use the same.
-std::size_t message_piece_bytes();
-void set_message_piece_bytes(std::size_t bytes);
-
-/// A message's bytes, not zeroed when allocated: the sender writes every byte before it is sent,
-/// MPI every byte received (zeroing megabytes of each step's messages first was a cost of its
-/// own, and of page faults).
-class MessageBuffer {
- public:
-  explicit MessageBuffer(std::size_t size = 0) : bytes_(new std::byte[size ? size : 1]), size_(size) {}
-  std::byte* data() { return bytes_.get(); }
-  const std::byte* data() const { return bytes_.get(); }
-  std::size_t size() const { return size_; }
-
- private:
-  std::unique_ptr<std::byte[]> bytes_;
-  std::size_t size_ = 0;
-};
-
 class ProxyFieldsInFlight {
  public:
   ~ProxyFieldsInFlight() { complete(); }

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "base/byte_io.h"
+#include "domain/messages.h"
 
 namespace banyan::domain {
 
@@ -109,9 +110,7 @@ TopExchangeReport exchange_top_cell_data(TopCellData& data, std::span<const std:
         ++report.cells_sent;
       }
     if (out[std::size_t(q)].bytes.empty()) continue;
-    requests.emplace_back();
-    MPI_Isend(out[std::size_t(q)].bytes.data(), checked_int(out[std::size_t(q)].bytes.size(), "a top-cell message"),
-              MPI_BYTE, q, kTagWhole, comm, &requests.back());
+    send_in_pieces(out[std::size_t(q)].bytes.data(), out[std::size_t(q)].bytes.size(), q, kTagWhole, comm, requests);
     report.bytes_sent += out[std::size_t(q)].bytes.size();
   }
   for (int p = 0; p < ranks; ++p) {
@@ -120,16 +119,9 @@ TopExchangeReport exchange_top_cell_data(TopCellData& data, std::span<const std:
     for (std::size_t c : tops_of[std::size_t(p)])
       if (needed_by(c, rank)) expected.push_back(c);
     if (expected.empty()) continue;
-    MPI_Status status;
-    const double t1 = MPI_Wtime();
-    MPI_Probe(p, kTagWhole, comm, &status);
-    report.waited += MPI_Wtime() - t1;
-    int bytes = 0;
-    MPI_Get_count(&status, MPI_BYTE, &bytes);
-    std::vector<std::byte> in(static_cast<std::size_t>(bytes));
-    MPI_Recv(in.data(), bytes, MPI_BYTE, p, kTagWhole, comm, MPI_STATUS_IGNORE);
+    const MessageBuffer in = receive_in_pieces(p, kTagWhole, comm, &report.waited);
     std::size_t k = 0;
-    for_each_record(in, ntop, "a top-cell message", [&](std::size_t t, std::span<const std::byte> payload) {
+    for_each_record(std::span<const std::byte>(in.data(), in.size()), ntop, "a top-cell message", [&](std::size_t t, std::span<const std::byte> payload) {
       if (k >= expected.size() || expected[k] != t)
         throw std::runtime_error("rank " + std::to_string(p) + " sent top cell " + std::to_string(t) +
                                  " whole, which this rank did not expect");

@@ -25,7 +25,9 @@
 
 #include "domain/cell_packets.h"
 #include "domain/exchange.h"
+#include "domain/messages.h"
 #include "domain/proxy.h"
+#include "domain/top_exchange.h"
 #include "ics/generators.h"
 #include "scene/parameters.h"
 #include "space/space.h"
@@ -739,6 +741,103 @@ BOOST_AUTO_TEST_CASE(bytes_and_cell_packets_arrive_whole_in_rounds_of_any_size) 
   auto wrong = recipients;
   for (auto& r : wrong) r.push_back(n);
   BOOST_CHECK_THROW(route_packets(mine, wrong, world()), ExchangeError);
+}
+
+// (c3) Messages in pieces (domain/messages.h): sizes around the piece size, each rank to the
+// next and from the one before, every byte in order.
+BOOST_AUTO_TEST_CASE(messages_in_pieces_arrive_whole_at_every_size_about_a_piece) {
+  struct Restore {
+    std::size_t bytes = message_piece_bytes();
+    ~Restore() { set_message_piece_bytes(bytes); }
+  } restore;
+  constexpr std::size_t kPiece = 16;
+  set_message_piece_bytes(kPiece);
+  const int n = ranks(), me = my_rank(), next = (me + 1) % n, before = (me + n - 1) % n;
+  auto byte_of = [](int from, std::size_t size, std::size_t b) { return std::byte((from * 29 + size * 5 + b) & 0xff); };
+  for (const std::size_t size : {std::size_t(0), kPiece - 1, kPiece, kPiece + 1, 3 * kPiece, 3 * kPiece + 7}) {
+    std::vector<std::byte> out(size);
+    for (std::size_t b = 0; b < size; ++b) out[b] = byte_of(me, size, b);
+    std::vector<MPI_Request> requests;
+    send_in_pieces(out.data(), out.size(), next, 99, world(), requests);
+    // One request a whole piece, and one for the short (or empty) last piece.
+    BOOST_TEST(requests.size() == size / kPiece + 1, "size " << size);
+    const MessageBuffer in = receive_in_pieces(before, 99, world());
+    MPI_Waitall(int(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
+    bool whole = in.size() == size;
+    for (std::size_t b = 0; b < in.size() && whole; ++b) whole = in.data()[b] == byte_of(before, size, b);
+    BOOST_TEST(whole, "size " << size << ": " << in.size() << " bytes arrived" << on_rank());
+  }
+}
+
+// (c4) The top cells' data (domain/top_exchange.h) with a module of byte payloads: the
+// summaries reach every rank, each whole cell the ranks whose cells need it, in messages of one
+// piece and of many.
+namespace {
+struct BytesOfTopCells : TopCellData {
+  std::size_t cells;
+  std::span<const std::int32_t> owner;
+  int rank;
+  std::vector<int> summary_seen, whole_seen;
+  std::vector<std::string> wrong;
+  BytesOfTopCells(std::size_t n, std::span<const std::int32_t> o, int r) : cells(n), owner(o), rank(r) {}
+  static std::vector<std::byte> payload(std::size_t top, bool whole) {
+    std::vector<std::byte> out(whole ? 40 + 13 * top : 3 + top % 5);
+    for (std::size_t b = 0; b < out.size(); ++b) out[b] = std::byte((top * 7 + b * (whole ? 3 : 1)) & 0xff);
+    return out;
+  }
+  void begin_exchange() override { summary_seen.assign(cells, 0), whole_seen.assign(cells, 0); }
+  bool pack_summary(std::size_t top, std::vector<std::byte>& out) const override {
+    if (top % 4 == 3) return false;  // an empty cell: no summary
+    const auto p = payload(top, false);
+    out.insert(out.end(), p.begin(), p.end());
+    return true;
+  }
+  void unpack_summary(std::size_t top, std::span<const std::byte> in) override {
+    const auto p = payload(top, false);
+    if (!std::equal(in.begin(), in.end(), p.begin(), p.end())) wrong.push_back("summary " + std::to_string(top));
+    ++summary_seen[top];
+  }
+  bool needs(std::size_t source, std::size_t target) const override { return (source * 5 + target) % 3 == 0; }
+  void pack_whole(std::size_t top, std::vector<std::byte>& out) const override {
+    const auto p = payload(top, true);
+    out.insert(out.end(), p.begin(), p.end());
+  }
+  void unpack_whole(std::size_t top, std::span<const std::byte> in) override {
+    const auto p = payload(top, true);
+    if (!std::equal(in.begin(), in.end(), p.begin(), p.end())) wrong.push_back("whole " + std::to_string(top));
+    ++whole_seen[top];
+  }
+};
+}  // namespace
+
+BOOST_AUTO_TEST_CASE(top_cells_data_reaches_every_rank_that_needs_it_in_one_piece_or_many) {
+  struct Restore {
+    std::size_t bytes = message_piece_bytes();
+    ~Restore() { set_message_piece_bytes(bytes); }
+  } restore;
+  constexpr std::size_t kCells = 30;
+  const int n = ranks(), me = my_rank();
+  std::vector<std::int32_t> owner(kCells);
+  for (std::size_t t = 0; t < kCells; ++t) owner[t] = std::int32_t((t / 4) % std::size_t(n));
+  for (const std::size_t piece : {std::size_t(1) << 30, std::size_t(50)}) {
+    set_message_piece_bytes(piece);
+    BytesOfTopCells data(kCells, owner, me);
+    const TopExchangeReport report = exchange_top_cell_data(data, owner, world());
+    BOOST_TEST(data.wrong.empty(), data.wrong.size() << " payloads differ, the first " << (data.wrong.empty() ? "" : data.wrong[0]) << on_rank());
+    std::size_t summaries = 0, wholes = 0;
+    for (std::size_t t = 0; t < kCells; ++t) {
+      const bool foreign = owner[t] != me, has = t % 4 != 3;
+      // Needed here: a non-empty local cell of this rank needs it (an empty one has no walks).
+      bool needed = false;
+      for (std::size_t u = 0; u < kCells; ++u) needed = needed || (owner[u] == me && u % 4 != 3 && data.needs(t, u));
+      BOOST_TEST(data.summary_seen[t] == (foreign && has ? 1 : 0), "top cell " << t << on_rank());
+      BOOST_TEST(data.whole_seen[t] == (foreign && has && needed ? 1 : 0), "top cell " << t << on_rank());
+      summaries += foreign && has, wholes += foreign && has && needed;
+    }
+    BOOST_TEST(report.summaries == summaries);
+    BOOST_TEST(report.cells_received == wholes);
+    if (n > 1) BOOST_TEST(wholes > 0u, on_rank());
+  }
 }
 
 // (d) Conserved sums over top cells: the same bits on any number of ranks.
