@@ -476,14 +476,18 @@ BOOST_AUTO_TEST_CASE(a_rebuilds_one_exchange_brings_the_owned_particles_and_the_
 // owner's drift took them); a leaf flagged drift_here sends its state alone, and the receiver's drift hook is called for
 // every leaf before its rows are written, with the owner's drift tick and whether rows follow.
 // Everything else of each proxy stays as it was. Exact: the rows are copied bytes.
-void check_sync_by_rows() {
-  const Particles reference = lattice_scene();
-  const TopGrid grid = grid_of(reference, true);
-  const auto owner = slab_owner(grid, ranks());
-  const ProxyRanks proxies = proxy_ranks(grid, owner, ranks());
-  // Every rank's own particles and its proxies, in a space built with them (as grid_of's).
-  Particles held = distribute_initial_conditions(slab_of(reference, my_rank(), ranks()), grid, owner, world());
-  {
+/// The lattice over slabs of ranks: every rank's own particles and copies of its proxies, in a
+/// space built with them (as grid_of's), and the proxy plan.
+struct HeldLattice {
+  Particles reference = lattice_scene();
+  TopGrid grid = grid_of(reference, true);
+  std::vector<std::int32_t> owner = slab_owner(grid, ranks());
+  Particles held;
+  space::Space sp{test_settings(true)};
+  ProxyPlan plan;
+  HeldLattice() {
+    const ProxyRanks proxies = proxy_ranks(grid, owner, ranks());
+    held = distribute_initial_conditions(slab_of(reference, my_rank(), ranks()), grid, owner, world());
     HeldBefore before;
     for (int s = 0; s < particles::kSpeciesCount; ++s)
       for (std::size_t i = 0; i < held.species[s].size(); ++i) {
@@ -493,14 +497,20 @@ void check_sync_by_rows() {
         else rows.push_back({i, i + 1, t});
       }
     exchange_copies(held, rebuild_copies(held, before, grid, owner, proxies, my_rank(), ranks()), world());
+    Particles whole_set = reference;
+    const space::SpaceSettings settings = test_settings(true);
+    space::GridInputs inputs = space::Space(settings).grid_inputs(whole_set, 0.0);
+    sp.rebuild(held, inputs, space::Ownership{my_rank(), owner, true, false}, 0);
+    plan = proxy_plan(grid, owner, my_rank());
+    index_proxy_cells(plan, sp);
   }
-  const space::SpaceSettings settings = test_settings(true);
-  space::Space sp(settings);
-  Particles whole_set = reference;
-  space::GridInputs inputs = space::Space(settings).grid_inputs(whole_set, 0.0);
-  sp.rebuild(held, inputs, space::Ownership{my_rank(), owner, true, false}, 0);
-  ProxyPlan plan = proxy_plan(grid, owner, my_rank());
-  index_proxy_cells(plan, sp);
+};
+
+void check_sync_by_rows() {
+  HeldLattice lattice;
+  Particles& held = lattice.held;
+  space::Space& sp = lattice.sp;
+  const ProxyPlan& plan = lattice.plan;
 
   // The rule both sides know: rows of IDs divisible by 3 are marked, the leaves at every
   // fourth place of their top cell's list are drift_here.
@@ -598,6 +608,58 @@ BOOST_AUTO_TEST_CASE(a_sync_in_pieces_of_97_bytes_is_the_same) {
   set_message_piece_bytes(97);
   check_sync_by_rows();
   BOOST_CHECK_THROW(set_message_piece_bytes(0), std::invalid_argument);
+}
+
+// The fields in flight (ProxyFieldsInFlight: posted, then taken as each link's message comes,
+// as the force graph's receive tasks do): every proxy row takes its owner's new masses and
+// nothing else changes, in messages of one piece and of many.
+BOOST_AUTO_TEST_CASE(fields_in_flight_arrive_as_their_owners_sent_them_in_one_piece_or_many) {
+  struct Restore {
+    std::size_t bytes = message_piece_bytes();
+    ~Restore() { set_message_piece_bytes(bytes); }
+  } restore;
+  for (const std::size_t piece : {std::size_t(1) << 30, std::size_t(61)}) {
+    set_message_piece_bytes(piece);
+    HeldLattice lattice;
+    Particles& held = lattice.held;
+    const Particles before = held;
+    std::vector<std::uint8_t> changed(lattice.sp.cells().size(), 0);
+    // Each owner changes the masses of the leaves it sends (every leaf of its proxies' cells).
+    for (const auto& link : lattice.plan.links)
+      for (auto t : link.send)
+        for (auto leaf : lattice.plan.leaves[std::size_t(t)]) {
+          if (changed[std::size_t(leaf)]) continue;
+          changed[std::size_t(leaf)] = 1;
+          const space::Cell& c = lattice.sp.cells()[leaf];
+          for (int s = 0; s < particles::kSpeciesCount; ++s)
+            for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i)
+              held.species[s].data<double>(Field::masses)[i] = 3.0 + double(ids(held.species[s])[i]);
+        }
+    const std::vector<Field> fields = {Field::masses};
+    ProxyFieldsInFlight flight;
+    const std::size_t sent = flight.post(held, lattice.sp, lattice.plan, world(), changed, fields);
+    if (ranks() > 1 && piece == 61) BOOST_TEST(sent > 10 * piece, sent << " bytes sent" << on_rank());  // many pieces
+    std::vector<std::uint8_t> done(lattice.plan.links.size(), 0);
+    for (std::size_t left = done.size(); left > 0;)
+      for (std::size_t l = 0; l < done.size(); ++l)
+        if (!done[l] && flight.try_receive(held, lattice.sp, l)) done[l] = 1, --left;
+    flight.complete();
+    std::size_t wrong = 0, proxies = 0;
+    for (const auto& link : lattice.plan.links)
+      for (auto t : link.recv)
+        for (auto leaf : lattice.plan.leaves[std::size_t(t)]) {
+          const space::Cell& c = lattice.sp.cells()[leaf];
+          for (int s = 0; s < particles::kSpeciesCount; ++s)
+            for (std::size_t i = c.first[s]; i < c.first[s] + c.count[s]; ++i, ++proxies) {
+              const auto& st = held.species[s];
+              wrong += st.data<double>(Field::masses)[i] != 3.0 + double(ids(st)[i]);
+              for (int d = 0; d < 3; ++d)
+                wrong += st.data<double>(Field::coordinates, d)[i] != before.species[s].data<double>(Field::coordinates, d)[i];
+            }
+        }
+    BOOST_TEST(wrong == 0u, wrong << " of " << proxies << " proxy rows not as sent, pieces of " << piece << on_rank());
+    if (ranks() > 1) BOOST_TEST(proxies > 0u, on_rank());
+  }
 }
 
 // (b) Migration: a sphere collapsing onto its centre empties whole top cells and, with slab
