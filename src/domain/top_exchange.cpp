@@ -119,9 +119,10 @@ TopExchangeReport exchange_top_cell_data(TopCellData& data, std::span<const std:
     for (std::size_t c : tops_of[std::size_t(p)])
       if (needed_by(c, rank)) expected.push_back(c);
     if (expected.empty()) continue;
-    const MessageBuffer in = receive_in_pieces(p, kTagWhole, comm, &report.waited);
+    const MessageBuffer message = receive_in_pieces(p, kTagWhole, comm, &report.waited);
+    const std::span<const std::byte> in(message.data(), message.size());
     std::size_t k = 0;
-    for_each_record(std::span<const std::byte>(in.data(), in.size()), ntop, "a top-cell message", [&](std::size_t t, std::span<const std::byte> payload) {
+    for_each_record(in, ntop, "a top-cell message", [&](std::size_t t, std::span<const std::byte> payload) {
       if (k >= expected.size() || expected[k] != t)
         throw std::runtime_error("rank " + std::to_string(p) + " sent top cell " + std::to_string(t) +
                                  " whole, which this rank did not expect");
