@@ -42,6 +42,12 @@ using particles::ParticleStore;
 
 namespace {
 
+/// Sets the message piece size back to what it was when the test that changed it ends.
+struct PieceSizeRestored {
+  std::size_t bytes = message_piece_bytes();
+  ~PieceSizeRestored() { set_message_piece_bytes(bytes); }
+};
+
 std::string on_rank() {
   return " (rank " + std::to_string(my_rank()) + " of " + std::to_string(ranks()) + ")";
 }
@@ -601,10 +607,7 @@ BOOST_AUTO_TEST_CASE(a_sync_by_rows_sends_the_marked_rows_alone) { check_sync_by
 // pieces of 1 GiB; MPI's int counts hold no more): every message of more than one piece,
 // every byte where one piece would have put it.
 BOOST_AUTO_TEST_CASE(a_sync_in_pieces_of_97_bytes_is_the_same) {
-  struct Restore {
-    std::size_t bytes = message_piece_bytes();
-    ~Restore() { set_message_piece_bytes(bytes); }
-  } restore;
+  const PieceSizeRestored restore;
   set_message_piece_bytes(97);
   check_sync_by_rows();
   BOOST_CHECK_THROW(set_message_piece_bytes(0), std::invalid_argument);
@@ -614,10 +617,7 @@ BOOST_AUTO_TEST_CASE(a_sync_in_pieces_of_97_bytes_is_the_same) {
 // as the force graph's receive tasks do): every proxy row takes its owner's new masses and
 // nothing else changes, in messages of one piece and of many.
 BOOST_AUTO_TEST_CASE(fields_in_flight_arrive_as_their_owners_sent_them_in_one_piece_or_many) {
-  struct Restore {
-    std::size_t bytes = message_piece_bytes();
-    ~Restore() { set_message_piece_bytes(bytes); }
-  } restore;
+  const PieceSizeRestored restore;
   for (const std::size_t piece : {std::size_t(1) << 30, std::size_t(61)}) {
     set_message_piece_bytes(piece);
     HeldLattice lattice;
@@ -808,10 +808,7 @@ BOOST_AUTO_TEST_CASE(bytes_and_cell_packets_arrive_whole_in_rounds_of_any_size) 
 // (c3) Messages in pieces (domain/messages.h): sizes around the piece size, each rank to the
 // next and from the one before, every byte in order.
 BOOST_AUTO_TEST_CASE(messages_in_pieces_arrive_whole_at_every_size_about_a_piece) {
-  struct Restore {
-    std::size_t bytes = message_piece_bytes();
-    ~Restore() { set_message_piece_bytes(bytes); }
-  } restore;
+  const PieceSizeRestored restore;
   constexpr std::size_t kPiece = 16;
   set_message_piece_bytes(kPiece);
   const int n = ranks(), me = my_rank(), next = (me + 1) % n, before = (me + n - 1) % n;
@@ -873,10 +870,7 @@ struct BytesOfTopCells : TopCellData {
 }  // namespace
 
 BOOST_AUTO_TEST_CASE(top_cells_data_reaches_every_rank_that_needs_it_in_one_piece_or_many) {
-  struct Restore {
-    std::size_t bytes = message_piece_bytes();
-    ~Restore() { set_message_piece_bytes(bytes); }
-  } restore;
+  const PieceSizeRestored restore;
   constexpr std::size_t kCells = 30;
   const int n = ranks(), me = my_rank();
   std::vector<std::int32_t> owner(kCells);
