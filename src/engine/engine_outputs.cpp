@@ -304,7 +304,6 @@ void Engine::write_checkpoint() {
 }
 
 void Engine::write_checkpoint_to(const std::filesystem::path& dir) {
-  wait_for_outputs();
   double wall = wall_at_start_ + session_seconds();
   state_.wall_seconds = wall;
   if (comm_ != MPI_COMM_NULL) {
